@@ -1,0 +1,69 @@
+# Tests. Every *_test.cpp under tests/core and tests/server is compiled into one Catch2
+# executable per folder and registered with CTest once per file (Catch2's
+# --filenames-as-tags), so `ctest` lists one entry per module. Labels:
+#   unit        core and server unit tests (also run under ASan+UBSan)
+#   integration a real smiled process driven over HTTP (scripts under tests/integration)
+#   browser     headless chromium through playwright-core
+#   format      clang-format check
+#   fuzz        bounded libFuzzer runs
+add_library(smiled_catch_main OBJECT catch_main.cpp)
+target_link_libraries(smiled_catch_main PUBLIC Catch2::Catch2)
+smiled_target_defaults(smiled_catch_main)
+
+set(SMILED_TEST_ENV "SMILED_RIGS_DIR=${SMILED_RIGS_DIR}"
+                    "SMILED_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
+
+# smiled_add_catch_tests(<exe> <folder> <label> <libs...>)
+function(smiled_add_catch_tests exe folder label)
+  file(GLOB test_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cpp")
+  if(NOT test_sources)
+    return()
+  endif()
+  add_executable(${exe} ${test_sources} $<TARGET_OBJECTS:smiled_catch_main>)
+  target_link_libraries(${exe} PRIVATE Catch2::Catch2 ${ARGN})
+  target_compile_definitions(${exe} PRIVATE
+    SMILED_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  smiled_target_defaults(${exe})
+  foreach(src IN LISTS test_sources)
+    get_filename_component(stem "${src}" NAME_WE)
+    string(REGEX REPLACE "_test$" "" module "${stem}")
+    # Tests that need ../shared/rigs say SKIPPED (exit 77) when it is absent.
+    if(module MATCHES "facecap")
+      add_test(NAME ${folder}.${module}
+               COMMAND sh "${CMAKE_CURRENT_SOURCE_DIR}/run-needing-rigs.sh"
+                       $<TARGET_FILE:${exe}> "-#" "[#${stem}]")
+      set_tests_properties(${folder}.${module} PROPERTIES SKIP_RETURN_CODE 77)
+    else()
+      add_test(NAME ${folder}.${module} COMMAND ${exe} "-#" "[#${stem}]")
+    endif()
+    set_tests_properties(${folder}.${module} PROPERTIES LABELS "${label}"
+                         ENVIRONMENT "${SMILED_TEST_ENV}")
+  endforeach()
+endfunction()
+
+smiled_add_catch_tests(core_tests core unit smiled_core Boost::headers nanoflann::nanoflann
+                       nlohmann_json::nlohmann_json)
+if(SMILED_BUILD_SERVER)
+  smiled_add_catch_tests(server_tests server unit smiled_server_lib)
+  if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/integration/CMakeLists.txt")
+    add_subdirectory(integration)
+  endif()
+  if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/browser/CMakeLists.txt")
+    add_subdirectory(browser)
+  endif()
+endif()
+if(SMILED_BUILD_BENCH AND NOT SMILED_SANITIZE)
+  add_subdirectory(bench)
+endif()
+if(SMILED_BUILD_FUZZ AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt")
+  add_subdirectory(fuzz)
+endif()
+
+# The format check: every C++ file of ours must be clang-formatted.
+find_program(CLANG_FORMAT clang-format)
+if(CLANG_FORMAT AND NOT SMILED_SANITIZE)
+  add_test(NAME format.check
+           COMMAND sh "${CMAKE_SOURCE_DIR}/scripts/check-format.sh" "${CLANG_FORMAT}"
+           WORKING_DIRECTORY "${CMAKE_SOURCE_DIR}")
+  set_tests_properties(format.check PROPERTIES LABELS format)
+endif()
