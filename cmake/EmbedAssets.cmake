@@ -1,7 +1,9 @@
 # Writes OUT: a C++ file defining smiled::server::EmbeddedAssets(), a table of
 # {name, bytes} for the web files (named by their path under WEB_ROOT, "survey/index.html"),
 # the migrations ("migrations/0001_init.sql") and the OpenAPI document ("openapi.json").
-# Run with cmake -P; the inputs are ;-lists of absolute paths.
+# Run with cmake -P -DOUT=<file> -DINPUTS=<file>; INPUTS sets WEB_ROOT and the ;-lists
+# WEB_FILES, MIGRATION_FILES and PROTO_FILES of absolute paths.
+include("${INPUTS}")
 set(entries "")
 set(blobs "")
 set(index 0)

@@ -8,7 +8,9 @@
 #   fuzz        bounded libFuzzer runs
 add_library(smiled_catch_main OBJECT catch_main.cpp)
 target_link_libraries(smiled_catch_main PUBLIC Catch2::Catch2)
-smiled_target_defaults(smiled_catch_main)
+# Only Catch2's own code is in this object: it is not held to our warning flags (g++ 12
+# reports a false -Wmaybe-uninitialized in Catch2's std::regex use under ASan).
+smiled_target_sanitize(smiled_catch_main)
 
 set(SMILED_TEST_ENV "SMILED_RIGS_DIR=${SMILED_RIGS_DIR}"
                     "SMILED_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
@@ -44,7 +46,7 @@ endfunction()
 smiled_add_catch_tests(core_tests core unit smiled_core Boost::headers nanoflann::nanoflann
                        nlohmann_json::nlohmann_json)
 if(SMILED_BUILD_SERVER)
-  smiled_add_catch_tests(server_tests server unit smiled_server_lib)
+  smiled_add_catch_tests(server_tests server unit smiled_server_lib PkgConfig::HTTPLIB)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/integration/CMakeLists.txt")
     add_subdirectory(integration)
   endif()
@@ -66,4 +68,11 @@ if(CLANG_FORMAT AND NOT SMILED_SANITIZE)
            COMMAND sh "${CMAKE_SOURCE_DIR}/scripts/check-format.sh" "${CLANG_FORMAT}"
            WORKING_DIRECTORY "${CMAKE_SOURCE_DIR}")
   set_tests_properties(format.check PROPERTIES LABELS format)
+endif()
+
+# Build-free checks of docker/ (no Docker engine on the build machines).
+find_program(SMILED_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(SMILED_PYTHON3)
+  add_test(NAME docker.lint COMMAND ${SMILED_PYTHON3} "${CMAKE_CURRENT_SOURCE_DIR}/docker/lint.py")
+  set_tests_properties(docker.lint PROPERTIES LABELS format)
 endif()

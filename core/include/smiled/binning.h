@@ -1,0 +1,153 @@
+// smiled/binning.h — optimal 1-D partition of face means and the significance-driven choice
+// of the number of bins (DESIGN §3, "rebinning").
+//
+// Building blocks:
+//   OptimalPartitions  exact 1-D k-means (minimum within-group sum of squares over
+//                      contiguous groups of the sorted values), Ckmeans.1d.dp style
+//                      (Wang & Song 2011; divide-and-conquer row filling as in
+//                      Ckmeans.1d.dp >= 4.0, Song & Zhong 2020): O(k_max * d log d) time,
+//                      O(k_max * d) memory for d distinct values.
+//   Rebin              for k = k_max down to 2: partition, one-way ANOVA over the face means
+//                      grouped by bin, post-hoc tests of adjacent bins; the largest k whose
+//                      ANOVA p < alpha and whose adjacent pairs all have p_adj < alpha wins.
+//
+// Pure functions; no I/O. Thread-safety: reentrant.
+#ifndef SMILED_BINNING_H_
+#define SMILED_BINNING_H_
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "smiled/stats.h"
+#include "smiled/status.h"
+
+namespace smiled {
+
+// ---------------------------------------------------------------------------------------
+// Optimal partition
+// ---------------------------------------------------------------------------------------
+
+// A partition of n sorted values into `k` contiguous clusters.
+struct Partition {
+  std::int64_t k = 0;            // clusters actually formed (see k_requested)
+  std::int64_t k_requested = 0;  // the k asked for; > k when there are fewer distinct values
+  // Cluster c holds the values at sorted positions [begin[c], begin[c+1]); begin.size() ==
+  // k + 1, begin[0] == 0, begin[k] == n.
+  std::vector<std::size_t> begin;
+  std::vector<double> lower;      // smallest value of each cluster
+  std::vector<double> upper;      // largest value of each cluster
+  std::vector<double> mean;       // mean of each cluster
+  std::vector<double> within_ss;  // sum of squared deviations from the cluster mean
+  double total_within_ss = 0.0;   // sum of within_ss: the minimised objective
+};
+
+// The optimal partitions of `sorted_values` (ascending, finite, non-empty) into
+// k = 1, 2, ..., k_max contiguous clusters, each minimising the total within-cluster sum
+// of squares exactly (one dynamic programme serves every k). Element k-1 is the k-cluster
+// partition.
+//
+// Ties: equal values are never split between clusters (there is always an optimal
+// partition that keeps them together, and this one does), so boundaries fall only between
+// distinct values and the answer is deterministic.
+// k >= distinct values d: the vector stops at k = d (each distinct value its own cluster,
+// total_within_ss = 0), so its size is min(k_max, d); OptimalPartition below reports the
+// shortfall through k < k_requested.
+// Errors (InvalidArgument): empty input, non-finite or unsorted values, k_max < 1.
+// ResourceExhausted: min(k_max, d) * d > 2^27 (the DP tables would exceed ~2 GiB).
+Result<std::vector<Partition>> OptimalPartitions(std::span<const double> sorted_values,
+                                                 std::int64_t k_max);
+
+// The optimal k-cluster partition; when there are only d < k distinct values it returns
+// the d-cluster partition with k = d and k_requested = k. Errors as OptimalPartitions.
+Result<Partition> OptimalPartition(std::span<const double> sorted_values, std::int64_t k);
+
+// ---------------------------------------------------------------------------------------
+// Rebin: choice of k
+// ---------------------------------------------------------------------------------------
+
+struct FaceMean {
+  std::string id;
+  double mean = 0.0;  // the face's mean quality score
+};
+
+struct RebinOptions {
+  // Largest number of bins tried. >= 2.
+  std::int64_t k_max = 4;
+  // Significance level for the ANOVA and every adjacent post-hoc pair. In (0, 1).
+  double alpha = 0.001;
+  // Classic (pooled variance) or Welch's ANOVA.
+  AnovaMethod anova = AnovaMethod::kClassic;
+  // Tukey-Kramer (pooled variance) or Games-Howell post-hoc tests.
+  PosthocMethod posthoc = PosthocMethod::kTukeyKramer;
+  // Bin labels by k, lowest bin first. Every k in [2, k_max] without an entry gets
+  // "bin0", "bin1", ...; an entry must have exactly k distinct non-empty labels.
+  std::map<std::int64_t, std::vector<std::string>> labels = {
+      {2, {"None", "High"}},
+      {3, {"None", "Medium", "High"}},
+      {4, {"None", "Low", "Medium", "High"}},
+  };
+
+  Status Validate() const;
+  // The labels used for k bins (configured or generated).
+  std::vector<std::string> LabelsFor(std::int64_t k) const;
+};
+
+struct Bin {
+  std::int64_t index = 0;  // 0 = lowest means
+  std::string label;
+  double lower = 0.0;                 // smallest face mean in the bin
+  double upper = 0.0;                 // largest face mean in the bin
+  double mean = 0.0;                  // mean of the face means
+  std::vector<std::string> face_ids;  // ordered by (mean, id)
+};
+
+// Why a k was not chosen.
+enum class RejectionCause {
+  kTooFewDistinctMeans,         // fewer distinct face means than k
+  kTestUndefined,               // ANOVA / post-hoc not computable (e.g. zero within variance,
+                                // no within-bin degrees of freedom)
+  kAnovaNotSignificant,         // ANOVA p >= alpha
+  kAdjacentPairNotSignificant,  // some adjacent bins' p_adj >= alpha
+};
+std::string_view RejectionCauseName(RejectionCause cause);
+
+struct KRejection {
+  std::int64_t k = 0;
+  RejectionCause cause = RejectionCause::kAnovaNotSignificant;
+  // e.g. "k=4: Low vs Medium p_adj=0.02 >= alpha=0.001" (every failing pair is listed).
+  std::string message;
+  std::optional<double> anova_p;  // when the ANOVA was computed
+};
+
+// A post-hoc pair with the bins' labels.
+struct BinPair {
+  std::string a, b;  // labels, a below b
+  PairwiseComparison comparison;
+};
+
+struct RebinResult {
+  // The chosen number of bins, or 0 when no k >= 2 qualifies (then `reason` says why and
+  // bins/anova/posthoc are empty: publish no model, answer 503 with the reason).
+  std::int64_t k = 0;
+  std::string reason;
+  std::vector<Bin> bins;
+  std::optional<AnovaTable> anova;      // of the chosen k
+  std::optional<PosthocTable> posthoc;  // every pair of the chosen k
+  std::vector<BinPair> pairs;           // posthoc->pairs with labels
+  std::vector<KRejection> rejected;     // every k in (k, k_max], from k_max down
+};
+
+// Chooses the bins for `faces` (the used faces: DESIGN §3) as described at the top of this
+// file. The ANOVA and post-hoc tests run over the face means grouped by bin. Faces are
+// ordered by (mean, id), so equal means are broken by id and the result is deterministic.
+// No qualifying k is not an error (k = 0 with a reason; also for 0, 1 or 2 faces).
+// Errors (InvalidArgument): invalid options, an empty or duplicate id, a non-finite mean.
+Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& options = {});
+
+}  // namespace smiled
+
+#endif  // SMILED_BINNING_H_

@@ -1,0 +1,82 @@
+// smiled/features.h — the three facial-space features of a face and their derivatives.
+//
+// DESIGN §2: from five control points of a face (upper and lower inner-lip midpoints U, L,
+// the left mouth corner C, the pupils P_l, P_r) and the rig's up direction, measured in the
+// frontal plane:
+//
+//   x̂ = (P_l − P_r)/IPD,  ŷ = normalize(up − (up·x̂) x̂),  M = (U + L)/2,  v = C − M,  d = U − L
+//   lip_corner_angle     = atan2(v·ŷ, v·x̂)            (degrees)          (§2, eq. angle)
+//   lip_corner_extension = hypot(v·x̂, v·ŷ) / IPD                         (§2, eq. extension)
+//   dental_show          = hypot(d·x̂, d·ŷ) / IPD                         (§2, eq. dental show)
+//
+// Thread-safety: free functions on values; safe from any thread.
+#ifndef SMILED_FEATURES_H_
+#define SMILED_FEATURES_H_
+
+#include <array>
+#include <string_view>
+
+#include <Eigen/Core>
+
+#include "smiled/status.h"
+
+namespace smiled {
+
+// Index of each feature in a FeatureVector.
+inline constexpr int kLipCornerAngle = 0;
+inline constexpr int kLipCornerExtension = 1;
+inline constexpr int kDentalShow = 2;
+inline constexpr int kNumFeatures = 3;
+
+// The JSON/API names of the features, in FeatureVector order.
+inline constexpr std::array<std::string_view, kNumFeatures> kFeatureNames = {
+    "lip_corner_angle", "lip_corner_extension", "dental_show"};
+
+// (lip_corner_angle [deg], lip_corner_extension, dental_show).
+using FeatureVector = Eigen::Vector3d;
+
+// The five control points the features read (rig units, any frame whose `up` is given).
+struct FeaturePoints {
+  Eigen::Vector3d upper_lip = Eigen::Vector3d::Zero();     // U: inner-lip upper midpoint
+  Eigen::Vector3d lower_lip = Eigen::Vector3d::Zero();     // L: inner-lip lower midpoint
+  Eigen::Vector3d mouth_corner = Eigen::Vector3d::Zero();  // C: the character's left corner
+  Eigen::Vector3d pupil_left = Eigen::Vector3d::Zero();    // P_l (character's left eye)
+  Eigen::Vector3d pupil_right = Eigen::Vector3d::Zero();   // P_r
+};
+
+// Column blocks of the 3×15 feature Jacobian: d f / d [U, L, C, P_l, P_r] (3 columns each).
+inline constexpr int kJacUpperLip = 0;
+inline constexpr int kJacLowerLip = 3;
+inline constexpr int kJacMouthCorner = 6;
+inline constexpr int kJacPupilLeft = 9;
+inline constexpr int kJacPupilRight = 12;
+inline constexpr int kNumPointCoordinates = 15;
+using FeatureJacobian = Eigen::Matrix<double, kNumFeatures, kNumPointCoordinates>;
+
+// Why a feature evaluation has no value. Degenerate geometry makes the frame or the angle
+// undefined; the thresholds are relative so they do not depend on the rig's units.
+enum class FeatureError {
+  kOk = 0,
+  kNonFinite,           // a point or the up axis has a NaN/Inf coordinate
+  kZeroUp,              // |up| == 0
+  kZeroIpd,             // IPD <= 1e-12 · (scale of the points)
+  kUpAlongPupilLine,    // |up − (up·x̂)x̂| <= 1e-6 |up|: no frontal "up" direction
+  kCornerAtMouthCentre  // |v projected| <= 1e-9 · IPD: the angle is undefined
+};
+
+std::string_view FeatureErrorMessage(FeatureError error);
+
+// The allocation-free core used by the solver: writes the features into `*features` and,
+// when `jacobian` is not null, d features / d [U, L, C, P_l, P_r] into `*jacobian`.
+// `up` need not be normalised. Dental show is hypot(), whose derivative at d = 0 is taken
+// as 0 (a subgradient). Returns kOk or the reason; on error the outputs are unspecified.
+FeatureError EvaluateFeatures(const FeaturePoints& points, const Eigen::Vector3d& up,
+                              FeatureVector* features, FeatureJacobian* jacobian) noexcept;
+
+// The same as a Result: INVALID_ARGUMENT with the reason for degenerate geometry.
+Result<FeatureVector> ComputeFeatures(const FeaturePoints& points,
+                                      const Eigen::Vector3d& up = Eigen::Vector3d::UnitY());
+
+}  // namespace smiled
+
+#endif  // SMILED_FEATURES_H_

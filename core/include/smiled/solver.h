@@ -1,0 +1,204 @@
+// smiled/solver.h — the bounded blendshape solve (DESIGN §5).
+//
+// Given a rig and a facial-space target t, find weights w in a box minimising
+//
+//   ‖S (f(X(w)) − t)‖² + λ ‖w − w0‖²                                   (§5, eq. solve)
+//
+// with f the features of §2, X(w) the rig map of smiled/rig.h and S = diag(weight_i /
+// scale_i) (scaled space: the caller passes each feature's scaling range). "Exact first"
+// (§5): the solve first minimises the fit term alone (bounded Levenberg–Marquardt on the
+// free variables, analytic Jacobian through f and X, deterministic multi-start when a
+// start stalls); when λ > 0 it then walks toward w0 along the set of weights that keep the
+// achieved features (projected null-space steps of the feature Jacobian, each followed by
+// Gauss–Newton restoration of the fit). So a reachable target is met to
+// `exact_tolerance` whatever λ is, and λ > 0 selects, among the exact solutions, a locally
+// nearest one to w0; for an unreachable target it selects among the weights achieving the
+// closest point found. The magnitude of λ therefore does not trade fit for closeness.
+//
+// Thread-safety: a BlendshapeSolver owns its workspace; Solve() mutates it, so use one
+// solver per thread (it is cheap to copy). Solve() does not allocate.
+#ifndef SMILED_SOLVER_H_
+#define SMILED_SOLVER_H_
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "smiled/features.h"
+#include "smiled/random.h"
+#include "smiled/rig.h"
+#include "smiled/status.h"
+
+namespace smiled {
+
+struct ShapeBounds {
+  std::string name;
+  double lower = 0.0;
+  double upper = 1.0;
+};
+
+// The default feature scale: the ranges of the default stimulus sweep (§2), used when
+// the caller has no model scaling to pass.
+inline const Eigen::Vector3d kDefaultFeatureScale{24.0, 0.18, 0.24};
+
+struct SolverOptions {
+  // Blendshapes the solve may move; empty = all. The others stay at 0.
+  std::vector<std::string> blendshapes;
+  // Pairs moved as one variable (w_a = w_b), e.g. {"mouthSmileLeft", "mouthSmileRight"}.
+  // Both names must be in the subset; a shape may be in one pair at most.
+  std::vector<std::pair<std::string, std::string>> symmetric;
+  // λ ≥ 0. 0: any exact solution (the one reached from w0); > 0: the exact solution
+  // (locally) nearest to w0.
+  double regularization = 0.0;
+  // w0 by name (also the first start); shapes not named are 0.
+  std::vector<std::pair<std::string, double>> rest_weights;
+  // Per-shape box; shapes not named get [0, 1]. A tied pair gets the intersection.
+  std::vector<ShapeBounds> bounds;
+  // Residual i = feature_weights_i · (f_i − t_i) / feature_scale_i ("scaled units").
+  Eigen::Vector3d feature_scale = kDefaultFeatureScale;
+  Eigen::Vector3d feature_weights = Eigen::Vector3d::Ones();
+  // Iteration cap per start and per phase.
+  int max_iterations = 100;
+  // Starts tried until one reaches the target: w0, the box centre, then seeded uniform
+  // points (deterministic: the same options and target give the same answer).
+  int max_starts = 6;
+  std::uint64_t seed = 0x5eedULL;
+  // Converged when max_i |residual_i| <= exact_tolerance.
+  double exact_tolerance = 1e-10;
+  // `reachable` when the final max_i |residual_i| <= reachable_tolerance.
+  double reachable_tolerance = 1e-6;
+  // Stationary when the projected gradient's max-norm is <= this (a closest point).
+  double gradient_tolerance = 1e-13;
+  // Stop when a step is shorter than step_tolerance · (|z| + step_tolerance).
+  double step_tolerance = 1e-12;
+
+  Status Validate() const;
+};
+
+enum class SolverTermination {
+  kConverged,           // the target is met to exact_tolerance
+  kGradientTolerance,   // a stationary point of the fit: the closest point found
+  kStepTolerance,       // steps became negligible before either of the above
+  kMaxIterations,       // the iteration cap was hit
+  kDegenerateGeometry,  // the features are undefined at the start (e.g. IPD = 0)
+  kInvalidTarget,       // the target is not finite
+};
+
+// "converged", "gradient_tolerance", "step_tolerance", "max_iterations",
+// "degenerate_geometry", "invalid_target".
+std::string_view SolverTerminationName(SolverTermination termination);
+
+struct SolverSummary {
+  Eigen::VectorXd weights;  // one per rig blendshape, in Rig::blendshapes order (inactive 0)
+  FeatureVector target = FeatureVector::Zero();
+  FeatureVector achieved = FeatureVector::Zero();
+  double residual = 0.0;          // ‖S (f − t)‖₂ in scaled units
+  double cost = 0.0;              // ½ residual² (SciPy's least_squares cost)
+  double max_scaled_error = 0.0;  // max_i |S_ii (f_i − t_i)|
+  double distance_to_rest = 0.0;  // ‖w − w0‖₂ over the active shapes
+  bool reachable = false;
+  int iterations = 0;  // all iterations, all starts and phases
+  int starts = 0;      // starts tried
+  SolverTermination termination = SolverTermination::kMaxIterations;
+  std::string_view message;  // human-readable, static storage
+};
+
+// The solve for one rig and one set of options, reusable over many targets.
+class BlendshapeSolver {
+ public:
+  // INVALID_ARGUMENT for bad options or rig (field "options.…"); NOT_FOUND for a name in
+  // blendshapes / symmetric / rest_weights / bounds that the rig lacks.
+  static Result<BlendshapeSolver> Create(const Rig& rig, const SolverOptions& options);
+
+  // A summary whose vectors are sized for this solver (so Solve() need not allocate).
+  SolverSummary MakeSummary() const;
+
+  // Solves for one target. Does not allocate when `summary` comes from MakeSummary() (or
+  // a previous Solve()). Never fails: problems are reported in summary->termination.
+  void Solve(const FeatureVector& target, SolverSummary* summary);
+
+  // The solver's variables: one per active shape or tied pair ("a" or "a~b").
+  int num_variables() const { return static_cast<int>(variable_names_.size()); }
+  const std::vector<std::string>& variable_names() const { return variable_names_; }
+  const std::vector<std::string>& blendshape_names() const { return shape_names_; }
+  const Eigen::VectorXd& lower_bounds() const { return lower_; }
+  const Eigen::VectorXd& upper_bounds() const { return upper_; }
+
+  // The fit residuals S (f(X(w(z))) − t) and their Jacobian d/dz (3 × num_variables), for
+  // variables z; false when the features are undefined there. (Exposed for tests.)
+  bool EvaluateResiduals(const Eigen::VectorXd& z, const FeatureVector& target,
+                         Eigen::Vector3d* residuals, Eigen::MatrixXd* jacobian) const;
+
+  // Active shape name → weight (the shapes of the subset, tied ones listed each).
+  std::vector<std::pair<std::string, double>> NamedWeights(const SolverSummary& summary) const;
+
+ private:
+  BlendshapeSolver() = default;
+
+  using Matrix15X = Eigen::Matrix<double, kNumPointCoordinates, Eigen::Dynamic>;
+  using Vector15 = Eigen::Matrix<double, kNumPointCoordinates, 1>;
+  using Matrix3X = Eigen::Matrix<double, 3, Eigen::Dynamic>;
+  struct Corrective {
+    int a = 0, b = 0;  // variable indices
+    Vector15 deltas;
+  };
+
+  // Residual and Jacobian at `z` into the workspace given; false if undefined.
+  bool Evaluate(const Eigen::VectorXd& z, const FeatureVector& target, Eigen::Vector3d* r,
+                Matrix3X* jac, FeatureVector* features) const;
+  // Phase 1 from z_ (bounded LM on the fit); returns the termination.
+  SolverTermination FitPhase(const FeatureVector& target, int* iterations);
+  // Single-variable moves of z_best_ to escape a poor closest point.
+  void EscapePhase(const FeatureVector& target, double* best_cost, SolverTermination* best,
+                   int* iterations);
+  // Phase 2: walk toward z0 keeping f(z) = target.
+  void RestPhase(const FeatureVector& target, int* iterations);
+  // Gauss–Newton restoration of the fit at z_trial_; true when it reaches exact_tolerance.
+  bool RestoreFit(const FeatureVector& target, int* iterations);
+  void Clip(Eigen::VectorXd* z) const;
+  double RestDistance2(const Eigen::VectorXd& z) const;
+
+  SolverOptions options_;
+  Eigen::Vector3d up_;
+  Eigen::Vector3d scale_;  // S diagonal: weight / scale
+  Vector15 x0_;
+  Matrix15X d_;  // column j: Σ ΔX_b over the shapes of variable j
+  std::vector<Corrective> correctives_;
+  Eigen::VectorXd lower_, upper_, z0_, metric_;  // metric: number of shapes per variable
+  std::vector<int> shape_variable_;              // per rig shape: variable index or -1
+  std::vector<std::string> shape_names_, variable_names_;
+  int num_shapes_ = 0;
+
+  // Workspace (preallocated in Create).
+  Eigen::VectorXd z_, z_best_, z_trial_, step_, gradient_, dir_;
+  Matrix3X jac_, jac_trial_;
+  Matrix15X d_eff_;
+  std::vector<unsigned char> free_, free_fit_;
+  Eigen::VectorXd rest_shape_;  // w0 per rig shape
+};
+
+// One target's answer with names (the server's convenience form).
+struct NamedSolution {
+  std::vector<std::pair<std::string, double>> weights;  // active shapes
+  FeatureVector achieved = FeatureVector::Zero();
+  double residual = 0.0;
+  bool reachable = false;
+  int iterations = 0;
+  std::string termination;  // SolverTerminationName
+  std::string message;
+};
+
+// Builds a solver and solves every target. INVALID_ARGUMENT ("targets[i]") for a
+// non-finite target, plus the errors of BlendshapeSolver::Create.
+Result<std::vector<NamedSolution>> SolveBlendshapes(const Rig& rig,
+                                                    std::span<const FeatureVector> targets,
+                                                    const SolverOptions& options = {});
+
+}  // namespace smiled
+
+#endif  // SMILED_SOLVER_H_

@@ -1,0 +1,371 @@
+// Optimal 1-D partition and rebinning (DESIGN §3); see smiled/binning.h.
+#include "smiled/binning.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <numeric>
+#include <set>
+#include <string>
+#include <unordered_set>
+#include <utility>
+
+namespace smiled {
+namespace {
+
+std::string Num(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", x);
+  return buf;
+}
+
+// Weighted prefix sums over the distinct values, shifted by a central value so that the
+// sum-of-squares formula S2 - S1^2/W loses little to cancellation (as Ckmeans.1d.dp does).
+class SegmentCost {
+ public:
+  SegmentCost(const std::vector<double>& values, const std::vector<double>& weights) {
+    const std::size_t d = values.size();
+    const double shift = values[d / 2];
+    w_.assign(d + 1, 0.0);
+    s1_.assign(d + 1, 0.0);
+    s2_.assign(d + 1, 0.0);
+    for (std::size_t i = 0; i < d; ++i) {
+      const double x = values[i] - shift;
+      w_[i + 1] = w_[i] + weights[i];
+      s1_[i + 1] = s1_[i] + weights[i] * x;
+      s2_[i + 1] = s2_[i] + weights[i] * x * x;
+    }
+  }
+  // Within sum of squares of distinct values j..i (inclusive), with their multiplicities.
+  double operator()(std::size_t j, std::size_t i) const {
+    const double w = w_[i + 1] - w_[j];
+    const double s = s1_[i + 1] - s1_[j];
+    return std::max(0.0, (s2_[i + 1] - s2_[j]) - s * s / w);
+  }
+
+ private:
+  std::vector<double> w_, s1_, s2_;
+};
+
+// Fills row q (q+1 clusters) of the DP for i in [ilo, ihi], knowing the optimal start of the
+// last cluster lies in [jlo, jhi] (it is monotone in i because the segment cost satisfies
+// the quadrangle inequality; Ckmeans.1d.dp's fill_row_q_log_linear).
+// D[q][i] = min_{q <= j <= i} D[q-1][j-1] + cost(j, i); ties go to the smallest j.
+void FillRow(const SegmentCost& cost, std::vector<std::vector<double>>& dp,
+             std::vector<std::vector<std::size_t>>& arg, std::size_t q, std::size_t ilo,
+             std::size_t ihi, std::size_t jlo, std::size_t jhi) {
+  if (ilo > ihi) return;
+  const std::size_t mid = ilo + (ihi - ilo) / 2;
+  double best = std::numeric_limits<double>::infinity();
+  std::size_t best_j = std::max(jlo, q);
+  const std::size_t j_end = std::min(jhi, mid);
+  for (std::size_t j = std::max(jlo, q); j <= j_end; ++j) {
+    const double c = dp[q - 1][j - 1] + cost(j, mid);
+    if (c < best) {
+      best = c;
+      best_j = j;
+    }
+  }
+  dp[q][mid] = best;
+  arg[q][mid] = best_j;
+  if (mid > ilo) FillRow(cost, dp, arg, q, ilo, mid - 1, jlo, best_j);
+  FillRow(cost, dp, arg, q, mid + 1, ihi, best_j, jhi);
+}
+
+Status CheckSorted(std::span<const double> v) {
+  if (v.empty()) return Status::InvalidArgument("no values", "values");
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) {
+      return Status::InvalidArgument("must be finite", "values[" + std::to_string(i) + "]");
+    }
+    if (i > 0 && v[i] < v[i - 1]) {
+      return Status::InvalidArgument("values must be sorted ascending",
+                                     "values[" + std::to_string(i) + "]");
+    }
+  }
+  return Status::Ok();
+}
+
+// Exact per-cluster statistics over the original values (two-pass).
+void FillClusterStats(std::span<const double> v, Partition& p) {
+  p.lower.clear();
+  p.upper.clear();
+  p.mean.clear();
+  p.within_ss.clear();
+  p.total_within_ss = 0.0;
+  for (std::size_t c = 0; c + 1 < p.begin.size(); ++c) {
+    const std::size_t a = p.begin[c];
+    const std::size_t b = p.begin[c + 1];
+    double sum = 0.0;
+    for (std::size_t i = a; i < b; ++i) sum += v[i];
+    double mean = sum / static_cast<double>(b - a);
+    double ss = 0.0;
+    if (v[a] == v[b - 1]) {
+      mean = v[a];  // one distinct value: exactly, without the rounding of sum / n
+    } else {
+      for (std::size_t i = a; i < b; ++i) ss += (v[i] - mean) * (v[i] - mean);
+    }
+    p.lower.push_back(v[a]);
+    p.upper.push_back(v[b - 1]);
+    p.mean.push_back(mean);
+    p.within_ss.push_back(ss);
+    p.total_within_ss += ss;
+  }
+}
+
+}  // namespace
+
+Result<std::vector<Partition>> OptimalPartitions(std::span<const double> sorted_values,
+                                                 std::int64_t k_max) {
+  if (Status s = CheckSorted(sorted_values); !s.ok()) return Unexpected(std::move(s));
+  if (k_max < 1) {
+    return Unexpected(
+        Status::InvalidArgument("must be >= 1, got " + std::to_string(k_max), "k_max"));
+  }
+  // Distinct values with multiplicities, and where each starts in the input.
+  std::vector<double> values, weights;
+  std::vector<std::size_t> starts;
+  for (std::size_t i = 0; i < sorted_values.size(); ++i) {
+    if (i == 0 || sorted_values[i] != sorted_values[i - 1]) {
+      values.push_back(sorted_values[i]);
+      weights.push_back(0.0);
+      starts.push_back(i);
+    }
+    weights.back() += 1.0;
+  }
+  const std::size_t d = values.size();
+  const std::size_t rows = std::min(static_cast<std::size_t>(k_max), d);
+  // The DP keeps rows * d doubles and indices; refuse what would not fit comfortably.
+  constexpr std::size_t kMaxCells = std::size_t{1} << 27;  // ~2 GiB of tables
+  if (rows > kMaxCells / d) {
+    return Unexpected(Status::ResourceExhausted("partition table of " + std::to_string(rows) +
+                                                " x " + std::to_string(d) +
+                                                " cells is too large; lower k_max"));
+  }
+  const SegmentCost cost(values, weights);
+
+  std::vector<std::vector<double>> dp(rows, std::vector<double>(d, 0.0));
+  std::vector<std::vector<std::size_t>> arg(rows, std::vector<std::size_t>(d, 0));
+  for (std::size_t i = 0; i < d; ++i) dp[0][i] = cost(0, i);
+  for (std::size_t q = 1; q < rows; ++q) FillRow(cost, dp, arg, q, q, d - 1, q, d - 1);
+
+  std::vector<Partition> out;
+  out.reserve(rows);
+  for (std::size_t k = 1; k <= rows; ++k) {
+    Partition p;
+    p.k = static_cast<std::int64_t>(k);
+    p.k_requested = p.k;
+    std::vector<std::size_t> first_distinct(k);
+    std::size_t i = d - 1;
+    for (std::size_t q = k; q-- > 0;) {
+      const std::size_t j = q == 0 ? 0 : arg[q][i];
+      first_distinct[q] = j;
+      if (q > 0) i = j - 1;
+    }
+    for (std::size_t c = 0; c < k; ++c) p.begin.push_back(starts[first_distinct[c]]);
+    p.begin.push_back(sorted_values.size());
+    FillClusterStats(sorted_values, p);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+Result<Partition> OptimalPartition(std::span<const double> sorted_values, std::int64_t k) {
+  auto all = OptimalPartitions(sorted_values, k);
+  if (!all) return Unexpected(all.error());
+  Partition p = std::move(all->back());
+  p.k_requested = k;
+  return p;
+}
+
+// ---- Rebin ---------------------------------------------------------------------------------
+
+std::string_view RejectionCauseName(RejectionCause cause) {
+  switch (cause) {
+    case RejectionCause::kTooFewDistinctMeans:
+      return "too_few_distinct_means";
+    case RejectionCause::kTestUndefined:
+      return "test_undefined";
+    case RejectionCause::kAnovaNotSignificant:
+      return "anova_not_significant";
+    case RejectionCause::kAdjacentPairNotSignificant:
+      return "adjacent_pair_not_significant";
+  }
+  return "unknown";
+}
+
+Status RebinOptions::Validate() const {
+  if (k_max < 2) {
+    return Status::InvalidArgument("must be >= 2, got " + std::to_string(k_max), "k_max");
+  }
+  if (k_max > 64) {
+    return Status::InvalidArgument("must be <= 64, got " + std::to_string(k_max), "k_max");
+  }
+  if (!(alpha > 0.0 && alpha < 1.0)) {
+    return Status::InvalidArgument("must be in (0, 1), got " + Num(alpha), "alpha");
+  }
+  if (Status s = AnovaOptions{anova}.Validate(); !s.ok()) return s.WithFieldPrefix("anova");
+  if (Status s = PosthocOptions{posthoc, PairSet::kAll, alpha}.Validate(); !s.ok()) {
+    return s.WithFieldPrefix("posthoc");
+  }
+  for (const auto& [k, names] : labels) {
+    const std::string field = "labels[" + std::to_string(k) + "]";
+    if (k < 2) return Status::InvalidArgument("k must be >= 2", field);
+    if (static_cast<std::int64_t>(names.size()) != k) {
+      return Status::InvalidArgument(
+          "needs exactly " + std::to_string(k) + " labels, got " + std::to_string(names.size()),
+          field);
+    }
+    std::set<std::string> unique(names.begin(), names.end());
+    if (unique.size() != names.size() || unique.count("") != 0) {
+      return Status::InvalidArgument("labels must be distinct and non-empty", field);
+    }
+  }
+  return Status::Ok();
+}
+
+std::vector<std::string> RebinOptions::LabelsFor(std::int64_t k) const {
+  if (auto it = labels.find(k); it != labels.end()) return it->second;
+  std::vector<std::string> out;
+  for (std::int64_t i = 0; i < k; ++i) out.push_back("bin" + std::to_string(i));
+  return out;
+}
+
+Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
+  std::unordered_set<std::string_view> seen;
+  for (std::size_t i = 0; i < faces.size(); ++i) {
+    const std::string field = "faces[" + std::to_string(i) + "]";
+    if (faces[i].id.empty()) {
+      return Unexpected(Status::InvalidArgument("empty id", field + ".id"));
+    }
+    if (!seen.insert(faces[i].id).second) {
+      return Unexpected(
+          Status::InvalidArgument("duplicate id '" + faces[i].id + "'", field + ".id"));
+    }
+    if (!std::isfinite(faces[i].mean)) {
+      return Unexpected(Status::InvalidArgument("must be finite", field + ".mean"));
+    }
+  }
+
+  RebinResult out;
+  // Order by (mean, id): deterministic whatever the input order.
+  std::vector<std::size_t> order(faces.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    if (faces[a].mean != faces[b].mean) return faces[a].mean < faces[b].mean;
+    return faces[a].id < faces[b].id;
+  });
+  std::vector<double> sorted(faces.size());
+  for (std::size_t i = 0; i < order.size(); ++i) sorted[i] = faces[order[i]].mean;
+
+  std::vector<Partition> partitions;
+  std::size_t distinct = 0;
+  if (!sorted.empty()) {
+    auto p = OptimalPartitions(sorted, options.k_max);
+    if (!p) return Unexpected(p.error());
+    partitions = std::move(*p);
+    distinct = static_cast<std::size_t>(std::unique(sorted.begin(), sorted.end()) -
+                                        sorted.begin());  // sorted is scratch now
+    for (std::size_t i = 0; i < order.size(); ++i) sorted[i] = faces[order[i]].mean;
+  }
+
+  const std::string alpha_text = "alpha=" + Num(options.alpha);
+  for (std::int64_t k = options.k_max; k >= 2; --k) {
+    const std::string prefix = "k=" + std::to_string(k) + ": ";
+    KRejection rejection;
+    rejection.k = k;
+    if (static_cast<std::size_t>(k) > distinct) {
+      rejection.cause = RejectionCause::kTooFewDistinctMeans;
+      rejection.message = prefix + "only " + std::to_string(distinct) + " distinct face mean" +
+                          (distinct == 1 ? "" : "s") + " among " + std::to_string(faces.size()) +
+                          " face" + (faces.size() == 1 ? "" : "s");
+      out.rejected.push_back(std::move(rejection));
+      continue;
+    }
+    const Partition& part = partitions[static_cast<std::size_t>(k - 1)];
+    std::vector<std::vector<double>> groups(static_cast<std::size_t>(k));
+    for (std::size_t c = 0; c < groups.size(); ++c) {
+      groups[c].assign(sorted.begin() + static_cast<std::ptrdiff_t>(part.begin[c]),
+                       sorted.begin() + static_cast<std::ptrdiff_t>(part.begin[c + 1]));
+    }
+    const std::vector<std::string> labels = options.LabelsFor(k);
+
+    auto anova = OneWayAnova(groups, AnovaOptions{options.anova});
+    if (!anova) {
+      rejection.cause = RejectionCause::kTestUndefined;
+      rejection.message = prefix + "ANOVA not computable: " + anova.error().message();
+      out.rejected.push_back(std::move(rejection));
+      continue;
+    }
+    rejection.anova_p = anova->p;
+    if (!(anova->p < options.alpha)) {
+      rejection.cause = RejectionCause::kAnovaNotSignificant;
+      rejection.message = prefix + "ANOVA p=" + Num(anova->p) + " >= " + alpha_text;
+      out.rejected.push_back(std::move(rejection));
+      continue;
+    }
+    auto adjacent =
+        Posthoc(groups, PosthocOptions{options.posthoc, PairSet::kAdjacent, options.alpha});
+    if (!adjacent) {
+      rejection.cause = RejectionCause::kTestUndefined;
+      rejection.message = prefix + "post-hoc not computable: " + adjacent.error().message();
+      out.rejected.push_back(std::move(rejection));
+      continue;
+    }
+    std::string failing;
+    for (const PairwiseComparison& c : adjacent->pairs) {
+      if (c.significant) continue;
+      if (!failing.empty()) failing += "; ";
+      failing += labels[static_cast<std::size_t>(c.a)] + " vs " +
+                 labels[static_cast<std::size_t>(c.b)] + " p_adj=" + Num(c.p_adj) +
+                 " >= " + alpha_text;
+    }
+    if (!failing.empty()) {
+      rejection.cause = RejectionCause::kAdjacentPairNotSignificant;
+      rejection.message = prefix + failing;
+      out.rejected.push_back(std::move(rejection));
+      continue;
+    }
+
+    // k qualifies: the full table and the bins.
+    auto all = Posthoc(groups, PosthocOptions{options.posthoc, PairSet::kAll, options.alpha});
+    if (!all) return Unexpected(all.error());  // cannot fail where the adjacent pairs did not
+    out.k = k;
+    out.anova = *anova;
+    for (const PairwiseComparison& c : all->pairs) {
+      out.pairs.push_back(
+          {labels[static_cast<std::size_t>(c.a)], labels[static_cast<std::size_t>(c.b)], c});
+    }
+    out.posthoc = std::move(*all);
+    for (std::size_t c = 0; c < groups.size(); ++c) {
+      Bin bin;
+      bin.index = static_cast<std::int64_t>(c);
+      bin.label = labels[c];
+      bin.lower = part.lower[c];
+      bin.upper = part.upper[c];
+      bin.mean = part.mean[c];
+      for (std::size_t i = part.begin[c]; i < part.begin[c + 1]; ++i) {
+        bin.face_ids.push_back(faces[order[i]].id);
+      }
+      out.bins.push_back(std::move(bin));
+    }
+    return out;
+  }
+
+  if (faces.empty()) {
+    out.reason = "no used faces";
+  } else {
+    out.reason = "no k in [2, " + std::to_string(options.k_max) + "] qualifies at " + alpha_text +
+                 " (" + std::to_string(faces.size()) + " used face" +
+                 (faces.size() == 1 ? "" : "s") + "): ";
+    for (std::size_t i = 0; i < out.rejected.size(); ++i) {
+      if (i > 0) out.reason += " | ";
+      out.reason += out.rejected[i].message;
+    }
+  }
+  return out;
+}
+
+}  // namespace smiled

@@ -1,0 +1,42 @@
+// server/api/api.h — the routes of API v1 (DESIGN §6), grouped by who calls them. Each
+// Register* function adds its routes to the server; handlers parse the request, call the
+// store / trainer / rig cache, and serialise the answer (proto/openapi.json is the
+// contract). They never throw and answer problem+json for every error.
+#ifndef SMILED_SERVER_API_API_H_
+#define SMILED_SERVER_API_API_H_
+
+#include <memory>
+
+#include "server/config.h"
+#include "server/http/http_server.h"
+#include "server/http/metrics.h"
+#include "server/storage/store.h"
+#include "server/trainer/trainer.h"
+
+namespace smiled::server {
+
+class RigCache;
+
+// What handlers share. Pointers are non-owning and outlive the server.
+struct ApiContext {
+  const ServeConfig* config = nullptr;
+  storage::Store* store = nullptr;
+  Trainer* trainer = nullptr;
+  RigCache* rigs = nullptr;
+  std::shared_ptr<Metrics> metrics;
+};
+
+// GET /healthz, /readyz, /metrics, /v1/openapi.json.
+void RegisterOpsRoutes(HttpServer& server, const ApiContext& context);
+// Faces, survey, responses (the tablet app and admins).
+void RegisterIngestRoutes(HttpServer& server, const ApiContext& context);
+// GET /v1/model*, POST /v1/model/retrain, GET /v1/smiles.
+void RegisterModelRoutes(HttpServer& server, const ApiContext& context);
+// Rigs, solves and rig smiles.
+void RegisterRigRoutes(HttpServer& server, const ApiContext& context);
+// Every route of the service (the above plus the web pages), as `smiled serve` has them.
+void RegisterAllRoutes(HttpServer& server, const ApiContext& context);
+
+}  // namespace smiled::server
+
+#endif  // SMILED_SERVER_API_API_H_

@@ -1,0 +1,182 @@
+#include "server/api/api_util.h"
+
+#include <charconv>
+#include <cmath>
+#include <map>
+#include <random>
+
+#include <fmt/format.h>
+
+#include "server/web/web_routes.h"
+
+namespace smiled::server {
+namespace {
+
+using nlohmann::json;
+
+constexpr std::size_t kMaxDepth = 64;
+
+// Rejects nesting deeper than kMaxDepth before nlohmann's recursive parser sees it.
+bool TooDeep(std::string_view text) {
+  std::size_t depth = 0;
+  bool in_string = false, escaped = false;
+  for (char c : text) {
+    if (in_string) {
+      if (escaped) {
+        escaped = false;
+      } else if (c == '\\') {
+        escaped = true;
+      } else if (c == '"') {
+        in_string = false;
+      }
+      continue;
+    }
+    if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxDepth) return true;
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+HttpResponse JsonReply(int status, const json& body) {
+  return HttpResponse::Json(status, body.dump(-1, ' ', false, json::error_handler_t::replace));
+}
+
+Parsed<json> ParseJsonObject(const HttpRequest& request) {
+  const std::string type = request.Header("content-type").value_or("");
+  const std::string media = type.substr(0, type.find(';'));
+  const bool is_json = media == "application/json" ||
+                       (media.size() > 5 && media.compare(media.size() - 5, 5, "+json") == 0);
+  if (!is_json) {
+    return Fail(Problem(415, "Unsupported Media Type",
+                        "the body must be application/json (Content-Type was '" + type + "')",
+                        {{"header.content-type", "must be application/json"}}));
+  }
+  if (TooDeep(request.body)) {
+    return Fail(Problem(400, "Bad Request",
+                        fmt::format("the JSON body nests deeper than {} levels", kMaxDepth)));
+  }
+  json j = json::parse(request.body, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) {
+    // Re-parse with exceptions for the position of the error (the body is bounded).
+    std::string where;
+    try {
+      const json unused = json::parse(request.body);
+      (void)unused;
+    } catch (const json::parse_error& e) {
+      where = fmt::format(" at byte {}", e.byte);
+    } catch (const json::exception&) {
+    }
+    return Fail(Problem(400, "Bad Request", "the body is not valid JSON" + where));
+  }
+  if (!j.is_object()) {
+    return Fail(ValidationProblem("the body must be a JSON object", {{"", "must be an object"}}));
+  }
+  return j;
+}
+
+Status CheckQuery(const HttpRequest& request, std::initializer_list<std::string_view> allowed) {
+  std::map<std::string, int> seen;
+  for (const auto& [name, value] : request.query) {
+    bool known = false;
+    for (std::string_view a : allowed) known = known || name == a;
+    if (!known) return Status::InvalidArgument("is not a parameter of this route", "query." + name);
+    if (++seen[name] > 1)
+      return Status::InvalidArgument("is given more than once", "query." + name);
+  }
+  return Status::Ok();
+}
+
+Result<std::optional<std::int64_t>> QueryInt(const HttpRequest& request, std::string_view name,
+                                             std::int64_t min, std::int64_t max) {
+  auto text = request.Query(name);
+  if (!text) return std::optional<std::int64_t>();
+  const std::string field = "query." + std::string(name);
+  std::int64_t v = 0;
+  const char* end = text->data() + text->size();
+  auto [ptr, ec] = std::from_chars(text->data(), end, v);
+  if (text->empty() || ec != std::errc() || ptr != end) {
+    return Unexpected(Status::InvalidArgument("must be an integer", field));
+  }
+  if (v < min || v > max) {
+    return Unexpected(Status::InvalidArgument(fmt::format("must be in [{}, {}]", min, max), field));
+  }
+  return std::optional<std::int64_t>(v);
+}
+
+Result<std::optional<std::uint64_t>> QueryUint64(const HttpRequest& request,
+                                                 std::string_view name) {
+  auto text = request.Query(name);
+  if (!text) return std::optional<std::uint64_t>();
+  const std::string field = "query." + std::string(name);
+  std::uint64_t v = 0;
+  const char* end = text->data() + text->size();
+  const bool digits = !text->empty() && text->find_first_not_of("0123456789") == std::string::npos;
+  auto [ptr, ec] = std::from_chars(text->data(), end, v);
+  if (!digits || ec != std::errc() || ptr != end) {
+    return Unexpected(
+        Status::InvalidArgument("must be an integer in [0, 18446744073709551615]", field));
+  }
+  return std::optional<std::uint64_t>(v);
+}
+
+Result<std::optional<double>> QueryDouble(const HttpRequest& request, std::string_view name,
+                                          double min, double max, bool min_exclusive) {
+  auto text = request.Query(name);
+  if (!text) return std::optional<double>();
+  const std::string field = "query." + std::string(name);
+  auto v = ParseStrictDouble(*text);
+  if (!v) return Unexpected(Status::InvalidArgument("must be a finite number", field));
+  if ((min_exclusive ? *v <= min : *v < min) || *v > max) {
+    return Unexpected(Status::InvalidArgument(
+        fmt::format("must be in {}{}, {}]", min_exclusive ? "(" : "[", min, max), field));
+  }
+  return std::optional<double>(*v);
+}
+
+Result<std::optional<std::string>> QueryString(const HttpRequest& request, std::string_view name,
+                                               std::size_t max_length) {
+  auto text = request.Query(name);
+  if (!text) return std::optional<std::string>();
+  if (text->empty() || text->size() > max_length) {
+    return Unexpected(Status::InvalidArgument(fmt::format("must be 1 to {} characters", max_length),
+                                              "query." + std::string(name)));
+  }
+  return std::optional<std::string>(*text);
+}
+
+Status CheckFields(const json& object, const std::string& prefix,
+                   std::initializer_list<std::string_view> allowed) {
+  for (auto it = object.begin(); it != object.end(); ++it) {
+    bool known = false;
+    for (std::string_view a : allowed) known = known || it.key() == a;
+    if (!known) return Status::InvalidArgument("is not a known field", Join(prefix, it.key()));
+  }
+  return Status::Ok();
+}
+
+std::string Join(const std::string& prefix, std::string_view name) {
+  if (prefix.empty()) return std::string(name);
+  return prefix + "." + std::string(name);
+}
+
+std::string Index(const std::string& prefix, std::size_t i) {
+  return prefix + "[" + std::to_string(i) + "]";
+}
+
+HttpResponse ValidationProblem(std::string detail, std::vector<FieldError> errors) {
+  return Problem(422, "Unprocessable Content", std::move(detail), std::move(errors));
+}
+
+std::uint64_t FreshSeed() {
+  static thread_local std::mt19937_64 engine{std::random_device{}()};
+  return engine() & ((std::uint64_t{1} << 53) - 1);
+}
+
+}  // namespace smiled::server

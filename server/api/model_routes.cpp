@@ -1,0 +1,221 @@
+// The model and generation routes: GET /v1/model, /v1/model/versions[/{v}],
+// POST /v1/model/retrain, GET /v1/model/tradeoff, GET /v1/smiles (DESIGN §6).
+#include <cmath>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "server/api/api.h"
+#include "server/api/api_util.h"
+#include "server/api/generation.h"
+#include "server/model/model_json.h"
+#include "server/trainer/trainer_json.h"
+
+namespace smiled::server {
+namespace {
+
+using nlohmann::json;
+
+json Nullable(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+// The stored document with "training" appended (the document is our own JSON object).
+std::string WithTraining(const std::string& document, const TrainingStatus& status) {
+  std::string out = document;
+  while (!out.empty() && out.back() != '}') out.pop_back();
+  if (out.empty()) return document;
+  out.pop_back();
+  out += ",\"training\":";
+  out += TrainingStatusToJson(status).dump();
+  out += '}';
+  return out;
+}
+
+HttpResponse NoModel(const Trainer& trainer) {
+  const TrainingStatus status = trainer.status();
+  std::string why = "no model has been published yet";
+  if (status.last_attempt && !status.last_attempt->reason.empty()) {
+    why += ": " + status.last_attempt->reason;
+  }
+  HttpResponse r = Problem(503, "No model", why, {}, "urn:smiled:problem:no-model");
+  json body = json::parse(r.body, nullptr, false);
+  if (body.is_object()) {
+    body["training"] = TrainingStatusToJson(status);
+    r.body = body.dump();
+  }
+  r.headers.emplace_back("Retry-After", "5");
+  return r;
+}
+
+class ModelRoutes {
+ public:
+  explicit ModelRoutes(const ApiContext& c) : c_(c) {}
+
+  HttpResponse GetModel(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    auto model = c_.trainer->Current();
+    if (!model) return NoModel(*c_.trainer);
+    HttpResponse r = HttpResponse::Json(200, WithTraining(model->json(), c_.trainer->status()));
+    r.headers.emplace_back("Cache-Control", "no-cache");
+    return r;
+  }
+
+  HttpResponse ListVersions(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    auto versions = c_.store->ListModels();
+    if (!versions) return ProblemFromStatus(versions.error());
+    const auto current = c_.trainer->Current();
+    json list = json::array();
+    for (auto it = versions->rbegin(); it != versions->rend(); ++it) {
+      list.push_back({{"version", it->version},
+                      {"created_at", it->created_at},
+                      {"fingerprint", it->fingerprint},
+                      {"current", current && current->version() == it->version}});
+    }
+    return JsonReply(200, {{"versions", std::move(list)}});
+  }
+
+  HttpResponse GetVersion(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    const std::string& text = req.path_params.at(0);
+    std::int64_t v = 0;
+    if (text.empty() || text.size() > 18 ||
+        text.find_first_not_of("0123456789") != std::string::npos || (v = std::stoll(text)) < 1) {
+      return ValidationProblem("invalid version", {{"path.v", "must be a positive integer"}});
+    }
+    auto record = c_.store->GetModel(v);
+    if (!record) return ProblemFromStatus(record.error());
+    // Versions are immutable: a strong ETag from version + fingerprint, cacheable for ever
+    // (DESIGN §10: replicas fetch snapshots through ordinary HTTP caching).
+    const std::string etag =
+        fmt::format("\"v{}-{}\"", record->version, StableHash(record->fingerprint));
+    if (auto inm = req.Header("if-none-match"); inm && *inm == etag) {
+      HttpResponse r = HttpResponse::Text(304, "application/json", "");
+      r.headers.emplace_back("ETag", etag);
+      return r;
+    }
+    HttpResponse r = HttpResponse::Json(200, record->json);
+    r.headers.emplace_back("ETag", etag);
+    r.headers.emplace_back("Cache-Control", "public, max-age=31536000, immutable");
+    return r;
+  }
+
+  HttpResponse Retrain(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    const TrainingAttempt a = c_.trainer->RetrainNow("manual", /*force=*/false);
+    const auto model = c_.trainer->Current();
+    if (a.outcome == "published" || (a.outcome == "unchanged" && model)) {
+      return HttpResponse::Json(a.outcome == "published" ? 201 : 200,
+                                WithTraining(model->json(), c_.trainer->status()));
+    }
+    const bool insignificant = a.outcome == "insignificant";
+    HttpResponse r =
+        Problem(insignificant ? 409 : 503, insignificant ? "Insignificant" : "Training failed",
+                a.reason, {}, insignificant ? "urn:smiled:problem:insignificant" : "about:blank");
+    json body = json::parse(r.body, nullptr, false);
+    if (body.is_object()) {
+      body["training"] = TrainingStatusToJson(c_.trainer->status());
+      r.body = body.dump();
+    }
+    return r;
+  }
+
+  HttpResponse Tradeoff(const HttpRequest& req) const {
+    if (Status s = CheckQuery(
+            req, {"level", "m_min", "m_max", "precision_floor", "model_version", "r", "n", "t"});
+        !s.ok()) {
+      return ProblemFromStatus(s);
+    }
+    auto model = ModelFor(req, *c_.trainer);
+    if (!model) return model.error();
+    auto level = LevelFor(req, **model);
+    if (!level) return level.error();
+    auto m_min = QueryInt(req, "m_min", 1, 1000);
+    if (!m_min) return ProblemFromStatus(m_min.error());
+    auto m_max = QueryInt(req, "m_max", 1, 1000);
+    if (!m_max) return ProblemFromStatus(m_max.error());
+    auto floor = QueryDouble(req, "precision_floor", 0.0, 1.0);
+    if (!floor) return ProblemFromStatus(floor.error());
+    auto overrides = OverridesFor(req, /*with_m=*/false);
+    if (!overrides) return overrides.error();
+    const int lo = static_cast<int>(m_min->value_or(1));
+    // Default m_max: the level's positives (beyond that every m keeps all), at least lo.
+    int positives = 0;
+    for (const ModelFace& f : (*model)->document().faces) positives += f.bin == *level ? 1 : 0;
+    const int hi = static_cast<int>(m_max->value_or(std::max(lo, std::min(positives, 1000))));
+    if (hi < lo) {
+      return ValidationProblem("m_max < m_min", {{"query.m_max", "must be at least m_min"}});
+    }
+    if (hi - lo + 1 > 100) {
+      return ValidationProblem("at most 100 values of m per request",
+                               {{"query.m_max", "m_max - m_min must be below 100"}});
+    }
+    auto result = (*model)->Tradeoff(*level, lo, hi, *overrides, floor->value_or(0.9));
+    if (!result) return ProblemFromStatus(result.error());
+    json points = json::array();
+    for (const TradeoffPoint& p : (*result)->curve) {
+      points.push_back({{"m", p.m},
+                        {"precision", Nullable(p.precision)},
+                        {"variety", Nullable(p.variety)},
+                        {"predicted_positive", p.predicted_positive},
+                        {"true_positive", p.true_positive},
+                        {"empty_folds", p.empty_folds}});
+    }
+    const PvlParams& params = (*result)->params;
+    return JsonReply(200, {{"model_version", (*model)->version()},
+                           {"level", (*model)->labels()[static_cast<std::size_t>(*level)]},
+                           {"params", {{"r", params.r}, {"n", params.n}, {"t", params.t}}},
+                           {"precision_floor", floor->value_or(0.9)},
+                           {"folds", (*result)->folds},
+                           {"points", std::move(points)},
+                           {"auto_m", (*result)->auto_m ? json(*(*result)->auto_m) : json(nullptr)},
+                           {"seconds", (*result)->seconds}});
+  }
+
+  HttpResponse Smiles(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "model_version"});
+        !s.ok()) {
+      return ProblemFromStatus(s);
+    }
+    auto generated = GenerateSmiles(req, *c_.trainer);
+    if (!generated) return generated.error();
+    const SmilesResult& s = generated->result;
+    json points = json::array();
+    for (const auto& p : s.points) points.push_back(FeaturesToJson(p.data()));
+    return JsonReply(200, {{"model_version", generated->model->version()},
+                           {"level", s.label},
+                           {"level_index", s.level},
+                           {"seed", s.seed},
+                           {"params", ParamsJson(s.params)},
+                           {"acceptance_rate", s.acceptance_rate},
+                           {"points", std::move(points)}});
+  }
+
+  static void Register(HttpServer& server, const std::shared_ptr<ModelRoutes>& self) {
+    auto route = [&](const char* method, const char* pattern, const char* name, Role role,
+                     HttpResponse (ModelRoutes::*fn)(const HttpRequest&) const) {
+      server.Route(method, pattern, RouteOptions{role, 0, name},
+                   [self, fn](const HttpRequest& r) { return ((*self).*fn)(r); });
+    };
+    route("GET", "/v1/model", "/v1/model", Role::kNone, &ModelRoutes::GetModel);
+    route("GET", "/v1/model/versions", "/v1/model/versions", Role::kNone,
+          &ModelRoutes::ListVersions);
+    route("GET", "/v1/model/versions/([^/]+)", "/v1/model/versions/{v}", Role::kNone,
+          &ModelRoutes::GetVersion);
+    route("POST", "/v1/model/retrain", "/v1/model/retrain", Role::kAdmin, &ModelRoutes::Retrain);
+    route("GET", "/v1/model/tradeoff", "/v1/model/tradeoff", Role::kNone, &ModelRoutes::Tradeoff);
+    route("GET", "/v1/smiles", "/v1/smiles", Role::kClient, &ModelRoutes::Smiles);
+  }
+
+ private:
+  ApiContext c_;
+};
+
+}  // namespace
+
+void RegisterModelRoutes(HttpServer& server, const ApiContext& context) {
+  ModelRoutes::Register(server, std::make_shared<ModelRoutes>(context));
+}
+
+}  // namespace smiled::server

@@ -1,0 +1,208 @@
+// The subcommands of smiled: wiring only. Every piece (store, trainer, HTTP edge, routes)
+// is built here and handed to the ones that need it (no globals, STYLE.md).
+#include "server/app.h"
+
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "server/api/api.h"
+#include "server/http/auth.h"
+#include "server/http/http_server.h"
+#include "server/http/logging.h"
+#include "server/http/metrics.h"
+#include "server/http/signals.h"
+#include "server/rigs/rig_cache.h"
+#include "server/simulate/simulate.h"
+#include "server/storage/store.h"
+#include "server/trainer/trainer.h"
+#include "server/web/web_routes.h"
+
+namespace smiled::server {
+namespace {
+
+using std::chrono::duration_cast;
+using Seconds = std::chrono::duration<double>;
+
+Result<TrainerOptions> TrainerOptionsFrom(const ServeConfig& c) {
+  TrainerOptions o;
+  o.suppression.min_responses = c.min_responses;
+  o.rebin.k_max = c.k_max;
+  o.rebin.alpha = c.alpha;
+  o.pvl.m = c.pvl_m;
+  o.pvl.n = c.pvl_n;
+  o.pvl.t = c.pvl_t;
+  if (c.pvl_r != "auto") o.pvl.r = std::stod(c.pvl_r);  // Validate() checked the syntax
+  auto scaling = ParseScalingMethod(c.scaling);
+  if (!scaling) return Unexpected(scaling.error());
+  o.scaling = *scaling;
+  o.debounce.quiet = duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_quiet_s));
+  o.debounce.max_staleness =
+      duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_max_staleness_s));
+  if (Status s = o.Validate(); !s.ok()) return Unexpected(s);
+  return o;
+}
+
+HttpServerOptions HttpOptionsFrom(const ServeConfig& c) {
+  HttpServerOptions o;
+  o.threads = c.threads;
+  o.max_queued = c.max_queued;
+  o.keep_alive_max_count = c.keep_alive_max_count;
+  o.keep_alive_timeout = std::chrono::seconds(c.keep_alive_timeout_s);
+  o.read_timeout = std::chrono::seconds(c.read_timeout_s);
+  o.write_timeout = std::chrono::seconds(c.write_timeout_s);
+  o.max_body_bytes = c.max_body_bytes;
+  return o;
+}
+
+Result<std::shared_ptr<const TokenStore>> TokensFrom(const ServeConfig& c) {
+  auto tokens = std::make_shared<TokenStore>();
+  for (const std::string& spec : c.tokens) {
+    if (Status s = tokens->AddFromSpec(spec, "--token/SMILED_TOKENS"); !s.ok()) {
+      return Unexpected(s);
+    }
+  }
+  if (!c.tokens_file.empty()) {
+    if (Status s = tokens->AddFromFile(c.tokens_file); !s.ok()) return Unexpected(s);
+  }
+  return std::shared_ptr<const TokenStore>(std::move(tokens));
+}
+
+int Fail(const std::string& what, const Status& status) {
+  spdlog::critical("{}: {}", what, status.ToString());
+  return 1;
+}
+
+}  // namespace
+
+void RegisterAllRoutes(HttpServer& server, const ApiContext& context) {
+  RegisterOpsRoutes(server, context);
+  RegisterIngestRoutes(server, context);
+  RegisterModelRoutes(server, context);
+  RegisterRigRoutes(server, context);
+  RegisterWebRoutes(server);
+}
+
+int RunServe(const ServeConfig& config) {
+  if (Status s = ConfigureLogging(config.log_format, config.log_level); !s.ok()) {
+    std::fprintf(stderr, "smiled: %s\n", s.ToString().c_str());
+    return 2;
+  }
+  if (Status s = config.Validate(); !s.ok()) return Fail("invalid configuration", s);
+  auto trainer_options = TrainerOptionsFrom(config);
+  if (!trainer_options) return Fail("invalid configuration", trainer_options.error());
+  auto tokens = TokensFrom(config);
+  if (!tokens) return Fail("invalid tokens", tokens.error());
+  // Refuse an unsafe bind before touching the database.
+  if (Status s = CheckBindSecurity(config.bind, **tokens); !s.ok()) {
+    return Fail("refusing to start", s);
+  }
+
+  storage::StoreOptions store_options;
+  store_options.path = config.db_path;
+  auto sync = storage::ParseSynchronous(config.synchronous);
+  if (!sync) return Fail("invalid configuration", sync.error());
+  store_options.synchronous = *sync;
+  auto store = storage::Store::Open(store_options);
+  if (!store) return Fail("cannot open the database " + config.db_path, store.error());
+  spdlog::info("database {} (synchronous={}, schema {} -> {})", config.db_path, config.synchronous,
+               (*store)->open_report().migrations.from_version,
+               (*store)->open_report().migrations.to_version);
+
+  if (config.demo) {
+    simulate::SimulationOptions sim;
+    sim.seed = config.demo_seed;
+    auto survey = simulate::Simulate(sim);
+    if (!survey) return Fail("demo data", survey.error());
+    auto seeded = simulate::SeedIfEmpty(**store, *survey);
+    if (!seeded) return Fail("seeding the demo data", seeded.error());
+    if (seeded->seeded) {
+      spdlog::info("seeded the SIMULATED demo survey: {} faces, {} responses", seeded->faces,
+                   seeded->accepted);
+    } else {
+      spdlog::info("demo data not seeded: {}", seeded->reason);
+    }
+  }
+
+  auto metrics = std::make_shared<Metrics>();
+  Trainer trainer(**store, *trainer_options, metrics);
+  if (Status s = trainer.RestoreLatest(); !s.ok()) return Fail("reading model versions", s);
+  if (!trainer.Current()) {
+    const TrainingAttempt a = trainer.RetrainNow("startup");
+    if (a.outcome != "published") {
+      spdlog::warn("no model yet ({}): generation answers 503 until enough data arrive", a.reason);
+    }
+  } else {
+    trainer.NotifyIngest();  // catch up with data stored after the last training, if any
+  }
+
+  RigCache rigs(**store, metrics);
+  ApiContext context{&config, store->get(), &trainer, &rigs, metrics};
+  HttpServer server(HttpOptionsFrom(config), metrics);
+  server.SetTokens(*tokens);
+  RegisterAllRoutes(server, context);
+  if (Status s = server.Bind(config.bind, config.port); !s.ok()) return Fail("cannot listen", s);
+
+  auto watcher = SignalWatcher::Start([&server](int signo) {
+    spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
+    server.Stop();
+  });
+  if (!watcher) return Fail("signal handling", watcher.error());
+  spdlog::info("smiled {} listening on http://{}:{}", SMILED_VERSION, config.bind, server.port());
+  const Status served = server.Listen();
+  trainer.Stop();
+  (*store)->Close();
+  if (!served.ok()) return Fail("server", served);
+  spdlog::info("stopped cleanly");
+  return 0;
+}
+
+int RunMigrate(const std::string& db_path) {
+  storage::StoreOptions options;
+  options.path = db_path;
+  auto report = storage::MigrateDatabase(options);
+  if (!report) {
+    std::fprintf(stderr, "smiled migrate: %s\n", report.error().ToString().c_str());
+    return 1;
+  }
+  std::printf("%s: schema version %lld -> %lld (%zu migration(s) applied)\n", db_path.c_str(),
+              static_cast<long long>(report->migrations.from_version),
+              static_cast<long long>(report->migrations.to_version),
+              report->migrations.applied.size());
+  return 0;
+}
+
+int RunSimulate(const SimulateConfig& config) {
+  simulate::SimulationOptions options;
+  options.seed = config.seed;
+  options.participants = config.participants;
+  options.responses = config.responses;
+  auto survey = simulate::Simulate(options);
+  if (!survey) {
+    std::fprintf(stderr, "smiled simulate: %s\n", survey.error().ToString().c_str());
+    return 2;
+  }
+  const std::string json = simulate::RenderSurveyJson(*survey, config.seed);
+  std::fwrite(json.data(), 1, json.size(), stdout);
+  std::fputc('\n', stdout);
+  return 0;
+}
+
+int RunPrintRoutes() {
+  // The routes are registered exactly as `serve` does, on a server that never binds.
+  ServeConfig config;
+  HttpServer server(HttpOptionsFrom(config), std::make_shared<Metrics>());
+  ApiContext context{&config, nullptr, nullptr, nullptr, std::make_shared<Metrics>()};
+  RegisterAllRoutes(server, context);
+  for (const RouteInfo& r : server.Routes()) {
+    std::printf("%s %s %s\n", r.method.c_str(), r.path_template.c_str(),
+                std::string(RoleName(r.role)).c_str());
+  }
+  return 0;
+}
+
+}  // namespace smiled::server

@@ -1,0 +1,68 @@
+#include "server/config.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <string>
+
+namespace smiled::server {
+namespace {
+
+bool OneOf(const std::string& value, std::initializer_list<const char*> allowed) {
+  return std::any_of(allowed.begin(), allowed.end(), [&](const char* a) { return value == a; });
+}
+
+}  // namespace
+
+Status ServeConfig::Validate() const {
+  if (port < 0 || port > 65535) return Status::InvalidArgument("must be 0..65535", "--port");
+  if (threads < 1 || threads > 1024) {
+    return Status::InvalidArgument("must be 1..1024", "--threads");
+  }
+  if (max_queued < 1) return Status::InvalidArgument("must be at least 1", "--max-queued");
+  if (max_body_bytes < 1024) {
+    return Status::InvalidArgument("must be at least 1024", "--max-body-bytes");
+  }
+  if (db_path.empty()) return Status::InvalidArgument("must not be empty", "--db");
+  if (!OneOf(synchronous, {"FULL", "NORMAL", "EXTRA"})) {
+    return Status::InvalidArgument("must be FULL, NORMAL or EXTRA", "--synchronous");
+  }
+  if (quality_min >= quality_max) {
+    return Status::InvalidArgument("--quality-min must be below --quality-max", "--quality-min");
+  }
+  if (intents.empty()) return Status::InvalidArgument("must list at least one", "--intents");
+  if (max_batch < 1 || max_batch > 100000) {
+    return Status::InvalidArgument("must be 1..100000", "--max-batch");
+  }
+  if (min_responses < 2) {
+    return Status::InvalidArgument("must be at least 2 (an sd needs two)", "--min-responses");
+  }
+  if (!(alpha > 0.0 && alpha < 1.0)) return Status::InvalidArgument("must be in (0,1)", "--alpha");
+  if (k_max < 2 || k_max > 16) return Status::InvalidArgument("must be 2..16", "--k-max");
+  if (pvl_m < 1) return Status::InvalidArgument("must be at least 1", "--pvl-m");
+  if (pvl_n < 1) return Status::InvalidArgument("must be at least 1", "--pvl-n");
+  if (!(pvl_t >= 0.0 && pvl_t <= 1.0))
+    return Status::InvalidArgument("must be in [0,1]", "--pvl-t");
+  if (pvl_r != "auto") {
+    char* end = nullptr;
+    const double r = std::strtod(pvl_r.c_str(), &end);
+    if (end == pvl_r.c_str() || *end != '\0' || !std::isfinite(r) || r <= 0.0) {
+      return Status::InvalidArgument("must be 'auto' or a positive number", "--pvl-r");
+    }
+  }
+  if (!OneOf(scaling, {"minmax", "zscore", "none"})) {
+    return Status::InvalidArgument("must be minmax, zscore or none", "--scaling");
+  }
+  if (!(retrain_quiet_s >= 0.0) || !(retrain_max_staleness_s >= retrain_quiet_s)) {
+    return Status::InvalidArgument("need 0 <= quiet <= max staleness", "--retrain-quiet");
+  }
+  if (!OneOf(log_format, {"text", "json"})) {
+    return Status::InvalidArgument("must be text or json", "--log-format");
+  }
+  if (!OneOf(log_level, {"trace", "debug", "info", "warn", "error", "critical", "off"})) {
+    return Status::InvalidArgument("must be trace, debug, info, warn, error", "--log-level");
+  }
+  return Status::Ok();
+}
+
+}  // namespace smiled::server

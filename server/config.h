@@ -1,0 +1,68 @@
+// server/config.h — everything `smiled serve` can be told, with the defaults of DESIGN.
+// Filled by main.cpp from flags and SMILED_* environment variables; plain data, validated
+// once at start-up (Validate) so the rest of the server can trust it.
+#ifndef SMILED_SERVER_CONFIG_H_
+#define SMILED_SERVER_CONFIG_H_
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "smiled/status.h"
+
+namespace smiled::server {
+
+struct ServeConfig {
+  // --- network (DESIGN §6, §9)
+  std::string bind = "127.0.0.1";  // any non-loopback address requires tokens
+  int port = 8080;
+  std::size_t threads = 8;       // worker pool size
+  std::size_t max_queued = 256;  // queued connections beyond this get 503 + Retry-After
+  std::size_t keep_alive_max_count = 100;
+  int keep_alive_timeout_s = 5;
+  int read_timeout_s = 10;
+  int write_timeout_s = 10;
+  std::size_t max_body_bytes = 8u << 20;  // the largest body any route takes (rig uploads)
+
+  // --- auth: "role:token" entries (admin, ingest, client), from flags, env or a file
+  std::vector<std::string> tokens;
+  std::string tokens_file;  // one "role:token" per line, '#' comments
+
+  // --- storage (DESIGN §7)
+  std::string db_path = "smiled.db";
+  std::string synchronous = "FULL";  // FULL: survives power loss; NORMAL: process crashes only
+  bool demo = false;                 // seed an empty database with the simulated survey
+  std::uint64_t demo_seed = 17002;   // the report's number, TR 17-002
+
+  // --- survey (DESIGN §6)
+  int quality_min = 1;
+  int quality_max = 7;
+  std::vector<std::string> intents = {"happy",     "sad",       "angry",   "fearful",
+                                      "disgusted", "surprised", "neutral", "other"};
+  std::size_t max_batch = 1000;  // responses per POST /v1/responses
+
+  // --- training (DESIGN §3, §4)
+  int min_responses = 5;
+  double alpha = 0.001;
+  int k_max = 4;
+  int pvl_m = 8;
+  int pvl_n = 6;
+  double pvl_t = 0.3;
+  std::string pvl_r = "auto";             // "auto" or a positive number
+  std::string scaling = "minmax";         // minmax | zscore | none
+  double retrain_quiet_s = 2.0;           // debounce: train this long after the last ingest
+  double retrain_max_staleness_s = 30.0;  // ... but never later than this after the first
+
+  // --- logging
+  std::string log_format = "text";  // text | json
+  std::string log_level = "info";   // trace | debug | info | warn | error
+
+  // Returns the first inconsistency, naming the flag.
+  Status Validate() const;
+};
+
+}  // namespace smiled::server
+
+#endif  // SMILED_SERVER_CONFIG_H_

@@ -1,0 +1,199 @@
+#include "server/model/model.h"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <utility>
+
+#include <fmt/format.h>
+
+namespace smiled::server {
+namespace {
+
+std::string Lower(std::string_view s) {
+  std::string out(s);
+  std::transform(out.begin(), out.end(), out.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return out;
+}
+
+// A cache key that distinguishes every parameter set bit for bit.
+std::string Key(int level, const PvlOptions& o) {
+  return fmt::format("{}|{}|{}|{}|{}", level, o.m, o.r ? fmt::format("{:a}", *o.r) : "auto", o.n,
+                     fmt::format("{:a}", o.t));
+}
+
+}  // namespace
+
+Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document) {
+  if (document.labels.size() < 1) {
+    return Unexpected(Status::InvalidArgument("a model needs at least one bin", "bins"));
+  }
+  if (Status s = document.pvl_defaults.Validate(); !s.ok()) return Unexpected(s);
+  PvlDataset dataset;
+  const auto rows = static_cast<Eigen::Index>(document.faces.size());
+  dataset.features.resize(rows, 3);
+  dataset.ids.reserve(document.faces.size());
+  dataset.labels.reserve(document.faces.size());
+  for (Eigen::Index i = 0; i < rows; ++i) {
+    const ModelFace& f = document.faces[static_cast<std::size_t>(i)];
+    dataset.ids.push_back(f.id);
+    dataset.labels.push_back(f.bin);
+    for (int j = 0; j < 3; ++j) dataset.features(i, j) = f.features[j];
+  }
+  dataset.num_levels = static_cast<int>(document.labels.size());
+  dataset.scaling = document.scaling;
+  auto data = PvlData::Create(std::move(dataset));
+  if (!data) return Unexpected(data.error().WithFieldPrefix("faces"));
+
+  std::shared_ptr<Model> model(new Model(std::move(document), std::move(*data)));
+  for (int level = 0; level < model->data_.num_levels(); ++level) {
+    auto classifier = PvlClassifier::Train(model->data_, level, model->doc_.pvl_defaults);
+    if (!classifier) return Unexpected(classifier.error());
+    auto cover = PvlCover::Build(*classifier);
+    if (!cover) return Unexpected(cover.error());
+    model->defaults_.push_back(std::make_shared<const LevelRuntime>(
+        LevelRuntime{std::move(*classifier), std::move(*cover)}));
+  }
+  return std::shared_ptr<const Model>(std::move(model));
+}
+
+PvlParams Model::default_params() const { return defaults_.front()->classifier.params(); }
+
+Result<int> Model::ResolveLevel(std::string_view level) const {
+  const std::string wanted = Lower(level);
+  for (std::size_t i = 0; i < doc_.labels.size(); ++i) {
+    if (Lower(doc_.labels[i]) == wanted) return static_cast<int>(i);
+  }
+  int index = -1;
+  const char* end = level.data() + level.size();
+  auto [ptr, ec] = std::from_chars(level.data(), end, index);
+  if (ec == std::errc() && ptr == end && index >= 0 &&
+      index < static_cast<int>(doc_.labels.size())) {
+    return index;
+  }
+  std::string valid;
+  for (std::size_t i = 0; i < doc_.labels.size(); ++i) {
+    valid += fmt::format("{}{} ({})", i ? ", " : "", doc_.labels[i], i);
+  }
+  return Unexpected(Status::InvalidArgument(
+      fmt::format("unknown level '{}'; this model has {}", level, valid), "level"));
+}
+
+Result<PvlOptions> Model::Resolve(const PvlOverrides& o) const {
+  PvlOptions options = doc_.pvl_defaults;
+  if (o.m) options.m = *o.m;
+  if (o.r_auto) options.r.reset();
+  if (o.r) options.r = *o.r;
+  if (o.n) options.n = *o.n;
+  if (o.t) options.t = *o.t;
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  return options;
+}
+
+Result<std::shared_ptr<const Model::LevelRuntime>> Model::Runtime(int level,
+                                                                  const PvlOverrides& o) const {
+  if (level < 0 || level >= static_cast<int>(defaults_.size())) {
+    return Unexpected(Status::InvalidArgument("level out of range", "level"));
+  }
+  if (o.empty()) return defaults_[static_cast<std::size_t>(level)];
+  auto options = Resolve(o);
+  if (!options) return Unexpected(options.error());
+  const std::string key = Key(level, *options);
+  {
+    std::lock_guard lock(cache_mu_);
+    for (auto it = runtime_cache_.begin(); it != runtime_cache_.end(); ++it) {
+      if (it->first == key) {
+        runtime_cache_.splice(runtime_cache_.begin(), runtime_cache_, it);
+        return it->second;
+      }
+    }
+  }
+  // Built outside the lock: two threads may build the same entry; both are identical.
+  auto classifier = PvlClassifier::Train(data_, level, *options);
+  if (!classifier) return Unexpected(classifier.error());
+  auto cover = PvlCover::Build(*classifier);
+  if (!cover) return Unexpected(cover.error());
+  auto runtime =
+      std::make_shared<const LevelRuntime>(LevelRuntime{std::move(*classifier), std::move(*cover)});
+  std::lock_guard lock(cache_mu_);
+  runtime_cache_.emplace_front(key, runtime);
+  if (runtime_cache_.size() > kCacheCapacity) runtime_cache_.pop_back();
+  return runtime;
+}
+
+Result<SmilesResult> Model::Sample(int level, std::size_t count, std::uint64_t seed,
+                                   const PvlOverrides& overrides) const {
+  auto runtime = Runtime(level, overrides);
+  if (!runtime) return Unexpected(runtime.error());
+  const PvlCover& cover = (*runtime)->cover;
+  SmilesResult out;
+  out.level = level;
+  out.label = doc_.labels[static_cast<std::size_t>(level)];
+  out.params = (*runtime)->classifier.params();
+  out.seed = seed;
+  if (cover.stats().empty) {
+    const PvlParams& p = out.params;
+    return Unexpected(Status::FailedPrecondition(fmt::format(
+        "the positive region of level {} is empty for m={}, r={}, n={}, t={}: no point of "
+        "facial space has n witnesses within r with a vote fraction of at least t; "
+        "try a larger m or r, or a smaller n or t",
+        out.label, p.m, p.r, p.n, p.t)));
+  }
+  SampleOptions options;
+  options.count = count;
+  options.seed = seed;
+  auto sampled = SampleExact(cover, options);
+  if (!sampled) return Unexpected(sampled.error());
+  if (sampled->termination != SampleTermination::kCompleted) {
+    return Unexpected(Status::Unavailable(sampled->message));
+  }
+  out.points.reserve(static_cast<std::size_t>(sampled->points.rows()));
+  for (Eigen::Index i = 0; i < sampled->points.rows(); ++i) {
+    out.points.push_back({sampled->points(i, 0), sampled->points(i, 1), sampled->points(i, 2)});
+  }
+  out.acceptance_rate = sampled->acceptance_rate;
+  out.proposals = sampled->proposals;
+  return out;
+}
+
+Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& overrides) const {
+  auto runtime = Runtime(level, overrides);
+  if (!runtime) return Unexpected(runtime.error());
+  Eigen::VectorXd x(3);
+  for (int j = 0; j < 3; ++j) x(j) = raw[j];
+  return (*runtime)->classifier.PredictRaw(x);
+}
+
+Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_min, int m_max,
+                                                              const PvlOverrides& overrides,
+                                                              double precision_floor) const {
+  if (level < 0 || level >= static_cast<int>(defaults_.size())) {
+    return Unexpected(Status::InvalidArgument("level out of range", "level"));
+  }
+  auto options = Resolve(overrides);
+  if (!options) return Unexpected(options.error());
+  TradeoffOptions t;
+  t.m_min = m_min;
+  t.m_max = m_max;
+  t.pvl = *options;
+  t.precision_floor = precision_floor;
+  t.seed = static_cast<std::uint64_t>(doc_.version);
+  if (Status s = t.Validate(); !s.ok()) return Unexpected(s);
+  const std::string key =
+      fmt::format("{}|{}|{}|{:a}", Key(level, *options), m_min, m_max, precision_floor);
+  {
+    std::lock_guard lock(cache_mu_);
+    if (auto it = tradeoff_cache_.find(key); it != tradeoff_cache_.end()) return it->second;
+  }
+  auto result = ComputeTradeoff(data_, level, t);
+  if (!result) return Unexpected(result.error());
+  auto shared = std::make_shared<const TradeoffResult>(std::move(*result));
+  std::lock_guard lock(cache_mu_);
+  if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
+  tradeoff_cache_.emplace(key, shared);
+  return shared;
+}
+
+}  // namespace smiled::server

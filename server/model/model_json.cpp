@@ -1,0 +1,186 @@
+#include "server/model/model_json.h"
+
+#include <cmath>
+#include <utility>
+
+namespace smiled::server {
+namespace {
+
+using nlohmann::json;
+
+Status Bad(const std::string& field, const std::string& what) {
+  return {StatusCode::kDataLoss, "model document: " + what, field};
+}
+
+Result<Eigen::VectorXd> VectorFromFeatures(const json& j, const std::string& field) {
+  double v[3];
+  if (Status s = FeaturesFromJson(j, field, v); !s.ok()) return Unexpected(s);
+  Eigen::VectorXd out(3);
+  out << v[0], v[1], v[2];
+  return out;
+}
+
+Result<ModelDocument> ParseModelDocumentOrThrow(std::string text);
+
+json FeaturesFromVector(const Eigen::VectorXd& v) {
+  const double a[3] = {v(0), v(1), v(2)};
+  return FeaturesToJson(a);
+}
+
+}  // namespace
+
+std::string StableHash(std::string_view text) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  static const char* kHex = "0123456789abcdef";
+  std::string out(16, '0');
+  for (int i = 15; i >= 0; --i, h >>= 4) out[static_cast<std::size_t>(i)] = kHex[h & 0xf];
+  return out;
+}
+
+json FeaturesToJson(const double features[3]) {
+  json j = json::object();
+  for (int i = 0; i < 3; ++i) j[kFeatureNames[i]] = features[i];
+  return j;
+}
+
+Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) {
+  if (!j.is_object()) return Status::InvalidArgument("must be an object", field);
+  for (int i = 0; i < 3; ++i) {
+    const std::string name = kFeatureNames[i];
+    auto it = j.find(name);
+    if (it == j.end()) return Status::InvalidArgument("is required", field + "." + name);
+    if (!it->is_number()) return Status::InvalidArgument("must be a number", field + "." + name);
+    out[i] = it->get<double>();
+    if (!std::isfinite(out[i])) {
+      return Status::InvalidArgument("must be finite", field + "." + name);
+    }
+    // The ranges of proto/openapi.json Features: an angle in degrees, lengths >= 0.
+    if (i == 0 && (out[i] < -180.0 || out[i] > 180.0)) {
+      return Status::InvalidArgument("must be in [-180, 180] degrees", field + "." + name);
+    }
+    if (i > 0 && out[i] < 0.0) {
+      return Status::InvalidArgument("must be at least 0", field + "." + name);
+    }
+  }
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    bool known = false;
+    for (const char* name : kFeatureNames) known = known || it.key() == name;
+    if (!known) return Status::InvalidArgument("is not a feature", field + "." + it.key());
+  }
+  return Status::Ok();
+}
+
+json ScalingToJson(const Scaling& scaling) {
+  json j = {{"method", std::string(ScalingMethodName(scaling.method))},
+            {"lower", FeaturesFromVector(scaling.lower)},
+            {"upper", FeaturesFromVector(scaling.upper)}};
+  if (scaling.method == ScalingMethod::kZScore) {
+    j["mean"] = FeaturesFromVector(scaling.mean);
+    j["sd"] = FeaturesFromVector(scaling.sd);
+  }
+  return j;
+}
+
+Result<Scaling> ScalingFromJson(const json& j) {
+  if (!j.is_object() || !j.contains("method") || !j["method"].is_string()) {
+    return Unexpected(Bad("scaling.method", "missing"));
+  }
+  auto method = ParseScalingMethod(j["method"].get<std::string>());
+  if (!method) return Unexpected(method.error());
+  auto lower = VectorFromFeatures(j.value("lower", json()), "scaling.lower");
+  if (!lower) return Unexpected(lower.error());
+  auto upper = VectorFromFeatures(j.value("upper", json()), "scaling.upper");
+  if (!upper) return Unexpected(upper.error());
+  Eigen::VectorXd mean, sd;
+  if (*method == ScalingMethod::kZScore) {
+    auto m = VectorFromFeatures(j.value("mean", json()), "scaling.mean");
+    if (!m) return Unexpected(m.error());
+    auto s = VectorFromFeatures(j.value("sd", json()), "scaling.sd");
+    if (!s) return Unexpected(s.error());
+    mean = *m;
+    sd = *s;
+  }
+  return Scaling::FromParameters(*method, *lower, *upper, mean, sd);
+}
+
+Result<ModelDocument> ParseModelDocument(std::string text) {
+  // The document is our own, but it comes back from disk or another replica: every type
+  // mismatch is a DataLoss, never an exception.
+  try {
+    return ParseModelDocumentOrThrow(std::move(text));
+  } catch (const json::exception& e) {
+    return Unexpected(Bad("", std::string("malformed: ") + e.what()));
+  }
+}
+
+}  // namespace smiled::server
+
+namespace smiled::server {
+namespace {
+
+Result<ModelDocument> ParseModelDocumentOrThrow(std::string text) {
+  json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) return Unexpected(Bad("", "not a JSON object"));
+  ModelDocument doc;
+  if (!j.contains("version") || !j["version"].is_number_integer()) {
+    return Unexpected(Bad("version", "missing"));
+  }
+  doc.version = j["version"].get<std::int64_t>();
+  doc.created_at = j.value("created_at", "");
+  doc.fingerprint = j.value("fingerprint", "");
+  const json& bins = j.value("bins", json());
+  if (!bins.is_array() || bins.empty()) return Unexpected(Bad("bins", "missing"));
+  for (const json& b : bins) {
+    if (!b.is_object() || !b.contains("label") || !b["label"].is_string()) {
+      return Unexpected(Bad("bins[].label", "missing"));
+    }
+    doc.labels.push_back(b["label"].get<std::string>());
+  }
+  const json& set = j.value("training_set", json());
+  if (!set.is_array()) return Unexpected(Bad("training_set", "missing"));
+  for (std::size_t i = 0; i < set.size(); ++i) {
+    const json& f = set[i];
+    const std::string field = "training_set[" + std::to_string(i) + "]";
+    if (!f.is_object() || !f.contains("id") || !f["id"].is_string() || !f.contains("bin") ||
+        !f["bin"].is_number_integer()) {
+      return Unexpected(Bad(field, "needs id, bin and features"));
+    }
+    ModelFace face;
+    face.id = f["id"].get<std::string>();
+    face.bin = f["bin"].get<int>();
+    face.mean = f.value("mean", 0.0);
+    if (Status s =
+            FeaturesFromJson(f.value("features", json()), field + ".features", face.features);
+        !s.ok()) {
+      return Unexpected(s);
+    }
+    doc.faces.push_back(std::move(face));
+  }
+  auto scaling = ScalingFromJson(j.value("scaling", json()));
+  if (!scaling) return Unexpected(scaling.error());
+  doc.scaling = std::move(*scaling);
+  const json pvl = j.value("pvl", json::object());
+  const json defaults = pvl.is_object() ? pvl.value("defaults", json()) : json();
+  if (!defaults.is_object()) return Unexpected(Bad("pvl.defaults", "missing"));
+  doc.pvl_defaults.m = defaults.value("m", 8);
+  doc.pvl_defaults.n = defaults.value("n", 6);
+  doc.pvl_defaults.t = defaults.value("t", 0.3);
+  doc.pvl_defaults.r_auto_factor = defaults.value("r_auto_factor", 1.05);
+  if (defaults.value("r_rule", "auto") == "auto") {
+    doc.pvl_defaults.r.reset();
+  } else {
+    if (!defaults.contains("r") || !defaults["r"].is_number()) {
+      return Unexpected(Bad("pvl.defaults.r", "missing"));
+    }
+    doc.pvl_defaults.r = defaults["r"].get<double>();
+  }
+  doc.json = std::move(text);
+  return doc;
+}
+
+}  // namespace
+}  // namespace smiled::server

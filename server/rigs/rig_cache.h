@@ -1,0 +1,118 @@
+// server/rigs/rig_cache.h — registered rigs (DESIGN §5, §6): stored in SQLite through
+// storage::Store, parsed once into core's smiled::Rig and kept in a bounded LRU cache of
+// shared_ptr<const Rig>, reloaded from the store on a miss (so the cache survives
+// restarts by construction and holds nothing the store does not).
+//
+// Every rig is stored as its compact JSON (smiled::WriteCompactRig), whatever it was
+// uploaded as; `format` keeps the upload's format name ("json" or "glb"), so a reload never
+// needs the GLB again. The rig served — before and after a restart alike — is the one
+// parsed back from that stored text, so answers do not depend on cache state.
+//
+// Rig ids are content addressed: "rig_" + 16 hex digits of FNV-1a 64 (StableHash) over
+// the format name and the compact JSON. Registering identical content again finds the
+// existing rig.
+//
+// Thread-safety: every member function may be called concurrently from any thread. The
+// cache map and LRU list are guarded by mu_; loads from the store and parsing run outside
+// the lock. A Delete() that races a concurrent miss never lets the deleted rig back in
+// (an epoch counter, bumped on every delete, invalidates loads that started before it).
+#ifndef SMILED_SERVER_RIGS_RIG_CACHE_H_
+#define SMILED_SERVER_RIGS_RIG_CACHE_H_
+
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
+
+#include "server/storage/store.h"
+#include "server/storage/types.h"
+#include "smiled/features.h"
+#include "smiled/rig.h"
+#include "smiled/status.h"
+
+namespace smiled::server {
+
+class Metrics;
+
+// A registered rig as the routes serve it. Immutable once built.
+struct RegisteredRig {
+  std::string id;
+  std::string name;
+  std::string format;      // "json" | "glb": what it was uploaded as
+  std::string created_at;  // RFC 3339 UTC, set by the store
+  std::shared_ptr<const Rig> rig;
+  FeatureVector neutral = FeatureVector::Zero();  // features at all weights 0
+};
+
+struct RigCacheOptions {
+  // Bounds of the cache (the store holds any number of rigs): entries, and an estimate of
+  // their memory (control points × (blendshapes + correctives + 1) × 24 bytes).
+  std::size_t max_entries = 256;
+  std::size_t max_bytes = std::size_t{256} << 20;
+};
+
+class RigCache {
+ public:
+  RigCache(storage::Store& store, std::shared_ptr<Metrics> metrics, RigCacheOptions options = {});
+  RigCache(const RigCache&) = delete;
+  RigCache& operator=(const RigCache&) = delete;
+
+  // The id a rig of this content and format gets ("rig_" + 16 hex digits).
+  static std::string RigId(std::string_view format, std::string_view compact_json);
+
+  struct Registered {
+    std::shared_ptr<const RegisteredRig> rig;
+    bool created = false;  // false: identical content was registered before
+  };
+  // Registers `rig` (uploaded as `format`). Errors: InvalidArgument naming the field when
+  // ValidateRig fails or the neutral features are undefined (degenerate geometry);
+  // storage faults (Unavailable, ResourceExhausted).
+  Result<Registered> Register(const Rig& rig, std::string_view format);
+
+  // The rig with this id, from the cache or the store. Errors: NotFound; DataLoss when
+  // the stored payload does not parse; storage faults.
+  Result<std::shared_ptr<const RegisteredRig>> Get(const std::string& id);
+
+  // Every stored rig, ordered by id (loaded through the cache for its blendshape count).
+  Result<std::vector<std::shared_ptr<const RegisteredRig>>> List();
+
+  // Removes the rig from the store and the cache. Errors: NotFound; storage faults.
+  Status Delete(const std::string& id);
+
+  // Rigs currently cached.
+  std::size_t size() const;
+
+ private:
+  struct Slot {
+    std::shared_ptr<const RegisteredRig> rig;
+    std::size_t bytes = 0;
+    std::list<std::string>::iterator lru;  // position in lru_
+  };
+
+  // Parses a stored record into a RegisteredRig.
+  static Result<std::shared_ptr<const RegisteredRig>> Build(const storage::Rig& record);
+  // Inserts unless a delete happened since `epoch`; evicts down to the bounds.
+  void Insert(const std::shared_ptr<const RegisteredRig>& rig, std::uint64_t epoch);
+  std::shared_ptr<const RegisteredRig> Lookup(const std::string& id);
+
+  storage::Store& store_;
+  const RigCacheOptions options_;
+
+  mutable std::mutex mu_;
+  std::unordered_map<std::string, Slot> slots_;  // GUARDED_BY(mu_)
+  std::list<std::string> lru_;                   // GUARDED_BY(mu_), most recent first
+  std::size_t bytes_ = 0;                        // GUARDED_BY(mu_)
+  std::uint64_t epoch_ = 0;                      // GUARDED_BY(mu_), bumped by Delete()
+  // slots_.size(), shared with the metrics gauge callback (which may outlive the cache).
+  std::shared_ptr<std::atomic<std::size_t>> cached_;
+};
+
+}  // namespace smiled::server
+
+#endif  // SMILED_SERVER_RIGS_RIG_CACHE_H_

@@ -1,0 +1,220 @@
+// server/storage/store.h — smiled's durable state: faces, survey responses with their
+// per-face aggregates, model versions and rigs, in one SQLite database (DESIGN §7).
+//
+// Usage:
+//   StoreOptions opts;  opts.path = "/var/lib/smiled/smiled.db";
+//   auto store = Store::Open(opts);            // checks identity, migrates, starts writer
+//   if (!store) { log(store.error().ToString()); return 1; }
+//   auto r = (*store)->InsertResponses(batch);  // returns after COMMIT
+//   ...
+//   (*store)->Close();                          // drains writes, checkpoints, closes
+//
+// Writes go through one writer thread (GroupCommitWriter, group commit: concurrent callers
+// share one transaction, each caller's batch all-or-nothing through a SAVEPOINT) and
+// return only after the COMMIT that holds them. Reads use a small pool of read-only
+// connections and see the last committed state (WAL snapshot isolation); a multi-query
+// read (snapshot, face listing) runs in one read transaction.
+//
+// Errors (smiled::Status):
+//   kInvalidArgument   a caller error the store can name (unknown face, empty id), with a
+//                      field path ("responses[3].face_id")
+//   kAlreadyExists     same response id with different content; model version taken
+//   kNotFound          Get* of a missing id
+//   kUnavailable       storage fault: disk full, I/O error, read-only file or directory,
+//                      database busy, store shut down. Nothing of the call was stored.
+//   kResourceExhausted the write queue is full
+//   kDataLoss          the file is not a smiled database, or is corrupt (at open)
+//   kFailedPrecondition the schema is newer than this binary (at open), or migrations are
+//                      pending and StoreOptions::migrate is false
+//
+// Thread-safety: every method except Close() may be called concurrently from any thread.
+// Close() must be called once no other call is in flight (the destructor calls it).
+#ifndef SMILED_SERVER_STORAGE_STORE_H_
+#define SMILED_SERVER_STORAGE_STORE_H_
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/storage/group_commit.h"
+#include "server/storage/migrations.h"
+#include "server/storage/sqlite.h"
+#include "server/storage/types.h"
+#include "smiled/status.h"
+
+namespace smiled::server::storage {
+
+// PRAGMA synchronous of the write connection (WAL mode).
+enum class Synchronous {
+  // The WAL is fsynced at every commit: an acknowledged write survives a process crash
+  // (kill -9), an OS crash and power loss. The default.
+  kFull,
+  // The WAL is fsynced only at checkpoints: an acknowledged write survives a process crash
+  // (kill -9), but the last transactions may be lost on an OS crash or power loss (the
+  // database stays consistent). Faster ingest.
+  kNormal,
+};
+std::string_view SynchronousName(Synchronous s);  // "FULL", "NORMAL"
+// "full"/"FULL"/"normal"/"NORMAL". Errors: kInvalidArgument naming the accepted values.
+Result<Synchronous> ParseSynchronous(std::string_view text);
+
+struct StoreOptions {
+  // The database file. Its directory must exist and be writable (WAL needs the -wal and
+  // -shm files beside it). Created if absent.
+  std::string path;
+  Synchronous synchronous = Synchronous::kFull;
+  // How long a connection waits for a lock held by another process before kUnavailable.
+  int busy_timeout_ms = 5000;
+  // Read connections kept open at most; readers wait when all are in use.
+  int max_readers = 4;
+  // Group commit limits (see group_commit.h).
+  std::size_t max_queued_jobs = 10000;
+  std::size_t max_jobs_per_transaction = 1000;
+  // Apply pending migrations at open. false: refuse an out-of-date schema with
+  // kFailedPrecondition ("run `smiled migrate`").
+  bool migrate = true;
+  // Run PRAGMA quick_check at open and refuse a corrupt file (reads the whole file; a
+  // million responses take well under a second).
+  bool quick_check = true;
+  // If > 0, PRAGMA max_page_count for the writer: the database may not grow beyond this
+  // many pages (4 KiB each) and writes that would answer kUnavailable (SQLITE_FULL), as
+  // on a full disk. A quota for operators; tests use it to simulate a full disk.
+  std::int64_t max_page_count = 0;
+  // The clock for created_at/updated_at/received_at. Empty: the system clock.
+  std::function<std::chrono::system_clock::time_point()> clock;
+
+  // Errors (kInvalidArgument): empty path, non-positive busy_timeout_ms or max_readers,
+  // zero queue limits, negative max_page_count.
+  Status Validate() const;
+};
+
+// What a finished open found and did (for logs and `smiled migrate`).
+struct OpenReport {
+  bool created = false;  // the database was new (empty) at open
+  MigrationReport migrations;
+};
+
+class Store {
+ public:
+  // Opens (creating if absent) the database at options.path: refuses foreign, corrupt or
+  // newer files without modifying them, applies pending migrations (each in its own
+  // transaction), sets WAL + synchronous + foreign_keys + busy_timeout, and starts the
+  // writer thread. Errors: see the top of this file.
+  static Result<std::unique_ptr<Store>> Open(StoreOptions options);
+
+  ~Store();  // Close()
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  // Drains queued writes, stops the writer, checkpoints the WAL and closes all
+  // connections. Idempotent. Calls made afterwards answer kUnavailable.
+  void Close();
+
+  const OpenReport& open_report() const { return open_report_; }
+  const StoreOptions& options() const { return options_; }
+
+  // ---- faces ------------------------------------------------------------------------
+
+  // Inserts or replaces (label, features) of each face, all-or-nothing. New faces start
+  // with an empty aggregate. Errors: kInvalidArgument for an empty id or non-finite
+  // feature ("faces[i].features.dental_show"); storage faults.
+  Result<UpsertFacesResult> UpsertFaces(std::vector<Face> faces);
+  // The face and its aggregate. Errors: kNotFound.
+  Result<FaceWithAggregate> GetFace(const std::string& id);
+  // Every face with its aggregate, ordered by id.
+  Result<std::vector<FaceWithAggregate>> ListFaces();
+
+  // ---- responses --------------------------------------------------------------------
+
+  // Stores a batch of responses, all-or-nothing, and updates the faces' aggregates in the
+  // same transaction. Idempotent: an id already stored with the same content (face_id,
+  // participant_id, quality, intent, created_at) counts as a duplicate and changes
+  // nothing; with different content the whole batch fails with kAlreadyExists naming
+  // "responses[i].id". Errors: kInvalidArgument "responses[i].face_id" for an unknown
+  // face, "responses[i].id" for an empty id, "responses[i].quality" beyond ±10^6 (the
+  // exact sums must not overflow); storage faults (nothing stored). Value
+  // ranges (quality scale, intent set, UUID syntax) are the caller's to validate.
+  // Returns after the COMMIT holding the batch (durable per StoreOptions::synchronous).
+  Result<InsertResponsesResult> InsertResponses(std::vector<Response> responses);
+
+  // The least-rated face (fewest responses; ties: smallest id) that `participant_id` has
+  // not rated yet; nullopt when none is left (or there are no faces).
+  Result<std::optional<FaceWithAggregate>> SurveyNext(const std::string& participant_id);
+
+  Result<Counts> GetCounts();
+
+  // ---- trainer ----------------------------------------------------------------------
+
+  // Every face with its aggregate, the response total and the data fingerprint, read in
+  // one transaction. Cost O(faces): raw responses are not read.
+  Result<TrainingSnapshot> ReadTrainingSnapshot();
+  // The fingerprint ReadTrainingSnapshot() would return now: equal fingerprints mean the
+  // trainer input (face ids, features, per-face n and exact score sums) is unchanged, so
+  // a retrain can be skipped. "v1-r<responses>-<16 hex digits>".
+  Result<std::string> DataFingerprint();
+
+  // ---- models -----------------------------------------------------------------------
+
+  // Persists a model version. version 0: the next version (max + 1) is assigned;
+  // otherwise that version is used (kAlreadyExists if taken). created_at empty: now.
+  // Returns the version stored.
+  Result<std::int64_t> SaveModel(ModelRecord model);
+  // The highest version, or nullopt if none was saved.
+  Result<std::optional<ModelRecord>> LatestModel();
+  // Errors: kNotFound.
+  Result<ModelRecord> GetModel(std::int64_t version);
+  // All versions, ascending, without their documents.
+  Result<std::vector<ModelInfo>> ListModels();
+
+  // ---- rigs -------------------------------------------------------------------------
+
+  // Inserts or replaces a rig by id. Returns true if it was new. Errors: kInvalidArgument
+  // for an empty id; storage faults.
+  Result<bool> PutRig(Rig rig);
+  // Errors: kNotFound.
+  Result<Rig> GetRig(const std::string& id);
+  // All rigs, ordered by id, without their payloads.
+  Result<std::vector<RigInfo>> ListRigs();
+  // Errors: kNotFound.
+  Status DeleteRig(const std::string& id);
+
+  // ---- observability ------------------------------------------------------------------
+
+  // Group commit counters (transactions < jobs under concurrency).
+  GroupCommitStats writer_stats() const;
+
+ private:
+  class ReaderPool;
+  Store(StoreOptions options, OpenReport report, std::unique_ptr<GroupCommitWriter> writer,
+        std::unique_ptr<ReaderPool> readers);
+
+  std::string Now() const;
+  // Runs `fn` on a pooled read connection inside one read transaction.
+  template <typename T>
+  Result<T> Read(const std::function<Result<T>(Connection&)>& fn);
+
+  StoreOptions options_;
+  OpenReport open_report_;
+  std::unique_ptr<GroupCommitWriter> writer_;  // thread-safe itself
+  std::unique_ptr<ReaderPool> readers_;        // thread-safe itself
+  std::mutex close_mu_;
+  bool closed_ = false;  // GUARDED_BY(close_mu_)
+};
+
+// `smiled migrate`: opens the database with `options` (migrate forced on), applies
+// pending migrations and closes it again. Same errors as Store::Open.
+Result<OpenReport> MigrateDatabase(StoreOptions options);
+
+// RFC 3339 UTC with milliseconds: "2026-12-12T10:15:00.123Z".
+std::string FormatRfc3339(std::chrono::system_clock::time_point t);
+
+}  // namespace smiled::server::storage
+
+#endif  // SMILED_SERVER_STORAGE_STORE_H_

@@ -1,0 +1,137 @@
+// server/storage/types.h — the plain data that goes in and out of the Store.
+//
+// No JSON, no HTTP: routes map these to and from their wire shapes (DESIGN §6). Model
+// and rig payloads are opaque strings that storage keeps as given.
+//
+// Thread-safety: plain values.
+#ifndef SMILED_SERVER_STORAGE_TYPES_H_
+#define SMILED_SERVER_STORAGE_TYPES_H_
+
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "smiled/stats.h"
+#include "smiled/status.h"
+
+namespace smiled::server::storage {
+
+// A point of facial space (DESIGN §2), in degrees / IPD units.
+struct FaceFeatures {
+  double lip_corner_angle = 0.0;
+  double lip_corner_extension = 0.0;
+  double dental_show = 0.0;
+  friend bool operator==(const FaceFeatures&, const FaceFeatures&) = default;
+};
+
+// A stimulus as stored. created_at/updated_at are set by the store (RFC 3339 UTC) and
+// ignored on input.
+struct Face {
+  std::string id;
+  std::string label;
+  FaceFeatures features;
+  std::string created_at;
+  std::string updated_at;
+};
+
+// The running aggregate of one face's quality scores, as stored: Welford's moments
+// (n, mean, m2; variance = m2 / (n - 1)), the exact integer sums, and intent counts.
+// ToAggregate() gives core's smiled::Aggregate (smiled/stats.h) for the trainer.
+struct QualityAggregate {
+  std::int64_t n = 0;
+  double mean = 0.0;
+  double m2 = 0.0;
+  std::int64_t sum_quality = 0;                 // exact
+  std::int64_t sum_quality_sq = 0;              // exact
+  std::map<std::string, std::int64_t> intents;  // intent -> count (only those seen)
+
+  // Sample variance (n - 1 denominator); 0 when n < 2.
+  double variance() const { return n >= 2 ? m2 / static_cast<double>(n - 1) : 0.0; }
+  double sd() const { return std::sqrt(variance()); }
+  // Standard error of the mean, sd / sqrt(n); 0 when n < 2.
+  double se() const { return n >= 2 ? sd() / std::sqrt(static_cast<double>(n)) : 0.0; }
+  // The moments as core's aggregate. Errors: as smiled::Aggregate::FromMoments (a corrupt
+  // row: negative n or m2, non-finite values).
+  Result<Aggregate> ToAggregate() const { return Aggregate::FromMoments(n, mean, m2); }
+};
+
+// A face with its aggregate, as listed by the store and read by the trainer.
+struct FaceWithAggregate {
+  Face face;
+  QualityAggregate aggregate;
+};
+
+// One survey answer. received_at is set by the store and ignored on input; the other
+// fields are compared for idempotency (same id + same content = duplicate).
+struct Response {
+  std::string id;  // client-made UUID
+  std::string face_id;
+  std::string participant_id;
+  std::int64_t quality = 0;
+  std::string intent;
+  std::string created_at;   // RFC 3339, as the client sent it
+  std::string received_at;  // set by the store
+};
+
+struct InsertResponsesResult {
+  std::int64_t accepted = 0;    // newly stored
+  std::int64_t duplicates = 0;  // already stored with the same content (replays)
+};
+
+struct UpsertFacesResult {
+  std::int64_t created = 0;
+  std::int64_t updated = 0;  // existed; label/features replaced (possibly unchanged)
+};
+
+struct Counts {
+  std::int64_t faces = 0;
+  std::int64_t responses = 0;
+};
+
+// What the trainer needs, read in one consistent snapshot: every face with its
+// aggregate (no raw responses), the totals and the fingerprint of exactly this data.
+struct TrainingSnapshot {
+  std::vector<FaceWithAggregate> faces;  // ordered by face id
+  std::int64_t responses = 0;
+  std::string fingerprint;  // equal fingerprints <=> equal trainer input
+};
+
+// A persisted model version; json is the trainer's document, opaque to storage.
+struct ModelRecord {
+  std::int64_t version = 0;  // 0 on save = assign the next version
+  std::string created_at;    // empty on save = now
+  std::string fingerprint;   // of the data the model was trained on
+  std::string json;
+};
+
+// A model version without its document (for listings).
+struct ModelInfo {
+  std::int64_t version = 0;
+  std::string created_at;
+  std::string fingerprint;
+  std::int64_t json_bytes = 0;
+};
+
+// A registered rig; data is the payload as given (compact JSON text or GLB bytes).
+struct Rig {
+  std::string id;
+  std::string name;
+  std::string format;  // e.g. "compact-json", "glb"
+  std::string data;
+  std::string created_at;  // empty on put = now
+};
+
+// A rig without its payload (for listings).
+struct RigInfo {
+  std::string id;
+  std::string name;
+  std::string format;
+  std::string created_at;
+  std::int64_t data_bytes = 0;
+};
+
+}  // namespace smiled::server::storage
+
+#endif  // SMILED_SERVER_STORAGE_TYPES_H_

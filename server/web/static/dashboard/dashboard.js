@@ -1,0 +1,372 @@
+// The dashboard: the published model at a glance, refreshed when a new version appears.
+//
+// API used (DESIGN §6 plus the shapes documented in the issue-9 report):
+//   GET /v1/model                          → the model, or 503 problem+json before the first
+//   GET /v1/faces                          → {"faces":[{id, features, n, mean, sd, se, status, bin}]}
+//   GET /v1/model/tradeoff?level=L         → {"level","points":[{"m","precision","variety"}],"auto_m"}
+//   GET /v1/smiles?level=L&count=&seed=    → {"points":[{features}], "acceptance_rate", ...}
+//   GET /v1/render.svg?...                 → face images
+// When the page is ready, <body data-state="ready" data-model-version="V"> (tests wait on it).
+'use strict';
+
+(function () {
+  const S = window.Smiled;
+  const C = window.Charts;
+  const $ = (id) => document.getElementById(id);
+  const POLL_MS = 4000;
+  const SAMPLE_COUNT = 150;
+  const SAMPLE_SEED = 20170202;
+  const GALLERY = 6;
+  const FEATURES = [
+    { key: 'lip_corner_angle', label: 'lip corner angle (°)' },
+    { key: 'lip_corner_extension', label: 'lip corner extension (IPD)' },
+    { key: 'dental_show', label: 'dental show (IPD)' },
+  ];
+
+  const state = { version: undefined, model: null, faces: [], polls: 0, rendering: false };
+
+  function setLive(cls, text) {
+    $('live-dot').className = 'dot ' + cls;
+    $('live-text').textContent = text;
+  }
+
+  function banner(kind, text) {
+    const b = $('banner');
+    if (!text) { b.classList.add('hidden'); return; }
+    b.className = 'banner ' + kind;
+    b.textContent = text;
+  }
+
+  function levelsOf(model) {
+    return (model && Array.isArray(model.bins) ? model.bins : []).map((b, i) => ({
+      label: b.label, index: Number.isInteger(b.index) ? b.index : i,
+    }));
+  }
+
+  function binIndexByLabel(model) {
+    const m = new Map();
+    for (const l of levelsOf(model)) m.set(l.label, l.index);
+    return m;
+  }
+
+  function table(headers, rows, opts) {
+    const thead = S.el('thead', {}, [S.el('tr', {}, headers.map((h) =>
+      S.el('th', { class: h.num ? 'num' : null }, [h.label])))]);
+    const tbody = S.el('tbody', {}, rows.map((r) => S.el('tr', {}, r.map((cell, i) => {
+      if (cell instanceof Node) return S.el('td', { class: headers[i].num ? 'num' : null }, [cell]);
+      return S.el('td', { class: headers[i].num ? 'num' : null }, [cell === undefined || cell === null ? '–' : String(cell)]);
+    }))));
+    return S.el('table', { class: (opts && opts.class) || null }, [thead, tbody]);
+  }
+
+  function empty(text) { return S.el('div', { class: 'empty' }, [text]); }
+
+  // ---- counts ---------------------------------------------------------------------------
+  function renderCounts(model, faces) {
+    const cards = [];
+    const card = (k, v) => S.el('div', { class: 'card' }, [S.el('div', { class: 'v' }, [String(v)]), S.el('div', { class: 'k' }, [k])]);
+    const d = (model && model.data) || {};
+    cards.push(card('faces', d.faces !== undefined ? d.faces : faces.length));
+    cards.push(card('faces used', d.used !== undefined ? d.used : faces.filter((f) => f.status === 'used').length));
+    cards.push(card('responses', d.responses !== undefined ? d.responses : faces.reduce((a, f) => a + (f.n || 0), 0)));
+    cards.push(card('bins (k)', model ? levelsOf(model).length : '–'));
+    cards.push(card('model version', model ? model.version : '–'));
+    const r = model && model.pvl && model.pvl.defaults ? model.pvl.defaults.r : null;
+    cards.push(card('PVL radius r', r !== null && r !== undefined ? S.fmt(r, 4) : '–'));
+    $('counts').replaceChildren(...cards);
+  }
+
+  // ---- Figure 4: face means ± se by bin -------------------------------------------------
+  function renderFaces(model, faces) {
+    const byLabel = binIndexByLabel(model);
+    const rated = faces.filter((f) => Number.isFinite(f.mean)).sort((a, b) => a.mean - b.mean || (a.id < b.id ? -1 : 1));
+    const legend = levelsOf(model).map((l) => S.el('span', {}, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), l.label]));
+    legend.push(S.el('span', {}, [S.el('span', { class: 'sw hollow' }), 'pending / excluded']));
+    $('bin-legend').replaceChildren(...legend);
+    if (rated.length === 0) {
+      $('faces-chart').replaceChildren(empty('No face has ratings yet.'));
+      return;
+    }
+    const ys = [];
+    for (const f of rated) { ys.push(f.mean - (f.se || 0), f.mean + (f.se || 0)); }
+    const yDomain = C.extent(ys, 0.06);
+    const fr = C.frame({
+      width: 1180, height: 340, xDomain: [-0.8, rated.length - 0.2], yDomain: yDomain, xTicks: 0,
+      xLabel: 'faces, sorted by mean rating (' + rated.length + ')', yLabel: 'mean smile quality',
+      title: 'Mean smile quality of each face with standard errors, coloured by bin',
+    });
+    // Bin boundaries: between the upper bound of a bin and the lower bound of the next.
+    const bins = (model && model.bins) || [];
+    for (let i = 0; i + 1 < bins.length; i++) {
+      const cut = (bins[i].upper + bins[i + 1].lower) / 2;
+      if (!Number.isFinite(cut)) continue;
+      fr.plot.appendChild(S.svg('line', { x1: fr.margin.l, x2: fr.width - fr.margin.r, y1: fr.y(cut), y2: fr.y(cut), stroke: '#9a948b', 'stroke-dasharray': '4 4' }));
+    }
+    for (let i = 0; i < bins.length; i++) {
+      if (!Number.isFinite(bins[i].mean)) continue;
+      fr.plot.appendChild(S.svg('text', { class: 'chart-text', x: fr.width - fr.margin.r - 4, y: fr.y(bins[i].mean) + 4, 'text-anchor': 'end', fill: C.binColour(i) }, [bins[i].label]));
+    }
+    rated.forEach((f, i) => {
+      const used = f.status === 'used' && f.bin !== null && f.bin !== undefined && byLabel.has(f.bin);
+      const colour = used ? C.binColour(byLabel.get(f.bin)) : '#9a948b';
+      const x = fr.x(i);
+      const g = S.svg('g', { class: 'face-point', 'data-face-id': f.id, 'data-bin': used ? f.bin : '' });
+      if (Number.isFinite(f.se)) {
+        g.appendChild(S.svg('line', { x1: x, x2: x, y1: fr.y(f.mean - f.se), y2: fr.y(f.mean + f.se), stroke: colour, 'stroke-width': 1.5 }));
+      }
+      g.appendChild(S.svg('circle', { cx: x, cy: fr.y(f.mean), r: 4, fill: used ? colour : '#ffffff', stroke: colour, 'stroke-width': 1.5 }));
+      g.appendChild(S.svg('title', {}, [f.id + ': mean ' + S.fmt(f.mean, 2) + ' ± ' + S.fmt(f.se, 3) + ' (n ' + f.n + ') · ' + (used ? f.bin : f.status)]));
+      fr.plot.appendChild(g);
+    });
+    $('faces-chart').replaceChildren(fr.svg);
+  }
+
+  // ---- tables ---------------------------------------------------------------------------
+  function renderTables(model) {
+    const a = model.anova || {};
+    const msb = a.ms_between !== undefined ? a.ms_between : (a.ss_between / a.df_between);
+    const msw = a.ms_within !== undefined ? a.ms_within : (a.ss_within / a.df_within);
+    $('anova-table').replaceChildren(table(
+      [{ label: 'source' }, { label: 'SS', num: true }, { label: 'df', num: true }, { label: 'MS', num: true }, { label: 'F', num: true }, { label: 'p', num: true }],
+      [
+        ['between bins', S.fmt(a.ss_between, 3), a.df_between, S.fmt(msb, 3), S.fmt(a.f, 2), S.fmtP(a.p)],
+        ['within bins', S.fmt(a.ss_within, 3), a.df_within, S.fmt(msw, 4), '', ''],
+        ['total', S.fmt((a.ss_between || 0) + (a.ss_within || 0), 3), (a.df_between || 0) + (a.df_within || 0), '', '', ''],
+      ], { class: 'anova' }));
+
+    const bins = model.bins || [];
+    $('bins-table').replaceChildren(table(
+      [{ label: 'bin' }, { label: 'lower', num: true }, { label: 'upper', num: true }, { label: 'mean', num: true }, { label: 'faces', num: true }],
+      bins.map((b, i) => [
+        S.el('span', {}, [S.el('span', { class: 'sw sw-' + (i % 8) }), ' ' + b.label]),
+        S.fmt(b.lower, 2), S.fmt(b.upper, 2), S.fmt(b.mean, 2), Array.isArray(b.faces) ? b.faces.length : '–',
+      ]), { class: 'bins' }));
+
+    const ph = model.posthoc || {};
+    const order = new Map(bins.map((b, i) => [b.label, i]));
+    $('posthoc-title').textContent = 'Post-hoc pairwise tests' + (ph.method ? ' (' + ph.method + ')' : '');
+    const pairs = Array.isArray(ph.pairs) ? ph.pairs : [];
+    $('posthoc-table').replaceChildren(pairs.length === 0 ? empty('No pairs.') : table(
+      [{ label: 'bin a' }, { label: 'bin b' }, { label: 'adjacent' }, { label: 'mean diff', num: true }, { label: 'q', num: true }, { label: 'adjusted p', num: true }, { label: 'significant' }],
+      pairs.map((p) => [
+        p.a, p.b, Math.abs((order.get(p.a) ?? -9) - (order.get(p.b) ?? 9)) === 1 ? 'yes' : '',
+        S.fmt(p.diff, 3), S.fmt(p.q, 2), S.fmtP(p.p_adj),
+        S.el('span', { class: p.significant ? 'sig-yes' : 'sig-no' }, [p.significant ? 'yes' : 'no']),
+      ]), { class: 'posthoc' }));
+
+    const ex = Array.isArray(model.excluded) ? model.excluded : [];
+    $('excluded').textContent = ex.length === 0 ? 'No face was excluded as an outlier.'
+      : 'Excluded as outliers: ' + ex.map((e) => e.id + ' (se ' + S.fmt(e.se, 3) + (e.reason ? ', ' + e.reason : '') + ')').join(', ');
+
+    const pvl = model.pvl || {};
+    const d = pvl.defaults || {};
+    const levels = pvl.levels || {};
+    $('pvl-table').replaceChildren(table(
+      [{ label: 'level' }, { label: 'positives', num: true }, { label: 'kept', num: true }, { label: 'm', num: true }, { label: 'r', num: true }, { label: 'n', num: true }, { label: 't', num: true }, { label: 'kept faces (margin order)' }],
+      levelsOf(model).map((l) => {
+        const lv = levels[l.label] || {};
+        const p = Object.assign({}, d, lv.params || {});
+        return [l.label, Array.isArray(lv.positives) ? lv.positives.length : '–', Array.isArray(lv.kept) ? lv.kept.length : '–',
+          p.m, S.fmt(p.r, 4) + (p.r_rule ? ' (' + p.r_rule + ')' : ''), p.n, p.t, Array.isArray(lv.kept) ? lv.kept.join(' ') : ''];
+      }), { class: 'compact' }));
+  }
+
+  // ---- Figures 6–7: precision and variety over m ----------------------------------------
+  function tradeoffChart(level, index, body) {
+    const pts = (body && Array.isArray(body.points) ? body.points : []).filter((p) => Number.isFinite(p.m)).sort((a, b) => a.m - b.m);
+    const fig = S.el('figure', { class: 'tradeoff', 'data-level': level });
+    fig.appendChild(S.el('figcaption', {}, [level + (body && body.auto_m !== undefined && body.auto_m !== null ? ' · auto m = ' + body.auto_m : '')]));
+    if (pts.length === 0) { fig.appendChild(empty('No trade-off points.')); return fig; }
+    const vmax = Math.max(1e-9, ...pts.map((p) => (Number.isFinite(p.variety) ? p.variety : 0))) * 1.1;
+    const fr = C.frame({
+      width: 360, height: 240, margin: { l: 44, r: 48, t: 10, b: 38 },
+      xDomain: [Math.min(...pts.map((p) => p.m)) - 0.5, Math.max(...pts.map((p) => p.m)) + 0.5], yDomain: [0, 1],
+      xLabel: 'm (positives kept)', yLabel: 'precision', title: 'Precision and variety over m for ' + level,
+    });
+    const vy = (v) => fr.y(v / vmax);
+    // Right axis: variety.
+    const axis = S.svg('g', { class: 'axis' });
+    const vs = C.linear([0, vmax], [0, 1]);
+    const vdigits = Math.max(0, Math.ceil(-Math.log10(vs.step(4)) - 1e-9));
+    for (const t of vs.ticks(4)) {
+      axis.appendChild(S.svg('text', { x: fr.width - fr.margin.r + 6, y: vy(t) + 4, 'text-anchor': 'start' }, [t.toFixed(vdigits)]));
+    }
+    axis.appendChild(S.svg('text', { x: fr.width - 8, y: (fr.margin.t + fr.height - fr.margin.b) / 2, 'text-anchor': 'middle', transform: 'rotate(90 ' + (fr.width - 8) + ' ' + (fr.margin.t + fr.height - fr.margin.b) / 2 + ')' }, ['variety']));
+    fr.svg.appendChild(axis);
+    const colour = C.binColour(index);
+    const line = (key, map, attrs) => {
+      let d = '';
+      for (const p of pts) {
+        if (!Number.isFinite(p[key])) continue;
+        d += (d ? 'L' : 'M') + fr.x(p.m).toFixed(2) + ' ' + map(p[key]).toFixed(2);
+      }
+      if (d) fr.plot.appendChild(S.svg('path', Object.assign({ d: d, fill: 'none' }, attrs)));
+    };
+    line('precision', fr.y, { stroke: colour, 'stroke-width': 2.2, class: 'precision-line' });
+    line('variety', vy, { stroke: '#5d574f', 'stroke-width': 1.8, 'stroke-dasharray': '5 3', class: 'variety-line' });
+    for (const p of pts) {
+      if (Number.isFinite(p.precision)) fr.plot.appendChild(S.svg('circle', { cx: fr.x(p.m), cy: fr.y(p.precision), r: 3, fill: colour }, [S.svg('title', {}, ['m ' + p.m + ': precision ' + S.fmt(p.precision, 3) + ', variety ' + S.fmt(p.variety, 4)])]));
+      if (Number.isFinite(p.variety)) fr.plot.appendChild(S.svg('rect', { x: fr.x(p.m) - 2.5, y: vy(p.variety) - 2.5, width: 5, height: 5, fill: '#5d574f' }));
+    }
+    if (Number.isFinite(body.auto_m)) {
+      fr.plot.appendChild(S.svg('line', { x1: fr.x(body.auto_m), x2: fr.x(body.auto_m), y1: fr.margin.t, y2: fr.height - fr.margin.b, stroke: '#23201c', 'stroke-dasharray': '3 3', class: 'auto-m' }));
+    }
+    fig.appendChild(fr.svg);
+    return fig;
+  }
+
+  // ---- samples: scatter in facial space and the gallery ---------------------------------
+  function scatterCharts(levels, samples, faces) {
+    const out = [];
+    const pairs = [[0, 1], [0, 2], [1, 2]];
+    const all = (k) => {
+      const v = faces.map((f) => f.features && f.features[k]);
+      for (const s of samples) for (const p of s.points) v.push(p[k]);
+      return v;
+    };
+    for (const [a, b] of pairs) {
+      const fa = FEATURES[a];
+      const fb = FEATURES[b];
+      const fr = C.frame({
+        width: 380, height: 300, margin: { l: 50, r: 12, t: 10, b: 40 },
+        xDomain: C.extent(all(fa.key), 0.06), yDomain: C.extent(all(fb.key), 0.06),
+        xLabel: fa.label, yLabel: fb.label, title: fb.label + ' against ' + fa.label,
+      });
+      for (const f of faces) {
+        if (!f.features) continue;
+        const x = fr.x(f.features[fa.key]);
+        const y = fr.y(f.features[fb.key]);
+        fr.plot.appendChild(S.svg('path', { d: 'M' + (x - 3) + ' ' + y + 'h6M' + x + ' ' + (y - 3) + 'v6', stroke: '#b5aea4', 'stroke-width': 1.2 }));
+      }
+      samples.forEach((s) => {
+        const g = S.svg('g', { class: 'samples', 'data-level': s.level, fill: C.binColour(s.index), 'fill-opacity': 0.55 });
+        for (const p of s.points) g.appendChild(S.svg('circle', { cx: fr.x(p[fa.key]).toFixed(2), cy: fr.y(p[fb.key]).toFixed(2), r: 2.6 }));
+        fr.plot.appendChild(g);
+      });
+      out.push(S.el('figure', { class: 'scatter' }, [S.el('figcaption', {}, [fa.label.split(' (')[0] + ' × ' + fb.label.split(' (')[0]]), fr.svg]));
+    }
+    return out;
+  }
+
+  function galleryRow(level, index, result) {
+    const row = S.el('div', { class: 'gallery-row', 'data-level': level });
+    const info = result.error ? result.error
+      : (Number.isFinite(result.acceptance) ? 'acceptance ' + S.fmt(result.acceptance * 100, 1) + ' %' : '');
+    row.appendChild(S.el('div', {}, [S.el('h3', {}, [S.el('span', { class: 'sw sw-' + (index % 8) }), ' ' + level]), S.el('div', { class: 'muted' }, [info])]));
+    const facesEl = S.el('div', { class: 'gallery-faces' });
+    if (result.points.length === 0) facesEl.appendChild(empty(result.error ? 'No samples.' : 'The sampler returned no points.'));
+    for (const p of result.points.slice(0, GALLERY)) {
+      const caption = S.fmt(p.lip_corner_angle, 1) + '° · ' + S.fmt(p.lip_corner_extension, 2) + ' · ' + S.fmt(p.dental_show, 2);
+      const img = S.el('img', { alt: level + ' smile: ' + caption, width: 112, height: 140, src: S.renderUrl(p, { size: 224 }) });
+      facesEl.appendChild(S.el('figure', {}, [img, S.el('figcaption', {}, [caption])]));
+    }
+    row.appendChild(facesEl);
+    return row;
+  }
+
+  async function loadLevelData(model) {
+    const levels = levelsOf(model);
+    const q = (l) => encodeURIComponent(l.label);
+    const tradeoffs = levels.map((l) => S.api('/v1/model/tradeoff?level=' + q(l))
+      .then((r) => ({ body: r.body })).catch((e) => ({ error: e.message })));
+    const smiles = levels.map((l) => S.api('/v1/smiles?level=' + q(l) + '&count=' + SAMPLE_COUNT + '&seed=' + SAMPLE_SEED)
+      .then((r) => ({ points: Array.isArray(r.body && r.body.points) ? r.body.points : [], acceptance: r.body && r.body.acceptance_rate }))
+      .catch((e) => ({ points: [], error: e.message })));
+    return { levels: levels, tradeoffs: await Promise.all(tradeoffs), smiles: await Promise.all(smiles) };
+  }
+
+  function renderLevelData(data, faces) {
+    const { levels, tradeoffs, smiles } = data;
+    $('tradeoff-charts').replaceChildren(...levels.map((l, i) => {
+      if (tradeoffs[i].error) {
+        return S.el('figure', { class: 'tradeoff', 'data-level': l.label }, [S.el('figcaption', {}, [l.label]), empty('Unavailable: ' + tradeoffs[i].error)]);
+      }
+      return tradeoffChart(l.label, l.index, tradeoffs[i].body);
+    }));
+    const samples = levels.map((l, i) => ({ level: l.label, index: l.index, points: smiles[i].points }));
+    $('samples-legend').replaceChildren(...levels.map((l, i) => S.el('span', {}, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), l.label + ' (' + smiles[i].points.length + ')'])),
+      S.el('span', { class: 'muted' }, ['+ stimulus faces']));
+    $('samples-charts').replaceChildren(...scatterCharts(levels, samples, faces));
+    $('gallery').replaceChildren(...levels.map((l, i) => galleryRow(l.label, l.index, smiles[i])));
+  }
+
+  function clearModelViews(message) {
+    for (const id of ['anova-table', 'bins-table', 'posthoc-table', 'tradeoff-charts', 'samples-charts', 'gallery', 'pvl-table']) {
+      $(id).replaceChildren(empty(message));
+    }
+    $('excluded').textContent = '';
+    $('samples-legend').replaceChildren();
+  }
+
+  // ---- refresh loop ---------------------------------------------------------------------
+  async function loadFaces() {
+    try {
+      const r = await S.api('/v1/faces');
+      state.faces = Array.isArray(r.body && r.body.faces) ? r.body.faces : [];
+    } catch (e) {
+      // Keep the last list; the banner reports connectivity.
+    }
+  }
+
+  async function renderAll() {
+    state.rendering = true;
+    try {
+      await loadFaces();
+      const model = state.model;
+      renderCounts(model, state.faces);
+      renderFaces(model, state.faces);
+      if (model) {
+        $('model-meta').textContent = 'model version ' + model.version + (model.created_at ? ' · published ' + model.created_at : '') +
+          (model.fingerprint ? ' · data ' + String(model.fingerprint).slice(0, 12) : '');
+        renderTables(model);
+        renderLevelData(await loadLevelData(model), state.faces);
+        document.body.dataset.modelVersion = String(model.version);
+      } else {
+        $('model-meta').textContent = 'no model published yet';
+        delete document.body.dataset.modelVersion;
+      }
+      document.body.dataset.state = 'ready';
+    } finally {
+      state.rendering = false;
+    }
+  }
+
+  async function poll() {
+    let model = null;
+    let noModel = null;
+    try {
+      model = (await S.api('/v1/model')).body;
+    } catch (e) {
+      if (e.status === 503 || e.status === 404) {
+        noModel = (e.problem && (e.problem.detail || e.problem.title)) || 'the model is not trained yet';
+      } else {
+        setLive('bad', e.status === 0 ? 'server unreachable' : 'error ' + e.status);
+        banner('bad', 'Cannot load the model: ' + e.message + '. Retrying every few seconds.');
+        return;
+      }
+    }
+    const version = model ? model.version : null;
+    setLive('ok', 'live · checked ' + new Date().toLocaleTimeString());
+    if (noModel) banner('warn', 'No model published yet: ' + noModel + '. The page updates by itself when one is.');
+    else banner(null, '');
+    state.polls++;
+    if (version !== state.version) {
+      state.version = version;
+      state.model = model;
+      if (model) clearModelViews('Loading…'); else clearModelViews('No model yet.');
+      await renderAll();
+    } else if (state.polls % 5 === 0) {
+      // New ratings move the means between model versions: refresh the faces now and then.
+      await loadFaces();
+      renderCounts(state.model, state.faces);
+      renderFaces(state.model, state.faces);
+    }
+  }
+
+  async function loop() {
+    try { await poll(); } catch (e) { setLive('bad', 'error'); banner('bad', String(e && e.message ? e.message : e)); }
+    setTimeout(loop, POLL_MS);
+  }
+
+  loop();
+})();

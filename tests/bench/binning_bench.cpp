@@ -1,0 +1,76 @@
+// Rebinning benchmarks (issue 3): 1,000 and 100,000 faces with k_max 4 and 8.
+//   build/<dir>/tests/bench/binning_bench --benchmark_repetitions=5
+//       --benchmark_report_aggregates_only=true
+// The face means are means of 5..40 simulated 1..7 ratings around four latent levels, so
+// the data look like a survey (many tied means) and several k are tried before one passes.
+#include <algorithm>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include "smiled/binning.h"
+#include "smiled/random.h"
+
+namespace {
+
+std::vector<smiled::FaceMean> SurveyMeans(std::size_t faces, std::uint64_t seed) {
+  smiled::Rng rng = smiled::MakeRng(seed);
+  std::vector<smiled::FaceMean> out;
+  out.reserve(faces);
+  for (std::size_t f = 0; f < faces; ++f) {
+    const double level = 1.5 + 1.5 * static_cast<double>(smiled::UniformIndex(rng, 4));
+    const auto n = 5 + smiled::UniformIndex(rng, 36);
+    double sum = 0.0;
+    for (std::uint64_t i = 0; i < n; ++i) {
+      double r = level + 3.0 * (smiled::Uniform01(rng) - 0.5);
+      r = r < 1.0 ? 1.0 : (r > 7.0 ? 7.0 : r);
+      sum += static_cast<double>(static_cast<int>(r + 0.5));
+    }
+    std::string id(1, 'f');  // appended piecewise: GCC 12 -Wrestrict false positive
+    id += std::to_string(f);
+    out.push_back({id, sum / static_cast<double>(n)});
+  }
+  return out;
+}
+
+void BM_Rebin(benchmark::State& state) {
+  const auto faces = SurveyMeans(static_cast<std::size_t>(state.range(0)), 42);
+  smiled::RebinOptions options;
+  options.k_max = state.range(1);
+  std::int64_t chosen = 0;
+  for (auto _ : state) {
+    auto r = smiled::Rebin(faces, options);
+    if (!r) state.SkipWithError(r.error().ToString().c_str());
+    chosen = r ? r->k : -1;
+    benchmark::DoNotOptimize(chosen);
+  }
+  state.counters["chosen_k"] = static_cast<double>(chosen);
+}
+BENCHMARK(BM_Rebin)
+    ->ArgNames({"faces", "k_max"})
+    ->Args({1000, 4})
+    ->Args({1000, 8})
+    ->Args({100000, 4})
+    ->Args({100000, 8})
+    ->Unit(benchmark::kMillisecond);
+
+void BM_OptimalPartitions(benchmark::State& state) {
+  const auto faces = SurveyMeans(static_cast<std::size_t>(state.range(0)), 43);
+  std::vector<double> v;
+  for (const auto& f : faces) v.push_back(f.mean);
+  std::sort(v.begin(), v.end());
+  for (auto _ : state) {
+    auto p = smiled::OptimalPartitions(v, state.range(1));
+    benchmark::DoNotOptimize(p);
+  }
+}
+BENCHMARK(BM_OptimalPartitions)
+    ->ArgNames({"faces", "k_max"})
+    ->Args({100000, 8})
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,48 @@
+# Browser tests (label `browser`): headless Debian chromium driven by playwright-core from
+# npm (package-lock.json committed; never a downloaded browser) against a real
+# `smiled serve --demo` on a free port with a temporary database. Screenshots and server
+# logs go to ${CMAKE_CURRENT_BINARY_DIR}/artifacts.
+#
+#   browser.setup      fixture: `npm ci` into the build dir (skipped when already current)
+#   browser.pages      the web routes over HTTP (content types, ETags, render.svg errors)
+#   browser.survey     a rating end to end; a rating made offline delivered later
+#   browser.dashboard  bins, tables, curves, samples and gallery of the demo model
+find_program(SMILED_NODE node)
+find_program(SMILED_NPM npm)
+find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT SMILED_CHROMIUM)
+  find_program(SMILED_CHROMIUM chromium)
+endif()
+
+set(_browser_tests pages survey dashboard)
+if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
+  message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
+                 "they are registered but report SKIPPED")
+  foreach(t IN LISTS _browser_tests)
+    add_test(NAME browser.${t}
+             COMMAND sh -c "echo 'SKIPPED: node, npm or chromium is not installed'; exit 77")
+    set_tests_properties(browser.${t} PROPERTIES LABELS browser SKIP_RETURN_CODE 77)
+  endforeach()
+  return()
+endif()
+
+set(_npm_dir "${CMAKE_CURRENT_BINARY_DIR}/npm")
+set(_artifacts "${CMAKE_CURRENT_BINARY_DIR}/artifacts")
+
+add_test(NAME browser.setup
+         COMMAND "${SMILED_NODE}" "${CMAKE_CURRENT_SOURCE_DIR}/setup.mjs" "${_npm_dir}")
+set_tests_properties(browser.setup PROPERTIES LABELS browser FIXTURES_SETUP smiled_browser_npm
+                     TIMEOUT 300)
+
+foreach(t IN LISTS _browser_tests)
+  add_test(NAME browser.${t}
+           COMMAND "${SMILED_NODE}" --test --test-reporter=spec
+                   "${CMAKE_CURRENT_SOURCE_DIR}/${t}.test.mjs"
+           WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
+  set_tests_properties(browser.${t} PROPERTIES
+    LABELS browser
+    FIXTURES_REQUIRED smiled_browser_npm
+    RUN_SERIAL TRUE
+    TIMEOUT 420
+    ENVIRONMENT "SMILED_BIN=$<TARGET_FILE:smiled>;SMILED_BROWSER_NODE_MODULES=${_npm_dir}/node_modules;SMILED_BROWSER_ARTIFACTS=${_artifacts};SMILED_CHROMIUM=${SMILED_CHROMIUM}")
+endforeach()

@@ -1,0 +1,385 @@
+// Tests of the blendshape solve (DESIGN §5) on a synthetic rig (tests/data, written by
+// tests/golden/make_solver_golden.py): Jacobian, exactness, regularisation, bounds, ties,
+// golden costs from SciPy, determinism, errors, and no allocation in Solve().
+//
+// Eigen's malloc guard must be on in this translation unit (and is in solver.cpp).
+#define EIGEN_RUNTIME_NO_MALLOC
+#include <Eigen/Core>
+#include <Eigen/Dense>
+
+#include <atomic>
+#include <cstdlib>
+#include <fstream>
+#include <new>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "smiled/features.h"
+#include "smiled/random.h"
+#include "smiled/rig.h"
+#include "smiled/rig_io.h"
+#include "smiled/solver.h"
+
+// Counting global operator new (not under ASan, which owns the allocator): Solve() must not
+// call it either (std::vector, std::string ...), not only Eigen's aligned_malloc.
+#if !defined(__SANITIZE_ADDRESS__)
+// GCC pairs the builtin operator new with free() once these are inlined; they are a pair.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+namespace {
+std::atomic<long> g_allocations{0};
+}
+void* operator new(std::size_t size) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#define SMILED_COUNT_ALLOCATIONS 1
+#endif
+
+namespace smiled {
+namespace {
+
+using Json = nlohmann::json;
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  REQUIRE(in.good());
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+const Rig& SyntheticRig() {
+  static const Rig rig = [] {
+    Result<Rig> r =
+        ParseCompactRig(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/solver_synthetic_rig.json"));
+    REQUIRE(r.has_value());
+    return *r;
+  }();
+  return rig;
+}
+
+FeatureVector FeaturesOf(const Rig& rig, const Eigen::VectorXd& w) {
+  Result<FeatureVector> f = RigFeatures(rig, w);
+  REQUIRE(f.has_value());
+  return *f;
+}
+
+TEST_CASE("solver: residual Jacobian equals central finite differences", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SolverOptions options;
+  options.feature_weights = Eigen::Vector3d(1.0, 2.0, 0.5);
+  SECTION("all shapes, with the corrective") {}
+  SECTION("tied pair") { options.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}}; }
+  SECTION("subset") { options.blendshapes = {"jawOpen", "mouthSmileLeft", "eyeShiftLeft"}; }
+  Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, options);
+  REQUIRE(solver.has_value());
+  const int k = solver->num_variables();
+  Rng rng = MakeRng(3);
+  const FeatureVector target(5.0, 0.4, 0.1);
+  for (int trial = 0; trial < 50; ++trial) {
+    Eigen::VectorXd z(k);
+    for (int j = 0; j < k; ++j) z(j) = Uniform01(rng);
+    Eigen::Vector3d r;
+    Eigen::MatrixXd jac;
+    REQUIRE(solver->EvaluateResiduals(z, target, &r, &jac));
+    Eigen::MatrixXd numeric(3, k);
+    const double h = 1e-6;
+    for (int j = 0; j < k; ++j) {
+      Eigen::VectorXd zp = z, zm = z;
+      zp(j) += h;
+      zm(j) -= h;
+      Eigen::Vector3d rp, rm;
+      REQUIRE(solver->EvaluateResiduals(zp, target, &rp, nullptr));
+      REQUIRE(solver->EvaluateResiduals(zm, target, &rm, nullptr));
+      numeric.col(j) = (rp - rm) / (2 * h);
+    }
+    INFO("analytic\n" << jac << "\nnumeric\n" << numeric);
+    CHECK((jac - numeric).cwiseAbs().maxCoeff() < 1e-6 * (1.0 + numeric.cwiseAbs().maxCoeff()));
+  }
+}
+
+TEST_CASE("solver: reachable targets are met exactly whatever lambda is", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  Rng rng = MakeRng(5);
+  for (double lambda : {0.0, 1e-6, 1e-2, 1.0, 100.0}) {
+    SolverOptions options;
+    options.regularization = lambda;
+    BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+    SolverSummary summary = solver.MakeSummary();
+    for (int t = 0; t < 40; ++t) {
+      Eigen::VectorXd w(rig.blendshapes.size());
+      for (Eigen::Index b = 0; b < w.size(); ++b) w(b) = Uniform01(rng);
+      const FeatureVector target = FeaturesOf(rig, w);
+      solver.Solve(target, &summary);
+      INFO("lambda " << lambda << " trial " << t << " " << summary.message);
+      CHECK(summary.reachable);
+      CHECK(summary.termination == SolverTermination::kConverged);
+      CHECK(
+          ((summary.achieved - target).cwiseQuotient(kDefaultFeatureScale)).cwiseAbs().maxCoeff() <=
+          1e-9);
+      CHECK((FeaturesOf(rig, summary.weights) - summary.achieved).cwiseAbs().maxCoeff() < 1e-12);
+      if (lambda > 0) CHECK(summary.distance_to_rest <= w.norm() + 0.05);
+    }
+  }
+}
+
+TEST_CASE("solver: lambda picks the exact solution nearest w0", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SolverOptions options;
+  options.blendshapes = {"mouthSmileLeft", "mouthStretchLeft", "mouthFrownLeft", "jawOpen",
+                         "mouthUpperUpLeft"};
+  Eigen::VectorXd w = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(rig.blendshapes.size()));
+  w(FindBlendshape(rig, "mouthSmileLeft")) = 0.5;
+  w(FindBlendshape(rig, "jawOpen")) = 0.3;
+  w(FindBlendshape(rig, "mouthStretchLeft")) = 0.2;
+  const FeatureVector target = FeaturesOf(rig, w);
+  // w0 = the generating weights: the nearest exact solution is w0 itself.
+  options.rest_weights = {{"mouthSmileLeft", 0.5}, {"jawOpen", 0.3}, {"mouthStretchLeft", 0.2}};
+  options.regularization = 1e-3;
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+  SolverSummary summary = solver.MakeSummary();
+  solver.Solve(target, &summary);
+  CHECK(summary.reachable);
+  CHECK(summary.distance_to_rest < 1e-6);
+  // Another w0: still exact, and nearer to that w0 than the unregularised answer.
+  options.rest_weights = {{"mouthFrownLeft", 0.4}, {"mouthUpperUpLeft", 0.6}};
+  BlendshapeSolver toward = *BlendshapeSolver::Create(rig, options);
+  options.regularization = 0.0;
+  BlendshapeSolver plain = *BlendshapeSolver::Create(rig, options);
+  SolverSummary a = toward.MakeSummary(), b = plain.MakeSummary();
+  toward.Solve(target, &a);
+  plain.Solve(target, &b);
+  CHECK(a.reachable);
+  CHECK(b.reachable);
+  CHECK(a.distance_to_rest <= b.distance_to_rest + 1e-12);
+  // First-order optimality on the solution manifold: moving along the null space of the
+  // feature Jacobian (restricted to free variables) does not reduce the distance.
+  const int k = toward.num_variables();
+  Eigen::VectorXd z(k);
+  for (int j = 0; j < k; ++j)
+    z(j) = a.weights(FindBlendshape(rig, toward.variable_names()[static_cast<std::size_t>(j)]));
+  Eigen::Vector3d r;
+  Eigen::MatrixXd jac;
+  REQUIRE(toward.EvaluateResiduals(z, target, &r, &jac));
+  Eigen::VectorXd z0 = Eigen::VectorXd::Zero(k);
+  for (int j = 0; j < k; ++j) {
+    const std::string& n = toward.variable_names()[static_cast<std::size_t>(j)];
+    if (n == "mouthFrownLeft") z0(j) = 0.4;
+    if (n == "mouthUpperUpLeft") z0(j) = 0.6;
+  }
+  Eigen::VectorXd g = z - z0;
+  for (int j = 0; j < k; ++j) {
+    if (z(j) <= 1e-12 || z(j) >= 1 - 1e-12) {  // at a bound: drop the variable
+      g(j) = 0;
+      jac.col(j).setZero();
+    }
+  }
+  // Project g on the null space of jac: g − Jᵀ(JJᵀ)⁺Jg.
+  const Eigen::MatrixXd jjt = jac * jac.transpose();
+  const Eigen::VectorXd proj =
+      g - jac.transpose() * jjt.completeOrthogonalDecomposition().solve(jac * g);
+  CHECK(proj.norm() < 1e-5);
+}
+
+TEST_CASE("solver: per-shape bounds and symmetric ties hold", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SolverOptions options;
+  options.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}};
+  options.bounds = {
+      {"jawOpen", 0.1, 0.2}, {"mouthSmileLeft", 0.0, 0.7}, {"mouthSmileRight", 0.2, 1.0}};
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+  CHECK(solver.num_variables() == static_cast<int>(rig.blendshapes.size()) - 1);
+  SolverSummary summary = solver.MakeSummary();
+  Rng rng = MakeRng(9);
+  for (int t = 0; t < 30; ++t) {
+    const FeatureVector target(UniformReal(rng, -20, 30), UniformReal(rng, 0.2, 0.6),
+                               UniformReal(rng, 0, 0.8));
+    solver.Solve(target, &summary);
+    const double jaw = summary.weights(FindBlendshape(rig, "jawOpen"));
+    const double sl = summary.weights(FindBlendshape(rig, "mouthSmileLeft"));
+    const double sr = summary.weights(FindBlendshape(rig, "mouthSmileRight"));
+    CHECK(jaw >= 0.1);
+    CHECK(jaw <= 0.2);
+    CHECK(sl == sr);
+    CHECK(sl >= 0.2);
+    CHECK(sl <= 0.7);
+  }
+}
+
+TEST_CASE("solver: unreachable targets give the closest point and reachable=false", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  for (double lambda : {0.0, 1e-2}) {
+    SolverOptions options;
+    options.regularization = lambda;
+    BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+    SolverSummary summary = solver.MakeSummary();
+    const FeatureVector target(80.0, 1.5, 2.0);
+    solver.Solve(target, &summary);
+    CHECK_FALSE(summary.reachable);
+    CHECK(summary.termination != SolverTermination::kConverged);
+    CHECK(summary.residual > 1.0);
+    CHECK(summary.starts == options.max_starts);
+    CHECK_FALSE(summary.message.empty());
+    // No vertex of the box (nor random points) is closer.
+    const auto n = static_cast<int>(rig.blendshapes.size());
+    for (int mask = 0; mask < (1 << n); ++mask) {
+      Eigen::VectorXd w(n);
+      for (int b = 0; b < n; ++b) w(b) = (mask >> b) & 1;
+      Result<FeatureVector> f = RigFeatures(rig, w);
+      if (!f) continue;
+      const double cost = 0.5 * (*f - target).cwiseQuotient(kDefaultFeatureScale).squaredNorm();
+      CHECK(summary.cost <= cost + 1e-9);
+    }
+  }
+}
+
+TEST_CASE("solver: golden problems against SciPy least_squares (trf)", "[solver]") {
+  const Json golden =
+      Json::parse(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/solver_golden.json"));
+  const Rig& rig = SyntheticRig();
+  int worse = 0, better = 0;
+  for (const Json& config : golden["synthetic"]) {
+    for (double lambda : {0.0, 1e-3}) {
+      SolverOptions options;
+      options.blendshapes = config["blendshapes"].get<std::vector<std::string>>();
+      for (const Json& pair : config["symmetric"]) {
+        options.symmetric.emplace_back(pair[0].get<std::string>(), pair[1].get<std::string>());
+      }
+      options.regularization = lambda;
+      BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+      SolverSummary summary = solver.MakeSummary();
+      for (const Json& problem : config["problems"]) {
+        const std::vector<double> t = problem["target"].get<std::vector<double>>();
+        solver.Solve(FeatureVector(t[0], t[1], t[2]), &summary);
+        const double scipy = problem["scipy_cost"].get<double>();
+        INFO(config["name"].get<std::string>()
+             << " lambda " << lambda << " target " << t[0] << " " << t[1] << " " << t[2]
+             << ": ours " << summary.cost << ", scipy " << scipy);
+        CHECK(summary.cost <= scipy + 1e-9);
+        if (summary.cost > scipy + 1e-12 && scipy > 1e-12) ++worse;  // closest-point problems
+        if (summary.cost < scipy - 1e-9) ++better;
+        if (problem["reachable_by_construction"].get<bool>()) CHECK(summary.reachable);
+      }
+    }
+  }
+  WARN("vs SciPy: " << better << " problems better by > 1e-9, " << worse << " worse by > 1e-12");
+}
+
+TEST_CASE("solver: deterministic", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SolverOptions options;
+  options.regularization = 1e-3;
+  BlendshapeSolver a = *BlendshapeSolver::Create(rig, options);
+  BlendshapeSolver b = a;
+  SolverSummary sa = a.MakeSummary(), sb = b.MakeSummary();
+  const FeatureVector far(70.0, 1.2, 1.0), near(3.0, 0.4, 0.2);
+  a.Solve(far, &sa);
+  a.Solve(near, &sa);  // history must not matter
+  b.Solve(near, &sb);
+  CHECK(sa.weights == sb.weights);
+  CHECK(sa.iterations == sb.iterations);
+}
+
+TEST_CASE("solver: Solve() does not allocate", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SolverOptions options;
+  options.regularization = 1e-3;
+  options.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}};
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+  SolverSummary summary = solver.MakeSummary();
+  const std::vector<FeatureVector> targets = {
+      FeatureVector(3.0, 0.4, 0.2), FeatureVector(70.0, 1.2, 1.0), FeatureVector(-5.0, 0.3, 0.0),
+      FeatureVector(std::nan(""), 0.3, 0.0)};
+#ifdef SMILED_COUNT_ALLOCATIONS
+  const long before = g_allocations.load();
+#endif
+  Eigen::internal::set_is_malloc_allowed(false);
+  for (const FeatureVector& t : targets) solver.Solve(t, &summary);
+  Eigen::internal::set_is_malloc_allowed(true);
+#ifdef SMILED_COUNT_ALLOCATIONS
+  CHECK(g_allocations.load() == before);
+#endif
+  CHECK(summary.termination == SolverTermination::kInvalidTarget);
+  // The guard is live: an allocation with it off would assert. (Sanity: it is on now.)
+  CHECK(Eigen::internal::is_malloc_allowed());
+}
+
+TEST_CASE("solver: options and names are validated", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  const auto error = [&](const SolverOptions& o) {
+    Result<BlendshapeSolver> s = BlendshapeSolver::Create(rig, o);
+    REQUIRE_FALSE(s.has_value());
+    return s.error();
+  };
+  SolverOptions o;
+  o.blendshapes = {"jawOpen", "nope"};
+  CHECK(error(o).code() == StatusCode::kNotFound);
+  CHECK(error(o).field() == "options.blendshapes[1]");
+  o = {};
+  o.blendshapes = {"jawOpen", "jawOpen"};
+  CHECK(error(o).code() == StatusCode::kInvalidArgument);
+  o = {};
+  o.symmetric = {{"mouthSmileLeft", "nope"}};
+  CHECK(error(o).code() == StatusCode::kNotFound);
+  o = {};
+  o.blendshapes = {"mouthSmileLeft"};
+  o.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}};
+  CHECK(error(o).field() == "options.symmetric[0]");
+  o = {};
+  o.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}, {"mouthSmileRight", "jawOpen"}};
+  CHECK(error(o).code() == StatusCode::kInvalidArgument);
+  o = {};
+  o.regularization = -1;
+  CHECK(error(o).field() == "options.regularization");
+  o = {};
+  o.feature_scale = Eigen::Vector3d(1, 0, 1);
+  CHECK(error(o).field() == "options.feature_scale.lip_corner_extension");
+  o = {};
+  o.feature_weights = Eigen::Vector3d::Zero();
+  CHECK(error(o).code() == StatusCode::kInvalidArgument);
+  o = {};
+  o.max_iterations = 0;
+  CHECK(error(o).field() == "options.max_iterations");
+  o = {};
+  o.bounds = {{"jawOpen", 0.8, 0.2}};
+  CHECK(error(o).code() == StatusCode::kInvalidArgument);
+  o = {};
+  o.bounds = {{"mouthSmileLeft", 0.0, 0.1}, {"mouthSmileRight", 0.5, 1.0}};
+  o.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}};
+  CHECK(error(o).field() == "options.bounds");
+  o = {};
+  o.rest_weights = {{"nope", 0.5}};
+  CHECK(error(o).code() == StatusCode::kNotFound);
+
+  const std::vector<FeatureVector> targets = {
+      FeatureVector(1, 0.4, 0.1), FeatureVector(1, std::numeric_limits<double>::infinity(), 0)};
+  Result<std::vector<NamedSolution>> bad = SolveBlendshapes(rig, targets);
+  REQUIRE_FALSE(bad.has_value());
+  CHECK(bad.error().field() == "targets[1]");
+  Result<std::vector<NamedSolution>> good = SolveBlendshapes(rig, std::span(targets).first(1));
+  REQUIRE(good.has_value());
+  CHECK(good->at(0).weights.size() == rig.blendshapes.size());
+  CHECK(good->at(0).termination == "converged");
+}
+
+TEST_CASE("solver: degenerate rigs report degenerate_geometry", "[solver]") {
+  Rig rig = SyntheticRig();
+  const int pl = FindControlPoint(rig, kPupilLeft), pr = FindControlPoint(rig, kPupilRight);
+  rig.neutral.col(pl) = rig.neutral.col(pr);
+  for (Blendshape& b : rig.blendshapes) b.deltas.col(pl) = b.deltas.col(pr);  // IPD = 0 everywhere
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, {});
+  SolverSummary summary = solver.MakeSummary();
+  solver.Solve(FeatureVector(1, 0.4, 0.1), &summary);
+  CHECK(summary.termination == SolverTermination::kDegenerateGeometry);
+  CHECK_FALSE(summary.reachable);
+}
+
+}  // namespace
+}  // namespace smiled

@@ -1,0 +1,144 @@
+// Tests of smiled/tradeoff.h: hold-one-out precision and sampled variety over m (the
+// report's §6.2; DESIGN §4).
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <numeric>
+#include <vector>
+
+#include "smiled/tradeoff.h"
+
+using namespace smiled;
+
+namespace {
+
+// The default 4×4×4 stimulus sweep (DESIGN §2), ids f000..f063, with 4 bins cut by
+// quartiles of a synthetic mean rating (increasing with angle and extension, peaked
+// dental show).
+PvlDataset Sweep() {
+  const double angle[] = {-8, 0, 8, 16}, ext[] = {0.34, 0.40, 0.46, 0.52},
+               dental[] = {0.0, 0.08, 0.16, 0.24};
+  PvlDataset ds;
+  ds.features.resize(64, 3);
+  std::vector<double> rating;
+  int i = 0;
+  for (double a : angle)
+    for (double e : ext)
+      for (double d : dental) {
+        char id[16];
+        std::snprintf(id, sizeof id, "f%03d", i);
+        ds.ids.push_back(id);
+        ds.features.row(i) << a, e, d;
+        rating.push_back(2.0 + 0.11 * a + 7.3 * (e - 0.34) - 31.0 * (d - 0.13) * (d - 0.13));
+        ++i;
+      }
+  std::vector<int> order(64);
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(),
+            [&](int a, int b) { return rating[a] != rating[b] ? rating[a] < rating[b] : a < b; });
+  ds.labels.assign(64, 0);
+  for (int k = 0; k < 64; ++k) ds.labels[static_cast<size_t>(order[k])] = k / 16;
+  ds.num_levels = 4;
+  ds.scaling = *Scaling::Fit(ScalingMethod::kMinMax, ds.features);
+  return ds;
+}
+
+}  // namespace
+
+TEST_CASE("tradeoff: hold-one-out precision matches a direct computation", "[tradeoff]") {
+  const PvlData data = *PvlData::Create(Sweep());
+  TradeoffOptions o;
+  o.m_min = 6;
+  o.m_max = 9;
+  o.seed = 5;
+  const TradeoffResult res = *ComputeTradeoff(data, 3, o);
+  REQUIRE(res.curve.size() == 4);
+  CHECK(res.folds == 64);
+  CHECK(res.params.r == Approx(1.05 * std::sqrt(2.0) / 3.0));
+  for (const TradeoffPoint& pt : res.curve) {
+    // Direct hold-one-out for this m, with the same fixed r.
+    int pred = 0, correct = 0;
+    for (int f = 0; f < data.size(); ++f) {
+      PvlOptions po;
+      po.m = pt.m;
+      po.r = res.params.r;
+      const PvlClassifier c = *PvlClassifier::Train(data.WithoutFace(f), 3, po);
+      if (c.Predict(data.scaled_point(f))) {
+        ++pred;
+        correct += data.label(f) == 3 ? 1 : 0;
+      }
+    }
+    INFO("m " << pt.m);
+    CHECK(pt.predicted_positive == pred);
+    CHECK(pt.true_positive == correct);
+    if (pred == 0) {
+      CHECK(std::isnan(pt.precision));
+    } else {
+      CHECK(pt.precision == static_cast<double>(correct) / pred);
+    }
+    CHECK(pt.variety_folds + pt.empty_folds <= 64);
+    if (pt.variety_folds > 0) {
+      CHECK(pt.variety > 0.0);
+      CHECK(pt.variety < 1.0 / 12.0 + 1e-9 + 0.05);  // uniform on [0,1] has variance 1/12
+    }
+  }
+  // m = auto: the largest variety among m with precision >= 0.9 (ties: smaller m).
+  std::optional<int> want;
+  double best = -1.0;
+  for (const TradeoffPoint& pt : res.curve) {
+    if (pt.precision >= 0.9 && !std::isnan(pt.variety) && pt.variety > best) {
+      best = pt.variety;
+      want = pt.m;
+    }
+  }
+  CHECK(res.auto_m == want);
+  if (!want) CHECK_FALSE(res.message.empty());
+}
+
+TEST_CASE("tradeoff: deterministic for a seed", "[tradeoff]") {
+  const PvlData data = *PvlData::Create(Sweep());
+  TradeoffOptions o;
+  o.m_min = 8;
+  o.m_max = 9;
+  o.seed = 11;
+  const TradeoffResult a = *ComputeTradeoff(data, 0, o);
+  const TradeoffResult b = *ComputeTradeoff(data, 0, o);
+  REQUIRE(a.curve.size() == b.curve.size());
+  for (size_t i = 0; i < a.curve.size(); ++i) {
+    CHECK(std::memcmp(&a.curve[i].variety, &b.curve[i].variety, sizeof(double)) == 0);
+    CHECK(a.curve[i].predicted_positive == b.curve[i].predicted_positive);
+  }
+  CHECK(a.auto_m == b.auto_m);
+  o.seed = 12;
+  const TradeoffResult c = *ComputeTradeoff(data, 0, o);  // other seed
+  bool differs = false;
+  for (size_t i = 0; i < a.curve.size(); ++i) differs |= a.curve[i].variety != c.curve[i].variety;
+  CHECK(differs);
+}
+
+TEST_CASE("tradeoff: degenerate curve at r = 0.4 and validation", "[tradeoff]") {
+  // DESIGN §4: at r = 0.4 a held-out grid face has at most 6 neighbours within r, so with
+  // n = 6 hold-one-out almost never predicts positive; precision is then NaN, not 0 or 1.
+  const PvlData data = *PvlData::Create(Sweep());
+  TradeoffOptions o;
+  o.m_min = 8;
+  o.m_max = 9;
+  o.pvl.r = 0.4;
+  const TradeoffResult res = *ComputeTradeoff(data, 3, o);
+  for (const TradeoffPoint& pt : res.curve) {
+    CHECK(pt.predicted_positive <= 8);
+    CHECK(std::isnan(pt.precision) == (pt.predicted_positive == 0));
+  }
+  o = {};
+  o.m_min = 5;
+  o.m_max = 4;
+  CHECK(ComputeTradeoff(data, 3, o).error().field() == "m_max");
+  o = {};
+  o.precision_floor = 2;
+  CHECK(ComputeTradeoff(data, 3, o).error().field() == "precision_floor");
+  o = {};
+  CHECK(ComputeTradeoff(data, 7, o).error().field() == "level");
+}

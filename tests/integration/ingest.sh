@@ -1,0 +1,167 @@
+#!/usr/bin/env bash
+# Ingest → automatic retrain → model with bins and ANOVA → smiles at every level;
+# replays and conflicts; every documented error of the ingest routes; a restart keeps the
+# data and serves the same model version with byte-identical smiles.
+source "$(dirname "$0")/lib.sh"
+
+"$SMILED_BIN" simulate >"$WORK/sim.json"
+check "simulate prints faces" test "$(jq '.faces | length' "$WORK/sim.json")" = 64
+check "simulate prints about 10000 responses" test "$(jq '.responses | length' "$WORK/sim.json")" -ge 9000
+check "simulate is deterministic" cmp -s "$WORK/sim.json" <("$SMILED_BIN" simulate)
+
+start_server
+call GET /readyz
+expect_problem 503 "readyz before any data"
+call GET "/v1/smiles?level=High&count=1"
+expect_problem 503 "smiles before a model"
+check "no-model problem type" test "$(jqb .type)" = "urn:smiled:problem:no-model"
+
+# Faces through PUT /v1/faces/{id}.
+for id in $(jq -r '.faces[].id' "$WORK/sim.json"); do
+  jq -c --arg id "$id" '.faces[] | select(.id == $id) | del(.id)' "$WORK/sim.json" >"$WORK/face.json"
+  call PUT "/v1/faces/$id" -H 'Content-Type: application/json' --data-binary @"$WORK/face.json"
+  [[ $STATUS == 201 ]] || expect_status 201 "PUT face $id"
+done
+call PUT /v1/faces/f000 -H 'Content-Type: application/json' --data-binary @"$WORK/face.json"
+expect_status 200 "PUT an existing face again"
+call GET /v1/faces
+expect_status 200 "GET faces"
+check "64 faces listed" test "$(jqb '.faces | length')" = 64
+check "all pending before responses" test "$(jqb '[.faces[] | select(.status == "pending")] | length')" = 64
+
+# Responses in batches of 500.
+total=$(jq '.responses | length' "$WORK/sim.json")
+for ((i = 0; i < total; i += 500)); do
+  jq -c --argjson i $i '{responses: .responses[$i:$i+500]}' "$WORK/sim.json" >"$WORK/batch.json"
+  call POST /v1/responses -H 'Content-Type: application/json' --data-binary @"$WORK/batch.json"
+  [[ $STATUS == 200 ]] || expect_status 200 "batch at $i"
+done
+# A replay is harmless and counted.
+call POST /v1/responses -H 'Content-Type: application/json' --data-binary @"$WORK/batch.json"
+expect_status 200 "replay of a batch"
+check "replay counts duplicates" test "$(jqb .duplicates)" = "$(jq '.responses | length' "$WORK/batch.json")"
+check "replay accepts nothing" test "$(jqb .accepted)" = 0
+
+# The same id with other content is a conflict, and nothing of that batch is stored.
+conflict=$(jq -c '.responses[0] | .quality = (if .quality == 7 then 1 else 7 end)' "$WORK/batch.json")
+fresh='{"id":"11111111-2222-4333-8444-555555555555","face_id":"f001","participant_id":"it-p1","quality":5,"intent":"happy","created_at":"2026-12-12T10:15:00Z"}'
+call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$fresh,$conflict]}"
+expect_problem 409 "same id, other content"
+check "409 names the item" test "$(jqb '.errors[0].path')" = "responses[1].id"
+call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$fresh]}"
+check "the conflicting batch stored nothing" test "$(jqb .accepted)" = 1
+
+# Every bad item is listed in one 422.
+bad='{"responses":[{"id":"nope","face_id":"f001","participant_id":"p","quality":9,"intent":"smug","created_at":"yesterday"},{"id":"21111111-2222-4333-8444-555555555555","face_id":"zzz","participant_id":"p","quality":3,"intent":"happy","created_at":"2026-12-12T10:15:00Z"}]}'
+call POST /v1/responses -H 'Content-Type: application/json' -d "$bad"
+expect_problem 422 "invalid items"
+check "422 lists responses[0].quality" jq -e '[.errors[].path] | index("responses[0].quality")' <<<"$BODY" >/dev/null
+check "422 lists responses[0].intent" jq -e '[.errors[].path] | index("responses[0].intent")' <<<"$BODY" >/dev/null
+check "422 lists responses[0].created_at" jq -e '[.errors[].path] | index("responses[0].created_at")' <<<"$BODY" >/dev/null
+check "422 lists responses[0].id" jq -e '[.errors[].path] | index("responses[0].id")' <<<"$BODY" >/dev/null
+call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses":[{"id":"31111111-2222-4333-8444-555555555555","face_id":"nosuch","participant_id":"p","quality":3,"intent":"happy","created_at":"2026-12-12T10:15:00Z"}]}'
+expect_problem 422 "unknown face"
+call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses":[]}'
+expect_problem 422 "empty batch"
+call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses": 3}'
+expect_problem 422 "responses not an array"
+call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses":[{"id":'
+expect_problem 400 "truncated JSON"
+call POST /v1/responses -H 'Content-Type: text/plain' -d '{"responses":[]}'
+expect_problem 415 "wrong content type"
+call PUT /v1/faces/f999 -H 'Content-Type: application/json' -d '{"features":{"lip_corner_angle":"x","lip_corner_extension":0.4,"dental_show":0}}'
+expect_problem 422 "face with a string feature"
+check "names the feature" test "$(jqb '.errors[0].path')" = "features.lip_corner_angle"
+call PUT /v1/faces/f001 -H 'Content-Type: application/json' -d '{"features":{"lip_corner_angle":1,"lip_corner_extension":0.4,"dental_show":0}}'
+expect_problem 409 "changing a rated face's features"
+
+# The debounced trainer publishes a model.
+for _ in $(seq 1 100); do
+  call GET /v1/model
+  [[ $STATUS == 200 ]] && break
+  sleep 0.2
+done
+expect_status 200 "a model after ingest"
+# Wait until the trainer has caught up with every ingest (state idle twice in a row).
+for _ in $(seq 1 100); do
+  call GET /v1/model
+  if [[ $(jqb .training.state) == idle ]]; then
+    sleep 0.5
+    call GET /v1/model
+    [[ $(jqb .training.state) == idle ]] && break
+  fi
+  sleep 0.2
+done
+version=$(jqb .version)
+check "4 bins" test "$(jqb '.bins | length')" = 4
+check "labels None..High" test "$(jqb '[.bins[].label] | join(",")')" = "None,Low,Medium,High"
+check "ANOVA significant" jq -e '.anova.p < 0.001' <<<"$BODY" >/dev/null
+check "adjacent post-hoc pairs significant" jq -e '[.posthoc.pairs[] | select(.adjacent) | .significant] | all' <<<"$BODY" >/dev/null
+check "r auto on the 4x4x4 sweep" jq -e '(.pvl.defaults.r - 0.495) | fabs < 0.001' <<<"$BODY" >/dev/null
+check "training status reported" test "$(jqb .training.state)" != null
+call GET /readyz
+expect_status 200 "ready with a model"
+call GET /v1/faces/f017
+expect_status 200 "one face"
+check "face has aggregates" jq -e '.n > 0 and .se > 0' <<<"$BODY" >/dev/null
+call GET "/v1/faces?status=used"
+check "used faces have bins" jq -e '[.faces[].bin] | all(. != null)' <<<"$BODY" >/dev/null
+call GET /v1/survey/next?participant_id=it-new
+expect_status 200 "survey next"
+check "survey next names a face" test "$(jqb .face.id)" != null
+call GET /v1/survey/next
+expect_problem 422 "survey next without participant"
+
+for level in None Low Medium High 0 3; do
+  call GET "/v1/smiles?level=$level&count=5&seed=42"
+  expect_status 200 "smiles at $level"
+  check "5 points at $level" test "$(jqb '.points | length')" = 5
+done
+call GET "/v1/smiles?level=High&count=20&seed=7"
+first=$BODY
+call GET "/v1/smiles?level=High&count=20&seed=7"
+check "same seed, same points" test "$BODY" = "$first"
+call GET "/v1/smiles?level=Ecstatic&count=1"
+expect_problem 422 "unknown level"
+call GET "/v1/smiles?level=High&count=1001"
+expect_problem 422 "count too large"
+call GET "/v1/smiles?level=High&count=1&seed=18446744073709551616"
+expect_problem 422 "seed beyond 64 bits"
+call GET "/v1/smiles?level=High&count=1&seed=18446744073709551615"
+expect_status 200 "the largest seed"
+call GET "/v1/smiles?level=High&count=1&t=2"
+expect_problem 422 "t out of range"
+call GET "/v1/smiles?level=High&count=1&bogus=1"
+expect_problem 422 "unknown parameter"
+call GET "/v1/smiles?level=High&count=3&seed=1&m=1&n=40"
+expect_problem 422 "empty region"
+call GET "/v1/smiles?level=High&count=3&seed=1&model_version=999"
+expect_problem 404 "unknown model version"
+call GET "/v1/model/tradeoff?level=High&m_min=1&m_max=6"
+expect_status 200 "tradeoff"
+check "6 tradeoff points" test "$(jqb '.points | length')" = 6
+call GET /v1/model/versions
+check "versions listed" jq -e '.versions | length >= 1' <<<"$BODY" >/dev/null
+call GET "/v1/model/versions/$version"
+expect_status 200 "a version by number"
+etag=$(grep -i '^etag:' <<<"$HEADERS" | cut -d' ' -f2- | tr -d '\r')
+call GET "/v1/model/versions/$version" -H "If-None-Match: $etag"
+expect_status 304 "conditional GET of a version"
+call POST /v1/model/retrain
+check "retrain of unchanged data answers 200" test "$STATUS" = 200
+
+# A restart serves the same version and the same points.
+call GET "/v1/smiles?level=Medium&count=10&seed=99"
+before=$BODY
+stop_server TERM
+start_server
+call GET /v1/model
+check "same version after restart" test "$(jqb .version)" = "$version"
+call GET "/v1/smiles?level=Medium&count=10&seed=99"
+check "same points after restart" test "$BODY" = "$before"
+call GET "/v1/smiles?level=Medium&count=10&seed=99&model_version=$version"
+check "pinned version answers the same" test "$BODY" = "$before"
+call GET /v1/faces/f001
+check "responses survive the restart" jq -e '.n > 0' <<<"$BODY" >/dev/null
+
+finish

@@ -1,0 +1,268 @@
+// tests/server/facecap_routes_test.cpp — the rig routes (issue 7) with the shared facecap
+// rig ($SMILED_RIGS_DIR: facecap.rig.json, facecap.glb, facecap.landmarks.json), through
+// an in-process server: both upload forms read the README's cross-check values, the solve
+// meets reachable targets, rig smiles work at every level. CTest skips this file when the
+// shared rigs are absent (tests/run-needing-rigs.sh).
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "server/api/api.h"
+#include "server/config.h"
+#include "server/http/http_server.h"
+#include "server/http/metrics.h"
+#include "server/rigs/rig_cache.h"
+#include "server/simulate/simulate.h"
+#include "server/storage/store.h"
+#include "server/trainer/trainer.h"
+
+// After the Eigen-using headers: httplib.h pulls in <resolv.h>, whose `_res` macro
+// breaks Eigen's declarations.
+#include <httplib.h>
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace smiled;
+using namespace smiled::server;
+
+std::string RigsDir() {
+  const char* dir = std::getenv("SMILED_RIGS_DIR");
+  return dir != nullptr ? dir : "../shared/rigs";
+}
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  REQUIRE(in.good());
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// The demo service: seeded store, trained model, rig cache, server with the API routes.
+class FacecapService {
+ public:
+  static FacecapService& Get() {
+    static FacecapService service;
+    return service;
+  }
+  httplib::Client Client() const {
+    httplib::Client c("127.0.0.1", server_->port());
+    c.set_connection_timeout(5, 0);
+    c.set_read_timeout(120, 0);
+    return c;
+  }
+  ~FacecapService() {
+    server_->Stop();
+    if (thread_.joinable()) thread_.join();
+    trainer_->Stop();
+    store_->Close();
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+ private:
+  FacecapService() {
+    std::string tmpl = (fs::temp_directory_path() / "smiled-facecap-XXXXXX").string();
+    REQUIRE(mkdtemp(tmpl.data()) != nullptr);
+    dir_ = tmpl;
+    storage::StoreOptions o;
+    o.path = dir_ + "/smiled.db";
+    o.synchronous = storage::Synchronous::kNormal;
+    auto store = storage::Store::Open(o);
+    REQUIRE(store);
+    store_ = std::move(*store);
+    auto survey = simulate::Simulate();
+    REQUIRE(survey);
+    REQUIRE(simulate::SeedIfEmpty(*store_, *survey));
+    metrics_ = std::make_shared<Metrics>();
+    trainer_ = std::make_unique<Trainer>(*store_, TrainerOptions{}, metrics_);
+    REQUIRE(trainer_->RetrainNow("startup").outcome == "published");
+    rigs_ = std::make_unique<RigCache>(*store_, metrics_);
+    context_ = ApiContext{&config_, store_.get(), trainer_.get(), rigs_.get(), metrics_};
+    HttpServerOptions h;
+    h.threads = 4;
+    h.access_log = false;
+    server_ = std::make_unique<HttpServer>(h, metrics_);
+    RegisterModelRoutes(*server_, context_);
+    RegisterRigRoutes(*server_, context_);
+    REQUIRE(server_->Bind("127.0.0.1", 0).ok());
+    thread_ = std::thread([this] { (void)server_->Listen(); });
+  }
+
+  std::string dir_;
+  ServeConfig config_;
+  std::unique_ptr<storage::Store> store_;
+  std::shared_ptr<Metrics> metrics_;
+  std::unique_ptr<Trainer> trainer_;
+  std::unique_ptr<RigCache> rigs_;
+  ApiContext context_;
+  std::unique_ptr<HttpServer> server_;
+  std::thread thread_;
+};
+
+struct Reply {
+  int status = 0;
+  std::string text;
+  json body;
+};
+
+Reply From(const httplib::Result& r) {
+  REQUIRE(r);
+  return {r->status, r->body, json::parse(r->body, nullptr, false)};
+}
+
+Reply Post(const std::string& path, const std::string& body, const char* type) {
+  return From(FacecapService::Get().Client().Post(path.c_str(), body, type));
+}
+Reply GetPath(const std::string& path) {
+  return From(FacecapService::Get().Client().Get(path.c_str()));
+}
+
+std::string Num(double v) {
+  std::ostringstream s;
+  s.precision(17);
+  s << v;
+  return s.str();
+}
+
+// The landmark query of the README: vertex indices, pupils as the fixed points of
+// facecap.landmarks.json mapped into the glTF world frame (rig_to_gltf_scene), or as the
+// eyeball pivot nodes.
+std::string GlbQuery(bool pupils_as_nodes) {
+  const json lm = json::parse(ReadFile(RigsDir() + "/facecap.landmarks.json"));
+  std::string q =
+      "/v1/rigs?name=facecap-glb&mesh=2&upper_lip=1453&lower_lip=1095"
+      "&mouth_corner_left=1538&mouth_corner_right=1427";
+  for (const char* eye : {"pupil_left", "pupil_right"}) {
+    q += std::string("&") + eye + "=";
+    if (pupils_as_nodes) {
+      q += "node:" + lm["landmarks"][eye]["gltf_pivot_node"].get<std::string>();
+      continue;
+    }
+    const json& m = lm["frame"]["rig_to_gltf_scene_matrix_row_major"];
+    const json& p = lm["landmarks"][eye]["point"];
+    for (std::size_t r = 0; r < 3; ++r) {
+      double v = m[r][3].get<double>();
+      for (std::size_t c = 0; c < 3; ++c) v += m[r][c].get<double>() * p[c].get<double>();
+      q += (r == 0 ? "" : ",") + Num(v);
+    }
+  }
+  return q;
+}
+
+double F(const json& features, const char* name) { return features[name].get<double>(); }
+
+TEST_CASE("facecap routes: compact JSON rig reads the cross-check values", "[facecap]") {
+  Reply r = Post("/v1/rigs", ReadFile(RigsDir() + "/facecap.rig.json"), "application/json");
+  INFO(r.text.substr(0, 2000));
+  REQUIRE((r.status == 201 || r.status == 200));
+  CHECK(r.body["blendshapes"].size() == 52);
+  CHECK(r.body["format"] == "json");
+  CHECK(r.body["name"] == "facecap");
+  CHECK(r.body["source_names"]["mouthSmileLeft"] == "mouthSmile_L");
+  const json& n = r.body["neutral"];
+  CHECK(std::abs(F(n, "lip_corner_angle") - -1.66) <= 0.005);
+  CHECK(std::abs(F(n, "lip_corner_extension") - 0.3525) <= 0.00005);
+  CHECK(std::abs(F(n, "dental_show") - 0.0027) <= 0.00005);
+  const std::string id = r.body["id"].get<std::string>();
+
+  // Reachable targets (the README's rows) are met to 1e-6 in scaled units.
+  const json targets = json::array(
+      {{{"lip_corner_angle", 6.08}, {"lip_corner_extension", 0.4854}, {"dental_show", 0.0021}},
+       {{"lip_corner_angle", 11.38}, {"lip_corner_extension", 0.4667}, {"dental_show", 0.2004}},
+       {{"lip_corner_angle", 8.0}, {"lip_corner_extension", 0.46}, {"dental_show", 0.08}}});
+  Reply s =
+      Post("/v1/rigs/" + id + "/solve", json{{"targets", targets}}.dump(), "application/json");
+  INFO(s.text.substr(0, 2000));
+  REQUIRE(s.status == 200);
+  const double scale[3] = {24.0, 0.18, 0.24};
+  const char* names[3] = {"lip_corner_angle", "lip_corner_extension", "dental_show"};
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    const json& sol = s.body["solutions"][i];
+    CHECK(sol["reachable"] == true);
+    CHECK(sol["weights"].size() == 52);
+    for (int k = 0; k < 3; ++k) {
+      CHECK(std::abs(F(sol["achieved"], names[k]) - F(targets[i], names[k])) / scale[k] <= 1e-6);
+    }
+  }
+
+  // Rig smiles at every level of the model; timed (the runtime call of a game).
+  Reply model = GetPath("/v1/model");
+  REQUIRE(model.status == 200);
+  for (const json& bin : model.body["bins"]) {
+    const std::string level = bin["label"].get<std::string>();
+    const auto t0 = std::chrono::steady_clock::now();
+    Reply sm = GetPath("/v1/rigs/" + id + "/smiles?level=" + level + "&count=10&seed=3");
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    INFO(level << ": " << sm.text.substr(0, 500));
+    REQUIRE(sm.status == 200);
+    CHECK(sm.body["smiles"].size() == 10);
+    int reachable = 0;
+    for (const json& one : sm.body["smiles"]) reachable += one["reachable"] == true ? 1 : 0;
+    WARN("facecap rig smiles " << level << " count=10: " << ms << " ms, " << reachable
+                               << "/10 reachable");
+    CHECK(GetPath("/v1/rigs/" + id + "/smiles?level=" + level + "&count=10&seed=3").text ==
+          sm.text);
+  }
+}
+
+TEST_CASE("facecap routes: GLB upload (meshopt) reads the world-frame values", "[facecap]") {
+  const std::string glb = ReadFile(RigsDir() + "/facecap.glb");
+  Reply r = Post(GlbQuery(false), glb, "model/gltf-binary");
+  INFO(r.text.substr(0, 2000));
+  REQUIRE((r.status == 201 || r.status == 200));
+  CHECK(r.body["format"] == "glb");
+  CHECK(r.body["name"] == "facecap-glb");
+  CHECK(r.body["blendshapes"].size() == 52);
+  CHECK(r.body["source_names"]["mouthSmileLeft"] == "mouthSmile_L");
+  const json& n = r.body["neutral"];
+  CHECK(std::abs(F(n, "lip_corner_angle") - -2.335) <= 0.0005);
+  CHECK(std::abs(F(n, "lip_corner_extension") - 0.35260) <= 0.000005);
+  CHECK(std::abs(F(n, "dental_show") - 0.002679) <= 0.0000005);
+  const std::string id = r.body["id"].get<std::string>();
+
+  // Same file, same landmarks: the same rig (200).
+  Reply again = Post(GlbQuery(false), glb, "model/gltf-binary");
+  CHECK(again.status == 200);
+  CHECK(again.body["id"] == id);
+
+  // The stored form is compact JSON: a reload needs no GLB and answers the same.
+  Reply got = GetPath("/v1/rigs/" + id);
+  CHECK(got.body == r.body);
+
+  // Pupils as the eyeball pivot nodes: the same pupil line, so nearly the same features.
+  Reply nodes = Post(GlbQuery(true), glb, "model/gltf-binary");
+  INFO(nodes.text.substr(0, 2000));
+  REQUIRE((nodes.status == 201 || nodes.status == 200));
+  CHECK(nodes.body["id"] != id);
+  CHECK(std::abs(F(nodes.body["neutral"], "lip_corner_angle") - -2.335) <= 0.01);
+
+  // A truncated copy of the real file is a 422, not a crash.
+  Reply cut = Post(GlbQuery(false), glb.substr(0, glb.size() / 2), "model/gltf-binary");
+  CHECK(cut.status == 422);
+  // An unknown node name.
+  std::string q = GlbQuery(false);
+  q = q.substr(0, q.find("&pupil_left=")) + "&pupil_left=node:nobody&pupil_right=1,0,0";
+  Reply nobody = Post(q, glb, "model/gltf-binary");
+  CHECK(nobody.status == 422);
+  CHECK(nobody.body["errors"][0]["path"] == "query.pupil_left");
+
+  Reply sm = GetPath("/v1/rigs/" + id + "/smiles?level=High&count=10&seed=11");
+  REQUIRE(sm.status == 200);
+  CHECK(sm.body["smiles"].size() == 10);
+}
+
+}  // namespace

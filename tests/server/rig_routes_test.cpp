@@ -1,0 +1,534 @@
+// tests/server/rig_routes_test.cpp — the rig routes (issue 7) against an in-process server
+// on an ephemeral port: registration (JSON, GLB errors), listing, deletion, the solve and
+// the rig smiles, on a small synthetic rig built here. The shared facecap rig is tested
+// in facecap_routes_test.cpp.
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "server/api/api.h"
+#include "server/config.h"
+#include "server/http/http_server.h"
+#include "server/http/metrics.h"
+#include "server/rigs/rig_cache.h"
+#include "server/simulate/simulate.h"
+#include "server/storage/store.h"
+#include "server/trainer/trainer.h"
+#include "smiled/rig.h"
+#include "smiled/rig_io.h"
+
+// After the Eigen-using headers: httplib.h pulls in <resolv.h>, whose `_res` macro
+// breaks Eigen's declarations.
+#include <httplib.h>
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace smiled;
+using namespace smiled::server;
+
+// A store seeded with the simulated demo survey and a trained model, a rig cache and an
+// HTTP server with every API route, serving on a background thread. One per test binary
+// (training takes a few seconds); tests use distinct rigs.
+class Service {
+ public:
+  static Service& Get() {
+    static Service service;
+    return service;
+  }
+
+  httplib::Client Client() const {
+    httplib::Client c("127.0.0.1", server_->port());
+    c.set_connection_timeout(5, 0);
+    c.set_read_timeout(60, 0);
+    return c;
+  }
+  storage::Store& store() { return *store_; }
+  Trainer& trainer() { return *trainer_; }
+  RigCache& rigs() { return *rigs_; }
+  Metrics& metrics() { return *metrics_; }
+
+  ~Service() {
+    server_->Stop();
+    if (thread_.joinable()) thread_.join();
+    trainer_->Stop();
+    store_->Close();
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+ private:
+  Service() {
+    std::string tmpl = (fs::temp_directory_path() / "smiled-rigs-XXXXXX").string();
+    REQUIRE(mkdtemp(tmpl.data()) != nullptr);
+    dir_ = tmpl;
+    storage::StoreOptions o;
+    o.path = dir_ + "/smiled.db";
+    o.synchronous = storage::Synchronous::kNormal;
+    auto store = storage::Store::Open(o);
+    REQUIRE(store);
+    store_ = std::move(*store);
+    auto survey = simulate::Simulate();
+    REQUIRE(survey);
+    REQUIRE(simulate::SeedIfEmpty(*store_, *survey));
+    metrics_ = std::make_shared<Metrics>();
+    trainer_ = std::make_unique<Trainer>(*store_, TrainerOptions{}, metrics_);
+    REQUIRE(trainer_->RetrainNow("startup").outcome == "published");
+    rigs_ = std::make_unique<RigCache>(*store_, metrics_);
+    context_ = ApiContext{&config_, store_.get(), trainer_.get(), rigs_.get(), metrics_};
+    HttpServerOptions h;
+    h.threads = 4;
+    h.access_log = false;
+    server_ = std::make_unique<HttpServer>(h, metrics_);
+    RegisterModelRoutes(*server_, context_);
+    RegisterRigRoutes(*server_, context_);
+    REQUIRE(server_->Bind("127.0.0.1", 0).ok());
+    thread_ = std::thread([this] { (void)server_->Listen(); });
+  }
+
+  std::string dir_;
+  ServeConfig config_;
+  std::unique_ptr<storage::Store> store_;
+  std::shared_ptr<Metrics> metrics_;
+  std::unique_ptr<Trainer> trainer_;
+  std::unique_ptr<RigCache> rigs_;
+  ApiContext context_;
+  std::unique_ptr<HttpServer> server_;
+  std::thread thread_;
+};
+
+// A small synthetic rig (IPD 6.5): smile, jaw, stretch and frown shapes acting on the
+// mouth points. `tag` changes the name, so each test registers its own rig.
+json SyntheticRig(const std::string& tag) {
+  auto v = [](double x, double y, double z) { return json::array({x, y, z}); };
+  return {
+      {"name", "synthetic-" + tag},
+      {"units", "cm"},
+      {"control_points",
+       {{"upper_lip", v(0, -4.30, 0.5)},
+        {"lower_lip", v(0, -4.32, 0.5)},
+        {"mouth_corner_left", v(2.3, -4.40, 0)},
+        {"mouth_corner_right", v(-2.3, -4.40, 0)},
+        {"pupil_left", v(3.25, 2.6, 0)},
+        {"pupil_right", v(-3.25, 2.6, 0)}}},
+      {"blendshapes",
+       json::array(
+           {{{"name", "mouthSmileLeft"},
+             {"source_name", "mouthSmile_L"},
+             {"deltas", {{"mouth_corner_left", v(0.6, 0.9, -0.3)}}}},
+            {{"name", "mouthSmileRight"},
+             {"source_name", "mouthSmile_R"},
+             {"deltas", {{"mouth_corner_right", v(-0.6, 0.9, -0.3)}}}},
+            {{"name", "jawOpen"},
+             {"deltas",
+              {{"lower_lip", v(0, -1.6, -0.4)},
+               {"mouth_corner_left", v(-0.1, -0.4, 0)},
+               {"mouth_corner_right", v(0.1, -0.4, 0)}}}},
+            {{"name", "mouthStretchLeft"}, {"deltas", {{"mouth_corner_left", v(0.5, -0.4, 0)}}}},
+            {{"name", "mouthFrownLeft"}, {"deltas", {{"mouth_corner_left", v(0.1, -0.6, 0)}}}},
+            {{"name", "mouthUpperUpLeft"}, {"deltas", {{"upper_lip", v(0, 0.3, 0)}}}}})}};
+}
+
+// The features of a rig at named weights (through core, as the oracle).
+json FeaturesAt(const json& rig, const std::vector<std::pair<std::string, double>>& weights) {
+  auto parsed = ParseCompactRig(rig.dump());
+  REQUIRE(parsed);
+  auto w = WeightsFromNames(*parsed, weights);
+  REQUIRE(w);
+  auto f = RigFeatures(*parsed, *w);
+  REQUIRE(f);
+  return {
+      {"lip_corner_angle", (*f)(0)}, {"lip_corner_extension", (*f)(1)}, {"dental_show", (*f)(2)}};
+}
+
+struct Reply {
+  int status = 0;
+  std::string content_type;
+  std::string location;
+  std::string text;
+  json body;
+};
+
+Reply From(const httplib::Result& r) {
+  REQUIRE(r);
+  Reply out;
+  out.status = r->status;
+  out.content_type = r->get_header_value("Content-Type");
+  out.location = r->get_header_value("Location");
+  out.text = r->body;
+  out.body = json::parse(r->body, nullptr, false);
+  return out;
+}
+
+Reply PostJson(const std::string& path, const json& body) {
+  return From(Service::Get().Client().Post(path.c_str(), body.dump(), "application/json"));
+}
+Reply PostBytes(const std::string& path, const std::string& bytes, const char* type) {
+  return From(Service::Get().Client().Post(path.c_str(), bytes, type));
+}
+Reply GetPath(const std::string& path) { return From(Service::Get().Client().Get(path.c_str())); }
+Reply DeletePath(const std::string& path) {
+  return From(Service::Get().Client().Delete(path.c_str()));
+}
+
+// The first errors[].path of a problem body.
+std::string FirstErrorPath(const Reply& r) {
+  if (!r.body.is_object() || !r.body.contains("errors") || r.body["errors"].empty()) return "?";
+  return r.body["errors"][0]["path"].get<std::string>();
+}
+
+bool IsProblem(const Reply& r, int status) {
+  return r.status == status && r.content_type.rfind("application/problem+json", 0) == 0 &&
+         r.body.is_object() && r.body.value("status", 0) == status;
+}
+
+// Scaled-units distance on the demo model (the default 4×4×4 sweep: ranges 24, 0.18, 0.24).
+double MaxScaledError(const json& a, const json& b) {
+  const double scale[3] = {24.0, 0.18, 0.24};
+  const char* names[3] = {"lip_corner_angle", "lip_corner_extension", "dental_show"};
+  double e = 0.0;
+  for (int i = 0; i < 3; ++i) {
+    e = std::max(e, std::abs(a[names[i]].get<double>() - b[names[i]].get<double>()) / scale[i]);
+  }
+  return e;
+}
+
+std::string Register(const json& rig) {
+  Reply r = PostJson("/v1/rigs", rig);
+  REQUIRE((r.status == 201 || r.status == 200));
+  return r.body["id"].get<std::string>();
+}
+
+TEST_CASE("rig routes: register, re-register, get, list, delete", "[rig_routes]") {
+  const json rig = SyntheticRig("crud");
+  Reply created = PostJson("/v1/rigs", rig);
+  INFO(created.text);
+  REQUIRE(created.status == 201);
+  const std::string id = created.body["id"].get<std::string>();
+  CHECK(id.size() == 4 + 16);
+  CHECK(id.rfind("rig_", 0) == 0);
+  CHECK(created.location == "/v1/rigs/" + id);
+  CHECK(created.body["name"] == "synthetic-crud");
+  CHECK(created.body["format"] == "json");
+  CHECK(created.body["blendshapes"].size() == 6);
+  CHECK(created.body["source_names"]["mouthSmileLeft"] == "mouthSmile_L");
+  CHECK_FALSE(created.body["source_names"].contains("jawOpen"));
+  CHECK(created.body["up"] == json::array({0.0, 1.0, 0.0}));
+  CHECK(MaxScaledError(created.body["neutral"], FeaturesAt(rig, {})) < 1e-12);
+
+  // Identical content: 200 with the same rig, no Location.
+  Reply again = PostJson("/v1/rigs", rig);
+  CHECK(again.status == 200);
+  CHECK(again.body == created.body);
+  CHECK(again.location.empty());
+
+  Reply got = GetPath("/v1/rigs/" + id);
+  CHECK(got.status == 200);
+  CHECK(got.body == created.body);
+
+  Reply list = GetPath("/v1/rigs");
+  REQUIRE(list.status == 200);
+  bool listed = false;
+  std::string previous;
+  for (const json& r : list.body["rigs"]) {
+    CHECK(r["id"].get<std::string>() > previous);  // sorted by id
+    previous = r["id"].get<std::string>();
+    if (r["id"] == id) {
+      listed = true;
+      CHECK(r["blendshape_count"] == 6);
+      CHECK(r["format"] == "json");
+      CHECK(r["name"] == "synthetic-crud");
+    }
+  }
+  CHECK(listed);
+
+  // A fresh cache over the same store (a restart) serves the same rig.
+  RigCache fresh(Service::Get().store(), nullptr);
+  auto reloaded = fresh.Get(id);
+  REQUIRE(reloaded);
+  CHECK((*reloaded)->neutral == Service::Get().rigs().Get(id).value()->neutral);
+  CHECK(fresh.size() == 1);
+
+  CHECK(Service::Get().metrics().Render().find("smiled_rigs_cached") != std::string::npos);
+
+  CHECK(DeletePath("/v1/rigs/" + id).status == 204);
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id), 404));
+  CHECK(IsProblem(DeletePath("/v1/rigs/" + id), 404));
+  // Registering it again after the delete is a new registration.
+  CHECK(PostJson("/v1/rigs", rig).status == 201);
+}
+
+TEST_CASE("rig routes: unknown rigs are 404 on every route", "[rig_routes]") {
+  const json solve = {{"targets", json::array({FeaturesAt(SyntheticRig("x"), {})})}};
+  for (const char* raw : {"rig_0000000000000000", "no-such", "bad%20id"}) {
+    const std::string id = raw;
+    INFO(id);
+    CHECK(IsProblem(GetPath("/v1/rigs/" + id), 404));
+    CHECK(IsProblem(DeletePath("/v1/rigs/" + id), 404));
+    CHECK(IsProblem(PostJson("/v1/rigs/" + id + "/solve", solve), 404));
+    CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&count=1&seed=1"), 404));
+  }
+}
+
+TEST_CASE("rig routes: malformed rigs are 422 naming the field", "[rig_routes]") {
+  json missing = SyntheticRig("bad");
+  missing["control_points"].erase("pupil_left");
+  Reply r = PostJson("/v1/rigs", missing);
+  INFO(r.text);
+  CHECK(IsProblem(r, 422));
+  CHECK(FirstErrorPath(r).find("pupil_left") != std::string::npos);
+
+  json unknown = SyntheticRig("bad");
+  unknown["bogus"] = 1;
+  r = PostJson("/v1/rigs", unknown);
+  CHECK(IsProblem(r, 422));
+  CHECK(FirstErrorPath(r) == "bogus");
+
+  json bad_delta = SyntheticRig("bad");
+  bad_delta["blendshapes"][2]["deltas"]["lower_lip"] = json::array({0, "x", 0});
+  r = PostJson("/v1/rigs", bad_delta);
+  INFO(r.text);
+  CHECK(IsProblem(r, 422));
+  CHECK(FirstErrorPath(r).find("blendshapes[2]") != std::string::npos);
+
+  json no_shapes = SyntheticRig("bad");
+  no_shapes["blendshapes"] = json::array();
+  CHECK(IsProblem(PostJson("/v1/rigs", no_shapes), 422));
+
+  // Degenerate geometry (both pupils at one point): no neutral features.
+  json degenerate = SyntheticRig("bad");
+  degenerate["control_points"]["pupil_left"] = degenerate["control_points"]["pupil_right"];
+  CHECK(IsProblem(PostJson("/v1/rigs", degenerate), 422));
+
+  CHECK(IsProblem(PostBytes("/v1/rigs", "{not json", "application/json"), 400));
+  CHECK(IsProblem(PostBytes("/v1/rigs", "[1,2]", "application/json"), 422));
+  CHECK(IsProblem(PostBytes("/v1/rigs", "hello", "text/plain"), 415));
+  // Landmark parameters belong to GLB uploads.
+  CHECK(IsProblem(PostJson("/v1/rigs?upper_lip=3", SyntheticRig("bad")), 422));
+}
+
+TEST_CASE("rig routes: GLB uploads that are not rigs are 422", "[rig_routes]") {
+  const std::string landmarks =
+      "/v1/rigs?upper_lip=1&lower_lip=2&mouth_corner_left=3&pupil_left=0,0,0&pupil_right=1,0,0";
+  std::string random(4096, '\0');
+  std::uint64_t x = 88172645463325252ull;
+  for (char& c : random) {
+    x ^= x << 13;
+    x ^= x >> 7;
+    x ^= x << 17;
+    c = static_cast<char>(x & 0xff);
+  }
+  Reply r = PostBytes(landmarks, random, "model/gltf-binary");
+  INFO(r.text);
+  CHECK(IsProblem(r, 422));
+
+  // A GLB header that promises more than it has (truncated).
+  std::string truncated("glTF\x02\x00\x00\x00\x00\x10\x00\x00\x40\x00\x00\x00JSON{\"asset\"", 28);
+  r = PostBytes(landmarks, truncated, "model/gltf-binary");
+  INFO(r.text);
+  CHECK(IsProblem(r, 422));
+
+  // Missing required landmarks, a bad landmark, unknown parameters.
+  r = PostBytes("/v1/rigs?upper_lip=1", random, "model/gltf-binary");
+  CHECK(IsProblem(r, 422));
+  CHECK(r.body["errors"].size() == 4);
+  r = PostBytes(landmarks + "&mouth_corner_right=node:", random, "model/gltf-binary");
+  CHECK(IsProblem(r, 422));
+  CHECK(FirstErrorPath(r) == "query.mouth_corner_right");
+  CHECK(IsProblem(PostBytes(landmarks + "&eyes=2", random, "model/gltf-binary"), 422));
+}
+
+TEST_CASE("rig routes: solve reaches reachable targets exactly", "[rig_routes]") {
+  const json rig = SyntheticRig("solve");
+  const std::string id = Register(rig);
+  const std::vector<std::vector<std::pair<std::string, double>>> truths = {
+      {{"mouthSmileLeft", 0.6}, {"jawOpen", 0.2}},
+      {{"mouthSmileLeft", 0.3}, {"mouthStretchLeft", 0.4}, {"jawOpen", 0.5}},
+      {{"mouthFrownLeft", 0.7}},
+      {}};
+  json targets = json::array();
+  for (const auto& t : truths) targets.push_back(FeaturesAt(rig, t));
+  for (double regularization : {0.0, 0.001, 10.0}) {
+    INFO("regularization " << regularization);
+    Reply r = PostJson("/v1/rigs/" + id + "/solve",
+                       {{"targets", targets}, {"options", {{"regularization", regularization}}}});
+    INFO(r.text);
+    REQUIRE(r.status == 200);
+    REQUIRE(r.body["solutions"].size() == truths.size());
+    for (std::size_t i = 0; i < truths.size(); ++i) {
+      const json& s = r.body["solutions"][i];
+      CHECK(s["reachable"] == true);
+      CHECK(s["termination"] == "converged");
+      CHECK(MaxScaledError(s["achieved"], targets[i]) <= 1e-6);
+      CHECK(s["weights"].size() == 6);  // every blendshape of the rig
+      // The weights reproduce the achieved features.
+      std::vector<std::pair<std::string, double>> w;
+      for (auto it = s["weights"].begin(); it != s["weights"].end(); ++it) {
+        CHECK(it.value().get<double>() >= 0.0);
+        CHECK(it.value().get<double>() <= 1.0);
+        w.emplace_back(it.key(), it.value().get<double>());
+      }
+      CHECK(MaxScaledError(FeaturesAt(rig, w), s["achieved"]) <= 1e-9);
+    }
+  }
+
+  // A subset with a tied pair; shapes outside the subset stay at 0.
+  Reply sub = PostJson(
+      "/v1/rigs/" + id + "/solve",
+      {{"targets", json::array({FeaturesAt(rig, {{"mouthSmileLeft", 0.5}, {"jawOpen", 0.3}})})},
+       {"options",
+        {{"blendshapes", {"mouthSmileLeft", "mouthSmileRight", "jawOpen"}},
+         {"symmetric", json::array({{"mouthSmileLeft", "mouthSmileRight"}})},
+         {"max_iterations", 200}}}});
+  INFO(sub.text);
+  REQUIRE(sub.status == 200);
+  const json& w = sub.body["solutions"][0]["weights"];
+  CHECK(w["mouthSmileLeft"] == w["mouthSmileRight"]);
+  CHECK(w["mouthFrownLeft"] == 0.0);
+  CHECK(w["mouthStretchLeft"] == 0.0);
+
+  // The inline form answers the same.
+  Reply direct = PostJson("/v1/rigs/" + id + "/solve", {{"targets", targets}});
+  Reply in_line = PostJson("/v1/solve", {{"rig", rig}, {"targets", targets}});
+  CHECK(in_line.status == 200);
+  CHECK(in_line.body == direct.body);
+}
+
+TEST_CASE("rig routes: unreachable targets report the closest point", "[rig_routes]") {
+  const std::string id = Register(SyntheticRig("far"));
+  Reply r = PostJson(
+      "/v1/rigs/" + id + "/solve",
+      {{"targets",
+        json::array(
+            {{{"lip_corner_angle", 80.0}, {"lip_corner_extension", 1.5}, {"dental_show", 0.9}}})}});
+  INFO(r.text);
+  REQUIRE(r.status == 200);
+  const json& s = r.body["solutions"][0];
+  CHECK(s["reachable"] == false);
+  CHECK(s["residual"].get<double>() > 1.0);
+  CHECK(s["termination"] != "converged");
+}
+
+TEST_CASE("rig routes: invalid solve requests are 422 naming the field", "[rig_routes]") {
+  const json rig = SyntheticRig("invalid");
+  const std::string id = Register(rig);
+  const std::string path = "/v1/rigs/" + id + "/solve";
+  const json target = FeaturesAt(rig, {});
+  auto first_error = [&](const json& body) {
+    Reply r = PostJson(path, body);
+    INFO(r.text);
+    CHECK(IsProblem(r, 422));
+    return FirstErrorPath(r);
+  };
+  CHECK(first_error(
+            {{"targets", {target}},
+             {"options", {{"blendshapes", {"jawOpen", "mouthSmileLeft", "eyeBlinkLeft"}}}}}) ==
+        "options.blendshapes[2]");
+  CHECK(first_error({{"targets", {target}},
+                     {"options", {{"symmetric", json::array({{"mouthSmileLeft", "nope"}})}}}}) ==
+        "options.symmetric[0][1]");
+  CHECK(first_error({{"targets", {target}}, {"options", {{"w0", {{"nope", 0.5}}}}}}) ==
+        "options.w0.nope");
+  CHECK(first_error({{"targets", {target}}, {"options", {{"max_iterations", 0}}}}) ==
+        "options.max_iterations");
+  CHECK(first_error({{"targets", {target}}, {"options", {{"max_iterations", 1001}}}}) ==
+        "options.max_iterations");
+  CHECK(first_error({{"targets", {target}}, {"options", {{"regularization", -1}}}}) ==
+        "options.regularization");
+  CHECK(first_error({{"targets", {target}}, {"options", {{"speed", 1}}}}) == "options.speed");
+  CHECK(first_error({{"targets", json::array()}}) == "targets");
+  CHECK(first_error(json::object()) == "targets");
+  json extra = target;
+  extra["smile"] = 1;
+  CHECK(first_error({{"targets", {target, extra}}}) == "targets[1].smile");
+  json missing = target;
+  missing.erase("dental_show");
+  CHECK(first_error({{"targets", {missing}}}) == "targets[0].dental_show");
+  json too_many = {{"targets", json::array()}};
+  for (int i = 0; i < 1001; ++i) too_many["targets"].push_back(target);
+  CHECK(first_error(too_many) == "targets");
+  CHECK(first_error({{"targets", {target}}, {"extra", true}}) == "extra");
+  CHECK(IsProblem(PostBytes(path, "{", "application/json"), 400));
+  CHECK(IsProblem(PostBytes(path, "{}", "text/plain"), 415));
+
+  // Inline: the rig is checked with its own field prefix.
+  json broken = rig;
+  broken["control_points"].erase("upper_lip");
+  Reply r = PostJson("/v1/solve", {{"rig", broken}, {"targets", {target}}});
+  CHECK(IsProblem(r, 422));
+  CHECK(FirstErrorPath(r).rfind("rig.", 0) == 0);
+  CHECK(IsProblem(PostJson("/v1/solve", {{"targets", {target}}}), 422));
+}
+
+TEST_CASE("rig routes: rig smiles are deterministic for a seed", "[rig_routes]") {
+  const std::string id = Register(SyntheticRig("smiles"));
+  const std::string path = "/v1/rigs/" + id + "/smiles?level=High&count=5&seed=7";
+  Reply a = GetPath(path);
+  INFO(a.text);
+  REQUIRE(a.status == 200);
+  CHECK(a.body["rig"] == id);
+  CHECK(a.body["seed"] == 7);
+  CHECK(a.body["level"] == "High");
+  CHECK(a.body["model_version"].is_number_integer());
+  CHECK(a.body["params"].contains("r"));
+  REQUIRE(a.body["smiles"].size() == 5);
+  for (const json& s : a.body["smiles"]) {
+    CHECK(s["weights"].size() == 6);
+    CHECK(s.contains("point"));
+    CHECK(s.contains("achieved"));
+    CHECK(s["residual"].get<double>() >= 0.0);
+    if (s["reachable"] == true) CHECK(MaxScaledError(s["achieved"], s["point"]) <= 1e-6);
+  }
+  // Same seed: byte-identical, also once the rig is no longer cached and from a pinned
+  // model version.
+  CHECK(GetPath(path).text == a.text);
+  RigCache fresh(Service::Get().store(), nullptr);
+  REQUIRE(fresh.Get(id));
+  const std::string pinned =
+      path + "&model_version=" + std::to_string(a.body["model_version"].get<int>());
+  CHECK(GetPath(pinned).text == a.text);
+  // Another seed: other points.
+  CHECK(GetPath("/v1/rigs/" + id + "/smiles?level=High&count=5&seed=8").text != a.text);
+  // Seed chosen by the server is returned.
+  Reply chosen = GetPath("/v1/rigs/" + id + "/smiles?level=High");
+  REQUIRE(chosen.status == 200);
+  CHECK(chosen.body["seed"].is_number_unsigned());
+  CHECK(chosen.body["smiles"].size() == 1);
+
+  // Solve options through the query.
+  Reply sub = GetPath("/v1/rigs/" + id +
+                      "/smiles?level=High&count=3&seed=1&blendshapes=mouthSmileLeft,"
+                      "mouthSmileRight,jawOpen&symmetric=mouthSmileLeft~mouthSmileRight"
+                      "&regularization=0.01&max_iterations=100");
+  INFO(sub.text);
+  REQUIRE(sub.status == 200);
+  for (const json& s : sub.body["smiles"]) {
+    CHECK(s["weights"]["mouthSmileLeft"] == s["weights"]["mouthSmileRight"]);
+    CHECK(s["weights"]["mouthFrownLeft"] == 0.0);
+  }
+
+  // Errors.
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles"), 422));                 // no level
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=Ecstatic"), 422));  // unknown
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&count=0"), 422));
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&count=1001"), 422));
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&seed=-1"), 422));
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&frobnicate=1"), 422));
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&max_iterations=0"), 422));
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&regularization=-1"), 422));
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&model_version=999"), 404));
+  Reply unknown = GetPath("/v1/rigs/" + id + "/smiles?level=High&blendshapes=jawOpen,nope");
+  CHECK(IsProblem(unknown, 422));
+  CHECK(FirstErrorPath(unknown) == "query.blendshapes");
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&symmetric=jawOpen"), 422));
+}
+
+}  // namespace

@@ -1,0 +1,702 @@
+// Tests of server/storage: the SQLite store, its migrations, identity checks and group
+// commit (DESIGN §7, issues 6 and 8).
+#include <sqlite3.h>
+#include <stdlib.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+#include <catch2/catch.hpp>
+
+#include "server/simulate/simulate.h"
+#include "server/storage/migrations.h"
+#include "server/storage/store.h"
+#include "smiled/random.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using smiled::StatusCode;
+using namespace smiled::server::storage;
+
+// A fresh directory under /tmp, removed with everything in it at scope exit.
+class TempDir {
+ public:
+  TempDir() {
+    std::string tmpl = (fs::temp_directory_path() / "smiled-storage-XXXXXX").string();
+    char* p = mkdtemp(tmpl.data());
+    REQUIRE(p != nullptr);
+    path_ = p;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  std::string File(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  fs::path path_;
+};
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+void WriteAll(const std::string& path, const std::string& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+// Runs SQL on the file directly, outside the store (to craft foreign/newer databases).
+void RawExec(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  REQUIRE(sqlite3_open(path.c_str(), &db) == SQLITE_OK);
+  char* err = nullptr;
+  const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err);
+  INFO((err != nullptr ? err : ""));
+  sqlite3_free(err);
+  sqlite3_close(db);
+  REQUIRE(rc == SQLITE_OK);
+}
+
+std::int64_t RawInt(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  REQUIRE(sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  REQUIRE(sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr) == SQLITE_OK);
+  REQUIRE(sqlite3_step(st) == SQLITE_ROW);
+  const std::int64_t v = sqlite3_column_int64(st, 0);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return v;
+}
+
+StoreOptions Options(const std::string& path) {
+  StoreOptions o;
+  o.path = path;
+  o.synchronous = Synchronous::kNormal;  // tests: speed; FULL is the default
+  return o;
+}
+
+std::unique_ptr<Store> MustOpen(const StoreOptions& o) {
+  auto s = Store::Open(o);
+  if (!s) FAIL(s.error().ToString());
+  return std::move(*s);
+}
+
+Face MakeFace(const std::string& id, double angle = 0.0) {
+  Face f;
+  f.id = id;
+  f.label = "test " + id;
+  f.features = {angle, 0.4, 0.08};
+  return f;
+}
+
+Response MakeResponse(const std::string& id, const std::string& face, const std::string& who,
+                      std::int64_t quality, const std::string& intent = "happy") {
+  Response r;
+  r.id = id;
+  r.face_id = face;
+  r.participant_id = who;
+  r.quality = quality;
+  r.intent = intent;
+  r.created_at = "2026-12-12T10:15:00Z";
+  return r;
+}
+
+void SeedFaces(Store& store, int n) {
+  std::vector<Face> faces;
+  for (int i = 0; i < n; ++i) faces.push_back(MakeFace(fmt::format("f{:03}", i), i));
+  auto r = store.UpsertFaces(faces);
+  REQUIRE(r);
+  REQUIRE(r->created == n);
+}
+
+}  // namespace
+
+TEST_CASE("storage: a new database is migrated and reopens with its data", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  {
+    auto store = MustOpen(Options(path));
+    CHECK(store->open_report().created);
+    CHECK(store->open_report().migrations.from_version == 0);
+    CHECK(store->open_report().migrations.to_version == LatestSchemaVersion());
+    REQUIRE(store->open_report().migrations.applied.size() ==
+            static_cast<std::size_t>(LatestSchemaVersion()));
+    CHECK(store->open_report().migrations.applied[0] == "migrations/0001_init.sql");
+    SeedFaces(*store, 2);
+    REQUIRE(store->InsertResponses({MakeResponse("r1", "f000", "p1", 5)}));
+  }
+  CHECK(RawInt(path, "PRAGMA user_version") == LatestSchemaVersion());
+  CHECK(RawInt(path, "PRAGMA application_id") == kApplicationId);
+  CHECK((!fs::exists(path + "-wal") || fs::file_size(path + "-wal") == 0));  // checkpointed
+  {
+    auto store = MustOpen(Options(path));
+    CHECK_FALSE(store->open_report().created);
+    CHECK(store->open_report().migrations.applied.empty());
+    auto counts = store->GetCounts();
+    REQUIRE(counts);
+    CHECK(counts->faces == 2);
+    CHECK(counts->responses == 1);
+    auto face = store->GetFace("f000");
+    REQUIRE(face);
+    CHECK(face->aggregate.n == 1);
+    CHECK(face->aggregate.mean == 5.0);
+    CHECK(face->face.label == "test f000");
+  }
+  auto report = MigrateDatabase(Options(path));
+  REQUIRE(report);
+  CHECK(report->migrations.applied.empty());
+  CHECK(report->migrations.to_version == LatestSchemaVersion());
+}
+
+TEST_CASE("storage: embedded migrations are numbered 1..N", "[storage]") {
+  auto m = EmbeddedMigrations();
+  REQUIRE(m);
+  REQUIRE_FALSE(m->empty());
+  for (std::size_t i = 0; i < m->size(); ++i) CHECK((*m)[i].version == std::int64_t(i) + 1);
+}
+
+TEST_CASE("storage: a file that is not SQLite is refused and left unchanged", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  smiled::Rng rng = smiled::MakeRng(7);
+  std::string bytes(8192, '\0');
+  for (auto& ch : bytes) ch = static_cast<char>(rng() & 0xff);
+  WriteAll(path, bytes);
+  auto store = Store::Open(Options(path));
+  REQUIRE_FALSE(store);
+  CHECK(store.error().code() == StatusCode::kDataLoss);
+  CHECK_THAT(store.error().message(), Catch::Contains("not a SQLite database"));
+  CHECK(ReadAll(path) == bytes);
+  CHECK_FALSE(fs::exists(path + "-wal"));
+
+  SECTION("a truncated SQLite header too") {
+    WriteAll(path, std::string("SQLite format 3\0abc", 19));
+    auto again = Store::Open(Options(path));
+    REQUIRE_FALSE(again);
+    CHECK(again.error().code() == StatusCode::kDataLoss);
+    CHECK(ReadAll(path).size() == 19);
+  }
+}
+
+TEST_CASE("storage: a foreign SQLite database is refused and left unchanged", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("other.db");
+  RawExec(path,
+          "CREATE TABLE accounts (id INTEGER PRIMARY KEY, owner TEXT);"
+          "INSERT INTO accounts (owner) VALUES ('alice');");
+  const std::string before = ReadAll(path);
+  auto store = Store::Open(Options(path));
+  REQUIRE_FALSE(store);
+  CHECK(store.error().code() == StatusCode::kDataLoss);
+  CHECK_THAT(store.error().message(), Catch::Contains("another application"));
+  CHECK(ReadAll(path) == before);
+  CHECK(RawInt(path, "SELECT count(*) FROM accounts") == 1);
+}
+
+TEST_CASE("storage: a database from a newer smiled is refused", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  { MustOpen(Options(path)); }
+  RawExec(path, fmt::format("PRAGMA user_version = {}", LatestSchemaVersion() + 1));
+  const std::string before = ReadAll(path);
+  auto store = Store::Open(Options(path));
+  REQUIRE_FALSE(store);
+  CHECK(store.error().code() == StatusCode::kFailedPrecondition);
+  CHECK_THAT(store.error().message(), Catch::Contains("newer"));
+  CHECK(ReadAll(path) == before);
+}
+
+TEST_CASE("storage: a corrupt database is refused at open", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  {
+    auto store = MustOpen(Options(path));
+    SeedFaces(*store, 4);
+    std::vector<Response> batch;
+    for (int i = 0; i < 2000; ++i) {
+      batch.push_back(MakeResponse(fmt::format("r{:05}", i), fmt::format("f{:03}", i % 4),
+                                   fmt::format("p{}", i), 1 + i % 7));
+    }
+    REQUIRE(store->InsertResponses(batch));
+  }
+  std::string bytes = ReadAll(path);
+  REQUIRE(bytes.size() > 8 * 4096);
+  for (std::size_t i = 4 * 4096; i < 6 * 4096; ++i) bytes[i] = static_cast<char>(0xA5);
+  WriteAll(path, bytes);
+  auto store = Store::Open(Options(path));
+  REQUIRE_FALSE(store);
+  CHECK(store.error().code() == StatusCode::kDataLoss);
+  INFO(store.error().message());
+  CHECK(ReadAll(path) == bytes);
+}
+
+TEST_CASE("storage: a database in a missing or unwritable place is a clean error", "[storage]") {
+  SECTION("missing directory") {
+    auto store = Store::Open(Options("/nonexistent-smiled-dir/x/smiled.db"));
+    REQUIRE_FALSE(store);
+    CHECK(store.error().code() == StatusCode::kUnavailable);
+    CHECK_THAT(store.error().message(), Catch::Contains("does not exist"));
+  }
+  SECTION("a directory nobody can create files in (/proc, even as root)") {
+    auto store = Store::Open(Options("/proc/smiled-test.db"));
+    REQUIRE_FALSE(store);
+    CHECK(store.error().code() == StatusCode::kUnavailable);
+    CHECK_THAT(store.error().message(), Catch::Contains("writable"));
+  }
+  SECTION("the path is a directory") {
+    TempDir dir;
+    auto store = Store::Open(Options(dir.File("")));
+    REQUIRE_FALSE(store);
+    CHECK(store.error().code() == StatusCode::kUnavailable);
+  }
+}
+
+TEST_CASE("storage: options are validated", "[storage]") {
+  StoreOptions o;
+  CHECK(o.Validate().code() == StatusCode::kInvalidArgument);
+  o.path = "x.db";
+  CHECK(o.Validate().ok());
+  o.max_readers = 0;
+  CHECK(o.Validate().field() == "max_readers");
+  CHECK(ParseSynchronous("FULL").value() == Synchronous::kFull);
+  CHECK(ParseSynchronous("normal").value() == Synchronous::kNormal);
+  CHECK_FALSE(ParseSynchronous("OFF"));
+  CHECK(SynchronousName(Synchronous::kFull) == "FULL");
+}
+
+TEST_CASE("storage: faces upsert, get and list", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  auto r = store->UpsertFaces({MakeFace("b"), MakeFace("a", 8.0)});
+  REQUIRE(r);
+  CHECK(r->created == 2);
+  CHECK(r->updated == 0);
+  Face changed = MakeFace("a", 16.0);
+  changed.label = "renamed";
+  r = store->UpsertFaces({changed});
+  REQUIRE(r);
+  CHECK(r->created == 0);
+  CHECK(r->updated == 1);
+  auto a = store->GetFace("a");
+  REQUIRE(a);
+  CHECK(a->face.label == "renamed");
+  CHECK(a->face.features.lip_corner_angle == 16.0);
+  CHECK(a->aggregate.n == 0);
+  CHECK_FALSE(a->face.created_at.empty());
+  auto list = store->ListFaces();
+  REQUIRE(list);
+  REQUIRE(list->size() == 2);
+  CHECK((*list)[0].face.id == "a");
+  CHECK((*list)[1].face.id == "b");
+  auto missing = store->GetFace("zzz");
+  REQUIRE_FALSE(missing);
+  CHECK(missing.error().code() == StatusCode::kNotFound);
+
+  Face bad = MakeFace("c");
+  bad.features.dental_show = std::nan("");
+  auto rb = store->UpsertFaces({MakeFace("d"), bad});
+  REQUIRE_FALSE(rb);
+  CHECK(rb.error().code() == StatusCode::kInvalidArgument);
+  CHECK(rb.error().field() == "faces[1].features.dental_show");
+  CHECK_FALSE(store->GetFace("d"));  // all-or-nothing
+}
+
+TEST_CASE("storage: responses are idempotent, conflicts and bad items fail the batch",
+          "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  SeedFaces(*store, 3);
+  const std::vector<Response> batch = {MakeResponse("u1", "f000", "p1", 6),
+                                       MakeResponse("u2", "f001", "p1", 2, "sad"),
+                                       MakeResponse("u3", "f000", "p2", 4, "neutral")};
+  auto first = store->InsertResponses(batch);
+  REQUIRE(first);
+  CHECK(first->accepted == 3);
+  CHECK(first->duplicates == 0);
+  const std::string fp = store->DataFingerprint().value();
+
+  SECTION("a replay counts duplicates and changes nothing") {
+    auto replay = store->InsertResponses(batch);
+    REQUIRE(replay);
+    CHECK(replay->accepted == 0);
+    CHECK(replay->duplicates == 3);
+    CHECK(store->GetCounts()->responses == 3);
+    CHECK(store->DataFingerprint().value() == fp);
+    auto f0 = store->GetFace("f000");
+    REQUIRE(f0);
+    CHECK(f0->aggregate.n == 2);
+    CHECK(f0->aggregate.mean == 5.0);
+  }
+  SECTION("a partial replay stores only the new ones") {
+    auto mixed = store->InsertResponses({batch[1], MakeResponse("u4", "f002", "p3", 7)});
+    REQUIRE(mixed);
+    CHECK(mixed->accepted == 1);
+    CHECK(mixed->duplicates == 1);
+    CHECK(store->GetCounts()->responses == 4);
+    CHECK(store->DataFingerprint().value() != fp);
+  }
+  SECTION("same id, different content: AlreadyExists naming the index, nothing stored") {
+    Response changed = batch[1];
+    changed.quality = 3;
+    auto conflict = store->InsertResponses({MakeResponse("u5", "f002", "p3", 7), changed});
+    REQUIRE_FALSE(conflict);
+    CHECK(conflict.error().code() == StatusCode::kAlreadyExists);
+    CHECK(conflict.error().field() == "responses[1].id");
+    CHECK_THAT(conflict.error().message(), Catch::Contains("quality"));
+    CHECK(store->GetCounts()->responses == 3);
+    CHECK(store->GetFace("f002")->aggregate.n == 0);
+  }
+  SECTION("unknown face: InvalidArgument naming the index, nothing stored") {
+    auto bad = store->InsertResponses({MakeResponse("u6", "f002", "p3", 7),
+                                       MakeResponse("u7", "f001", "p3", 7),
+                                       MakeResponse("u8", "nope", "p3", 7)});
+    REQUIRE_FALSE(bad);
+    CHECK(bad.error().code() == StatusCode::kInvalidArgument);
+    CHECK(bad.error().field() == "responses[2].face_id");
+    CHECK_THAT(bad.error().message(), Catch::Contains("nope"));
+    CHECK(store->GetCounts()->responses == 3);
+    CHECK(store->DataFingerprint().value() == fp);
+    CHECK(store->GetFace("f002")->aggregate.n == 0);
+  }
+  SECTION("an absurd quality is refused, not overflowed") {
+    auto huge = store->InsertResponses({MakeResponse("u10", "f002", "p3", 1LL << 40)});
+    REQUIRE_FALSE(huge);
+    CHECK(huge.error().field() == "responses[0].quality");
+  }
+  SECTION("a duplicate id inside one batch counts once") {
+    auto twice = store->InsertResponses(
+        {MakeResponse("u9", "f002", "p3", 7), MakeResponse("u9", "f002", "p3", 7)});
+    REQUIRE(twice);
+    CHECK(twice->accepted == 1);
+    CHECK(twice->duplicates == 1);
+  }
+  SECTION("an empty batch is fine") {
+    auto none = store->InsertResponses({});
+    REQUIRE(none);
+    CHECK(none->accepted == 0);
+  }
+}
+
+TEST_CASE("storage: aggregates equal a recomputation from the raw responses", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  auto store = MustOpen(Options(path));
+  auto sim = smiled::server::simulate::Simulate();
+  REQUIRE(sim);
+  REQUIRE(store->UpsertFaces(sim->faces));
+  // Uneven batches, so per-batch merges (Chan et al.) are exercised.
+  smiled::Rng rng = smiled::MakeRng(99);
+  std::size_t at = 0;
+  while (at < sim->responses.size()) {
+    const std::size_t n =
+        std::min<std::size_t>(1 + smiled::UniformIndex(rng, 400), sim->responses.size() - at);
+    std::vector<Response> batch(sim->responses.begin() + static_cast<std::ptrdiff_t>(at),
+                                sim->responses.begin() + static_cast<std::ptrdiff_t>(at + n));
+    auto r = store->InsertResponses(batch);
+    REQUIRE(r);
+    REQUIRE(r->accepted == static_cast<std::int64_t>(n));
+    at += n;
+  }
+  // Recompute from the raw rows (two-pass, in long double).
+  std::map<std::string, std::vector<std::int64_t>> scores;
+  std::map<std::string, std::map<std::string, std::int64_t>> intents;
+  for (const auto& r : sim->responses) {
+    scores[r.face_id].push_back(r.quality);
+    ++intents[r.face_id][r.intent];
+  }
+  auto snap = store->ReadTrainingSnapshot();
+  REQUIRE(snap);
+  CHECK(snap->responses == 10000);
+  CHECK(RawInt(path, "SELECT count(*) FROM responses") == 10000);
+  REQUIRE(snap->faces.size() == 64);
+  for (const auto& f : snap->faces) {
+    const auto& xs = scores[f.face.id];
+    long double sum = 0;
+    for (auto x : xs) sum += static_cast<long double>(x);
+    const long double mean = sum / static_cast<long double>(xs.size());
+    long double ss = 0;
+    for (auto x : xs)
+      ss += (static_cast<long double>(x) - mean) * (static_cast<long double>(x) - mean);
+    const double var = static_cast<double>(ss / static_cast<long double>(xs.size() - 1));
+    INFO(f.face.id);
+    CHECK(f.aggregate.n == static_cast<std::int64_t>(xs.size()));
+    CHECK(f.aggregate.mean == Approx(static_cast<double>(mean)).epsilon(1e-13));
+    CHECK(f.aggregate.variance() == Approx(var).epsilon(1e-12));
+    CHECK(f.aggregate.se() ==
+          Approx(std::sqrt(var / static_cast<double>(xs.size()))).epsilon(1e-12));
+    CHECK(f.aggregate.intents == intents[f.face.id]);
+    auto core = f.aggregate.ToAggregate();
+    REQUIRE(core);
+    CHECK(core->n() == f.aggregate.n);
+  }
+  // Same data inserted in another order: the same fingerprint.
+  TempDir dir2;
+  auto other = MustOpen(Options(dir2.File("smiled.db")));
+  REQUIRE(other->UpsertFaces(sim->faces));
+  std::vector<Response> reversed(sim->responses.rbegin(), sim->responses.rend());
+  REQUIRE(other->InsertResponses(reversed));
+  CHECK(other->DataFingerprint().value() == snap->fingerprint);
+}
+
+TEST_CASE("storage: concurrent submitters share transactions (group commit)", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  SeedFaces(*store, 16);
+  constexpr int kThreads = 8;
+  constexpr int kBatches = 200;
+  constexpr int kPerBatch = 5;
+  std::atomic<std::int64_t> accepted{0};
+  std::atomic<int> failures{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      for (int b = 0; b < kBatches; ++b) {
+        std::vector<Response> batch;
+        for (int i = 0; i < kPerBatch; ++i) {
+          batch.push_back(MakeResponse(fmt::format("t{}-b{}-i{}", t, b, i),
+                                       fmt::format("f{:03}", (t + b + i) % 16),
+                                       fmt::format("p{}", t), 1 + (b + i) % 7));
+        }
+        auto r = store->InsertResponses(std::move(batch));
+        if (r) {
+          accepted += r->accepted;
+        } else {
+          ++failures;
+        }
+      }
+    });
+  }
+  for (auto& th : threads) th.join();
+  CHECK(failures == 0);
+  CHECK(accepted == kThreads * kBatches * kPerBatch);
+  CHECK(store->GetCounts()->responses == kThreads * kBatches * kPerBatch);
+  const auto stats = store->writer_stats();
+  CHECK(stats.jobs_succeeded == 1 + kThreads * kBatches);  // + the face upsert
+  CHECK(stats.transactions < stats.jobs_submitted);
+  CHECK(stats.max_jobs_in_transaction > 1);
+  INFO("transactions " << stats.transactions << " for " << stats.jobs_submitted << " jobs");
+  CHECK(stats.failed_transactions == 0);
+}
+
+TEST_CASE("storage: a failing job in a group does not spoil the others", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  SeedFaces(*store, 2);
+  std::vector<std::thread> threads;
+  std::atomic<int> ok{0}, bad{0};
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&, t] {
+      for (int b = 0; b < 50; ++b) {
+        const bool poison = (b % 5 == 0);
+        auto r = store->InsertResponses(
+            {MakeResponse(fmt::format("g{}-{}", t, b), "f000", "p", 3),
+             MakeResponse(fmt::format("h{}-{}", t, b), poison ? "missing" : "f001", "p", 4)});
+        if (r) {
+          ++ok;
+        } else {
+          REQUIRE(r.error().code() == StatusCode::kInvalidArgument);
+          ++bad;
+        }
+      }
+    });
+  }
+  for (auto& th : threads) th.join();
+  CHECK(ok == 8 * 40);
+  CHECK(bad == 8 * 10);
+  CHECK(store->GetCounts()->responses == 2 * 8 * 40);
+  CHECK(store->GetFace("f000")->aggregate.n == 8 * 40);
+}
+
+TEST_CASE("storage: a full disk answers Unavailable and acknowledges nothing", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  {
+    auto store = MustOpen(Options(path));
+    SeedFaces(*store, 4);
+  }
+  const std::int64_t pages = RawInt(path, "PRAGMA page_count");
+  StoreOptions o = Options(path);
+  o.max_page_count = pages + 2;  // a "disk" with two free pages
+  auto store = MustOpen(o);
+  std::vector<Response> big;
+  for (int i = 0; i < 3000; ++i) {
+    big.push_back(MakeResponse(fmt::format("{:036}", i), fmt::format("f{:03}", i % 4),
+                               fmt::format("participant-{}", i), 1 + i % 7));
+  }
+  auto r = store->InsertResponses(big);
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code() == StatusCode::kUnavailable);
+  CHECK_THAT(r.error().message(), Catch::Contains("full"));
+  CHECK(store->GetCounts()->responses == 0);
+  CHECK(store->GetFace("f000")->aggregate.n == 0);
+  CHECK(store->writer_stats().failed_transactions == 1);
+  // The store stays usable: a small write fits.
+  auto small = store->InsertResponses({MakeResponse("s1", "f000", "p", 5)});
+  REQUIRE(small);
+  CHECK(small->accepted == 1);
+  store->Close();
+  CHECK(RawInt(path, "SELECT count(*) FROM responses") == 1);
+}
+
+TEST_CASE("storage: survey next is the least-rated face the participant has not rated",
+          "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  SeedFaces(*store, 3);  // f000 f001 f002
+  auto next = store->SurveyNext("p1");
+  REQUIRE(next);
+  REQUIRE(next->has_value());
+  CHECK((*next)->face.id == "f000");  // all at n=0: smallest id
+  REQUIRE(store->InsertResponses({MakeResponse("a", "f000", "p2", 5),
+                                  MakeResponse("b", "f001", "p2", 5),
+                                  MakeResponse("c", "f001", "p3", 5)}));
+  // n: f000=1, f001=2, f002=0
+  CHECK(store->SurveyNext("p1").value()->face.id == "f002");
+  REQUIRE(store->InsertResponses({MakeResponse("d", "f002", "p1", 5)}));
+  // p1 rated f002; least-rated of the rest is f000 (n=1)
+  CHECK(store->SurveyNext("p1").value()->face.id == "f000");
+  CHECK(store->SurveyNext("p1").value()->aggregate.n == 1);
+  REQUIRE(store->InsertResponses(
+      {MakeResponse("e", "f000", "p1", 5), MakeResponse("f", "f001", "p1", 5)}));
+  auto done = store->SurveyNext("p1");
+  REQUIRE(done);
+  CHECK_FALSE(done->has_value());
+  CHECK(store->SurveyNext("p2").value()->face.id == "f002");
+}
+
+TEST_CASE("storage: models round trip and survive a reopen", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("smiled.db");
+  {
+    auto store = MustOpen(Options(path));
+    CHECK_FALSE(store->LatestModel().value().has_value());
+    auto v1 = store->SaveModel({0, "", "fp-1", R"({"k":2})"});
+    REQUIRE(v1);
+    CHECK(*v1 == 1);
+    auto v2 = store->SaveModel({0, "2026-01-01T00:00:00Z", "fp-2", R"({"k":4})"});
+    REQUIRE(v2);
+    CHECK(*v2 == 2);
+    auto taken = store->SaveModel({2, "", "fp-x", "{}"});
+    REQUIRE_FALSE(taken);
+    CHECK(taken.error().code() == StatusCode::kAlreadyExists);
+    auto v10 = store->SaveModel({10, "", "fp-10", R"({"k":3})"});
+    REQUIRE(v10);
+    CHECK(*v10 == 10);
+  }
+  auto store = MustOpen(Options(path));
+  auto latest = store->LatestModel();
+  REQUIRE(latest);
+  REQUIRE(latest->has_value());
+  CHECK((*latest)->version == 10);
+  CHECK((*latest)->json == R"({"k":3})");
+  auto v2 = store->GetModel(2);
+  REQUIRE(v2);
+  CHECK(v2->created_at == "2026-01-01T00:00:00Z");
+  CHECK(v2->fingerprint == "fp-2");
+  CHECK(v2->json == R"({"k":4})");
+  auto list = store->ListModels();
+  REQUIRE(list);
+  REQUIRE(list->size() == 3);
+  CHECK((*list)[0].version == 1);
+  CHECK((*list)[2].version == 10);
+  CHECK((*list)[1].json_bytes == 7);
+  CHECK(store->GetModel(5).error().code() == StatusCode::kNotFound);
+  CHECK(store->SaveModel({0, "", "fp", "{}"}).value() == 11);
+}
+
+TEST_CASE("storage: rigs round trip, list and delete", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  const std::string glb("glTF\x02\x00\x00\x00\x00\xff binary", 18);
+  auto created = store->PutRig({"rig_b", "facecap", "glb", glb, ""});
+  REQUIRE(created);
+  CHECK(*created);
+  REQUIRE(store->PutRig({"rig_a", "compact", "compact-json", R"({"neutral":{}})", ""}));
+  auto replaced = store->PutRig({"rig_b", "facecap2", "glb", glb + "x", ""});
+  REQUIRE(replaced);
+  CHECK_FALSE(*replaced);
+  auto rig = store->GetRig("rig_b");
+  REQUIRE(rig);
+  CHECK(rig->name == "facecap2");
+  CHECK(rig->data == glb + "x");
+  CHECK(rig->data.size() == 19);
+  auto list = store->ListRigs();
+  REQUIRE(list);
+  REQUIRE(list->size() == 2);
+  CHECK((*list)[0].id == "rig_a");
+  CHECK((*list)[1].data_bytes == 19);
+  CHECK(store->DeleteRig("rig_b").ok());
+  CHECK(store->DeleteRig("rig_b").code() == StatusCode::kNotFound);
+  CHECK(store->GetRig("rig_b").error().code() == StatusCode::kNotFound);
+  CHECK(store->PutRig({"", "x", "glb", "", ""}).error().code() == StatusCode::kInvalidArgument);
+}
+
+TEST_CASE("storage: the trainer snapshot and fingerprint", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  auto empty = store->ReadTrainingSnapshot();
+  REQUIRE(empty);
+  CHECK(empty->faces.empty());
+  CHECK(empty->responses == 0);
+  SeedFaces(*store, 2);
+  const std::string fp0 = store->DataFingerprint().value();
+  CHECK(fp0 != empty->fingerprint);
+  REQUIRE(store->InsertResponses(
+      {MakeResponse("a", "f000", "p", 2), MakeResponse("b", "f000", "q", 6, "neutral")}));
+  auto snap = store->ReadTrainingSnapshot();
+  REQUIRE(snap);
+  CHECK(snap->responses == 2);
+  REQUIRE(snap->faces.size() == 2);
+  CHECK(snap->faces[0].aggregate.n == 2);
+  CHECK(snap->faces[0].aggregate.mean == 4.0);
+  CHECK(snap->faces[0].aggregate.variance() == 8.0);
+  CHECK(snap->faces[0].aggregate.se() == Approx(2.0));
+  CHECK(snap->faces[0].aggregate.intents.at("neutral") == 1);
+  CHECK(snap->faces[1].aggregate.n == 0);
+  CHECK(snap->fingerprint != fp0);
+  CHECK_THAT(snap->fingerprint, Catch::StartsWith("v1-r2-"));
+  // Moving a face changes the trainer input, hence the fingerprint; a label does not.
+  Face relabelled = MakeFace("f001", 1);
+  relabelled.label = "new label";
+  REQUIRE(store->UpsertFaces({relabelled}));
+  CHECK(store->DataFingerprint().value() == snap->fingerprint);
+  REQUIRE(store->UpsertFaces({MakeFace("f001", 12.0)}));
+  CHECK(store->DataFingerprint().value() != snap->fingerprint);
+}
+
+TEST_CASE("storage: calls after Close answer Unavailable", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  SeedFaces(*store, 1);
+  store->Close();
+  store->Close();  // idempotent
+  auto r = store->InsertResponses({MakeResponse("a", "f000", "p", 2)});
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code() == StatusCode::kUnavailable);
+  CHECK(store->GetCounts().error().code() == StatusCode::kUnavailable);
+}
+
+TEST_CASE("storage: FULL synchronous and a fixed clock", "[storage]") {
+  TempDir dir;
+  StoreOptions o = Options(dir.File("smiled.db"));
+  o.synchronous = Synchronous::kFull;
+  o.clock = [] { return std::chrono::system_clock::time_point(std::chrono::seconds(1772442000)); };
+  auto store = MustOpen(o);
+  SeedFaces(*store, 1);
+  CHECK(store->GetFace("f000")->face.created_at == "2026-03-02T09:00:00.000Z");
+  CHECK(FormatRfc3339(std::chrono::system_clock::time_point(std::chrono::milliseconds(1234))) ==
+        "1970-01-01T00:00:01.234Z");
+}
