@@ -20,5 +20,10 @@ function(smiled_target_defaults target)
   if(SMILED_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
+  # Under -fsanitize=address g++ 12 reports false -Wmaybe-uninitialized inside libstdc++'s
+  # <regex> (the instrumentation hides the initialisation); the release build keeps it.
+  if(SMILED_SANITIZE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
+  endif()
   smiled_target_sanitize(${target})
 endfunction()

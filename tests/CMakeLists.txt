@@ -61,6 +61,7 @@ if(SMILED_BUILD_FUZZ AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt
   add_subdirectory(fuzz)
 endif()
 
+
 # The format check: every C++ file of ours must be clang-formatted.
 find_program(CLANG_FORMAT clang-format)
 if(CLANG_FORMAT AND NOT SMILED_SANITIZE)

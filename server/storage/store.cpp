@@ -1,5 +1,9 @@
 #include "server/storage/store.h"
 
+#include <unistd.h>
+
+#include <cerrno>
+
 #include <sqlite3.h>
 
 #include <bit>
@@ -529,6 +533,17 @@ Result<std::unique_ptr<Store>> Store::Open(StoreOptions options) {
         Status::Unavailable(fmt::format("cannot open database '{}': it is a directory", path)));
   }
   if (Status st = CheckFileHeader(path); !st.ok()) return Unexpected(st);
+  // WAL needs the -wal and -shm files beside the database: say so plainly when the
+  // directory cannot be written (a read-only mount stops root too; access() reports it).
+  {
+    const fs::path dir = parent.empty() ? fs::path(".") : parent;
+    if (::access(dir.c_str(), W_OK) != 0 && (errno == EROFS || errno == EACCES)) {
+      return Unexpected(Status::Unavailable(fmt::format(
+          "cannot open database '{}': the directory '{}' is {}; smiled writes the database "
+          "and its -wal/-shm files there",
+          path, dir.string(), errno == EROFS ? "on a read-only filesystem" : "not writable")));
+    }
+  }
 
   OpenReport report;
   const bool exists_nonempty = fs::exists(path, ec) && fs::file_size(path, ec) > 0 && !ec;
