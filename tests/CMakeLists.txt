@@ -60,6 +60,11 @@ endif()
 if(SMILED_BUILD_FUZZ AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt")
   add_subdirectory(fuzz)
 endif()
+# The normal build runs the fuzz targets too (fuzz.run: a separate clang build tree).
+if(SMILED_BUILD_SERVER AND NOT SMILED_SANITIZE AND NOT SMILED_BUILD_FUZZ
+   AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/register.cmake")
+  include("${CMAKE_CURRENT_SOURCE_DIR}/fuzz/register.cmake")
+endif()
 
 
 # The format check: every C++ file of ours must be clang-formatted.

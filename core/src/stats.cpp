@@ -141,6 +141,23 @@ Status CheckWithinDf(double n_total, std::size_t k) {
   return Status::Ok();
 }
 
+struct Prepared {
+  AllMoments moments;
+  Pooled pooled;
+};
+
+// What ANOVA and the post-hoc tests share: validated moments, pooled sums, N > k.
+Result<Prepared> Prepare(std::span<const std::vector<double>> groups) {
+  auto moments = Moments(groups);
+  if (!moments) return Unexpected(moments.error());
+  Prepared out{std::move(*moments), {}};
+  out.pooled = Pool(groups, out.moments.groups);
+  if (Status s = CheckWithinDf(out.pooled.n_total, groups.size()); !s.ok()) {
+    return Unexpected(std::move(s));
+  }
+  return out;
+}
+
 Status ZeroWithinVariance(const Pooled& p) {
   if (p.all_identical) {
     return Status::OutOfRange(
@@ -364,12 +381,11 @@ Status AnovaOptions::Validate() const {
 Result<AnovaTable> OneWayAnova(std::span<const std::vector<double>> groups,
                                const AnovaOptions& options) {
   if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
-  auto moments = Moments(groups);
-  if (!moments) return Unexpected(moments.error());
-  const std::vector<GroupMoments>& m = moments->groups;
+  auto prepared = Prepare(groups);
+  if (!prepared) return Unexpected(prepared.error());
+  const std::vector<GroupMoments>& m = prepared->moments.groups;
+  const Pooled& pooled = prepared->pooled;
   const std::size_t k = groups.size();
-  const Pooled pooled = Pool(groups, m);
-  if (Status s = CheckWithinDf(pooled.n_total, k); !s.ok()) return Unexpected(std::move(s));
 
   AnovaTable t;
   t.method = options.method;
@@ -449,12 +465,11 @@ Status PosthocOptions::Validate() const {
 Result<PosthocTable> Posthoc(std::span<const std::vector<double>> groups,
                              const PosthocOptions& options) {
   if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
-  auto moments = Moments(groups);
-  if (!moments) return Unexpected(moments.error());
-  const std::vector<GroupMoments>& m = moments->groups;
+  auto prepared = Prepare(groups);
+  if (!prepared) return Unexpected(prepared.error());
+  const std::vector<GroupMoments>& m = prepared->moments.groups;
+  const Pooled& pooled = prepared->pooled;
   const std::size_t k = groups.size();
-  const Pooled pooled = Pool(groups, m);
-  if (Status s = CheckWithinDf(pooled.n_total, k); !s.ok()) return Unexpected(std::move(s));
 
   PosthocTable t;
   t.method = options.method;

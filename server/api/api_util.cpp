@@ -174,6 +174,14 @@ HttpResponse ValidationProblem(std::string detail, std::vector<FieldError> error
   return Problem(422, "Unprocessable Content", std::move(detail), std::move(errors));
 }
 
+HttpResponse WithProblemMembers(HttpResponse problem, const json& members) {
+  json body = json::parse(problem.body, nullptr, /*allow_exceptions=*/false);
+  if (!body.is_object() || !members.is_object()) return problem;
+  for (auto it = members.begin(); it != members.end(); ++it) body[it.key()] = it.value();
+  problem.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
+  return problem;
+}
+
 std::uint64_t FreshSeed() {
   static thread_local std::mt19937_64 engine{std::random_device{}()};
   return engine() & ((std::uint64_t{1} << 53) - 1);

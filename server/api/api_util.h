@@ -59,6 +59,9 @@ std::string Index(const std::string& prefix, std::size_t i);
 
 // 422 problem+json listing `errors`.
 HttpResponse ValidationProblem(std::string detail, std::vector<FieldError> errors);
+// `problem` (a problem+json response) with extension members added to its body
+// ("params", "levels", "training"; RFC 9457 §3.2). Members already present are replaced.
+HttpResponse WithProblemMembers(HttpResponse problem, const nlohmann::json& members);
 
 // A random seed below 2^53 (exact in JavaScript), for requests that give none.
 std::uint64_t FreshSeed();

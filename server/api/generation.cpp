@@ -2,9 +2,24 @@
 
 #include <fmt/format.h>
 
+#include "server/trainer/trainer_json.h"
+
 namespace smiled::server {
 
 using nlohmann::json;
+
+HttpResponse NoModelProblem(const Trainer& trainer) {
+  const TrainingStatus status = trainer.status();
+  std::string why = "no model has been published yet";
+  if (status.last_attempt && !status.last_attempt->reason.empty()) {
+    why += ": " + status.last_attempt->reason;
+  }
+  HttpResponse r =
+      WithProblemMembers(Problem(503, "No model", why, {}, "urn:smiled:problem:no-model"),
+                         {{"training", TrainingStatusToJson(status)}});
+  r.headers.emplace_back("Retry-After", "5");
+  return r;
+}
 
 Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Trainer& trainer) {
   auto version = QueryInt(request, "model_version", 1, std::numeric_limits<std::int64_t>::max());
@@ -21,16 +36,7 @@ Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Traine
     return *model;
   }
   auto current = trainer.Current();
-  if (!current) {
-    const TrainingStatus status = trainer.status();
-    std::string why = "no model has been published yet";
-    if (status.last_attempt && !status.last_attempt->reason.empty()) {
-      why += ": " + status.last_attempt->reason;
-    }
-    HttpResponse r = Problem(503, "No model", why, {}, "urn:smiled:problem:no-model");
-    r.headers.emplace_back("Retry-After", "5");
-    return Fail(std::move(r));
-  }
+  if (!current) return Fail(NoModelProblem(trainer));
   return current;
 }
 
@@ -38,16 +44,26 @@ Parsed<int> LevelFor(const HttpRequest& request, const Model& model) {
   auto level = request.Query("level");
   if (!level) return Fail(ValidationProblem("level is required", {{"query.level", "is required"}}));
   auto index = model.ResolveLevel(*level);
-  if (!index) return Fail(ProblemFromStatus(index.error().WithFieldPrefix("query")));
+  if (!index) {
+    return Fail(WithProblemMembers(ProblemFromStatus(index.error().WithFieldPrefix("query")),
+                                   {{"levels", model.labels()}}));
+  }
   return *index;
 }
 
 Parsed<PvlOverrides> OverridesFor(const HttpRequest& request, bool with_m) {
   PvlOverrides o;
   if (with_m) {
-    auto m = QueryInt(request, "m", 1, 1000000);
-    if (!m) return Fail(ProblemFromStatus(m.error()));
-    if (*m) o.m = static_cast<int>(**m);
+    if (auto m = request.Query("m"); m && *m == "auto") {
+      o.m_auto = true;
+    } else {
+      auto mv = QueryInt(request, "m", 1, 1000000);
+      if (!mv) {
+        return Fail(ValidationProblem(
+            "invalid m", {{"query.m", "must be 'auto' or an integer in [1, 1000000]"}}));
+      }
+      if (*mv) o.m = static_cast<int>(**mv);
+    }
   }
   auto n = QueryInt(request, "n", 1, 1000000);
   if (!n) return Fail(ProblemFromStatus(n.error()));
@@ -68,8 +84,13 @@ Parsed<PvlOverrides> OverridesFor(const HttpRequest& request, bool with_m) {
   return o;
 }
 
-json ParamsJson(const PvlParams& p) {
-  return {{"m", p.m}, {"r", p.r}, {"n", p.n}, {"t", p.t}, {"r_rule", p.r_auto ? "auto" : "fixed"}};
+json ParamsJson(const PvlParams& p, bool m_auto) {
+  return {{"m", p.m},
+          {"r", p.r},
+          {"n", p.n},
+          {"t", p.t},
+          {"r_rule", p.r_auto ? "auto" : "fixed"},
+          {"m_rule", m_auto ? "auto" : "fixed"}};
 }
 
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
@@ -83,6 +104,19 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
   if (!seed) return Fail(ProblemFromStatus(seed.error()));
   auto overrides = OverridesFor(request, /*with_m=*/true);
   if (!overrides) return Fail(overrides.error());
+  const bool m_auto = overrides->m_auto;
+  if (m_auto) {
+    auto m = (*model)->AutoM(*level, *overrides, kDefaultPrecisionFloor);
+    if (!m) {
+      const Status& s = m.error();
+      if (s.code() == StatusCode::kFailedPrecondition) {
+        return Fail(ValidationProblem(s.message(), {{"query.m", s.message()}}));
+      }
+      return Fail(ProblemFromStatus(s.WithFieldPrefix("query")));
+    }
+    overrides->m = *m;
+    overrides->m_auto = false;
+  }
   auto sampled = (*model)->Sample(*level, static_cast<std::size_t>(count->value_or(1)),
                                   seed->value_or(FreshSeed()), *overrides);
   if (!sampled) {
@@ -90,6 +124,9 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
     if (s.code() == StatusCode::kFailedPrecondition) {
       HttpResponse r = Problem(422, "Empty region", s.message(), {{"query.level", s.message()}},
                                "urn:smiled:problem:empty-region");
+      if (auto params = (*model)->Params(*level, *overrides)) {
+        r = WithProblemMembers(std::move(r), {{"params", ParamsJson(*params)}});
+      }
       return Fail(std::move(r));
     }
     if (s.code() == StatusCode::kInvalidArgument) {
@@ -97,6 +134,7 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
     }
     return Fail(ProblemFromStatus(s));
   }
+  sampled->m_auto = m_auto;
   return Generated{*model, std::move(*sampled)};
 }
 

@@ -17,11 +17,14 @@ namespace smiled::server {
 // Largest `count` of one request.
 inline constexpr std::int64_t kMaxCount = 1000;
 
+// 503 urn:smiled:problem:no-model with the "training" status and Retry-After.
+HttpResponse NoModelProblem(const Trainer& trainer);
+
 // `model_version` if given (404 when unknown), else the current model (503 no-model).
 Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Trainer& trainer);
 // The required `level` (a label or bin index; 422 listing the valid ones).
 Parsed<int> LevelFor(const HttpRequest& request, const Model& model);
-// m, r (number or "auto"), n, t from the query; `with_m` false ignores m.
+// m (number or "auto"), r (number or "auto"), n, t from the query; `with_m` false ignores m.
 Parsed<PvlOverrides> OverridesFor(const HttpRequest& request, bool with_m);
 
 struct Generated {
@@ -32,8 +35,8 @@ struct Generated {
 // region is a 422 "empty-region" problem carrying the parameters.
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer);
 
-// {"m","r","n","t","r_rule"} of the parameters used.
-nlohmann::json ParamsJson(const PvlParams& params);
+// {"m","r","n","t","r_rule","m_rule"} of the parameters used.
+nlohmann::json ParamsJson(const PvlParams& params, bool m_auto = false);
 
 }  // namespace smiled::server
 

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -233,6 +235,7 @@ class IngestRoutes {
     }
     std::vector<storage::Response> batch;
     std::vector<FieldError> errors;
+    std::vector<std::pair<std::size_t, std::string>> face_refs;  // (item, face_id)
     batch.reserve(it->size());
     for (std::size_t i = 0; i < it->size(); ++i) {
       const json& item = (*it)[i];
@@ -264,6 +267,7 @@ class IngestRoutes {
       };
       r.id = text("id", IsUuid, "must be a UUID (8-4-4-4-12 hex digits)");
       r.face_id = text("face_id", IsFaceId, "must match ^[A-Za-z0-9_-]{1,64}$");
+      if (!r.face_id.empty()) face_refs.emplace_back(i, r.face_id);
       r.participant_id =
           text("participant_id", IsParticipantId, "must match ^[A-Za-z0-9._:@-]{1,128}$");
       r.created_at = text("created_at", IsRfc3339, "must be an RFC 3339 date-time");
@@ -287,9 +291,25 @@ class IngestRoutes {
       }
       if (errors.size() == before) batch.push_back(std::move(r));
     }
+    // Unknown faces are listed with the other errors (the store checks again, atomically).
+    std::vector<std::string> face_ids;
+    face_ids.reserve(face_refs.size());
+    for (const auto& ref : face_refs) face_ids.push_back(ref.second);
+    auto missing = c_.store->MissingFaces(std::move(face_ids));
+    if (!missing) return ProblemFromStatus(missing.error());
+    if (!missing->empty()) {
+      const std::set<std::string> unknown(missing->begin(), missing->end());
+      for (const auto& [i, face_id] : face_refs) {
+        if (unknown.count(face_id) != 0) {
+          errors.push_back(
+              {Join(Index("responses", i), "face_id"), fmt::format("unknown face '{}'", face_id)});
+        }
+      }
+    }
     if (!errors.empty()) {
-      return ValidationProblem(
-          fmt::format("{} invalid field(s); nothing was stored", errors.size()), std::move(errors));
+      // The count first: the order of evaluation of the arguments is unspecified.
+      std::string detail = fmt::format("{} invalid field(s); nothing was stored", errors.size());
+      return ValidationProblem(std::move(detail), std::move(errors));
     }
     // The same id twice in one batch with different content is a conflict too.
     auto result = c_.store->InsertResponses(std::move(batch));

@@ -32,22 +32,6 @@ std::string WithTraining(const std::string& document, const TrainingStatus& stat
   return out;
 }
 
-HttpResponse NoModel(const Trainer& trainer) {
-  const TrainingStatus status = trainer.status();
-  std::string why = "no model has been published yet";
-  if (status.last_attempt && !status.last_attempt->reason.empty()) {
-    why += ": " + status.last_attempt->reason;
-  }
-  HttpResponse r = Problem(503, "No model", why, {}, "urn:smiled:problem:no-model");
-  json body = json::parse(r.body, nullptr, false);
-  if (body.is_object()) {
-    body["training"] = TrainingStatusToJson(status);
-    r.body = body.dump();
-  }
-  r.headers.emplace_back("Retry-After", "5");
-  return r;
-}
-
 class ModelRoutes {
  public:
   explicit ModelRoutes(const ApiContext& c) : c_(c) {}
@@ -55,7 +39,7 @@ class ModelRoutes {
   HttpResponse GetModel(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     auto model = c_.trainer->Current();
-    if (!model) return NoModel(*c_.trainer);
+    if (!model) return NoModelProblem(*c_.trainer);
     HttpResponse r = HttpResponse::Json(200, WithTraining(model->json(), c_.trainer->status()));
     r.headers.emplace_back("Cache-Control", "no-cache");
     return r;
@@ -113,12 +97,8 @@ class ModelRoutes {
     HttpResponse r =
         Problem(insignificant ? 409 : 503, insignificant ? "Insignificant" : "Training failed",
                 a.reason, {}, insignificant ? "urn:smiled:problem:insignificant" : "about:blank");
-    json body = json::parse(r.body, nullptr, false);
-    if (body.is_object()) {
-      body["training"] = TrainingStatusToJson(c_.trainer->status());
-      r.body = body.dump();
-    }
-    return r;
+    return WithProblemMembers(std::move(r),
+                              {{"training", TrainingStatusToJson(c_.trainer->status())}});
   }
 
   HttpResponse Tradeoff(const HttpRequest& req) const {
@@ -140,10 +120,12 @@ class ModelRoutes {
     auto overrides = OverridesFor(req, /*with_m=*/false);
     if (!overrides) return overrides.error();
     const int lo = static_cast<int>(m_min->value_or(1));
-    // Default m_max: the level's positives (beyond that every m keeps all), at least lo.
     int positives = 0;
     for (const ModelFace& f : (*model)->document().faces) positives += f.bin == *level ? 1 : 0;
-    const int hi = static_cast<int>(m_max->value_or(std::max(lo, std::min(positives, 1000))));
+    // Default m_max: the level's positives (beyond that every m keeps all), at least lo, and
+    // at most 100 values of m.
+    const int hi =
+        static_cast<int>(m_max->value_or(std::max(lo, std::min({positives, 1000, lo + 99}))));
     if (hi < lo) {
       return ValidationProblem("m_max < m_min", {{"query.m_max", "must be at least m_min"}});
     }
@@ -151,7 +133,8 @@ class ModelRoutes {
       return ValidationProblem("at most 100 values of m per request",
                                {{"query.m_max", "m_max - m_min must be below 100"}});
     }
-    auto result = (*model)->Tradeoff(*level, lo, hi, *overrides, floor->value_or(0.9));
+    auto result =
+        (*model)->Tradeoff(*level, lo, hi, *overrides, floor->value_or(kDefaultPrecisionFloor));
     if (!result) return ProblemFromStatus(result.error());
     json points = json::array();
     for (const TradeoffPoint& p : (*result)->curve) {
@@ -166,7 +149,7 @@ class ModelRoutes {
     return JsonReply(200, {{"model_version", (*model)->version()},
                            {"level", (*model)->labels()[static_cast<std::size_t>(*level)]},
                            {"params", {{"r", params.r}, {"n", params.n}, {"t", params.t}}},
-                           {"precision_floor", floor->value_or(0.9)},
+                           {"precision_floor", floor->value_or(kDefaultPrecisionFloor)},
                            {"folds", (*result)->folds},
                            {"points", std::move(points)},
                            {"auto_m", (*result)->auto_m ? json(*(*result)->auto_m) : json(nullptr)},
@@ -187,7 +170,7 @@ class ModelRoutes {
                            {"level", s.label},
                            {"level_index", s.level},
                            {"seed", s.seed},
-                           {"params", ParamsJson(s.params)},
+                           {"params", ParamsJson(s.params, s.m_auto)},
                            {"acceptance_rate", s.acceptance_rate},
                            {"points", std::move(points)}});
   }

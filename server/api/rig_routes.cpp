@@ -768,7 +768,7 @@ class RigRoutes {
                            {"level", s.label},
                            {"seed", s.seed},
                            {"rig", (*rig)->id},
-                           {"params", ParamsJson(s.params)},
+                           {"params", ParamsJson(s.params, s.m_auto)},
                            {"acceptance_rate", s.acceptance_rate},
                            {"smiles", std::move(smiles)}});
   }

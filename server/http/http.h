@@ -34,6 +34,9 @@ std::optional<Role> ParseRole(std::string_view name);
 // kNone is public, admin satisfies everything, ingest and client only themselves.
 bool RoleSatisfies(Role granted, Role required);
 
+// ASCII case-insensitive equality (header names, media types, auth schemes).
+bool EqualsIgnoreCase(std::string_view a, std::string_view b);
+
 struct HttpRequest {
   std::string method;  // "GET", "POST", ...
   std::string path;    // decoded path, no query

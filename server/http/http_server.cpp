@@ -85,15 +85,13 @@ int PollFd(int fd, short events, int timeout_ms) {
   }
 }
 
-bool EqualsIgnoreCase(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    if (std::tolower(static_cast<unsigned char>(a[i])) !=
-        std::tolower(static_cast<unsigned char>(b[i]))) {
-      return false;
-    }
-  }
-  return true;
+// application/x-www-form-urlencoded or multipart/form-data, with or without parameters.
+bool IsFormMediaType(std::string_view content_type) {
+  std::string_view media = content_type.substr(0, content_type.find(';'));
+  while (!media.empty() && (media.back() == ' ' || media.back() == '\t')) media.remove_suffix(1);
+  while (!media.empty() && (media.front() == ' ' || media.front() == '\t')) media.remove_prefix(1);
+  return EqualsIgnoreCase(media, "application/x-www-form-urlencoded") ||
+         EqualsIgnoreCase(media, "multipart/form-data");
 }
 
 bool IsInjectedHeader(std::string_view name) {
@@ -1082,6 +1080,13 @@ httplib::Server::HandlerResponse EdgeCore::Admit(const httplib::Request& req,
       return reject(Problem(
           413, "",
           fmt::format("the body is {} bytes; this route accepts at most {}", content_length, cap)));
+    }
+    // httplib would parse a form body into the query parameters; no route of ours takes one.
+    if (content_length > 0 && req.has_header("Content-Type") &&
+        IsFormMediaType(req.get_header_value("Content-Type"))) {
+      return reject(Problem(415, "",
+                            "form bodies are not accepted; send application/json (or, for "
+                            "POST /v1/rigs, model/gltf-binary)"));
     }
   } else {
     if (content_length > 0) return reject(Problem(413, "", "this route takes no request body"));

@@ -35,7 +35,9 @@ std::string Sanitize(std::string_view s, bool allow_colon) {
   return out;
 }
 
-std::string EscapeHelp(std::string_view s) {
+// Prometheus text-format escaping: backslash and newline always (HELP text), and the
+// double quote too inside label values.
+std::string Escape(std::string_view s, bool quote) {
   std::string out;
   out.reserve(s.size());
   for (char c : s) {
@@ -43,22 +45,7 @@ std::string EscapeHelp(std::string_view s) {
       out += "\\\\";
     } else if (c == '\n') {
       out += "\\n";
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
-std::string EscapeLabelValue(std::string_view s) {
-  std::string out;
-  out.reserve(s.size());
-  for (char c : s) {
-    if (c == '\\') {
-      out += "\\\\";
-    } else if (c == '\n') {
-      out += "\\n";
-    } else if (c == '"') {
+    } else if (quote && c == '"') {
       out += "\\\"";
     } else {
       out += c;
@@ -66,6 +53,9 @@ std::string EscapeLabelValue(std::string_view s) {
   }
   return out;
 }
+
+std::string EscapeHelp(std::string_view s) { return Escape(s, /*quote=*/false); }
+std::string EscapeLabelValue(std::string_view s) { return Escape(s, /*quote=*/true); }
 
 // `{a="1",b="2"}` (empty string for no labels); `extra` is appended (histogram `le`).
 std::string RenderLabels(const Labels& labels, std::string_view extra_name = {},

@@ -1,6 +1,7 @@
 #include "server/model/model.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <charconv>
 #include <cmath>
@@ -158,6 +159,12 @@ Result<SmilesResult> Model::Sample(int level, std::size_t count, std::uint64_t s
   return out;
 }
 
+Result<PvlParams> Model::Params(int level, const PvlOverrides& overrides) const {
+  auto runtime = Runtime(level, overrides);
+  if (!runtime) return Unexpected(runtime.error());
+  return (*runtime)->classifier.params();
+}
+
 Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& overrides) const {
   auto runtime = Runtime(level, overrides);
   if (!runtime) return Unexpected(runtime.error());
@@ -187,6 +194,17 @@ Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_m
     std::lock_guard lock(cache_mu_);
     if (auto it = tradeoff_cache_.find(key); it != tradeoff_cache_.end()) return it->second;
   }
+  static std::atomic<int> running{0};
+  if (running.fetch_add(1) >= kMaxConcurrentTradeoffs) {
+    running.fetch_sub(1);
+    return Unexpected(Status::Unavailable(
+        "another trade-off curve is being computed (one not yet cached costs seconds of CPU); "
+        "retry later"));
+  }
+  struct Release {
+    std::atomic<int>& n;
+    ~Release() { n.fetch_sub(1); }
+  } release{running};
   auto result = ComputeTradeoff(data_, level, t);
   if (!result) return Unexpected(result.error());
   auto shared = std::make_shared<const TradeoffResult>(std::move(*result));
@@ -194,6 +212,26 @@ Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_m
   if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
   tradeoff_cache_.emplace(key, shared);
   return shared;
+}
+
+Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precision_floor) const {
+  if (level < 0 || level >= static_cast<int>(defaults_.size())) {
+    return Unexpected(Status::InvalidArgument("level out of range", "level"));
+  }
+  int positives = 0;
+  for (const ModelFace& f : doc_.faces) positives += f.bin == level ? 1 : 0;
+  PvlOverrides o = overrides;
+  o.m.reset();
+  o.m_auto = false;
+  auto curve = Tradeoff(level, 1, std::clamp(positives, 1, kAutoMMax), o, precision_floor);
+  if (!curve) return Unexpected(curve.error());
+  if (!(*curve)->auto_m) {
+    return Unexpected(Status::FailedPrecondition(
+        fmt::format("m = auto: no m in 1..{} reaches hold-one-out precision {} for level {}",
+                    std::clamp(positives, 1, kAutoMMax), precision_floor,
+                    doc_.labels[static_cast<std::size_t>(level)])));
+  }
+  return *(*curve)->auto_m;
 }
 
 }  // namespace smiled::server

@@ -65,13 +65,18 @@ struct PvlOverrides {
   std::optional<int> n;
   std::optional<double> t;
   bool r_auto = false;  // r = auto requested explicitly (overrides a fixed default r)
-  bool empty() const { return !m && !r && !n && !t && !r_auto; }
+  bool m_auto = false;  // m = auto: resolved by Model::AutoM before sampling
+  bool empty() const { return !m && !r && !n && !t && !r_auto && !m_auto; }
 };
+
+// Default hold-one-out precision floor of m = auto and of GET /v1/model/tradeoff.
+inline constexpr double kDefaultPrecisionFloor = 0.9;
 
 struct SmilesResult {
   int level = 0;
   std::string label;
   PvlParams params;
+  bool m_auto = false;  // params.m was chosen by m = auto
   std::uint64_t seed = 0;
   std::vector<std::array<double, 3>> points;  // raw units
   double acceptance_rate = 0.0;
@@ -106,13 +111,25 @@ class Model {
   Result<SmilesResult> Sample(int level, std::size_t count, std::uint64_t seed,
                               const PvlOverrides& overrides) const;
 
+  // The parameters `overrides` resolve to for `level` (r = auto resolved). Errors: as Sample.
+  Result<PvlParams> Params(int level, const PvlOverrides& overrides) const;
+
   // Whether facial-space point `raw` (raw units) is in `level`'s positive region.
   Result<bool> Predict(int level, const double raw[3], const PvlOverrides& overrides) const;
 
-  // The precision–variety curve (DESIGN §4). Results are cached per arguments.
+  // The precision–variety curve (DESIGN §4). Results are cached per arguments. A cache
+  // miss costs up to seconds of CPU for wide m ranges, so at most
+  // kMaxConcurrentTradeoffs are computed at once in the process (over every Model): beyond
+  // that, Unavailable (a 503 + Retry-After), so tradeoff requests cannot hold every worker.
+  static constexpr int kMaxConcurrentTradeoffs = 1;
+  static constexpr int kAutoMMax = 100;  // m = auto searches 1..min(positives, this)
   Result<std::shared_ptr<const TradeoffResult>> Tradeoff(int level, int m_min, int m_max,
                                                          const PvlOverrides& overrides,
                                                          double precision_floor) const;
+  // m = auto (DESIGN §4): the largest-variety m in 1..min(positives, 100) whose hold-one-out
+  // precision is at least `precision_floor`, from the (cached) trade-off curve. Errors: as
+  // Tradeoff; FailedPrecondition when no m reaches the floor.
+  Result<int> AutoM(int level, const PvlOverrides& overrides, double precision_floor) const;
 
  private:
   struct LevelRuntime {

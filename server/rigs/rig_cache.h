@@ -72,7 +72,7 @@ class RigCache {
   };
   // Registers `rig` (uploaded as `format`). Errors: InvalidArgument naming the field when
   // ValidateRig fails or the neutral features are undefined (degenerate geometry);
-  // storage faults (Unavailable, ResourceExhausted).
+  // storage faults (Unavailable).
   Result<Registered> Register(const Rig& rig, std::string_view format);
 
   // The rig with this id, from the cache or the store. Errors: NotFound; DataLoss when

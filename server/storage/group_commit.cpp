@@ -48,7 +48,7 @@ std::future<Status> GroupCommitWriter::Submit(Job job) {
       return result;
     }
     if (queue_.size() >= options_.max_queued_jobs) {
-      done.set_value(Status::ResourceExhausted(
+      done.set_value(Status::Unavailable(
           fmt::format("the write queue is full ({} jobs waiting); retry later", queue_.size())));
       return result;
     }

@@ -38,7 +38,8 @@
 namespace smiled::server::storage {
 
 struct GroupCommitOptions {
-  // Submit() answers kResourceExhausted when this many jobs are already waiting.
+  // Submit() answers kUnavailable (a 503: retry later) when this many jobs are already
+  // waiting.
   std::size_t max_queued_jobs = 10000;
   // At most this many jobs share one transaction.
   std::size_t max_jobs_per_transaction = 1000;
@@ -69,7 +70,7 @@ class GroupCommitWriter {
   // Queues `job`. The future becomes ready after the transaction holding the job ended:
   // OK (committed), the job's own error (rolled back), or kUnavailable/kDataLoss (the
   // transaction failed; nothing committed). After Stop(): ready at once with kUnavailable;
-  // queue full: ready at once with kResourceExhausted.
+  // queue full: ready at once with kUnavailable.
   std::future<Status> Submit(Job job);
 
   // Submit + wait, carrying a value out of the job: `fn` fills the Result; its value is

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
 
 #include <sqlite3.h>
@@ -11,6 +12,7 @@
 #include <ctime>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <system_error>
 #include <utility>
 
@@ -403,14 +405,25 @@ Result<std::unique_ptr<Connection>> OpenConfigured(const StoreOptions& o, int fl
 // ---- options --------------------------------------------------------------------------
 
 std::string_view SynchronousName(Synchronous s) {
-  return s == Synchronous::kFull ? "FULL" : "NORMAL";
+  switch (s) {
+    case Synchronous::kFull:
+      return "FULL";
+    case Synchronous::kNormal:
+      return "NORMAL";
+    case Synchronous::kExtra:
+      return "EXTRA";
+  }
+  return "FULL";
 }
 
 Result<Synchronous> ParseSynchronous(std::string_view text) {
-  if (text == "full" || text == "FULL") return Synchronous::kFull;
-  if (text == "normal" || text == "NORMAL") return Synchronous::kNormal;
+  std::string upper(text);
+  for (char& c : upper) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  for (Synchronous s : {Synchronous::kFull, Synchronous::kNormal, Synchronous::kExtra}) {
+    if (upper == SynchronousName(s)) return s;
+  }
   return Unexpected(Status::InvalidArgument(
-      fmt::format("synchronous must be FULL or NORMAL, not '{}'", text), "synchronous"));
+      fmt::format("synchronous must be FULL, NORMAL or EXTRA, not '{}'", text), "synchronous"));
 }
 
 Status StoreOptions::Validate() const {
@@ -691,6 +704,24 @@ Result<FaceWithAggregate> Store::GetFace(const std::string& id) {
 
 Result<std::vector<FaceWithAggregate>> Store::ListFaces() {
   return Read<std::vector<FaceWithAggregate>>([](Connection& c) { return LoadFaces(c); });
+}
+
+Result<std::vector<std::string>> Store::MissingFaces(std::vector<std::string> ids) {
+  return Read<std::vector<std::string>>([&](Connection& c) -> Result<std::vector<std::string>> {
+    auto s = c.Prepare("SELECT 1 FROM faces WHERE id = ?1");
+    if (!s) return Unexpected(s.error());
+    std::vector<std::string> missing;
+    std::set<std::string> seen;
+    for (const std::string& id : ids) {
+      if (!seen.insert(id).second) continue;
+      (*s)->Reset();
+      (*s)->Bind(1, id);
+      auto row = (*s)->Step();
+      if (!row) return Unexpected(row.error());
+      if (!*row) missing.push_back(id);
+    }
+    return missing;
+  });
 }
 
 // ---- responses ------------------------------------------------------------------------

@@ -22,7 +22,7 @@
 //   kNotFound          Get* of a missing id
 //   kUnavailable       storage fault: disk full, I/O error, read-only file or directory,
 //                      database busy, store shut down. Nothing of the call was stored.
-//   kResourceExhausted the write queue is full
+//                      The write queue is full: kUnavailable too (retry later).
 //   kDataLoss          the file is not a smiled database, or is corrupt (at open)
 //   kFailedPrecondition the schema is newer than this binary (at open), or migrations are
 //                      pending and StoreOptions::migrate is false
@@ -60,9 +60,12 @@ enum class Synchronous {
   // (kill -9), but the last transactions may be lost on an OS crash or power loss (the
   // database stays consistent). Faster ingest.
   kNormal,
+  // FULL, and SQLite also syncs the directory where it matters (rollback journals; in WAL
+  // mode as durable as FULL). For file systems where that is wanted belt and braces.
+  kExtra,
 };
-std::string_view SynchronousName(Synchronous s);  // "FULL", "NORMAL"
-// "full"/"FULL"/"normal"/"NORMAL". Errors: kInvalidArgument naming the accepted values.
+std::string_view SynchronousName(Synchronous s);  // "FULL", "NORMAL", "EXTRA"
+// FULL, NORMAL or EXTRA in any case. Errors: kInvalidArgument naming the accepted values.
 Result<Synchronous> ParseSynchronous(std::string_view text);
 
 struct StoreOptions {
@@ -130,6 +133,9 @@ class Store {
   Result<FaceWithAggregate> GetFace(const std::string& id);
   // Every face with its aggregate, ordered by id.
   Result<std::vector<FaceWithAggregate>> ListFaces();
+  // The ids of `ids` that are not stored faces, in the order given, each once. A read:
+  // InsertResponses checks again inside its transaction.
+  Result<std::vector<std::string>> MissingFaces(std::vector<std::string> ids);
 
   // ---- responses --------------------------------------------------------------------
 

@@ -11,6 +11,8 @@ foreach(src IN LISTS bench_sources)
     target_link_libraries(${stem} PRIVATE smiled_server_lib)
   endif()
   target_compile_definitions(${stem} PRIVATE SMILED_RIGS_DIR="${SMILED_RIGS_DIR}")
+  # tests/ for the fixtures the benchmarks share with the unit tests ("core/sweep_fixture.h").
+  target_include_directories(${stem} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/..")
   smiled_target_defaults(${stem})
   list(APPEND bench_targets ${stem})
 endforeach()

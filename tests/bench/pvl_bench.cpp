@@ -1,8 +1,8 @@
 // Benchmarks of PVL (issue 4; DESIGN §4): sampling throughput of the exact cover sampler
 // vs naive box rejection, cover build time, predictions/s, trade-off curve time.
 //
-// The 64-face model: the default 4×4×4 sweep (DESIGN §2), minmax scaled, with a synthetic
-// deterministic mean rating
+// The 64-face model (tests/core/sweep_fixture.h): the default 4×4×4 sweep (DESIGN §2),
+// minmax scaled, with a synthetic deterministic mean rating
 //     rating = 2 + 0.11·angle + 7.3·(extension − 0.34) − 31·(dental − 0.13)²
 // (increasing with angle and extension, peaked in dental show) cut into 4 bins of 16 faces
 // by quartiles (None, Low, Medium, High = 0..3). PVL m = 8, n = 6, t = 0.3, r = auto
@@ -13,60 +13,40 @@
 // proposals), cells, build_ms.
 #include <benchmark/benchmark.h>
 
-#include <algorithm>
 #include <cstdio>
-#include <numeric>
 #include <vector>
 
+#include "core/sweep_fixture.h"
 #include "smiled/pvl.h"
 #include "smiled/sampler.h"
 #include "smiled/tradeoff.h"
 
 using namespace smiled;
+using smiled::test::SweepData;
 
 namespace {
-
-PvlDataset Sweep() {
-  const double angle[] = {-8, 0, 8, 16}, ext[] = {0.34, 0.40, 0.46, 0.52},
-               dental[] = {0.0, 0.08, 0.16, 0.24};
-  PvlDataset ds;
-  ds.features.resize(64, 3);
-  std::vector<double> rating;
-  int i = 0;
-  for (double a : angle)
-    for (double e : ext)
-      for (double d : dental) {
-        char id[16];
-        std::snprintf(id, sizeof id, "f%03d", i);
-        ds.ids.push_back(id);
-        ds.features.row(i) << a, e, d;
-        rating.push_back(2.0 + 0.11 * a + 7.3 * (e - 0.34) - 31.0 * (d - 0.13) * (d - 0.13));
-        ++i;
-      }
-  std::vector<int> order(64);
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](int a, int b) {
-    return rating[static_cast<size_t>(a)] != rating[static_cast<size_t>(b)]
-               ? rating[static_cast<size_t>(a)] < rating[static_cast<size_t>(b)]
-               : a < b;
-  });
-  ds.labels.assign(64, 0);
-  for (int k = 0; k < 64; ++k)
-    ds.labels[static_cast<size_t>(order[static_cast<size_t>(k)])] = k / 16;
-  ds.num_levels = 4;
-  ds.scaling = *Scaling::Fit(ScalingMethod::kMinMax, ds.features);
-  return ds;
-}
-
-const PvlData& SweepData() {
-  static const PvlData data = *PvlData::Create(Sweep());
-  return data;
-}
 
 PvlClassifier Classifier(int level, double r) {
   PvlOptions o;
   if (r > 0) o.r = r;
   return *PvlClassifier::Train(SweepData(), level, o);
+}
+
+// The timed loop of the sampling benchmarks: one `sample(so)` per iteration, with the seed
+// advanced each time; sets the samples_per_s and acceptance counters.
+template <typename SampleFn>
+void RunSampling(benchmark::State& state, SampleOptions so, SampleFn sample) {
+  std::size_t accepted = 0, proposals = 0;
+  for (auto _ : state) {
+    ++so.seed;
+    auto res = sample(so);
+    benchmark::DoNotOptimize(res->scaled.data());
+    accepted += res->accepted;
+    proposals += res->proposals;
+  }
+  state.counters["samples_per_s"] =
+      benchmark::Counter(static_cast<double>(accepted), benchmark::Counter::kIsRate);
+  state.counters["acceptance"] = static_cast<double>(accepted) / static_cast<double>(proposals);
 }
 
 // args: level, r×1000 (0 = auto)
@@ -76,17 +56,7 @@ void BM_SampleExact(benchmark::State& state) {
   const PvlCover cover = *PvlCover::Build(Classifier(level, r));
   SampleOptions so;
   so.count = 100'000;
-  std::size_t accepted = 0, proposals = 0;
-  for (auto _ : state) {
-    ++so.seed;
-    auto res = SampleExact(cover, so);
-    benchmark::DoNotOptimize(res->scaled.data());
-    accepted += res->accepted;
-    proposals += res->proposals;
-  }
-  state.counters["samples_per_s"] =
-      benchmark::Counter(static_cast<double>(accepted), benchmark::Counter::kIsRate);
-  state.counters["acceptance"] = static_cast<double>(accepted) / static_cast<double>(proposals);
+  RunSampling(state, so, [&](const SampleOptions& o) { return SampleExact(cover, o); });
   state.counters["cells"] =
       static_cast<double>(cover.stats().in_cells + cover.stats().boundary_cells);
   state.counters["accept_bound"] = cover.stats().acceptance_lower_bound;
@@ -100,17 +70,7 @@ void BM_SampleNaive(benchmark::State& state) {
   SampleOptions so;
   so.count = 2'000;
   so.max_attempts = 100'000'000;
-  std::size_t accepted = 0, proposals = 0;
-  for (auto _ : state) {
-    ++so.seed;
-    auto res = SampleNaive(clf, so);
-    benchmark::DoNotOptimize(res->scaled.data());
-    accepted += res->accepted;
-    proposals += res->proposals;
-  }
-  state.counters["samples_per_s"] =
-      benchmark::Counter(static_cast<double>(accepted), benchmark::Counter::kIsRate);
-  state.counters["acceptance"] = static_cast<double>(accepted) / static_cast<double>(proposals);
+  RunSampling(state, so, [&](const SampleOptions& o) { return SampleNaive(clf, o); });
 }
 BENCHMARK(BM_SampleNaive)->ArgsProduct({{0, 1, 2, 3}, {0, 400}})->Unit(benchmark::kMillisecond);
 

@@ -5,53 +5,18 @@
 #include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <cmath>
-#include <cstdio>
 #include <cstring>
-#include <numeric>
 #include <string>
 #include <vector>
 
 #include "smiled/sampler.h"
+#include "sweep_fixture.h"
 
 using namespace smiled;
+using smiled::test::Sweep;
+using smiled::test::SweepData;
 
 namespace {
-
-// The default 4×4×4 stimulus sweep (DESIGN §2), ids f000..f063, with 4 bins cut by
-// quartiles of a synthetic mean rating (increasing with angle and extension, peaked
-// dental show).
-PvlDataset Sweep() {
-  const double angle[] = {-8, 0, 8, 16}, ext[] = {0.34, 0.40, 0.46, 0.52},
-               dental[] = {0.0, 0.08, 0.16, 0.24};
-  PvlDataset ds;
-  ds.features.resize(64, 3);
-  std::vector<double> rating;
-  int i = 0;
-  for (double a : angle)
-    for (double e : ext)
-      for (double d : dental) {
-        char id[16];
-        std::snprintf(id, sizeof id, "f%03d", i);
-        ds.ids.push_back(id);
-        ds.features.row(i) << a, e, d;
-        rating.push_back(2.0 + 0.11 * a + 7.3 * (e - 0.34) - 31.0 * (d - 0.13) * (d - 0.13));
-        ++i;
-      }
-  std::vector<int> order(64);
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(),
-            [&](int a, int b) { return rating[a] != rating[b] ? rating[a] < rating[b] : a < b; });
-  ds.labels.assign(64, 0);
-  for (int k = 0; k < 64; ++k) ds.labels[static_cast<size_t>(order[k])] = k / 16;
-  ds.num_levels = 4;
-  ds.scaling = *Scaling::Fit(ScalingMethod::kMinMax, ds.features);
-  return ds;
-}
-
-const PvlData& SweepData() {
-  static const PvlData data = *PvlData::Create(Sweep());
-  return data;
-}
 
 PvlClassifier Train(int level, int m, double r, int n = 6, double t = 0.3) {
   PvlOptions o;

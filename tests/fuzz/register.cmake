@@ -11,7 +11,8 @@ if(NOT SMILED_BUILD_FUZZ)
              COMMAND sh "${CMAKE_CURRENT_LIST_DIR}/run-fuzz.sh" "${CMAKE_SOURCE_DIR}"
                      "${CMAKE_BINARY_DIR}/fuzz-build" "${SMILED_FUZZ_CLANGXX}"
                      "${SMILED_FUZZ_RUN_SECONDS}")
+    # It builds with SMILED_FUZZ_JOBS (default 2) compilers, so it claims two ctest slots.
     set_tests_properties(fuzz.run PROPERTIES LABELS fuzz TIMEOUT 3600 SKIP_RETURN_CODE 77
-                         ENVIRONMENT "SMILED_RIGS_DIR=${SMILED_RIGS_DIR}")
+                         PROCESSORS 2 ENVIRONMENT "SMILED_RIGS_DIR=${SMILED_RIGS_DIR}")
   endif()
 endif()

@@ -21,4 +21,12 @@ cmake -S "$src" -B "$bin" -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWith
   -DSMILED_FUZZ_SECONDS="$secs" >"$bin/configure.log" 2>&1 || { cat "$bin/configure.log"; exit 1; }
 cmake --build "$bin" --target smiled_fuzz -j "$jobs"
 rm -rf "$bin/fuzz-work"
-ctest --test-dir "$bin" -L '^fuzz$' --output-on-failure
+rc=0
+ctest --test-dir "$bin" -L '^fuzz$' --output-on-failure || rc=$?
+# One line a target: executions, rate and new corpus units (from libFuzzer's final stats).
+awk '/^[0-9]+\/[0-9]+ Test: / { t = $3 }
+     /^stat::number_of_executed_units:/ { n[t] = $2 }
+     /^stat::average_exec_per_sec:/ { r[t] = $2 }
+     /^stat::new_units_added:/ { u[t] = $2; print "fuzz.run: " t ": " n[t] " executions, " \
+       r[t] "/s, " u[t] " new units" }' "$bin/Testing/Temporary/LastTest.log" || true
+exit "$rc"

@@ -532,7 +532,14 @@ hcall POST /v1/responses -H 'Content-Type: text/plain' --data-binary @"$WORK/one
 expect_one_of 415 "text/plain body"
 hcall POST /v1/responses -H 'Content-Type: application/x-www-form-urlencoded' --data-binary @"$WORK/one.json"
 log "  form-urlencoded body -> $STATUS"
-expect_one_of "415 422" "form body"
+expect_one_of 415 "form body"
+hcall POST /v1/responses -H 'Content-Type: application/x-www-form-urlencoded' --data 'a=1&b=2'
+expect_one_of 415 "form fields"
+hcall POST /v1/rigs -H 'Content-Type: multipart/form-data; boundary=x' \
+  --data-binary $'--x\r\nContent-Disposition: form-data; name="a"\r\n\r\n1\r\n--x--\r\n'
+expect_one_of 415 "multipart body"
+hcall POST "/v1/responses?x=1" -H 'Content-Type: Application/X-WWW-Form-Urlencoded ; charset=utf-8' --data 'a=1'
+expect_one_of 415 "form body, mixed case, parameters"
 alive "content types"
 
 # ---- glTF uploads -------------------------------------------------------------------------------

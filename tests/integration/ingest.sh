@@ -59,6 +59,12 @@ check "422 lists responses[0].quality" jq -e '[.errors[].path] | index("response
 check "422 lists responses[0].intent" jq -e '[.errors[].path] | index("responses[0].intent")' <<<"$BODY" >/dev/null
 check "422 lists responses[0].created_at" jq -e '[.errors[].path] | index("responses[0].created_at")' <<<"$BODY" >/dev/null
 check "422 lists responses[0].id" jq -e '[.errors[].path] | index("responses[0].id")' <<<"$BODY" >/dev/null
+check "422 lists responses[1].face_id (unknown face)" jq -e '[.errors[].path] | index("responses[1].face_id")' <<<"$BODY" >/dev/null
+check "422 detail counts the errors" test "$(jqb .detail)" = "$(jqb '.errors | length') invalid field(s); nothing was stored"
+two_unknown='{"responses":[{"id":"41111111-2222-4333-8444-555555555555","face_id":"nope1","participant_id":"p","quality":3,"intent":"happy","created_at":"2026-12-12T10:15:00Z"},{"id":"51111111-2222-4333-8444-555555555555","face_id":"nope2","participant_id":"p","quality":3,"intent":"happy","created_at":"2026-12-12T10:15:00Z"}]}'
+call POST /v1/responses -H 'Content-Type: application/json' -d "$two_unknown"
+expect_problem 422 "two unknown faces"
+check "422 lists both unknown faces" test "$(jqb -c '[.errors[].path]')" = '["responses[0].face_id","responses[1].face_id"]'
 call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses":[{"id":"31111111-2222-4333-8444-555555555555","face_id":"nosuch","participant_id":"p","quality":3,"intent":"happy","created_at":"2026-12-12T10:15:00Z"}]}'
 expect_problem 422 "unknown face"
 call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses":[]}'
@@ -135,6 +141,22 @@ call GET "/v1/smiles?level=High&count=1&bogus=1"
 expect_problem 422 "unknown parameter"
 call GET "/v1/smiles?level=High&count=3&seed=1&m=1&n=40"
 expect_problem 422 "empty region"
+check "empty region carries the parameters" test "$(jqb -c '[.params.m, .params.n]')" = '[1,40]'
+call GET "/v1/smiles?level=Ecstatic&count=1"
+check "unknown level lists the levels" jqb -e '.levels | index("High")'
+call GET "/v1/smiles?level=High&count=5&seed=3&m=auto"
+expect_status 200 "m = auto"
+check "m = auto says so" test "$(jqb .params.m_rule)" = auto
+auto_m=$(jqb .params.m)
+auto_points=$(jqb -c .points)
+call GET "/v1/model/tradeoff?level=High"
+check "m = auto is the tradeoff's auto_m" test "$(jqb .auto_m)" = "$auto_m"
+call GET "/v1/smiles?level=High&count=5&seed=3&m=$auto_m"
+check "an explicit m is fixed" test "$(jqb .params.m_rule)" = fixed
+check "m = auto samples as that m" test "$(jqb -c .points)" = "$auto_points"
+call GET "/v1/smiles?level=High&count=1&m=most"
+expect_problem 422 "m neither a number nor auto"
+check "bad m names query.m" test "$(jqb '.errors[0].path')" = query.m
 call GET "/v1/smiles?level=High&count=3&seed=1&model_version=999"
 expect_problem 404 "unknown model version"
 call GET "/v1/model/tradeoff?level=High&m_min=1&m_max=6"

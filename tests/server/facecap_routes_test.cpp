@@ -3,38 +3,24 @@
 // an in-process server: both upload forms read the README's cross-check values, the solve
 // meets reachable targets, rig smiles work at every level. CTest skips this file when the
 // shared rigs are absent (tests/run-needing-rigs.sh).
-#include <unistd.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
-#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <memory>
 #include <sstream>
 #include <string>
-#include <thread>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
-#include "server/api/api.h"
-#include "server/config.h"
-#include "server/http/http_server.h"
-#include "server/http/metrics.h"
-#include "server/rigs/rig_cache.h"
-#include "server/simulate/simulate.h"
-#include "server/storage/store.h"
-#include "server/trainer/trainer.h"
-
-// After the Eigen-using headers: httplib.h pulls in <resolv.h>, whose `_res` macro
-// breaks Eigen's declarations.
-#include <httplib.h>
+// After the Eigen-using headers: it includes httplib.h, which pulls in <resolv.h>, whose
+// `_res` macro breaks Eigen's declarations.
+#include "route_test_service.h"
 
 namespace {
 
-namespace fs = std::filesystem;
 using nlohmann::json;
 using namespace smiled;
 using namespace smiled::server;
@@ -50,67 +36,13 @@ std::string ReadFile(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
-// The demo service: seeded store, trained model, rig cache, server with the API routes.
-class FacecapService {
- public:
-  static FacecapService& Get() {
-    static FacecapService service;
-    return service;
-  }
-  httplib::Client Client() const {
-    httplib::Client c("127.0.0.1", server_->port());
-    c.set_connection_timeout(5, 0);
-    c.set_read_timeout(120, 0);
-    return c;
-  }
-  ~FacecapService() {
-    server_->Stop();
-    if (thread_.joinable()) thread_.join();
-    trainer_->Stop();
-    store_->Close();
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-
- private:
-  FacecapService() {
-    std::string tmpl = (fs::temp_directory_path() / "smiled-facecap-XXXXXX").string();
-    REQUIRE(mkdtemp(tmpl.data()) != nullptr);
-    dir_ = tmpl;
-    storage::StoreOptions o;
-    o.path = dir_ + "/smiled.db";
-    o.synchronous = storage::Synchronous::kNormal;
-    auto store = storage::Store::Open(o);
-    REQUIRE(store);
-    store_ = std::move(*store);
-    auto survey = simulate::Simulate();
-    REQUIRE(survey);
-    REQUIRE(simulate::SeedIfEmpty(*store_, *survey));
-    metrics_ = std::make_shared<Metrics>();
-    trainer_ = std::make_unique<Trainer>(*store_, TrainerOptions{}, metrics_);
-    REQUIRE(trainer_->RetrainNow("startup").outcome == "published");
-    rigs_ = std::make_unique<RigCache>(*store_, metrics_);
-    context_ = ApiContext{&config_, store_.get(), trainer_.get(), rigs_.get(), metrics_};
-    HttpServerOptions h;
-    h.threads = 4;
-    h.access_log = false;
-    server_ = std::make_unique<HttpServer>(h, metrics_);
-    RegisterModelRoutes(*server_, context_);
-    RegisterRigRoutes(*server_, context_);
-    REQUIRE(server_->Bind("127.0.0.1", 0).ok());
-    thread_ = std::thread([this] { (void)server_->Listen(); });
-  }
-
-  std::string dir_;
-  ServeConfig config_;
-  std::unique_ptr<storage::Store> store_;
-  std::shared_ptr<Metrics> metrics_;
-  std::unique_ptr<Trainer> trainer_;
-  std::unique_ptr<RigCache> rigs_;
-  ApiContext context_;
-  std::unique_ptr<HttpServer> server_;
-  std::thread thread_;
-};
+// The demo service (tests/server/route_test_service.h): seeded store, trained model, rig
+// cache, server with the API routes; one per test binary.
+test::RouteTestService& TheService() {
+  static test::RouteTestService service(
+      {.dir_template = "smiled-facecap-XXXXXX", .read_timeout_s = 120});
+  return service;
+}
 
 struct Reply {
   int status = 0;
@@ -124,11 +56,9 @@ Reply From(const httplib::Result& r) {
 }
 
 Reply Post(const std::string& path, const std::string& body, const char* type) {
-  return From(FacecapService::Get().Client().Post(path.c_str(), body, type));
+  return From(TheService().Client().Post(path.c_str(), body, type));
 }
-Reply GetPath(const std::string& path) {
-  return From(FacecapService::Get().Client().Get(path.c_str()));
-}
+Reply GetPath(const std::string& path) { return From(TheService().Client().Get(path.c_str())); }
 
 std::string Num(double v) {
   std::ostringstream s;

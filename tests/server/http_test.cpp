@@ -316,6 +316,23 @@ TEST_CASE("http: compressed request bodies are rejected with 415", "[http]") {
   ExpectStillServing(srv);
 }
 
+TEST_CASE("http: form bodies are rejected with 415, not parsed into query parameters", "[http]") {
+  Running srv(MakeServer());
+  auto c = srv.Client();
+  auto res = c.Post("/echo?q=1", "a=1&b=2", "application/x-www-form-urlencoded");
+  CHECK(IsProblem(res, 415));
+  res = c.Post("/echo", "a=1", "Application/X-WWW-Form-Urlencoded ; charset=utf-8");
+  CHECK(IsProblem(res, 415));
+  res = c.Post("/echo", "--x\r\n\r\n1\r\n--x--\r\n", "multipart/form-data; boundary=x");
+  CHECK(IsProblem(res, 415));
+  // The same bytes as another media type reach the handler unchanged.
+  res = c.Post("/echo", "a=1&b=2", "text/plain");
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  CHECK(res->body.find("a=1&b=2") != std::string::npos);
+  ExpectStillServing(srv);
+}
+
 TEST_CASE("http: Content-Length is required, capped and checked before the body", "[http]") {
   Running srv(MakeServer());
   // Missing on a body route: 411.

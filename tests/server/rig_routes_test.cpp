@@ -2,108 +2,34 @@
 // on an ephemeral port: registration (JSON, GLB errors), listing, deletion, the solve and
 // the rig smiles, on a small synthetic rig built here. The shared facecap rig is tested
 // in facecap_routes_test.cpp.
-#include <unistd.h>
-
 #include <cmath>
-#include <filesystem>
 #include <memory>
 #include <string>
-#include <thread>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
-#include "server/api/api.h"
-#include "server/config.h"
-#include "server/http/http_server.h"
-#include "server/http/metrics.h"
 #include "server/rigs/rig_cache.h"
-#include "server/simulate/simulate.h"
-#include "server/storage/store.h"
-#include "server/trainer/trainer.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
 
-// After the Eigen-using headers: httplib.h pulls in <resolv.h>, whose `_res` macro
-// breaks Eigen's declarations.
-#include <httplib.h>
+// After the Eigen-using headers: it includes httplib.h, which pulls in <resolv.h>, whose
+// `_res` macro breaks Eigen's declarations.
+#include "route_test_service.h"
 
 namespace {
 
-namespace fs = std::filesystem;
 using nlohmann::json;
 using namespace smiled;
 using namespace smiled::server;
 
-// A store seeded with the simulated demo survey and a trained model, a rig cache and an
-// HTTP server with every API route, serving on a background thread. One per test binary
+// The service of this file (tests/server/route_test_service.h): one per test binary
 // (training takes a few seconds); tests use distinct rigs.
-class Service {
- public:
-  static Service& Get() {
-    static Service service;
-    return service;
-  }
-
-  httplib::Client Client() const {
-    httplib::Client c("127.0.0.1", server_->port());
-    c.set_connection_timeout(5, 0);
-    c.set_read_timeout(60, 0);
-    return c;
-  }
-  storage::Store& store() { return *store_; }
-  Trainer& trainer() { return *trainer_; }
-  RigCache& rigs() { return *rigs_; }
-  Metrics& metrics() { return *metrics_; }
-
-  ~Service() {
-    server_->Stop();
-    if (thread_.joinable()) thread_.join();
-    trainer_->Stop();
-    store_->Close();
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-
- private:
-  Service() {
-    std::string tmpl = (fs::temp_directory_path() / "smiled-rigs-XXXXXX").string();
-    REQUIRE(mkdtemp(tmpl.data()) != nullptr);
-    dir_ = tmpl;
-    storage::StoreOptions o;
-    o.path = dir_ + "/smiled.db";
-    o.synchronous = storage::Synchronous::kNormal;
-    auto store = storage::Store::Open(o);
-    REQUIRE(store);
-    store_ = std::move(*store);
-    auto survey = simulate::Simulate();
-    REQUIRE(survey);
-    REQUIRE(simulate::SeedIfEmpty(*store_, *survey));
-    metrics_ = std::make_shared<Metrics>();
-    trainer_ = std::make_unique<Trainer>(*store_, TrainerOptions{}, metrics_);
-    REQUIRE(trainer_->RetrainNow("startup").outcome == "published");
-    rigs_ = std::make_unique<RigCache>(*store_, metrics_);
-    context_ = ApiContext{&config_, store_.get(), trainer_.get(), rigs_.get(), metrics_};
-    HttpServerOptions h;
-    h.threads = 4;
-    h.access_log = false;
-    server_ = std::make_unique<HttpServer>(h, metrics_);
-    RegisterModelRoutes(*server_, context_);
-    RegisterRigRoutes(*server_, context_);
-    REQUIRE(server_->Bind("127.0.0.1", 0).ok());
-    thread_ = std::thread([this] { (void)server_->Listen(); });
-  }
-
-  std::string dir_;
-  ServeConfig config_;
-  std::unique_ptr<storage::Store> store_;
-  std::shared_ptr<Metrics> metrics_;
-  std::unique_ptr<Trainer> trainer_;
-  std::unique_ptr<RigCache> rigs_;
-  ApiContext context_;
-  std::unique_ptr<HttpServer> server_;
-  std::thread thread_;
-};
+test::RouteTestService& TheService() {
+  static test::RouteTestService service(
+      {.dir_template = "smiled-rigs-XXXXXX", .read_timeout_s = 60});
+  return service;
+}
 
 // A small synthetic rig (IPD 6.5): smile, jaw, stretch and frown shapes acting on the
 // mouth points. `tag` changes the name, so each test registers its own rig.
@@ -169,14 +95,14 @@ Reply From(const httplib::Result& r) {
 }
 
 Reply PostJson(const std::string& path, const json& body) {
-  return From(Service::Get().Client().Post(path.c_str(), body.dump(), "application/json"));
+  return From(TheService().Client().Post(path.c_str(), body.dump(), "application/json"));
 }
 Reply PostBytes(const std::string& path, const std::string& bytes, const char* type) {
-  return From(Service::Get().Client().Post(path.c_str(), bytes, type));
+  return From(TheService().Client().Post(path.c_str(), bytes, type));
 }
-Reply GetPath(const std::string& path) { return From(Service::Get().Client().Get(path.c_str())); }
+Reply GetPath(const std::string& path) { return From(TheService().Client().Get(path.c_str())); }
 Reply DeletePath(const std::string& path) {
-  return From(Service::Get().Client().Delete(path.c_str()));
+  return From(TheService().Client().Delete(path.c_str()));
 }
 
 // The first errors[].path of a problem body.
@@ -251,13 +177,13 @@ TEST_CASE("rig routes: register, re-register, get, list, delete", "[rig_routes]"
   CHECK(listed);
 
   // A fresh cache over the same store (a restart) serves the same rig.
-  RigCache fresh(Service::Get().store(), nullptr);
+  RigCache fresh(TheService().store(), nullptr);
   auto reloaded = fresh.Get(id);
   REQUIRE(reloaded);
-  CHECK((*reloaded)->neutral == Service::Get().rigs().Get(id).value()->neutral);
+  CHECK((*reloaded)->neutral == TheService().rigs().Get(id).value()->neutral);
   CHECK(fresh.size() == 1);
 
-  CHECK(Service::Get().metrics().Render().find("smiled_rigs_cached") != std::string::npos);
+  CHECK(TheService().metrics().Render().find("smiled_rigs_cached") != std::string::npos);
 
   CHECK(DeletePath("/v1/rigs/" + id).status == 204);
   CHECK(IsProblem(GetPath("/v1/rigs/" + id), 404));
@@ -490,7 +416,7 @@ TEST_CASE("rig routes: rig smiles are deterministic for a seed", "[rig_routes]")
   // Same seed: byte-identical, also once the rig is no longer cached and from a pinned
   // model version.
   CHECK(GetPath(path).text == a.text);
-  RigCache fresh(Service::Get().store(), nullptr);
+  RigCache fresh(TheService().store(), nullptr);
   REQUIRE(fresh.Get(id));
   const std::string pinned =
       path + "&model_version=" + std::to_string(a.body["model_version"].get<int>());

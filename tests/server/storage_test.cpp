@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <iterator>
 #include <map>
 #include <string>
@@ -17,7 +18,9 @@
 #include <fmt/format.h>
 #include <catch2/catch.hpp>
 
+#include "server/http/problem.h"
 #include "server/simulate/simulate.h"
+#include "server/storage/group_commit.h"
 #include "server/storage/migrations.h"
 #include "server/storage/store.h"
 #include "smiled/random.h"
@@ -273,8 +276,26 @@ TEST_CASE("storage: options are validated", "[storage]") {
   CHECK(o.Validate().field() == "max_readers");
   CHECK(ParseSynchronous("FULL").value() == Synchronous::kFull);
   CHECK(ParseSynchronous("normal").value() == Synchronous::kNormal);
+  CHECK(ParseSynchronous("Extra").value() == Synchronous::kExtra);
   CHECK_FALSE(ParseSynchronous("OFF"));
+  CHECK_FALSE(ParseSynchronous("FULLY"));
   CHECK(SynchronousName(Synchronous::kFull) == "FULL");
+  CHECK(SynchronousName(Synchronous::kExtra) == "EXTRA");
+}
+
+TEST_CASE("storage: MissingFaces names each unknown id once, in order", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  REQUIRE(store->UpsertFaces({MakeFace("a"), MakeFace("b")}));
+  auto missing = store->MissingFaces({"x", "a", "y", "x", "b", "z"});
+  REQUIRE(missing);
+  CHECK(*missing == std::vector<std::string>{"x", "y", "z"});
+  missing = store->MissingFaces({});
+  REQUIRE(missing);
+  CHECK(missing->empty());
+  missing = store->MissingFaces({"b", "a"});
+  REQUIRE(missing);
+  CHECK(missing->empty());
 }
 
 TEST_CASE("storage: faces upsert, get and list", "[storage]") {
@@ -699,4 +720,46 @@ TEST_CASE("storage: FULL synchronous and a fixed clock", "[storage]") {
   CHECK(store->GetFace("f000")->face.created_at == "2026-03-02T09:00:00.000Z");
   CHECK(FormatRfc3339(std::chrono::system_clock::time_point(std::chrono::milliseconds(1234))) ==
         "1970-01-01T00:00:01.234Z");
+}
+
+TEST_CASE("storage: a full write queue answers Unavailable at once and stores nothing",
+          "[storage]") {
+  TempDir dir;
+  auto conn = smiled::server::storage::Connection::Open(dir.File("queue.db"),
+                                                        SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+  REQUIRE(conn);
+  REQUIRE((*conn)->Exec("CREATE TABLE t (v INTEGER)").ok());
+  GroupCommitOptions options;
+  options.max_queued_jobs = 1;
+  GroupCommitWriter writer(std::move(*conn), options);
+
+  // The first job holds the writer thread until released; the second waits in the queue.
+  std::promise<void> started;
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  auto insert = [](int v) {
+    return [v](smiled::server::storage::Connection& c) {
+      return c.Exec("INSERT INTO t (v) VALUES (" + std::to_string(v) + ")");
+    };
+  };
+  auto first = writer.Submit([&](smiled::server::storage::Connection& c) {
+    started.set_value();
+    released.wait();
+    return insert(1)(c);
+  });
+  started.get_future().wait();
+  auto second = writer.Submit(insert(2));
+  auto third = writer.Submit(insert(3));
+  REQUIRE(third.wait_for(std::chrono::seconds(0)) == std::future_status::ready);
+  const smiled::Status refused = third.get();
+  CHECK(refused.code() == StatusCode::kUnavailable);
+  CHECK(refused.message().find("write queue is full") != std::string::npos);
+  CHECK(smiled::server::HttpStatusFor(refused.code()) == 503);
+
+  release.set_value();
+  CHECK(first.get().ok());
+  CHECK(second.get().ok());
+  CHECK(writer.Stop().ok());
+  CHECK(RawInt(dir.File("queue.db"), "SELECT count(*) FROM t") == 2);
+  CHECK(RawInt(dir.File("queue.db"), "SELECT count(*) FROM t WHERE v = 3") == 0);
 }
