@@ -7,6 +7,6 @@ target_include_directories(smiled_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/inclu
 target_link_libraries(smiled_core PUBLIC Eigen3::Eigen tl::expected smiled::pcg
                                   PRIVATE Boost::headers nanoflann::nanoflann
                                           nlohmann_json::nlohmann_json
-                                          meshoptimizer::meshoptimizer TinyGLTF::TinyGLTF)
+                                          meshoptimizer::meshoptimizer)
 target_compile_definitions(smiled_core PUBLIC SMILED_VERSION="${PROJECT_VERSION}")
 smiled_target_defaults(smiled_core)

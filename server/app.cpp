@@ -2,10 +2,12 @@
 // is built here and handed to the ones that need it (no globals, STYLE.md).
 #include "server/app.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -16,6 +18,9 @@
 #include "server/http/logging.h"
 #include "server/http/metrics.h"
 #include "server/http/signals.h"
+#include "server/replica/primary_client.h"
+#include "server/replica/replica.h"
+#include "server/replica/replica_routes.h"
 #include "server/rigs/rig_cache.h"
 #include "server/simulate/simulate.h"
 #include "server/storage/store.h"
@@ -31,6 +36,13 @@ using Seconds = std::chrono::duration<double>;
 Result<TrainerOptions> TrainerOptionsFrom(const ServeConfig& c) {
   TrainerOptions o;
   o.suppression.min_responses = c.min_responses;
+  auto fence = ParseSeFence(c.se_fence);
+  if (!fence) return Unexpected(fence.error());
+  o.suppression.exclude_se_outliers = fence->has_value();
+  if (*fence) o.suppression.fence_multiplier = **fence;
+  auto labels = ParseBinLabels(c.bin_labels);
+  if (!labels) return Unexpected(labels.error());
+  for (auto& [k, names] : *labels) o.rebin.labels[k] = std::move(names);
   o.rebin.k_max = c.k_max;
   o.rebin.alpha = c.alpha;
   o.pvl.m = c.pvl_m;
@@ -77,6 +89,67 @@ int Fail(const std::string& what, const Status& status) {
   return 1;
 }
 
+// The routes `serve` registers on a primary, from a server that never binds.
+std::vector<RouteInfo> PrimaryRoutes() {
+  ServeConfig config;
+  HttpServer server(HttpOptionsFrom(config), std::make_shared<Metrics>());
+  ApiContext context{&config, nullptr, nullptr, nullptr, std::make_shared<Metrics>()};
+  RegisterAllRoutes(server, context);
+  return server.Routes();
+}
+
+// Serves until SIGTERM/SIGINT; returns the exit code.
+int ListenUntilSignalled(HttpServer& server, const ServeConfig& config) {
+  if (Status s = server.Bind(config.bind, config.port); !s.ok()) return Fail("cannot listen", s);
+  auto watcher = SignalWatcher::Start([&server](int signo) {
+    spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
+    server.Stop();
+  });
+  if (!watcher) return Fail("signal handling", watcher.error());
+  spdlog::info("smiled {} listening on http://{}:{}", SMILED_VERSION, config.bind, server.port());
+  if (Status s = server.Listen(); !s.ok()) return Fail("server", s);
+  return 0;
+}
+
+// `serve --replica-of URL` (DESIGN §10): no database; the model comes from the primary's
+// snapshots; routes that need the database answer 421 (server/replica/replica_routes.h).
+int RunReplica(const ServeConfig& config, const TrainerOptions& trainer_options,
+               const std::shared_ptr<const TokenStore>& tokens) {
+  PrimaryClientOptions client_options;
+  client_options.base_url = config.replica_of;
+  client_options.token = config.replica_token;
+  auto client = PrimaryClient::Create(client_options);
+  if (!client) return Fail("invalid configuration", client.error());
+  ReplicaOptions options;
+  options.primary = client_options;
+  options.poll = duration_cast<std::chrono::milliseconds>(Seconds(config.replica_poll_s));
+  // Backoff after failures: doubling from the poll interval up to 8 polls (at most 60 s).
+  options.max_backoff =
+      std::max(options.poll, std::min(options.poll * 8, std::chrono::milliseconds(60000)));
+  if (Status s = options.Validate(); !s.ok()) return Fail("invalid configuration", s);
+
+  auto metrics = std::make_shared<Metrics>();
+  Trainer holder(trainer_options, metrics);
+  Replica replica(options, std::move(*client), holder, metrics);
+  holder.SetVersionSource([&replica](std::int64_t v) { return replica.FetchVersion(v); });
+  spdlog::info("replica of {} (no database; checks every {:.1f} s)", replica.primary(),
+               config.replica_poll_s);
+
+  HttpServer server(HttpOptionsFrom(config), metrics);
+  server.SetTokens(tokens);
+  RegisterReplicaRoutes(server, ReplicaRoutesContext{&replica, &holder, config.max_body_bytes},
+                        PrimaryRoutes());
+  // The shared groups after the replica's own routes, which shadow every handler that
+  // would need the (absent) store or rig cache.
+  ApiContext context{&config, nullptr, &holder, nullptr, metrics};
+  RegisterAllRoutes(server, context);
+  replica.Start();
+  const int code = ListenUntilSignalled(server, config);
+  replica.Stop();
+  if (code == 0) spdlog::info("stopped cleanly");
+  return code;
+}
+
 }  // namespace
 
 void RegisterAllRoutes(HttpServer& server, const ApiContext& context) {
@@ -101,6 +174,7 @@ int RunServe(const ServeConfig& config) {
   if (Status s = CheckBindSecurity(config.bind, **tokens); !s.ok()) {
     return Fail("refusing to start", s);
   }
+  if (config.replica()) return RunReplica(config, *trainer_options, *tokens);
 
   storage::StoreOptions store_options;
   store_options.path = config.db_path;
@@ -128,6 +202,13 @@ int RunServe(const ServeConfig& config) {
     }
   }
 
+  if (config.seed_sweep) {
+    auto sweep = simulate::SeedSweep(**store);
+    if (!sweep) return Fail("seeding the stimulus sweep", sweep.error());
+    spdlog::info("stimulus sweep: {} face(s) added, {} already stored", sweep->created,
+                 sweep->kept);
+  }
+
   auto metrics = std::make_shared<Metrics>();
   Trainer trainer(**store, *trainer_options, metrics);
   if (Status s = trainer.RestoreLatest(); !s.ok()) return Fail("reading model versions", s);
@@ -145,20 +226,11 @@ int RunServe(const ServeConfig& config) {
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(*tokens);
   RegisterAllRoutes(server, context);
-  if (Status s = server.Bind(config.bind, config.port); !s.ok()) return Fail("cannot listen", s);
-
-  auto watcher = SignalWatcher::Start([&server](int signo) {
-    spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
-    server.Stop();
-  });
-  if (!watcher) return Fail("signal handling", watcher.error());
-  spdlog::info("smiled {} listening on http://{}:{}", SMILED_VERSION, config.bind, server.port());
-  const Status served = server.Listen();
+  const int code = ListenUntilSignalled(server, config);
   trainer.Stop();
   (*store)->Close();
-  if (!served.ok()) return Fail("server", served);
-  spdlog::info("stopped cleanly");
-  return 0;
+  if (code == 0) spdlog::info("stopped cleanly");
+  return code;
 }
 
 int RunMigrate(const std::string& db_path) {
@@ -194,11 +266,7 @@ int RunSimulate(const SimulateConfig& config) {
 
 int RunPrintRoutes() {
   // The routes are registered exactly as `serve` does, on a server that never binds.
-  ServeConfig config;
-  HttpServer server(HttpOptionsFrom(config), std::make_shared<Metrics>());
-  ApiContext context{&config, nullptr, nullptr, nullptr, std::make_shared<Metrics>()};
-  RegisterAllRoutes(server, context);
-  for (const RouteInfo& r : server.Routes()) {
+  for (const RouteInfo& r : PrimaryRoutes()) {
     std::printf("%s %s %s\n", r.method.c_str(), r.path_template.c_str(),
                 std::string(RoleName(r.role)).c_str());
   }

@@ -14,6 +14,43 @@ bool OneOf(const std::string& value, std::initializer_list<const char*> allowed)
 
 }  // namespace
 
+Result<std::optional<double>> ParseSeFence(const std::string& text) {
+  if (text == "off") return std::optional<double>();
+  char* end = nullptr;
+  const double x = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0' || !std::isfinite(x) || x <= 0.0) {
+    return Unexpected(Status::InvalidArgument("must be a positive number or 'off'", "--se-fence"));
+  }
+  return std::optional<double>(x);
+}
+
+Result<std::map<std::int64_t, std::vector<std::string>>> ParseBinLabels(
+    const std::vector<std::string>& specs) {
+  std::map<std::int64_t, std::vector<std::string>> out;
+  for (const std::string& spec : specs) {
+    const std::size_t eq = spec.find('=');
+    char* end = nullptr;
+    const long k = eq == std::string::npos ? 0 : std::strtol(spec.c_str(), &end, 10);
+    if (eq == std::string::npos || end != spec.c_str() + eq || k < 2 || k > 16) {
+      return Unexpected(Status::InvalidArgument(
+          "'" + spec + "': expected K=label,label,... with K in 2..16", "--bin-labels"));
+    }
+    std::vector<std::string> labels;
+    std::size_t from = eq + 1;
+    for (;;) {
+      const std::size_t comma = spec.find(',', from);
+      labels.push_back(spec.substr(from, comma == std::string::npos ? comma : comma - from));
+      if (comma == std::string::npos) break;
+      from = comma + 1;
+    }
+    if (!out.emplace(k, std::move(labels)).second) {
+      return Unexpected(
+          Status::InvalidArgument("k " + std::to_string(k) + " given twice", "--bin-labels"));
+    }
+  }
+  return out;
+}
+
 Status ServeConfig::Validate() const {
   if (port < 0 || port > 65535) return Status::InvalidArgument("must be 0..65535", "--port");
   if (threads < 1 || threads > 1024) {
@@ -22,6 +59,18 @@ Status ServeConfig::Validate() const {
   if (max_queued < 1) return Status::InvalidArgument("must be at least 1", "--max-queued");
   if (max_body_bytes < 1024) {
     return Status::InvalidArgument("must be at least 1024", "--max-body-bytes");
+  }
+  if (replica()) {
+    if (replica_of.rfind("http://", 0) != 0 && replica_of.rfind("https://", 0) != 0) {
+      return Status::InvalidArgument("must be an http:// or https:// URL", "--replica-of");
+    }
+    if (!(replica_poll_s >= 0.1 && replica_poll_s <= 3600.0)) {
+      return Status::InvalidArgument("must be 0.1..3600 seconds", "--replica-poll");
+    }
+    if (demo) return Status::InvalidArgument("a replica has no database to seed", "--demo");
+    if (seed_sweep) {
+      return Status::InvalidArgument("a replica has no database to seed", "--seed-sweep");
+    }
   }
   if (db_path.empty()) return Status::InvalidArgument("must not be empty", "--db");
   if (!OneOf(synchronous, {"FULL", "NORMAL", "EXTRA"})) {
@@ -37,6 +86,8 @@ Status ServeConfig::Validate() const {
   if (min_responses < 2) {
     return Status::InvalidArgument("must be at least 2 (an sd needs two)", "--min-responses");
   }
+  if (auto fence = ParseSeFence(se_fence); !fence) return fence.error();
+  if (auto labels = ParseBinLabels(bin_labels); !labels) return labels.error();
   if (!(alpha > 0.0 && alpha < 1.0)) return Status::InvalidArgument("must be in (0,1)", "--alpha");
   if (k_max < 2 || k_max > 16) return Status::InvalidArgument("must be 2..16", "--k-max");
   if (pvl_m < 1) return Status::InvalidArgument("must be at least 1", "--pvl-m");

@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,6 +37,13 @@ struct ServeConfig {
   std::string synchronous = "FULL";  // FULL: survives power loss; NORMAL: process crashes only
   bool demo = false;                 // seed an empty database with the simulated survey
   std::uint64_t demo_seed = 17002;   // the report's number, TR 17-002
+  bool seed_sweep = false;  // add the built-in 4×4×4 sweep faces that are missing (no responses)
+
+  // --- replica (DESIGN §10): serve generation from the primary's published snapshots
+  std::string replica_of;       // primary base URL (http://host:port); empty = primary mode
+  double replica_poll_s = 5.0;  // how often the primary's current version is checked
+  std::string replica_token;    // bearer token sent to the primary, when it needs one
+  bool replica() const { return !replica_of.empty(); }
 
   // --- survey (DESIGN §6)
   int quality_min = 1;
@@ -45,6 +54,10 @@ struct ServeConfig {
 
   // --- training (DESIGN §3, §4)
   int min_responses = 5;
+  std::string se_fence = "1.5";  // se-outlier fence Q3 + x·IQR (DESIGN §3), or "off"
+  // Bin labels for a k, as "K=low,...,high" (one entry per k); k without an entry keeps
+  // the built-in labels (k <= 4) or gets bin0, bin1, ...
+  std::vector<std::string> bin_labels;
   double alpha = 0.001;
   int k_max = 4;
   int pvl_m = 8;
@@ -62,6 +75,13 @@ struct ServeConfig {
   // Returns the first inconsistency, naming the flag.
   Status Validate() const;
 };
+
+// --se-fence: the fence multiplier, or nullopt for "off". Errors name --se-fence.
+Result<std::optional<double>> ParseSeFence(const std::string& text);
+// --bin-labels entries → k → labels (syntax only; RebinOptions::Validate checks the rest).
+// Errors name --bin-labels.
+Result<std::map<std::int64_t, std::vector<std::string>>> ParseBinLabels(
+    const std::vector<std::string>& specs);
 
 }  // namespace smiled::server
 

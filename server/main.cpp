@@ -24,11 +24,25 @@ void AddServeFlags(CLI::App& cmd, ServeConfig& c) {
       ->capture_default_str();
   cmd.add_flag("--demo", c.demo, "Seed an empty database with the simulated demo survey")
       ->envname("SMILED_DEMO");
+  cmd.add_flag("--seed-sweep", c.seed_sweep,
+               "Add the built-in 4x4x4 stimulus sweep faces the database lacks (no responses)")
+      ->envname("SMILED_SEED_SWEEP");
   cmd.add_option("--demo-seed", c.demo_seed, "Seed of the simulated demo survey")
       ->envname("SMILED_DEMO_SEED")
       ->capture_default_str();
+  cmd.add_option("--replica-of", c.replica_of,
+                 "Run as a stateless replica of this primary (http://host:port): no database")
+      ->envname("SMILED_REPLICA_OF");
+  cmd.add_option("--replica-poll", c.replica_poll_s,
+                 "Replica: seconds between checks of the primary's model version")
+      ->envname("SMILED_REPLICA_POLL")
+      ->capture_default_str();
+  cmd.add_option("--replica-token", c.replica_token,
+                 "Replica: bearer token for the primary (env SMILED_REPLICA_TOKEN preferred)")
+      ->envname("SMILED_REPLICA_TOKEN");
   cmd.add_option("--synchronous", c.synchronous,
-                 "SQLite synchronous: FULL survives power loss, NORMAL only process crashes")
+                 "SQLite synchronous: FULL survives power loss, NORMAL only process crashes, "
+                 "EXTRA is FULL plus directory syncs")
       ->envname("SMILED_SYNCHRONOUS")
       ->capture_default_str();
   cmd.add_option("--threads", c.threads, "HTTP worker threads")
@@ -74,6 +88,14 @@ void AddServeFlags(CLI::App& cmd, ServeConfig& c) {
   cmd.add_option("--min-responses", c.min_responses, "Responses before a face is used")
       ->envname("SMILED_MIN_RESPONSES")
       ->capture_default_str();
+  cmd.add_option("--se-fence", c.se_fence,
+                 "Exclude faces whose se is above Q3 + this x IQR, or 'off'")
+      ->envname("SMILED_SE_FENCE")
+      ->capture_default_str();
+  cmd.add_option("--bin-labels", c.bin_labels,
+                 "Bin labels for a k, K=low,...,high (repeatable; env: ';' between entries)")
+      ->envname("SMILED_BIN_LABELS")
+      ->delimiter(';');
   cmd.add_option("--alpha", c.alpha, "Significance level of ANOVA and post-hoc tests")
       ->envname("SMILED_ALPHA")
       ->capture_default_str();

@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
+#include <vector>
 
 namespace smiled {
 
@@ -52,6 +54,18 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
   std::vector<PvlData> folds;
   folds.reserve(static_cast<std::size_t>(data.size()));
   for (int f = 0; f < data.size(); ++f) folds.push_back(data.WithoutFace(f));
+  // Once m reaches a fold's positives, Algorithm 1 keeps them all: the classifier and its
+  // cover no longer change with m, so they are built once per fold and reused (the sample
+  // stream still depends on m, so results are exactly those of a rebuild).
+  std::vector<int> fold_positives(folds.size(), 0);
+  for (std::size_t f = 0; f < folds.size(); ++f) {
+    for (int i = 0; i < folds[f].size(); ++i) fold_positives[f] += folds[f].label(i) == level;
+  }
+  struct Saturated {
+    std::optional<PvlClassifier> classifier;
+    std::optional<PvlCover> cover;
+  };
+  std::vector<Saturated> saturated(folds.size());
 
   const int dim = data.dim();
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -61,14 +75,29 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
     pt.m = m;
     double variety_sum = 0.0;
     for (int f = 0; f < data.size(); ++f) {
-      auto clf = PvlClassifier::Train(folds[static_cast<std::size_t>(f)], level, pvl);
-      if (!clf) return Unexpected(clf.error());
+      const auto fi = static_cast<std::size_t>(f);
+      Saturated& keep_all = saturated[fi];
+      const bool saturates = m >= fold_positives[fi];
+      std::optional<PvlClassifier> clf = keep_all.classifier;
+      if (!saturates || !clf) {
+        auto trained = PvlClassifier::Train(folds[fi], level, pvl);
+        if (!trained) return Unexpected(trained.error());
+        clf = std::move(*trained);
+      }
       if (clf->Predict(data.scaled_point(f))) {
         ++pt.predicted_positive;
         if (data.label(f) == level) ++pt.true_positive;
       }
-      auto cover = PvlCover::Build(*clf, options.cover);
-      if (!cover) return Unexpected(cover.error());
+      std::optional<PvlCover> cover = keep_all.cover;
+      if (!saturates || !cover) {
+        auto built = PvlCover::Build(*clf, options.cover);
+        if (!built) return Unexpected(built.error());
+        cover = std::move(*built);
+      }
+      if (saturates && !keep_all.cover) {
+        keep_all.classifier = clf;
+        keep_all.cover = cover;
+      }
       if (cover->stats().empty) {
         ++pt.empty_folds;
         continue;

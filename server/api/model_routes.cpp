@@ -40,7 +40,14 @@ class ModelRoutes {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     auto model = c_.trainer->Current();
     if (!model) return NoModelProblem(*c_.trainer);
-    HttpResponse r = HttpResponse::Json(200, WithTraining(model->json(), c_.trainer->status()));
+    std::string body = WithTraining(model->json(), c_.trainer->status());
+    // The body changes with the training status too, so the ETag is of the body itself.
+    const std::string etag = fmt::format("\"m{}-{}\"", model->version(), StableHash(body));
+    HttpResponse r = HttpResponse::Json(200, std::move(body));
+    if (auto inm = req.Header("if-none-match"); inm && *inm == etag) {
+      r = HttpResponse::Text(304, "application/json", "");
+    }
+    r.headers.emplace_back("ETag", etag);
     r.headers.emplace_back("Cache-Control", "no-cache");
     return r;
   }

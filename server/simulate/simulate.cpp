@@ -179,7 +179,8 @@ Result<SimulatedSurvey> Simulate(const SimulationOptions& o) {
 
   const auto participants = static_cast<std::size_t>(o.participants);
   // Raters: bias, noise scale and how many faces each rates (8..14, then adjusted so the
-  // total is exactly o.responses while staying in 1..64).
+  // total is exactly o.responses while staying in 0..64: with fewer responses than
+  // participants some rate nothing).
   Rng rater_rng = MakeRng(o.seed, kRaterStream);
   std::vector<double> bias(participants), scale(participants);
   std::vector<std::int64_t> count(participants);
@@ -195,7 +196,7 @@ Result<SimulatedSurvey> Simulate(const SimulationOptions& o) {
     if (total < o.responses && count[i] < static_cast<std::int64_t>(kFaces)) {
       ++count[i];
       ++total;
-    } else if (total > o.responses && count[i] > 1) {
+    } else if (total > o.responses && count[i] > 0) {
       --count[i];
       --total;
     }
@@ -307,6 +308,31 @@ Result<SeedReport> SeedIfEmpty(storage::Store& store, const SimulatedSurvey& sur
   report.faces = upserted->created + upserted->updated;
   report.accepted = inserted->accepted;
   report.duplicates = inserted->duplicates;
+  return report;
+}
+
+Result<SweepReport> SeedSweep(storage::Store& store) {
+  auto stored = store.ListFaces();
+  if (!stored) return Unexpected(stored.error());
+  std::set<std::string> present;
+  for (const auto& f : *stored) present.insert(f.face.id);
+  SweepReport report;
+  std::vector<storage::Face> missing;
+  for (storage::Face f : DefaultStimulusSweep()) {
+    if (present.contains(f.id)) {
+      ++report.kept;
+      continue;
+    }
+    if (const auto cut = f.label.find(" (simulated)"); cut != std::string::npos) {
+      f.label.erase(cut);
+    }
+    missing.push_back(std::move(f));
+  }
+  if (!missing.empty()) {
+    auto upserted = store.UpsertFaces(std::move(missing));
+    if (!upserted) return Unexpected(upserted.error());
+    report.created = static_cast<int>(upserted->created);
+  }
   return report;
 }
 

@@ -108,6 +108,18 @@ struct SeedReport {
 // Errors: the store's (storage faults).
 Result<SeedReport> SeedIfEmpty(storage::Store& store, const SimulatedSurvey& survey);
 
+// What SeedSweep did.
+struct SweepReport {
+  int created = 0;  // sweep faces added
+  int kept = 0;     // sweep ids already stored, left exactly as they were
+};
+// Seeds the built-in survey (DESIGN §2: the 4×4×4 sweep of DefaultStimulusSweep) into a
+// production database, with no responses: adds each sweep face whose id the store lacks,
+// labelled "sweep a-e-d" (without "(simulated)"). Faces already stored are never changed,
+// so running it again, or on a database with an admin's own faces, is harmless.
+// Errors: the store's (storage faults).
+Result<SweepReport> SeedSweep(storage::Store& store);
+
 }  // namespace smiled::server::simulate
 
 #endif  // SMILED_SERVER_SIMULATE_SIMULATE_H_

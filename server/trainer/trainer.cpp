@@ -69,6 +69,12 @@ Status TrainerOptions::Validate() const {
 }
 
 Trainer::Trainer(storage::Store& store, TrainerOptions options, std::shared_ptr<Metrics> metrics)
+    : Trainer(&store, std::move(options), std::move(metrics)) {}
+
+Trainer::Trainer(TrainerOptions options, std::shared_ptr<Metrics> metrics)
+    : Trainer(nullptr, std::move(options), std::move(metrics)) {}
+
+Trainer::Trainer(storage::Store* store, TrainerOptions options, std::shared_ptr<Metrics> metrics)
     : store_(store), options_(std::move(options)), metrics_(std::move(metrics)) {
   if (metrics_) {
     const char* help = "Trainings by outcome";
@@ -84,6 +90,7 @@ Trainer::Trainer(storage::Store& store, TrainerOptions options, std::shared_ptr<
                                 Metrics::ExponentialBuckets(0.001, 2, 16));
     model_version_ = &metrics_->GetGauge("smiled_model_version", "Published model version");
   }
+  if (!store_) return;  // a replica never trains
   debouncer_ = std::make_unique<Debouncer>(options_.debounce, [this] {
     scheduled_ = false;
     Train("ingest", /*force=*/false);
@@ -109,8 +116,19 @@ void Trainer::Publish(std::shared_ptr<const Model> model) {
   current_.store(std::move(model));
 }
 
+void Trainer::PublishSnapshot(std::shared_ptr<const Model> model) {
+  if (!model) return;
+  if (const auto current = current_.load(); current && current->version() == model->version()) {
+    return;
+  }
+  Publish(std::move(model));
+}
+
+void Trainer::SetVersionSource(VersionSource source) { source_ = std::move(source); }
+
 Status Trainer::RestoreLatest() {
-  auto versions = store_.ListModels();
+  if (!store_) return Status::Ok();
+  auto versions = store_->ListModels();
   if (!versions) return versions.error();
   for (auto it = versions->rbegin(); it != versions->rend(); ++it) {
     auto model = Version(it->version);
@@ -131,9 +149,20 @@ Result<std::shared_ptr<const Model>> Trainer::Version(std::int64_t version) {
     std::lock_guard lock(mu_);
     if (auto it = pinned_.find(version); it != pinned_.end()) return it->second;
   }
-  auto record = store_.GetModel(version);
-  if (!record) return Unexpected(record.error());
-  auto doc = ParseModelDocument(std::move(record->json));
+  std::string text;
+  if (store_) {
+    auto record = store_->GetModel(version);
+    if (!record) return Unexpected(record.error());
+    text = std::move(record->json);
+  } else {
+    if (!source_) {
+      return Unexpected(Status::NotFound(fmt::format("no model version {}", version)));
+    }
+    auto fetched = source_(version);
+    if (!fetched) return Unexpected(fetched.error());
+    text = std::move(*fetched);
+  }
+  auto doc = ParseModelDocument(std::move(text));
   if (!doc) return Unexpected(doc.error());
   auto model = Model::Create(std::move(*doc));
   if (!model) {
@@ -154,6 +183,7 @@ Result<std::shared_ptr<const Model>> Trainer::Version(std::int64_t version) {
 }
 
 void Trainer::NotifyIngest() {
+  if (!debouncer_) return;
   scheduled_ = true;
   debouncer_->Notify();
 }
@@ -257,8 +287,10 @@ TrainingAttempt Trainer::Train(const std::string& trigger, bool force) {
     return attempt;
   };
 
+  if (!store_)
+    return finish("failed", "this instance is a replica: it has no database to train on");
   try {
-    auto snapshot = store_.ReadTrainingSnapshot();
+    auto snapshot = store_->ReadTrainingSnapshot();
     if (!snapshot) return finish("failed", snapshot.error().ToString());
     const std::string fingerprint =
         fmt::format("{}|{}", snapshot->fingerprint, StableHash(OptionsFingerprint()));
@@ -308,7 +340,7 @@ TrainingAttempt Trainer::Train(const std::string& trigger, bool force) {
 
     // The model document (DESIGN §6 GET /v1/model).
     ModelDocument doc;
-    auto latest = store_.LatestModel();
+    auto latest = store_->LatestModel();
     if (!latest) return finish("failed", latest.error().ToString());
     doc.version = *latest ? (*latest)->version + 1 : 1;
     doc.created_at = NowRfc3339();
@@ -448,7 +480,7 @@ TrainingAttempt Trainer::Train(const std::string& trigger, bool force) {
     record.created_at = (*model)->created_at();
     record.fingerprint = (*model)->fingerprint();
     record.json = (*model)->json();
-    auto saved = store_.SaveModel(std::move(record));
+    auto saved = store_->SaveModel(std::move(record));
     if (!saved) return finish("failed", saved.error().ToString());
     Publish(*model);
     attempt.version = (*model)->version();

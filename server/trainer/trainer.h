@@ -8,13 +8,19 @@
 // lock that ingest or generation need. A failed or insignificant training keeps the
 // previous model and is reported in status() and the metrics.
 //
-// Thread-safety: every public method may be called from any thread.
+// A replica (DESIGN §10) uses a Trainer without a database: it never trains, models
+// arrive through PublishSnapshot, and Version() asks the VersionSource for versions it
+// does not hold.
+//
+// Thread-safety: every public method may be called from any thread, except
+// SetVersionSource (before serving).
 #ifndef SMILED_SERVER_TRAINER_TRAINER_H_
 #define SMILED_SERVER_TRAINER_TRAINER_H_
 
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -78,6 +84,9 @@ struct FaceState {
 class Trainer {
  public:
   Trainer(storage::Store& store, TrainerOptions options, std::shared_ptr<Metrics> metrics);
+  // No database: a replica's model holder. RetrainNow answers "failed", NotifyIngest and
+  // RestoreLatest do nothing.
+  Trainer(TrainerOptions options, std::shared_ptr<Metrics> metrics);
   ~Trainer();  // Stop()
   Trainer(const Trainer&) = delete;
   Trainer& operator=(const Trainer&) = delete;
@@ -85,6 +94,15 @@ class Trainer {
   // Serves the newest persisted version, if any, without retraining (DESIGN §7). A stored
   // document that does not rebuild is logged and skipped for the next older one.
   Status RestoreLatest();
+
+  // Serves `model` (a snapshot fetched from the primary) unless it is the version already
+  // served; never persists it. Null is ignored.
+  void PublishSnapshot(std::shared_ptr<const Model> model);
+
+  // The document text of a persisted version, for a trainer without a database.
+  // Errors: NotFound for an unknown version; Unavailable when it cannot be fetched.
+  using VersionSource = std::function<Result<std::string>(std::int64_t version)>;
+  void SetVersionSource(VersionSource source);
 
   // New responses were committed: schedule a debounced retrain.
   void NotifyIngest();
@@ -96,7 +114,8 @@ class Trainer {
   // The published model, or null before the first one.
   std::shared_ptr<const Model> Current() const;
 
-  // A persisted version (the current one, a cached one, or loaded from storage).
+  // A persisted version (the current one, a cached one, or loaded from storage or the
+  // VersionSource).
   // Errors: NotFound for an unknown version; DataLoss if it does not rebuild.
   Result<std::shared_ptr<const Model>> Version(std::int64_t version);
 
@@ -112,11 +131,13 @@ class Trainer {
   void Stop();
 
  private:
+  Trainer(storage::Store* store, TrainerOptions options, std::shared_ptr<Metrics> metrics);
   TrainingAttempt Train(const std::string& trigger, bool force);
   void Publish(std::shared_ptr<const Model> model);
   std::string OptionsFingerprint() const;
 
-  storage::Store& store_;
+  storage::Store* const store_;  // null on a replica
+  VersionSource source_;         // set before serving; used only when store_ is null
   const TrainerOptions options_;
   std::shared_ptr<Metrics> metrics_;
 

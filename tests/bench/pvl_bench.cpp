@@ -151,7 +151,7 @@ void BM_Tradeoff(benchmark::State& state) {
     benchmark::DoNotOptimize(res->curve.data());
   }
 }
-BENCHMARK(BM_Tradeoff)->Arg(3)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Tradeoff)->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

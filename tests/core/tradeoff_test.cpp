@@ -2,6 +2,7 @@
 // report's §6.2; DESIGN §4).
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <vector>
@@ -105,4 +106,34 @@ TEST_CASE("tradeoff: degenerate curve at r = 0.4 and validation", "[tradeoff]") 
   CHECK(ComputeTradeoff(data, 3, o).error().field() == "precision_floor");
   o = {};
   CHECK(ComputeTradeoff(data, 7, o).error().field() == "level");
+}
+
+TEST_CASE("tradeoff: m beyond a fold's positives gives what a fresh computation gives",
+          "[tradeoff]") {
+  // The curve reuses a fold's classifier and cover once m keeps all its positives; each
+  // point of the curve must equal the same m computed on its own (no reuse possible).
+  const PvlData data = *PvlData::Create(Sweep());
+  for (int level : {1, 3}) {
+    int positives = 0;
+    for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level ? 1 : 0;
+    TradeoffOptions o;
+    o.m_min = std::max(1, positives - 3);
+    o.m_max = positives + 4;
+    o.seed = 9;
+    const TradeoffResult curve = *ComputeTradeoff(data, level, o);
+    REQUIRE(curve.curve.size() == static_cast<std::size_t>(o.m_max - o.m_min + 1));
+    for (const TradeoffPoint& pt : curve.curve) {
+      TradeoffOptions one = o;
+      one.m_min = one.m_max = pt.m;
+      const TradeoffResult alone = *ComputeTradeoff(data, level, one);
+      REQUIRE(alone.curve.size() == 1);
+      const TradeoffPoint& want = alone.curve.front();
+      INFO("level " << level << " m " << pt.m << " positives " << positives);
+      CHECK(pt.predicted_positive == want.predicted_positive);
+      CHECK(pt.true_positive == want.true_positive);
+      CHECK(pt.empty_folds == want.empty_folds);
+      CHECK(pt.variety_folds == want.variety_folds);
+      CHECK((pt.variety == want.variety || (std::isnan(pt.variety) && std::isnan(want.variety))));
+    }
+  }
 }

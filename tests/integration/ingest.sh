@@ -98,6 +98,14 @@ for _ in $(seq 1 100); do
   fi
   sleep 0.2
 done
+# GET /v1/model is revalidated with its ETag.
+call GET /v1/model
+etag=$(grep -i '^etag:' <<<"$HEADERS" | cut -d' ' -f2- | tr -d '\r')
+check "GET /v1/model has an ETag" test -n "$etag"
+call GET /v1/model -H "If-None-Match: $etag"
+expect_status 304 "GET /v1/model revalidated"
+call GET /v1/model -H 'If-None-Match: "other"'
+expect_status 200 "GET /v1/model with another ETag"
 version=$(jqb .version)
 check "4 bins" test "$(jqb '.bins | length')" = 4
 check "labels None..High" test "$(jqb '[.bins[].label] | join(",")')" = "None,Low,Medium,High"

@@ -20,6 +20,27 @@ namespace fs = std::filesystem;
 using namespace smiled::server;
 using simulate::SimulationOptions;
 
+// A fresh directory under the system temp dir, removed with everything in it.
+struct TempDir {
+  explicit TempDir(const char* pattern) {
+    std::string tmpl = (fs::temp_directory_path() / pattern).string();
+    REQUIRE(mkdtemp(tmpl.data()) != nullptr);
+    path = tmpl;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  // A database in the directory (synchronous NORMAL: tests need no power-loss safety).
+  storage::StoreOptions StoreOptions() const {
+    storage::StoreOptions o;
+    o.path = path + "/smiled.db";
+    o.synchronous = storage::Synchronous::kNormal;
+    return o;
+  }
+  std::string path;
+};
+
 const simulate::SimulatedSurvey& DefaultSurvey() {
   static const simulate::SimulatedSurvey survey = *simulate::Simulate();
   return survey;
@@ -194,19 +215,25 @@ TEST_CASE("simulate: options are validated", "[simulate]") {
   CHECK(all->responses.size() == 640);
 }
 
-TEST_CASE("simulate: seeding an empty store, and only an empty one", "[simulate]") {
-  std::string tmpl = (fs::temp_directory_path() / "smiled-sim-XXXXXX").string();
-  REQUIRE(mkdtemp(tmpl.data()) != nullptr);
-  struct Cleanup {
-    std::string dir;
-    ~Cleanup() {
-      std::error_code ec;
-      fs::remove_all(dir, ec);
+TEST_CASE("simulate: fewer responses than participants (some rate nothing)", "[simulate]") {
+  // This used to loop forever: every participant was kept at >= 1 response.
+  for (std::int64_t responses : {1, 3, 899}) {
+    SimulationOptions o;
+    o.responses = responses;
+    REQUIRE(o.Validate().ok());
+    auto few = simulate::Simulate(o);
+    REQUIRE(few);
+    CHECK(few->responses.size() == static_cast<std::size_t>(responses));
+    std::set<std::pair<std::string, std::string>> rated;
+    for (const auto& r : few->responses) {
+      CHECK(rated.insert({r.participant_id, r.face_id}).second);
     }
-  } cleanup{tmpl};
-  storage::StoreOptions o;
-  o.path = tmpl + "/smiled.db";
-  o.synchronous = storage::Synchronous::kNormal;
+  }
+}
+
+TEST_CASE("simulate: seeding an empty store, and only an empty one", "[simulate]") {
+  const TempDir tmp("smiled-sim-XXXXXX");
+  storage::StoreOptions o = tmp.StoreOptions();
   const auto& s = DefaultSurvey();
   {
     auto store = storage::Store::Open(o);
@@ -240,4 +267,37 @@ TEST_CASE("simulate: seeding an empty store, and only an empty one", "[simulate]
     CHECK_FALSE(seeded->seeded);
     CHECK_THAT(seeded->reason, Catch::Contains("mine"));
   }
+}
+
+TEST_CASE("simulate: seeding the stimulus sweep alone is idempotent and keeps own faces",
+          "[simulate]") {
+  const TempDir tmp("smiled-sweep-XXXXXX");
+  const storage::StoreOptions o = tmp.StoreOptions();
+  auto store = storage::Store::Open(o);
+  REQUIRE(store);
+  storage::Face own;
+  own.id = "f005";
+  own.label = "the admin's own";
+  own.features = {1.0, 0.4, 0.0};
+  REQUIRE((*store)->UpsertFaces({own}));
+
+  auto first = simulate::SeedSweep(**store);
+  REQUIRE(first);
+  CHECK(first->created == 63);
+  CHECK(first->kept == 1);
+  auto again = simulate::SeedSweep(**store);
+  REQUIRE(again);
+  CHECK(again->created == 0);
+  CHECK(again->kept == 64);
+
+  auto counts = (*store)->GetCounts();
+  REQUIRE(counts);
+  CHECK(counts->faces == 64);
+  CHECK(counts->responses == 0);
+  auto kept = (*store)->GetFace("f005");
+  REQUIRE(kept);
+  CHECK(kept->face.label == "the admin's own");
+  auto added = (*store)->GetFace("f000");
+  REQUIRE(added);
+  CHECK(added->face.label == "sweep 1-1-1");
 }

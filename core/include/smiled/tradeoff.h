@@ -42,13 +42,13 @@ struct TradeoffOptions {
     return c;
   }
 
-  int m_min = 1;                 // first m of the curve. Range [1, m_max].
-  int m_max = 20;                // last m of the curve. Range [m_min, m_min + 999].
-  PvlOptions pvl;                // r, n, t (and r_auto_factor); pvl.m is ignored
-  double precision_floor = 0.9;  // m = auto needs precision >= this. Range [0, 1].
-  int samples_per_fold = 100;    // variety sample size per fold. Range [2, 100000].
-  std::uint64_t seed = 0;        // sampling seed
-  CoverOptions cover;            // cover of each fold model
+  int m_min = 1;                     // first m of the curve. Range [1, m_max].
+  int m_max = 20;                    // last m of the curve. Range [m_min, m_min + 999].
+  PvlOptions pvl;                    // r, n, t (and r_auto_factor); pvl.m is ignored
+  double precision_floor = 0.9;      // m = auto needs precision >= this. Range [0, 1].
+  int samples_per_fold = 100;        // variety sample size per fold. Range [2, 100000].
+  std::uint64_t seed = 0;            // sampling seed
+  CoverOptions cover = FoldCover();  // cover of each fold model (coarse: 100 samples)
 
   Status Validate() const;
 };

@@ -45,14 +45,32 @@
       this.name = 'ApiError';
       this.status = status;        // HTTP status, 0 for a network failure
       this.problem = problem || null;
+      this.retryAfter = null;      // seconds of a Retry-After header, if any
     }
     get network() { return this.status === 0; }
   }
 
   // fetch() a JSON API. Resolves to {status, body, headers}; rejects with ApiError on a
-  // network failure or a non-2xx answer. A 204 resolves with body null.
+  // network failure or a non-2xx answer. A 204 resolves with body null. A GET answered
+  // 503 with Retry-After (server busy) is retried after that delay (at most 5 s), up to
+  // options.retries times (default 4 for GET, 0 otherwise).
   async function api(path, options) {
+    const retries = options && options.retries !== undefined
+      ? options.retries : ((options && options.method && options.method !== 'GET') ? 0 : 4);
+    for (let attempt = 0; ; ++attempt) {
+      try {
+        return await apiOnce(path, options);
+      } catch (e) {
+        const after = e.status === 503 && typeof e.retryAfter === 'number' ? e.retryAfter : null;
+        if (after === null || attempt >= retries) throw e;
+        await new Promise((resolve) => setTimeout(resolve, Math.min(after, 5) * 1000));
+      }
+    }
+  }
+
+  async function apiOnce(path, options) {
     const opts = Object.assign({ method: 'GET' }, options || {});
+    delete opts.retries;
     const headers = new Headers(opts.headers || {});
     headers.set('Accept', 'application/json');
     if (token) headers.set('Authorization', 'Bearer ' + token);
@@ -76,7 +94,10 @@
     }
     if (!res.ok) {
       const detail = body && (body.detail || body.title);
-      throw new ApiError(res.status, body, 'HTTP ' + res.status + (detail ? ': ' + detail : ''));
+      const err = new ApiError(res.status, body, 'HTTP ' + res.status + (detail ? ': ' + detail : ''));
+      const after = Number.parseInt(res.headers.get('Retry-After') || '', 10);
+      err.retryAfter = Number.isFinite(after) && after >= 0 ? after : null;
+      throw err;
     }
     return { status: res.status, body: body, headers: res.headers };
   }

@@ -267,12 +267,17 @@
   async function loadLevelData(model) {
     const levels = levelsOf(model);
     const q = (l) => encodeURIComponent(l.label);
-    const tradeoffs = levels.map((l) => S.api('/v1/model/tradeoff?level=' + q(l))
-      .then((r) => ({ body: r.body })).catch((e) => ({ error: e.message })));
     const smiles = levels.map((l) => S.api('/v1/smiles?level=' + q(l) + '&count=' + SAMPLE_COUNT + '&seed=' + SAMPLE_SEED)
       .then((r) => ({ points: Array.isArray(r.body && r.body.points) ? r.body.points : [], acceptance: r.body && r.body.acceptance_rate }))
       .catch((e) => ({ points: [], error: e.message })));
-    return { levels: levels, tradeoffs: await Promise.all(tradeoffs), smiles: await Promise.all(smiles) };
+    // One curve after the other: the server computes one uncached curve at a time (a
+    // parallel request would get 503 and wait for its Retry-After anyway).
+    const tradeoffs = [];
+    for (const l of levels) {
+      tradeoffs.push(await S.api('/v1/model/tradeoff?level=' + q(l))
+        .then((r) => ({ body: r.body })).catch((e) => ({ error: e.message })));
+    }
+    return { levels: levels, tradeoffs: tradeoffs, smiles: await Promise.all(smiles) };
   }
 
   function renderLevelData(data, faces) {

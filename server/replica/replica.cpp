@@ -1,0 +1,204 @@
+#include "server/replica/replica.h"
+
+#include <algorithm>
+#include <utility>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
+
+#include "server/http/metrics.h"
+#include "server/model/model_json.h"
+#include "server/storage/store.h"
+
+namespace smiled::server {
+namespace {
+
+std::string Now() { return storage::FormatRfc3339(std::chrono::system_clock::now()); }
+
+}  // namespace
+
+Status ReplicaOptions::Validate() const {
+  if (poll < std::chrono::milliseconds(1)) {
+    return Status::InvalidArgument("must be positive", "--replica-poll");
+  }
+  if (max_backoff < poll) {
+    return Status::InvalidArgument("the backoff limit must be at least the poll interval",
+                                   "--replica-poll");
+  }
+  return Status::Ok();
+}
+
+Replica::Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client, Trainer& holder,
+                 std::shared_ptr<Metrics> metrics)
+    : options_(std::move(options)),
+      client_(std::move(client)),
+      holder_(holder),
+      metrics_(std::move(metrics)) {
+  status_.primary = client_->base_url();
+  status_.state = "waiting";
+  if (metrics_) {
+    snapshots_ = &metrics_->GetCounter("smiled_replica_snapshots_total",
+                                       "Model snapshots fetched from the primary and published");
+    failures_ = &metrics_->GetCounter("smiled_replica_sync_failures_total",
+                                      "Checks of the primary that failed (down, no model, bad "
+                                      "snapshot)");
+    primary_up_ = &metrics_->GetGauge("smiled_replica_primary_up",
+                                      "1 when the last check of the primary succeeded");
+  }
+}
+
+Replica::~Replica() { Stop(); }
+
+void Replica::Start() {
+  thread_ = std::thread([this] { Loop(); });
+}
+
+void Replica::Stop() {
+  {
+    std::lock_guard lock(mu_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+Result<std::int64_t> Replica::PrimaryVersion() const {
+  auto res = client_->Get("/v1/model");
+  if (!res) return Unexpected(res.error());
+  if (res->status == 503) {
+    return Unexpected(Status::Unavailable("the primary has no model published yet"));
+  }
+  if (res->status != 200) {
+    return Unexpected(Status::Unavailable(fmt::format("GET /v1/model answered {}", res->status)));
+  }
+  const nlohmann::json doc = nlohmann::json::parse(res->body, nullptr, /*allow_exceptions=*/false);
+  const auto it = doc.is_object() ? doc.find("version") : doc.end();
+  if (it == doc.end() || !it->is_number_integer() || it->get<std::int64_t>() < 1) {
+    return Unexpected(Status::Unavailable("GET /v1/model answered no positive \"version\""));
+  }
+  return it->get<std::int64_t>();
+}
+
+Result<std::string> Replica::FetchVersion(std::int64_t v) const {
+  auto res = client_->Get(fmt::format("/v1/model/versions/{}", v));
+  if (!res) return Unexpected(res.error());
+  if (res->status == 404) {
+    return Unexpected(Status::NotFound(fmt::format("no model version {}", v)));
+  }
+  if (res->status != 200) {
+    return Unexpected(
+        Status::Unavailable(fmt::format("GET /v1/model/versions/{} answered {}", v, res->status)));
+  }
+  return std::move(res->body);
+}
+
+Status Replica::Fetch(std::int64_t v) {
+  std::string if_none_match;
+  std::string rejected_reason;
+  {
+    std::lock_guard lock(mu_);
+    if (rejected_version_ == v) {
+      if_none_match = rejected_etag_;
+      rejected_reason = rejected_reason_;
+    }
+  }
+  auto res = client_->Get(fmt::format("/v1/model/versions/{}", v), if_none_match);
+  if (!res) return res.error();
+  if (res->status == 304 && !if_none_match.empty()) {
+    return Status::DataLoss(
+        fmt::format("snapshot {} is unchanged and still rejected: {}", v, rejected_reason));
+  }
+  if (res->status != 200) {
+    return Status::Unavailable(
+        fmt::format("GET /v1/model/versions/{} answered {}", v, res->status));
+  }
+  const std::size_t bytes = res->body.size();
+  auto reject = [&](const Status& why) {
+    std::lock_guard lock(mu_);
+    rejected_version_ = v;
+    rejected_etag_ = res->etag;
+    rejected_reason_ = why.ToString();
+    return Status::DataLoss(fmt::format("snapshot {} rejected: {}", v, why.ToString()));
+  };
+  auto doc = ParseModelDocument(std::move(res->body));
+  if (!doc) return reject(doc.error());
+  if (doc->version != v) {
+    return reject(Status::DataLoss(fmt::format("the document says version {}", doc->version)));
+  }
+  auto model = Model::Create(std::move(*doc));
+  if (!model) return reject(model.error());
+  holder_.PublishSnapshot(*model);
+  if (snapshots_) snapshots_->Inc();
+  spdlog::info("replica: serving model version {} from {} ({} bytes, ETag {})", v,
+               client_->base_url(), bytes, res->etag.empty() ? "none" : res->etag);
+  return Status::Ok();
+}
+
+Status Replica::SyncOnce() {
+  Status result = Status::Ok();
+  auto v = PrimaryVersion();
+  if (!v) {
+    result = v.error();
+  } else {
+    {
+      std::lock_guard lock(mu_);
+      status_.primary_version = *v;
+    }
+    const auto current = holder_.Current();
+    if (!current || current->version() != *v) result = Fetch(*v);
+  }
+  const auto serving = holder_.Current();
+  std::lock_guard lock(mu_);
+  status_.serving_version = serving ? serving->version() : 0;
+  if (result.ok()) {
+    status_.state = "synced";
+    status_.last_sync_at = Now();
+    status_.last_error.clear();
+    status_.consecutive_failures = 0;
+  } else {
+    status_.state = serving ? "stale" : "waiting";
+    status_.last_error = result.message();
+    ++status_.consecutive_failures;
+  }
+  if (primary_up_) primary_up_->Set(result.ok() ? 1.0 : 0.0);
+  if (failures_ && !result.ok()) failures_->Inc();
+  return result;
+}
+
+std::chrono::milliseconds Replica::NextDelay(int failures) const {
+  auto delay = options_.poll;
+  for (int i = 1; i < failures && delay < options_.max_backoff; ++i) delay *= 2;
+  return std::min(delay, options_.max_backoff);
+}
+
+void Replica::Loop() {
+  int previous_failures = 0;
+  for (;;) {
+    const Status s = SyncOnce();
+    const ReplicaStatus st = status();
+    const auto delay = NextDelay(st.consecutive_failures);
+    const double next_s = std::chrono::duration<double>(delay).count();
+    if (!s.ok()) {
+      const std::string serving =
+          st.serving_version > 0
+              ? fmt::format("still serving version {} (the last good model)", st.serving_version)
+              : std::string("no model to serve yet (/readyz answers 503)");
+      spdlog::warn("replica: sync with {} failed ({} in a row): {}; {}; next try in {:.1f} s",
+                   st.primary, st.consecutive_failures, s.message(), serving, next_s);
+    } else if (previous_failures > 0) {
+      spdlog::info("replica: in sync with {} again after {} failed checks, serving version {}",
+                   st.primary, previous_failures, st.serving_version);
+    }
+    previous_failures = st.consecutive_failures;
+    std::unique_lock lock(mu_);
+    if (wake_.wait_for(lock, delay, [this] { return stop_; })) return;
+  }
+}
+
+ReplicaStatus Replica::status() const {
+  std::lock_guard lock(mu_);
+  return status_;
+}
+
+}  // namespace smiled::server

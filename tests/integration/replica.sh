@@ -1,0 +1,199 @@
+#!/usr/bin/env bash
+# Stateless replicas (DESIGN §10): `serve --replica-of` opens no database, is not ready
+# until the primary's first snapshot arrived, then answers generation byte-identically to
+# the primary, follows new versions within its poll interval, keeps serving the last good
+# model when the primary dies (kill -9), and answers 421 (problem+json naming the primary)
+# on every route that needs the primary's database.
+source "$(dirname "$0")/lib.sh"
+
+REPLICA_PID=""
+stop_replica() {
+  if [[ -n $REPLICA_PID ]] && kill -0 "$REPLICA_PID" 2>/dev/null; then
+    kill -TERM "$REPLICA_PID" 2>/dev/null || true
+    wait "$REPLICA_PID" 2>/dev/null || true
+  fi
+  REPLICA_PID=""
+}
+trap 'stop_replica; cleanup' EXIT
+
+PORT=$(free_port)
+PRIMARY="http://127.0.0.1:$PORT"
+RPORT=$(free_port)
+REPLICA="http://127.0.0.1:$RPORT"
+mkdir -p "$WORK/replica-cwd"
+
+on_replica() {  # on_replica METHOD PATH [curl args...]: `call` against the replica
+  local saved=$BASE
+  BASE=$REPLICA
+  call "$@"
+  BASE=$saved
+}
+
+# wait_for SECONDS COMMAND...: polls every 0.1 s until COMMAND succeeds.
+wait_for() {
+  local limit=$1
+  shift
+  local end=$((SECONDS + limit))
+  while ((SECONDS < end)); do
+    if "$@"; then return 0; fi
+    sleep 0.1
+  done
+  return 1
+}
+replica_ready() { on_replica GET /readyz; [[ $STATUS == 200 ]]; }
+replica_serves() { on_replica GET /v1/model; [[ $STATUS == 200 && $(jqb .version) == "$1" ]]; }
+replica_stale() { on_replica GET /readyz; [[ $(jqb .replica.state) == stale ]]; }
+
+# ---- a replica before its primary exists: alive, not ready --------------------------------
+(cd "$WORK/replica-cwd" && exec "$SMILED_BIN" serve --bind 127.0.0.1 --port "$RPORT" \
+  --replica-of "$PRIMARY" --replica-poll 1) >>"$WORK/replica.log" 2>&1 &
+REPLICA_PID=$!
+check "replica becomes healthy" wait_for 30 curl -fsS -o /dev/null "$REPLICA/healthz"
+on_replica GET /readyz
+expect_problem 503 "replica readyz before any snapshot"
+check "not-ready problem type" test "$(jqb .type)" = "urn:smiled:problem:not-ready"
+check "readyz names the primary" test "$(jqb .replica.primary)" = "$PRIMARY"
+check "readyz says waiting" test "$(jqb .replica.state)" = waiting
+on_replica GET "/v1/smiles?level=High&count=1&seed=1"
+expect_problem 503 "replica smiles before a snapshot"
+
+# ---- the primary comes up; the replica follows ------------------------------------------
+start_server --demo
+call GET /v1/model
+expect_status 200 "primary model"
+V1=$(jqb .version)
+check "replica becomes ready" wait_for 60 replica_ready
+check "replica serves the primary's version" test "$(jqb .model_version)" = "$V1"
+check "replica readyz says synced" test "$(jqb .replica.state)" = synced
+check "replica created no file (no database)" test -z "$(ls -A "$WORK/replica-cwd")"
+
+Q="/v1/smiles?level=High&count=25&seed=42"
+call GET "$Q"
+expect_status 200 "primary smiles"
+P_SMILES=$BODY
+on_replica GET "$Q"
+expect_status 200 "replica smiles"
+check "replica smiles are byte-identical to the primary's" test "$BODY" = "$P_SMILES"
+Q2="/v1/smiles?level=1&count=10&seed=7&m=5&n=4&t=0.25&r=auto"
+call GET "$Q2"
+P2=$BODY
+on_replica GET "$Q2"
+check "identical with PVL overrides" test "$BODY" = "$P2"
+call GET "/v1/model/tradeoff?level=High&m_min=2&m_max=6"
+P3=$(jq -c 'del(.seconds)' <<<"$BODY")
+on_replica GET "/v1/model/tradeoff?level=High&m_min=2&m_max=6"
+expect_status 200 "replica tradeoff"
+check "identical trade-off curve" test "$(jq -c 'del(.seconds)' <<<"$BODY")" = "$P3"
+
+call GET "/v1/model/versions/$V1"
+P_DOC=$BODY
+P_ETAG=$(grep -i '^etag:' <<<"$HEADERS" | cut -d' ' -f2- | tr -d '\r')
+on_replica GET "/v1/model/versions/$V1"
+expect_status 200 "replica snapshot by version"
+check "replica snapshot is the primary's document" test "$BODY" = "$P_DOC"
+R_ETAG=$(grep -i '^etag:' <<<"$HEADERS" | cut -d' ' -f2- | tr -d '\r')
+check "replica ETag equals the primary's" test "$R_ETAG" = "$P_ETAG"
+on_replica GET "/v1/model/versions/$V1" -H "If-None-Match: $P_ETAG"
+expect_status 304 "conditional GET on the replica"
+on_replica GET /v1/model/versions/0
+expect_problem 422 "version 0 on the replica"
+on_replica GET /v1/model/versions/987654
+expect_problem 404 "unknown version on the replica"
+
+# Inline-rig solves need no database (the synthetic rig of the solver tests).
+RIG_FILE="${SMILED_SOURCE_DIR:-$(dirname "$0")/../..}/tests/data/solver_synthetic_rig.json"
+jq -c . "$RIG_FILE" >"$WORK/rig.json"
+TARGETS=$(jq -c '[.points[0], .points[1]]' <<<"$P_SMILES")
+SOLVE="{\"rig\": $(jq -c . "$WORK/rig.json"), \"targets\": $TARGETS}"
+call POST /v1/solve -H 'Content-Type: application/json' -d "$SOLVE"
+expect_status 200 "primary inline solve"
+P_SOLVE=$BODY
+on_replica POST /v1/solve -H 'Content-Type: application/json' -d "$SOLVE"
+expect_status 200 "replica inline solve"
+check "replica solve equals the primary's" test "$BODY" = "$P_SOLVE"
+on_replica GET "/v1/render.svg?lip_corner_angle=8&lip_corner_extension=0.46&dental_show=0.08"
+expect_status 200 "replica renders a face"
+
+# ---- what a replica refuses: 421, naming the primary ------------------------------------
+expect_replica_refusal() {  # expect_replica_refusal "description"
+  expect_problem 421 "$1"
+  check "$1: read-only problem type" test "$(jqb .type)" = "urn:smiled:problem:replica-read-only"
+  check "$1: names the primary" test "$(jqb .primary)" = "$PRIMARY"
+}
+RESP='{"responses":[{"id":"61111111-2222-4333-8444-555555555555","face_id":"f001","participant_id":"p-r","quality":5,"intent":"happy","created_at":"2026-12-12T10:15:00Z"}]}'
+on_replica POST /v1/responses -H 'Content-Type: application/json' -d "$RESP"
+expect_replica_refusal "POST /v1/responses on a replica"
+on_replica PUT /v1/faces/f900 -H 'Content-Type: application/json' \
+  -d '{"features":{"lip_corner_angle":1,"lip_corner_extension":0.4,"dental_show":0}}'
+expect_replica_refusal "PUT /v1/faces on a replica"
+on_replica POST /v1/model/retrain
+expect_replica_refusal "retrain on a replica"
+on_replica POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$WORK/rig.json"
+expect_replica_refusal "POST /v1/rigs on a replica"
+on_replica GET "/v1/rigs/rig_0123456789abcdef/smiles?level=High"
+expect_replica_refusal "rig smiles on a replica"
+on_replica DELETE /v1/rigs/rig_0123456789abcdef
+expect_replica_refusal "DELETE rig on a replica"
+for path in /v1/faces /v1/faces/f000 "/v1/survey/next?participant_id=p1" /v1/model/versions /survey/; do
+  on_replica GET "$path"
+  expect_replica_refusal "GET $path on a replica"
+done
+call GET /v1/model/versions
+check "the primary still has the version list" test "$STATUS" = 200
+
+# Every route the primary registers answers on the replica without a 5xx (handlers that
+# would need a database are all shadowed).
+while read -r method template _; do
+  path=${template//\{v\}/$V1}
+  path=${path//\{id\}/f000}
+  path=${path//\{asset\}/index.html}
+  args=()
+  [[ $method == POST || $method == PUT ]] && args=(-H 'Content-Type: application/json' -d '{}')
+  on_replica "$method" "$path" "${args[@]}"
+  check "replica $method $template answers below 500" test "$STATUS" -lt 500
+done < <("$SMILED_BIN" routes)
+check "replica still alive after every route" kill -0 "$REPLICA_PID"
+
+# ---- a new version on the primary reaches the replica within the poll interval ----------
+"$SMILED_BIN" simulate --seed 99 --participants 40 --responses 400 >"$WORK/more.json"
+jq -c '{responses: .responses}' "$WORK/more.json" >"$WORK/more-batch.json"
+call POST /v1/responses -H 'Content-Type: application/json' --data-binary @"$WORK/more-batch.json"
+expect_status 200 "more responses on the primary"
+check "new responses accepted" test "$(jqb .accepted)" -gt 0
+call POST /v1/model/retrain
+# The debounced retrain may already have published the new data (200 then).
+check "retrain published (201) or already current (200)" test "$STATUS" = 201 -o "$STATUS" = 200
+V2=$(jqb .version)
+check "a newer version" test "$V2" -gt "$V1"
+t0=$(date +%s%N)
+check "replica serves version $V2 within 3 s (poll 1 s)" wait_for 3 replica_serves "$V2"
+log "replica served version $V2 $(( ($(date +%s%N) - t0) / 1000000 )) ms after the primary published it"
+call GET "$Q"
+P_SMILES2=$BODY
+on_replica GET "$Q"
+check "identical smiles at the new version" test "$BODY" = "$P_SMILES2"
+on_replica GET "$Q&model_version=$V1"
+check "the replica still answers the old version pinned" test "$BODY" = "$P_SMILES"
+
+# ---- the primary dies: the replica keeps serving the last good model ---------------------
+stop_server KILL
+check "replica notices the primary is gone" wait_for 10 replica_stale
+check "still ready while stale" test "$STATUS" = 200
+check "readyz reports the sync error" test "$(jqb '.replica.last_error | length > 0')" = true
+on_replica GET "$Q"
+expect_status 200 "replica smiles with the primary down"
+check "same smiles with the primary down" test "$BODY" = "$P_SMILES2"
+on_replica GET /v1/model
+check "the replica serves version $V2 still" test "$(jqb .version)" = "$V2"
+on_replica GET "$Q&model_version=987654"
+check "an unknown pinned version with the primary down is 503 or 404" \
+  test "$STATUS" = 503 -o "$STATUS" = 404
+check "the replica logs that it serves the last good model" \
+  grep -q 'still serving version' "$WORK/replica.log"
+on_replica GET /metrics
+check "metrics report the primary down" grep -q '^smiled_replica_primary_up 0' <<<"$BODY"
+check "no crash" kill -0 "$REPLICA_PID"
+stop_replica
+check "replica log has no error lines" bash -c "! grep -Eq '\\[(error|critical)\\]' '$WORK/replica.log'"
+
+finish
