@@ -1,6 +1,7 @@
 // Precision–variety trade-off (the report's §6.2; DESIGN §4). See tradeoff.h.
 #include "smiled/tradeoff.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -66,6 +67,11 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
     std::optional<PvlCover> cover;
   };
   std::vector<Saturated> saturated(folds.size());
+  // Beyond the level's positives every m keeps them all in every fold: those points of the
+  // curve sample with the stream of m = positives, so they are equal (not sampling noise)
+  // and m = auto does not pick an arbitrary m above the positives.
+  int positives = 0;
+  for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level;
 
   const int dim = data.dim();
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -105,7 +111,8 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
       SampleOptions so;
       so.count = static_cast<std::size_t>(options.samples_per_fold);
       so.seed = options.seed;
-      so.stream = (static_cast<std::uint64_t>(m) << 32) | static_cast<std::uint64_t>(f);
+      const int stream_m = std::max(1, std::min(m, positives));
+      so.stream = (static_cast<std::uint64_t>(stream_m) << 32) | static_cast<std::uint64_t>(f);
       auto s = SampleExact(*cover, so);
       if (!s) return Unexpected(s.error());
       const Eigen::MatrixXd& x = s->scaled;

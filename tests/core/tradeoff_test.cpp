@@ -137,3 +137,30 @@ TEST_CASE("tradeoff: m beyond a fold's positives gives what a fresh computation 
     }
   }
 }
+
+TEST_CASE("tradeoff: beyond the positives the curve is flat and m = auto stays at or below them",
+          "[tradeoff]") {
+  const PvlData data = *PvlData::Create(Sweep());
+  for (int level = 0; level < data.num_levels(); ++level) {
+    int positives = 0;
+    for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level ? 1 : 0;
+    TradeoffOptions o;
+    o.m_min = 1;
+    o.m_max = positives + 6;
+    o.seed = 4;
+    o.precision_floor = 0.0;  // every m qualifies: auto is the largest variety overall
+    const TradeoffResult res = *ComputeTradeoff(data, level, o);
+    const TradeoffPoint& at = res.curve[static_cast<std::size_t>(positives - 1)];
+    REQUIRE(at.m == positives);
+    for (int m = positives + 1; m <= o.m_max; ++m) {
+      const TradeoffPoint& pt = res.curve[static_cast<std::size_t>(m - 1)];
+      INFO("level " << level << " m " << m);
+      CHECK(pt.predicted_positive == at.predicted_positive);
+      CHECK(pt.true_positive == at.true_positive);
+      CHECK((pt.variety == at.variety || (std::isnan(pt.variety) && std::isnan(at.variety))));
+    }
+    if (res.auto_m) {
+      CHECK(*res.auto_m <= positives);
+    }
+  }
+}
