@@ -232,64 +232,81 @@ std::string XmlEscape(const std::string& text) {
   return out;
 }
 
-std::string RenderFaceSvg(const FaceSvgInput& point, const FaceSvgOptions& options) {
+namespace {
+
+// The face's geometry in viewBox units, from a clamped facial-space point (DESIGN §2 in the
+// frontal plane: x̂ = +x, towards the character's left; ŷ = −y).
+struct FaceGeometry {
+  double angle_deg = 0.0;
+  double extension = 0.0;
+  double dental = 0.0;
+  double a = 0.0;      // the lip-corner angle in radians
+  double gap = 0.0;    // |U − L|
+  double reach = 0.0;  // |C − M|
+  Pt upper, lower, centre, corner_left, corner_right, pupil_left, pupil_right;
+  Pt q_upper, q_lower;  // control points of the opening's upper and lower inner contours
+  std::string opening;  // the opening: C_r → (through U) → C_l → (through L) → C_r
+  double upper_lip = 0.13 * kIpd;
+  double lower_lip = 0.17 * kIpd;
+  double chin_y = 0.0;
+};
+
+FaceGeometry Layout(const FaceSvgInput& point) {
   const FaceSvgInput def;
-  const double angle_deg = Clamp(point.lip_corner_angle, -FaceSvgLimits::kMaxAbsAngle,
-                                 FaceSvgLimits::kMaxAbsAngle, def.lip_corner_angle);
-  const double extension = Clamp(point.lip_corner_extension, 1e-3, FaceSvgLimits::kMaxExtension,
-                                 def.lip_corner_extension);
-  const double dental =
-      Clamp(point.dental_show, 0.0, FaceSvgLimits::kMaxDentalShow, def.dental_show);
+  FaceGeometry g;
+  g.angle_deg = Clamp(point.lip_corner_angle, -FaceSvgLimits::kMaxAbsAngle,
+                      FaceSvgLimits::kMaxAbsAngle, def.lip_corner_angle);
+  g.extension = Clamp(point.lip_corner_extension, 1e-3, FaceSvgLimits::kMaxExtension,
+                      def.lip_corner_extension);
+  g.dental = Clamp(point.dental_show, 0.0, FaceSvgLimits::kMaxDentalShow, def.dental_show);
+  g.a = g.angle_deg * std::numbers::pi / 180.0;
+  g.gap = g.dental * kIpd;
+  g.upper = {kCx, kUpperLipY};
+  g.lower = {kCx, kUpperLipY + g.gap};
+  g.centre = {kCx, kUpperLipY + 0.5 * g.gap};  // M
+  g.reach = g.extension * kIpd;
+  g.corner_left = {g.centre.x + g.reach * std::cos(g.a), g.centre.y - g.reach * std::sin(g.a)};
+  g.corner_right = {g.centre.x - g.reach * std::cos(g.a), g.centre.y - g.reach * std::sin(g.a)};
+  g.pupil_left = {kCx + 0.5 * kIpd, kEyeY};
+  g.pupil_right = {kCx - 0.5 * kIpd, kEyeY};
+  g.q_upper = ControlThrough(g.corner_right, g.upper, g.corner_left);
+  g.q_lower = ControlThrough(g.corner_left, g.lower, g.corner_right);
+  g.opening = "M " + P(g.corner_right) + " Q " + P(g.q_upper) + " " + P(g.corner_left) + " Q " +
+              P(g.q_lower) + " " + P(g.corner_right) + " Z";
+  g.chin_y = std::clamp(g.lower.y + g.lower_lip + 0.42 * kIpd, kChinMinY, kChinMaxY);
+  return g;
+}
+
+void AppendHeader(const FaceGeometry& g, const FaceSvgOptions& options, std::string& s) {
   const int size_px =
       std::clamp(options.size_px, FaceSvgLimits::kMinSizePx, FaceSvgLimits::kMaxSizePx);
   const int height_px = (size_px * 5 + 2) / 4;
-
-  // DESIGN §2 in the frontal plane: x̂ = +x (towards the character's left), ŷ = −y.
-  const double a = angle_deg * std::numbers::pi / 180.0;
-  const double gap = dental * kIpd;  // |U − L|
-  const Pt upper{kCx, kUpperLipY};
-  const Pt lower{kCx, kUpperLipY + gap};
-  const Pt centre{kCx, kUpperLipY + 0.5 * gap};  // M
-  const double reach = extension * kIpd;         // |C − M|
-  const Pt corner_left{centre.x + reach * std::cos(a), centre.y - reach * std::sin(a)};
-  const Pt corner_right{centre.x - reach * std::cos(a), centre.y - reach * std::sin(a)};
-  const Pt pupil_left{kCx + 0.5 * kIpd, kEyeY};
-  const Pt pupil_right{kCx - 0.5 * kIpd, kEyeY};
-  // The opening: C_r → (through U) → C_l → (through L) → C_r.
-  const Pt q_upper = ControlThrough(corner_right, upper, corner_left);
-  const Pt q_lower = ControlThrough(corner_left, lower, corner_right);
-  const std::string opening = "M " + P(corner_right) + " Q " + P(q_upper) + " " + P(corner_left) +
-                              " Q " + P(q_lower) + " " + P(corner_right) + " Z";
-
-  const double upper_lip = 0.13 * kIpd;
-  const double lower_lip = 0.17 * kIpd;
-  const double chin_y = std::clamp(lower.y + lower_lip + 0.42 * kIpd, kChinMinY, kChinMaxY);
-
   std::string title = options.title;
   if (title.empty()) {
     char buf[160];
     std::snprintf(buf, sizeof buf,
                   "Face: lip corner angle %.2f\xC2\xB0, extension %.3f, dental show %.3f",
-                  angle_deg, extension, dental);
+                  g.angle_deg, g.extension, g.dental);
     title = buf;
   }
-
-  std::string s;
-  s.reserve(8192);
   s += "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
   s += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + std::to_string(size_px) +
        "\" height=\"" + std::to_string(height_px) + "\" viewBox=\"0 0 " + Num(kViewW) + " " +
        Num(kViewH) + "\" role=\"img\" aria-labelledby=\"face-title\"";
-  s += " data-lip-corner-angle=\"" + Num(angle_deg) + "\" data-lip-corner-extension=\"" +
-       Num(extension) + "\" data-dental-show=\"" + Num(dental) + "\">\n";
+  s += " data-lip-corner-angle=\"" + Num(g.angle_deg) + "\" data-lip-corner-extension=\"" +
+       Num(g.extension) + "\" data-dental-show=\"" + Num(g.dental) + "\">\n";
   s += "<title id=\"face-title\">" + XmlEscape(title) + "</title>\n";
-  s += "<defs><clipPath id=\"mouth-clip\"><path d=\"" + opening + "\"/></clipPath></defs>\n";
+  s += "<defs><clipPath id=\"mouth-clip\"><path d=\"" + g.opening + "\"/></clipPath></defs>\n";
   if (!options.background.empty() && options.background != "none") {
     s += "<rect id=\"background\" x=\"0\" y=\"0\" width=\"200\" height=\"250\" fill=\"" +
          XmlEscape(options.background) + "\"/>\n";
   }
+}
 
-  // Head: hair behind, ears, neck, a skull joined to a jaw that follows the chin, fringe.
+// Head: hair behind, ears, neck, a skull joined to a jaw that follows the chin, fringe; then
+// cheeks that rise a little with the corners (decoration only; not part of the geometry).
+void AppendHead(const FaceGeometry& g, std::string& s) {
+  const double chin_y = g.chin_y;
   s += "<path id=\"hair-back\" fill=\"" + std::string(kHair) +
        "\" d=\"M 26 112 C 20 40 60 18 102 20 C 146 20 182 42 174 112 Z\"/>\n";
   s += "<g id=\"head\" stroke=\"" + std::string(kSkinLine) + "\" stroke-width=\"1.6\" fill=\"" +
@@ -306,18 +323,18 @@ std::string RenderFaceSvg(const FaceSvgInput& point, const FaceSvgOptions& optio
   s += "<path id=\"hair\" fill=\"" + std::string(kHair) +
        "\" d=\"M 26 104 C 20 40 60 18 102 20 C 146 20 182 42 174 104 C 168 80 160 64 150 56 C "
        "124 64 84 62 58 52 C 42 62 32 80 26 104 Z\"/>\n";
-
-  // Cheeks rise a little with the corners (decoration only; not part of the geometry).
-  const double cheek_y = kEyeY + 0.62 * kIpd - 0.12 * kIpd * std::max(0.0, std::sin(a));
+  const double cheek_y = kEyeY + 0.62 * kIpd - 0.12 * kIpd * std::max(0.0, std::sin(g.a));
   s += "<g id=\"cheeks\" fill=\"#eb8f86\" fill-opacity=\"0.35\">";
   s += "<ellipse cx=\"" + Num(kCx - 0.92 * kIpd) + "\" cy=\"" + Num(cheek_y) +
        "\" rx=\"13\" ry=\"8\"/>";
   s += "<ellipse cx=\"" + Num(kCx + 0.92 * kIpd) + "\" cy=\"" + Num(cheek_y) +
        "\" rx=\"13\" ry=\"8\"/></g>\n";
+}
 
-  // Eyes and brows, all scaled by the IPD.
+// Eyes and brows, all scaled by the IPD; then the nose.
+void AppendEyesAndNose(const FaceGeometry& g, std::string& s) {
   s += "<g id=\"eyes\">\n";
-  const Pt pupils[2] = {pupil_right, pupil_left};
+  const Pt pupils[2] = {g.pupil_right, g.pupil_left};
   const char* names[2] = {"right", "left"};
   for (int i = 0; i < 2; ++i) {
     const Pt p = pupils[i];
@@ -338,69 +355,84 @@ std::string RenderFaceSvg(const FaceSvgInput& point, const FaceSvgOptions& optio
          "\" r=\"" + Num(0.022 * kIpd) + "\" fill=\"#ffffff\"/>\n";
   }
   s += "</g>\n";
-
-  // Nose.
   s += "<path id=\"nose\" fill=\"none\" stroke=\"" + std::string(kSkinLine) +
        "\" stroke-width=\"1.8\" stroke-linecap=\"round\" d=\"M 97 " + Num(kEyeY + 8) + " Q 93 " +
        Num(kEyeY + 32) + " 89 " + Num(kEyeY + 40) + " Q 92 " + Num(kEyeY + 47) + " 100 " +
        Num(kEyeY + 47) + " Q 108 " + Num(kEyeY + 47) + " 111 " + Num(kEyeY + 40) + "\"/>\n";
+}
 
-  // Mouth: the opening (dark), teeth clipped to it, then the lips around it.
-  s += "<g id=\"mouth\" data-corner-left=\"" + PComma(corner_left) + "\" data-corner-right=\"" +
-       PComma(corner_right) + "\" data-upper-lip=\"" + PComma(upper) + "\" data-lower-lip=\"" +
-       PComma(lower) + "\" data-ipd=\"" + Num(kIpd) + "\">\n";
-  s += "<path id=\"mouth-opening\" d=\"" + opening + "\" fill=\"" + kMouthInside + "\" stroke=\"" +
-       kLipLine + "\" stroke-width=\"1.4\" stroke-linejoin=\"round\"/>\n";
-  if (dental > 0.0) {
-    // Upper teeth hang from the upper lip; the lower row and the tongue show when wide open.
-    const double upper_teeth = std::min(0.16 * kIpd, 0.72 * gap);
-    const Pt tu_r{corner_right.x, corner_right.y + upper_teeth};
-    const Pt tu_l{corner_left.x, corner_left.y + upper_teeth};
-    const Pt tq{q_upper.x, q_upper.y + upper_teeth};
-    s += "<g id=\"teeth\" clip-path=\"url(#mouth-clip)\" data-upper-height=\"" + Num(upper_teeth) +
-         "\">\n";
-    if (gap > 0.22 * kIpd) {
-      s += "<ellipse id=\"tongue\" cx=\"" + Num(kCx) + "\" cy=\"" + Num(lower.y) + "\" rx=\"" +
-           Num(0.8 * reach) + "\" ry=\"" + Num(0.35 * gap) + "\" fill=\"" + kTongue + "\"/>\n";
-      const double lower_teeth = std::min(0.10 * kIpd, 0.25 * gap);
-      const Pt ql{q_lower.x, q_lower.y - lower_teeth};
-      s += "<path id=\"teeth-lower\" fill=\"" + std::string(kTooth) + "\" stroke=\"" + kToothLine +
-           "\" stroke-width=\"0.8\" d=\"M " + P(corner_left) + " Q " + P(q_lower) + " " +
-           P(corner_right) + " L " + P({corner_right.x, corner_right.y - lower_teeth}) + " Q " +
-           P(ql) + " " + P({corner_left.x, corner_left.y - lower_teeth}) + " Z\"/>\n";
-    }
-    s += "<path id=\"teeth-upper\" fill=\"" + std::string(kTooth) + "\" stroke=\"" + kToothLine +
-         "\" stroke-width=\"0.8\" d=\"M " + P(corner_right) + " Q " + P(q_upper) + " " +
-         P(corner_left) + " L " + P(tu_l) + " Q " + P(tq) + " " + P(tu_r) + " Z\"/>\n";
-    // Gaps between the upper teeth: short vertical strokes, widest at the incisors.
-    s += "<g id=\"teeth-gaps\" stroke=\"" + std::string(kToothLine) + "\" stroke-width=\"0.9\">";
-    const double tooth_w = 0.105 * kIpd;
-    for (int k = -4; k <= 4; ++k) {
-      const double x = kCx + k * tooth_w;
-      if (std::abs(x - kCx) >= reach * std::abs(std::cos(a)) * 0.92) continue;
-      // Where the upper inner contour is at this x (solve the symmetric quadratic for t).
-      const double half = corner_left.x - kCx;
-      const double t = half > 0.0 ? 0.5 + 0.5 * (x - kCx) / half : 0.5;
-      const Pt top = Quad(corner_right, q_upper, corner_left, std::clamp(t, 0.0, 1.0));
-      s += "<line x1=\"" + Num(x) + "\" y1=\"" + Num(top.y - 1.0) + "\" x2=\"" + Num(x) +
-           "\" y2=\"" + Num(top.y + upper_teeth + 1.0) + "\"/>";
-    }
-    s += "</g>\n</g>\n";
+// Teeth clipped to the opening: upper teeth hang from the upper lip; the lower row and the
+// tongue show when the mouth is wide open.
+void AppendTeeth(const FaceGeometry& g, std::string& s) {
+  const double upper_teeth = std::min(0.16 * kIpd, 0.72 * g.gap);
+  const Pt tu_r{g.corner_right.x, g.corner_right.y + upper_teeth};
+  const Pt tu_l{g.corner_left.x, g.corner_left.y + upper_teeth};
+  const Pt tq{g.q_upper.x, g.q_upper.y + upper_teeth};
+  s += "<g id=\"teeth\" clip-path=\"url(#mouth-clip)\" data-upper-height=\"" + Num(upper_teeth) +
+       "\">\n";
+  if (g.gap > 0.22 * kIpd) {
+    s += "<ellipse id=\"tongue\" cx=\"" + Num(kCx) + "\" cy=\"" + Num(g.lower.y) + "\" rx=\"" +
+         Num(0.8 * g.reach) + "\" ry=\"" + Num(0.35 * g.gap) + "\" fill=\"" + kTongue + "\"/>\n";
+    const double lower_teeth = std::min(0.10 * kIpd, 0.25 * g.gap);
+    const Pt ql{g.q_lower.x, g.q_lower.y - lower_teeth};
+    s += "<path id=\"teeth-lower\" fill=\"" + std::string(kTooth) + "\" stroke=\"" + kToothLine +
+         "\" stroke-width=\"0.8\" d=\"M " + P(g.corner_left) + " Q " + P(g.q_lower) + " " +
+         P(g.corner_right) + " L " + P({g.corner_right.x, g.corner_right.y - lower_teeth}) + " Q " +
+         P(ql) + " " + P({g.corner_left.x, g.corner_left.y - lower_teeth}) + " Z\"/>\n";
   }
-  s += "<path id=\"lip-upper\" fill=\"" + std::string(kLip) + "\" stroke=\"" + kLipLine +
-       "\" stroke-width=\"1.2\" stroke-linejoin=\"round\" d=\"M " + P(corner_right) +
-       OuterLipPolyline(corner_right, q_upper, corner_left, upper_lip, 0.7 * upper_lip, -1.0) +
-       " Q " + P(q_upper) + " " + P(corner_right) + " Z\"/>\n";
-  s += "<path id=\"lip-lower\" fill=\"" + std::string(kLip) + "\" stroke=\"" + kLipLine +
-       "\" stroke-width=\"1.2\" stroke-linejoin=\"round\" d=\"M " + P(corner_left) +
-       OuterLipPolyline(corner_left, q_lower, corner_right, lower_lip, lower_lip, 1.0) + " Q " +
-       P(q_lower) + " " + P(corner_left) + " Z\"/>\n";
-  s += "<circle id=\"corner-left\" cx=\"" + Num(corner_left.x) + "\" cy=\"" + Num(corner_left.y) +
-       "\" r=\"1.1\" fill=\"" + kLipLine + "\"/>\n";
-  s += "<circle id=\"corner-right\" cx=\"" + Num(corner_right.x) + "\" cy=\"" +
-       Num(corner_right.y) + "\" r=\"1.1\" fill=\"" + kLipLine + "\"/>\n";
-  s += "</g>\n";
+  s += "<path id=\"teeth-upper\" fill=\"" + std::string(kTooth) + "\" stroke=\"" + kToothLine +
+       "\" stroke-width=\"0.8\" d=\"M " + P(g.corner_right) + " Q " + P(g.q_upper) + " " +
+       P(g.corner_left) + " L " + P(tu_l) + " Q " + P(tq) + " " + P(tu_r) + " Z\"/>\n";
+  // Gaps between the upper teeth: short vertical strokes, widest at the incisors.
+  s += "<g id=\"teeth-gaps\" stroke=\"" + std::string(kToothLine) + "\" stroke-width=\"0.9\">";
+  const double tooth_w = 0.105 * kIpd;
+  for (int k = -4; k <= 4; ++k) {
+    const double x = kCx + k * tooth_w;
+    if (std::abs(x - kCx) >= g.reach * std::abs(std::cos(g.a)) * 0.92) continue;
+    // Where the upper inner contour is at this x (solve the symmetric quadratic for t).
+    const double half = g.corner_left.x - kCx;
+    const double t = half > 0.0 ? 0.5 + 0.5 * (x - kCx) / half : 0.5;
+    const Pt top = Quad(g.corner_right, g.q_upper, g.corner_left, std::clamp(t, 0.0, 1.0));
+    s += "<line x1=\"" + Num(x) + "\" y1=\"" + Num(top.y - 1.0) + "\" x2=\"" + Num(x) + "\" y2=\"" +
+         Num(top.y + upper_teeth + 1.0) + "\"/>";
+  }
+  s += "</g>\n</g>\n";
+}
 
+// Mouth: the opening (dark), teeth clipped to it, then the lips around it.
+void AppendMouth(const FaceGeometry& g, std::string& s) {
+  s += "<g id=\"mouth\" data-corner-left=\"" + PComma(g.corner_left) + "\" data-corner-right=\"" +
+       PComma(g.corner_right) + "\" data-upper-lip=\"" + PComma(g.upper) + "\" data-lower-lip=\"" +
+       PComma(g.lower) + "\" data-ipd=\"" + Num(kIpd) + "\">\n";
+  s += "<path id=\"mouth-opening\" d=\"" + g.opening + "\" fill=\"" + kMouthInside +
+       "\" stroke=\"" + kLipLine + "\" stroke-width=\"1.4\" stroke-linejoin=\"round\"/>\n";
+  if (g.dental > 0.0) AppendTeeth(g, s);
+  s += "<path id=\"lip-upper\" fill=\"" + std::string(kLip) + "\" stroke=\"" + kLipLine +
+       "\" stroke-width=\"1.2\" stroke-linejoin=\"round\" d=\"M " + P(g.corner_right) +
+       OuterLipPolyline(g.corner_right, g.q_upper, g.corner_left, g.upper_lip, 0.7 * g.upper_lip,
+                        -1.0) +
+       " Q " + P(g.q_upper) + " " + P(g.corner_right) + " Z\"/>\n";
+  s += "<path id=\"lip-lower\" fill=\"" + std::string(kLip) + "\" stroke=\"" + kLipLine +
+       "\" stroke-width=\"1.2\" stroke-linejoin=\"round\" d=\"M " + P(g.corner_left) +
+       OuterLipPolyline(g.corner_left, g.q_lower, g.corner_right, g.lower_lip, g.lower_lip, 1.0) +
+       " Q " + P(g.q_lower) + " " + P(g.corner_left) + " Z\"/>\n";
+  s += "<circle id=\"corner-left\" cx=\"" + Num(g.corner_left.x) + "\" cy=\"" +
+       Num(g.corner_left.y) + "\" r=\"1.1\" fill=\"" + kLipLine + "\"/>\n";
+  s += "<circle id=\"corner-right\" cx=\"" + Num(g.corner_right.x) + "\" cy=\"" +
+       Num(g.corner_right.y) + "\" r=\"1.1\" fill=\"" + kLipLine + "\"/>\n";
+  s += "</g>\n";
+}
+
+}  // namespace
+
+std::string RenderFaceSvg(const FaceSvgInput& point, const FaceSvgOptions& options) {
+  const FaceGeometry g = Layout(point);
+  std::string s;
+  s.reserve(8192);
+  AppendHeader(g, options, s);
+  AppendHead(g, s);
+  AppendEyesAndNose(g, s);
+  AppendMouth(g, s);
   if (!options.label.empty()) {
     s += "<text id=\"label\" x=\"100\" y=\"244\" text-anchor=\"middle\" "
          "font-family=\"sans-serif\" font-size=\"12\" fill=\"#333333\" stroke=\"#ffffff\" "
