@@ -146,8 +146,10 @@ struct Prepared {
   Pooled pooled;
 };
 
-// What ANOVA and the post-hoc tests share: validated moments, pooled sums, N > k.
-Result<Prepared> Prepare(std::span<const std::vector<double>> groups) {
+// What ANOVA and the post-hoc tests share: valid options (`options` is their Validate()),
+// validated moments, pooled sums, N > k.
+Result<Prepared> Prepare(std::span<const std::vector<double>> groups, Status options) {
+  if (!options.ok()) return Unexpected(std::move(options));
   auto moments = Moments(groups);
   if (!moments) return Unexpected(moments.error());
   Prepared out{std::move(*moments), {}};
@@ -380,8 +382,7 @@ Status AnovaOptions::Validate() const {
 
 Result<AnovaTable> OneWayAnova(std::span<const std::vector<double>> groups,
                                const AnovaOptions& options) {
-  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
-  auto prepared = Prepare(groups);
+  auto prepared = Prepare(groups, options.Validate());
   if (!prepared) return Unexpected(prepared.error());
   const std::vector<GroupMoments>& m = prepared->moments.groups;
   const Pooled& pooled = prepared->pooled;
@@ -464,8 +465,7 @@ Status PosthocOptions::Validate() const {
 
 Result<PosthocTable> Posthoc(std::span<const std::vector<double>> groups,
                              const PosthocOptions& options) {
-  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
-  auto prepared = Prepare(groups);
+  auto prepared = Prepare(groups, options.Validate());
   if (!prepared) return Unexpected(prepared.error());
   const std::vector<GroupMoments>& m = prepared->moments.groups;
   const Pooled& pooled = prepared->pooled;
