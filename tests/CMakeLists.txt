@@ -76,6 +76,27 @@ if(CLANG_FORMAT AND NOT SMILED_SANITIZE)
   set_tests_properties(format.check PROPERTIES LABELS format)
 endif()
 
+# openapi.redocly: proto/openapi.json lints clean (no error, no warning) under the pinned
+# Redocly CLI (tests/openapi/redocly/package-lock.json), with tests/openapi/redocly.yaml.
+# The fixture installs it with `npm ci` into the build dir in the test stage, never at build
+# time; it reaches only the npm registry, and nothing when the install is current.
+find_program(SMILED_NODE_LINT node)
+find_program(SMILED_NPM_LINT npm)
+if(SMILED_NODE_LINT AND SMILED_NPM_LINT AND NOT SMILED_SANITIZE)
+  set(_redocly_src "${CMAKE_CURRENT_SOURCE_DIR}/openapi/redocly")
+  set(_redocly_npm "${CMAKE_CURRENT_BINARY_DIR}/redocly-npm")
+  add_test(NAME openapi.redocly.setup
+           COMMAND "${SMILED_NODE_LINT}" "${_redocly_src}/setup.mjs" "${_redocly_npm}")
+  set_tests_properties(openapi.redocly.setup PROPERTIES LABELS format TIMEOUT 300
+                       FIXTURES_SETUP smiled_redocly_npm)
+  add_test(NAME openapi.redocly
+           COMMAND "${SMILED_NODE_LINT}" "${_redocly_src}/lint.mjs" "${_redocly_npm}/node_modules"
+                   "${CMAKE_CURRENT_SOURCE_DIR}/openapi/redocly.yaml"
+                   "${CMAKE_SOURCE_DIR}/proto/openapi.json")
+  set_tests_properties(openapi.redocly PROPERTIES LABELS format TIMEOUT 120
+                       FIXTURES_REQUIRED smiled_redocly_npm)
+endif()
+
 # Build-free checks of docker/ (no Docker engine on the build machines).
 find_program(SMILED_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(SMILED_PYTHON3)

@@ -9,24 +9,13 @@
 # SMILED_RETRAIN_QUIET (default 2 s). Not a CTest test: it prints figures.
 set -euo pipefail
 
-: "${SMILED_BIN:?SMILED_BIN must name the smiled executable}"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 RESPONSES=${BENCH_RESPONSES:-1000000}
 CLIENTS=${BENCH_CLIENTS:-2}
 SYNC=${SMILED_SYNCHRONOUS:-FULL}
 QUIET=${SMILED_RETRAIN_QUIET:-2}
 BATCH=1000
-WORK=$(mktemp -d "${TMPDIR:-/tmp}/smiled-ingest.XXXXXX")
-SERVER_PID=""
-cleanup() {
-  if [[ -n $SERVER_PID ]]; then
-    kill -TERM "$SERVER_PID" 2>/dev/null || true
-    wait "$SERVER_PID" 2>/dev/null || true
-  fi
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-now() { date +%s.%N; }
-elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", b - a }'; }
+bench_init smiled-ingest
 
 # 64 faces, each rated at most once per participant: participants >= responses / 64.
 participants=$(((RESPONSES + 39) / 40))
@@ -41,15 +30,7 @@ for f in "$WORK"/batches/b*; do
 done
 rm "$WORK/sim.json"
 
-PORT=$(/usr/bin/python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1]); s.close()')
-BASE="http://127.0.0.1:$PORT"
-"$SMILED_BIN" serve --bind 127.0.0.1 --port "$PORT" --db "$WORK/smiled.db" --log-level warn \
-  --synchronous "$SYNC" --retrain-quiet "$QUIET" >"$WORK/server.log" 2>&1 &
-SERVER_PID=$!
-for _ in $(seq 1 300); do
-  curl -fsS -o /dev/null "$BASE/healthz" 2>/dev/null && break
-  sleep 0.1
-done
+bench_start_server --log-level warn --synchronous "$SYNC" --retrain-quiet "$QUIET"
 while read -r face; do
   id=$(jq -r .id <<<"$face")
   curl -fsS -o /dev/null -X PUT -H 'Content-Type: application/json' \

@@ -10,32 +10,14 @@
 # server's default). Not a CTest test: it prints figures.
 set -euo pipefail
 
-: "${SMILED_BIN:?SMILED_BIN must name the smiled executable}"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 DURATION=${BENCH_DURATION:-10s}
 CONNECTIONS=${BENCH_CONNECTIONS:-"16 64"}
 WRK_THREADS=${BENCH_THREADS:-2}
-WORK=$(mktemp -d "${TMPDIR:-/tmp}/smiled-bench.XXXXXX")
-SERVER_PID=""
-cleanup() {
-  if [[ -n $SERVER_PID ]]; then
-    kill -TERM "$SERVER_PID" 2>/dev/null || true
-    wait "$SERVER_PID" 2>/dev/null || true
-  fi
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-
-PORT=$(/usr/bin/python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1]); s.close()')
-BASE="http://127.0.0.1:$PORT"
+bench_init smiled-bench
 extra=()
 if [[ -n ${SMILED_THREADS:-} ]]; then extra+=(--threads "$SMILED_THREADS"); fi
-"$SMILED_BIN" serve --bind 127.0.0.1 --port "$PORT" --db "$WORK/smiled.db" --demo \
-  --log-level warn "${extra[@]}" >"$WORK/server.log" 2>&1 &
-SERVER_PID=$!
-for _ in $(seq 1 300); do
-  curl -fsS -o /dev/null "$BASE/healthz" 2>/dev/null && break
-  sleep 0.1
-done
+bench_start_server --demo --log-level warn "${extra[@]}"
 curl -fsS -o /dev/null "$BASE/v1/smiles?level=High&count=1" || {
   echo "server not ready"; tail -n 20 "$WORK/server.log"; exit 1
 }

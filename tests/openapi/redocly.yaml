@@ -1,0 +1,39 @@
+# Redocly CLI configuration for proto/openapi.json (ctest openapi.redocly runs
+# `redocly lint --config tests/openapi/redocly.yaml proto/openapi.json`; any error or
+# warning fails it). The recommended ruleset, with the plugin that knows
+# `x-smiled-edge-responses`.
+telemetry: off
+extends:
+  - recommended
+plugins:
+  - ./redocly-smiled-plugin.mjs
+rules:
+  # The two web pages are served at /survey/ and /dashboard/ on purpose: each is a
+  # directory whose HTML loads its assets by relative URL (`survey.css`,
+  # `../common/base.css`), so the trailing slash is their canonical URL, and `/survey`,
+  # `/dashboard` answer 308 to it. The built-in rule cannot except a path, so it is
+  # replaced by the same check for every other path.
+  no-path-trailing-slash: off
+  rule/no-path-trailing-slash-except-pages:
+    subject:
+      type: Paths
+    message: 'A path should not have a trailing slash (only the web pages /survey/ and /dashboard/ do).'
+    severity: error
+    assertions:
+      notPattern: '/^(?!\/(survey|dashboard)\/$).*\/$/'
+  # `/survey` and `/dashboard` exist only to redirect (308) to the pages above: they have no
+  # 2xx by design. Every other operation must still have one.
+  operation-2xx-response: off
+  rule/operation-2xx-response-except-redirects:
+    subject:
+      type: Responses
+    where:
+      - subject:
+          type: Operation
+          property: operationId
+        assertions:
+          notPattern: '/^redirect(Survey|Dashboard)$/'
+    message: Operation must have at least one `2XX` response (only the page redirects have none).
+    severity: warn
+    assertions:
+      requireAny: ['200', '201', '202', '203', '204', '205', '206', '2XX']
