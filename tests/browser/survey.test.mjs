@@ -1,7 +1,10 @@
 // The survey page end to end against a real `smiled serve --demo`:
 //  1. a participant rates a face and the response reaches the database;
 //  2. a rating made while the server is down is kept in the browser's outbox and
-//     delivered when the server is back on the same database and port.
+//     delivered when the server is back on the same database and port;
+//  3. taps between two faces (the next face or its image still loading, or the network
+//     down) never carry over: each new face starts with nothing selected and Next disabled,
+//     and every rating carries how long its face was shown (`shown_ms`).
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import path from 'node:path';
@@ -24,12 +27,13 @@ after(async () => {
   if (server) await server.stop();
 });
 
-// Waits for a face to be shown and returns its id.
+// Waits for a face to be shown (painted, input open) and returns its id.
 async function shownFace(page) {
   await page.waitForFunction(() => {
     const img = document.getElementById('face-image');
     return img && img.dataset.faceId && img.complete && img.naturalWidth > 0 &&
-      document.getElementById('face-waiting').classList.contains('hidden');
+      document.getElementById('face-waiting').classList.contains('hidden') &&
+      document.getElementById('rating-form').dataset.input === 'open';
   }, null, { timeout: 30000 });
   return page.$eval('#face-image', (img) => img.dataset.faceId);
 }
@@ -46,23 +50,10 @@ async function faceN(id) {
   return r.body.n;
 }
 
-// Records the ids of response items the page POSTs.
-function recordPosts(page) {
-  const posted = [];
-  page.on('request', (req) => {
-    if (req.method() === 'POST' && new URL(req.url()).pathname === '/v1/responses') {
-      try {
-        for (const r of req.postDataJSON().responses) posted.push(r);
-      } catch (e) { /* not JSON: the server will say so */ }
-    }
-  });
-  return posted;
-}
-
 test('survey: a typed participant rates a face and the response is stored', async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
-  const posted = recordPosts(page);
+  const { posted } = await routeSurvey(page);
   await page.goto(server.base + '/survey/');
   await page.fill('#participant-input', 'browser-p1');
   await screenshot(page, 'survey-participant');
@@ -104,7 +95,7 @@ test('survey: a typed participant rates a face and the response is stored', asyn
 test('survey: a rating made while the server is down is delivered when it is back', async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
-  const posted = recordPosts(page);
+  const { posted } = await routeSurvey(page);
   await page.goto(server.base + '/survey/');
   // A fresh tablet: the first test left its participant in this context's storage.
   await page.evaluate(() => localStorage.clear());
@@ -141,5 +132,201 @@ test('survey: a rating made while the server is down is delivered when it is bac
   assert.deepEqual(problems.pageErrors, []);
   // Console errors here are the expected failed fetches while the server was down.
   assert.deepEqual(unexpectedConsole(problems, /^Failed to load resource: net::ERR_/), []);
+  await page.close();
+});
+
+// What the page shows as chosen, and whether it would take a submit.
+async function choices(page) {
+  return page.evaluate(() => ({
+    checked: Array.from(document.querySelectorAll('#quality-buttons button, #intent-buttons button'))
+      .filter((b) => b.getAttribute('aria-checked') === 'true').map((b) => b.textContent),
+    nextDisabled: document.getElementById('submit-rating').disabled,
+  }));
+}
+
+// Taps as a participant would, without waiting for the control to be enabled: a tap on a
+// disabled button does nothing, as on a tablet.
+async function tapNow(page, selector) {
+  await page.click(selector, { force: true, timeout: 2000 });
+}
+async function tapRatingNow(page, quality, intent) {
+  await tapNow(page, '#quality-buttons button[data-quality="' + quality + '"]');
+  await tapNow(page, '#intent-buttons button[data-intent="' + intent + '"]');
+  await tapNow(page, '#submit-rating');
+}
+
+// Routes the survey's API calls. `net.offline` makes them fail as with no network;
+// `net.hold` holds /v1/survey/next and the face images back until `net.release()` (each
+// held request is announced: `await net.held(kind)`). Every POST /v1/responses item the
+// page sends is recorded in `net.posted`. Until the server knows `shown_ms` (the storage
+// branch), it answers 422 "is not a known field" for it: then, and only then, the items go
+// to the server again without it (so they are still stored), and `net.shownMsRefused`
+// counts that.
+function refusesShownMs(text) {
+  try {
+    return JSON.parse(text).errors.some((e) => /\.shown_ms$/.test(e.path) && /not a known field/.test(e.message));
+  } catch (e) {
+    return false;
+  }
+}
+
+async function routeSurvey(page) {
+  const waiters = [];
+  let gate = null;
+  const net = {
+    offline: false, posted: [], shownMsRefused: 0, heldKinds: [],
+    get hold() { return gate !== null; },
+    set hold(on) {
+      if (on && !gate) { let open; gate = new Promise((r) => { open = r; }); gate.open = open; }
+      if (!on && gate) { gate.open(); gate = null; }
+    },
+    release() { net.hold = false; },
+    held(kind, timeoutMs = 10000) {
+      if (net.heldKinds.includes(kind)) return Promise.resolve(true);
+      return new Promise((resolve) => {
+        const w = { kind, resolve };
+        waiters.push(w);
+        setTimeout(() => resolve(false), timeoutMs);
+      });
+    },
+  };
+  await page.route(/\/v1\/(survey\/next|render\.svg|faces\/[^/]+\.svg|responses)/, async (route) => {
+    const req = route.request();
+    if (net.offline) return route.abort('internetdisconnected');
+    const p = new URL(req.url()).pathname;
+    if (p !== '/v1/responses') {
+      if (gate) {
+        const kind = p === '/v1/survey/next' ? 'next' : 'image';
+        net.heldKinds.push(kind);
+        for (const w of waiters.splice(0)) (w.kind === kind ? w.resolve(true) : waiters.push(w));
+        await gate;
+      }
+      return route.continue();
+    }
+    if (req.method() !== 'POST') return route.continue();
+    const body = req.postDataJSON();
+    net.posted.push(...body.responses);
+    try {
+      let res = await route.fetch();
+      let text = await res.text();
+      if (res.status() === 422 && refusesShownMs(text)) {
+        net.shownMsRefused++;
+        const stripped = body.responses.map(({ shown_ms, ...rest }) => rest);
+        res = await route.fetch({ postData: JSON.stringify({ responses: stripped }) });
+        text = await res.text();
+      }
+      return route.fulfill({ response: res, body: text });
+    } catch (e) {
+      return route.abort('connectionrefused');  // the server is down
+    }
+  });
+  return net;
+}
+
+// shown_ms starts when the page paints the face; the test sees that a little later (it
+// polls), so an upper bound allows this much more.
+const SLACK_MS = 500;
+
+function assertShownMs(r, atLeast, atMost) {
+  assert.ok(Number.isInteger(r.shown_ms), 'shown_ms is an integer: ' + JSON.stringify(r));
+  assert.ok(r.shown_ms >= atLeast && r.shown_ms <= atMost,
+    'shown_ms ' + r.shown_ms + ' not in [' + atLeast + ', ' + atMost + ']');
+}
+
+async function freshParticipant(page, id) {
+  await page.goto(server.base + '/survey/');
+  await page.evaluate(() => localStorage.clear());
+  await page.goto(server.base + '/survey/?participant_id=' + id);
+}
+
+test('survey: taps while the next face loads do not carry over to it', async () => {
+  const page = await browser.context.newPage();
+  const problems = watchPage(page);
+  const net = await routeSurvey(page);
+  await freshParticipant(page, 'browser-race');
+  const first = await shownFace(page);
+  const t0 = Date.now();
+  assert.deepEqual(await choices(page), { checked: [], nextDisabled: true });
+  await page.waitForTimeout(400);
+  // The reported sequence: 2 + Angry, Next face, then 7 + Other (and Next) at once: while
+  // the next face is asked for, and again while its image loads.
+  net.hold = true;
+  await rate(page, 2, 'angry');
+  const submitted = Date.now();
+  const dt = Date.now() - t0;
+  assert.ok(await net.held('next'), 'the page asks for the next face');
+  await tapRatingNow(page, 7, 'other');
+  assert.deepEqual(await choices(page), { checked: [], nextDisabled: true }, 'nothing is taken between faces');
+  assert.equal(await page.$eval('#face-image', (img) => getComputedStyle(img).visibility), 'hidden',
+    'the rated face is not shown while the next one loads');
+  net.release();
+  net.hold = true;
+  assert.ok(await net.held('image'), 'the page loads the next face\'s image');
+  await tapRatingNow(page, 7, 'other');
+  assert.deepEqual(await choices(page), { checked: [], nextDisabled: true }, 'nothing is taken before the image shows');
+  net.release();
+  const second = await shownFace(page);
+  const t1 = Date.now();
+  const transition = t1 - submitted;
+  assert.notEqual(second, first);
+  assert.deepEqual(await choices(page), { checked: [], nextDisabled: true }, 'the new face starts blank');
+  await screenshot(page, 'survey-race-next-face');
+  // Only the one real rating was sent, for the face that was on screen, with its shown time.
+  await until('the first rating to be posted', () => net.posted.length >= 1, 10000);
+  assert.equal(net.posted.length, 1, 'posted: ' + JSON.stringify(net.posted));
+  assert.deepEqual([net.posted[0].face_id, net.posted[0].quality, net.posted[0].intent], [first, 2, 'angry']);
+  assertShownMs(net.posted[0], 400, dt + SLACK_MS);
+  // The new face is rated normally; its shown time starts when it was painted.
+  await page.waitForTimeout(300);
+  await rate(page, 5, 'happy');
+  const dt1 = Date.now() - t1;
+  await until('the second rating to be posted', () => net.posted.length === 2, 10000);
+  assert.deepEqual([net.posted[1].face_id, net.posted[1].quality, net.posted[1].intent], [second, 5, 'happy']);
+  assertShownMs(net.posted[1], 300, dt1 + SLACK_MS);
+  assert.ok(transition > SLACK_MS, 'the transition (' + transition + ' ms) is longer than the slack: the bound means something');
+  if (net.shownMsRefused > 0) console.log('note: the server refused shown_ms ' + net.shownMsRefused + ' time(s) (422)');
+  assert.deepEqual(problems.pageErrors, []);
+  await page.close();
+});
+
+test('survey: taps while offline between faces do not carry over to the next face', async () => {
+  const page = await browser.context.newPage();
+  const problems = watchPage(page);
+  const net = await routeSurvey(page);
+  await freshParticipant(page, 'browser-offline-race');
+  const first = await shownFace(page);
+  net.offline = true;
+  await rate(page, 2, 'angry');
+  await page.waitForFunction(() => document.getElementById('status-dot').classList.contains('bad'), null, { timeout: 15000 });
+  await page.waitForSelector('#queue-text[data-queued="1"]');
+  await tapRatingNow(page, 7, 'other');
+  await page.waitForTimeout(1200);  // the page retries /v1/survey/next meanwhile
+  await tapRatingNow(page, 7, 'other');
+  const queued = await page.evaluate(() => JSON.parse(localStorage.getItem('smiled.survey.outbox.v1')));
+  assert.equal(queued.length, 1, 'only the real rating is queued: ' + JSON.stringify(queued));
+  assert.equal(queued[0].face_id, first);
+  // Back online: the queued rating is sent, then the next face is asked for (held back
+  // here) and its image loaded (held back too); the participant keeps tapping.
+  net.offline = false;
+  net.hold = true;
+  await page.click('#retry-now');
+  assert.ok(await net.held('next'), 'the page asks for the next face');
+  await tapRatingNow(page, 7, 'other');
+  net.release();
+  net.hold = true;
+  assert.ok(await net.held('image'), 'the page loads the next face\'s image');
+  await tapRatingNow(page, 7, 'other');
+  net.release();
+  const second = await shownFace(page);
+  assert.notEqual(second, first);
+  assert.deepEqual(await choices(page), { checked: [], nextDisabled: true }, 'the new face starts blank');
+  assert.ok(Number.isInteger(queued[0].shown_ms) && queued[0].shown_ms >= 0, 'queued shown_ms ' + queued[0].shown_ms);
+  await page.waitForSelector('#queue-text[data-queued="0"]', { timeout: 15000 });
+  const sent = net.posted.filter((r) => r.id === queued[0].id);
+  assert.ok(sent.length >= 1, 'the queued rating was delivered');
+  assert.equal(sent[0].shown_ms, queued[0].shown_ms);
+  assert.equal(net.posted.filter((r) => r.quality === 7).length, 0, 'no phantom rating was posted');
+  await screenshot(page, 'survey-offline-race-next-face');
+  assert.deepEqual(problems.pageErrors, []);
   await page.close();
 });

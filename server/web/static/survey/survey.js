@@ -10,8 +10,13 @@
 //                                            nothing is left: 404 problem+json of type
 //                                            urn:smiled:problem:survey-complete (or 204, or
 //                                            {"face":null})
-//   POST /v1/responses {"responses":[{id, face_id, participant_id, quality, intent, created_at}]}
+//   POST /v1/responses {"responses":[{id, face_id, participant_id, quality, intent, created_at,
+//                                     shown_ms}]}
 //   GET  /v1/render.svg?...                 → the face image
+//
+// A rating belongs to the face on screen: input is closed (choices cleared, buttons
+// disabled, taps ignored) from a submit until the next face's image has loaded and been
+// painted; only then is it open again, and that moment starts the face's `shown_ms`.
 'use strict';
 
 (function () {
@@ -22,6 +27,7 @@
   const CONFIG_KEY = 'smiled.survey.config.v1';
   const COUNT_KEY = 'smiled.survey.rated.';
   const BATCH = 100;
+  const MAX_SHOWN_MS = 86400000;  // the contract's maximum for shown_ms (a day)
   const DEFAULT_CONFIG = {
     quality: { min: 1, max: 7 },
     intents: ['happy', 'sad', 'angry', 'fearful', 'disgusted', 'surprised', 'neutral', 'other'],
@@ -31,9 +37,12 @@
   const state = {
     config: DEFAULT_CONFIG,
     participant: null,
-    face: null,          // {id, features}
+    face: null,          // {id, features}: the face on screen, set only while input is open
     quality: null,
     intent: null,
+    inputOpen: false,    // choices are taken only while the current face is displayed
+    shownAt: 0,          // performance.now() when the current face was first painted
+    faceSeq: 0,          // bumped whenever input closes: a stale image load is ignored
     flushing: false,
     retryMs: 1000,
     retryTimer: null,
@@ -236,7 +245,7 @@
     scale.style.setProperty('--n', String(max - min + 1));
     for (let v = min; v <= max; v++) {
       const b = S.el('button', { type: 'button', role: 'radio', 'aria-checked': 'false', 'data-quality': v }, [String(v)]);
-      b.addEventListener('click', () => { state.quality = v; syncChoices(); });
+      b.addEventListener('click', () => { if (state.inputOpen) { state.quality = v; syncChoices(); } });
       scale.appendChild(b);
     }
     if (labels && labels.min) $('quality-min-label').textContent = labels.min;
@@ -245,7 +254,7 @@
     intents.textContent = '';
     for (const name of state.config.intents) {
       const b = S.el('button', { type: 'button', role: 'radio', 'aria-checked': 'false', 'data-intent': name }, [name]);
-      b.addEventListener('click', () => { state.intent = name; syncChoices(); });
+      b.addEventListener('click', () => { if (state.inputOpen) { state.intent = name; syncChoices(); } });
       intents.appendChild(b);
     }
   }
@@ -253,11 +262,18 @@
   function syncChoices() {
     for (const b of $('quality-buttons').children) {
       b.setAttribute('aria-checked', String(Number(b.dataset.quality) === state.quality));
+      b.disabled = !state.inputOpen;
     }
     for (const b of $('intent-buttons').children) {
       b.setAttribute('aria-checked', String(b.dataset.intent === state.intent));
+      b.disabled = !state.inputOpen;
     }
-    $('submit-rating').disabled = !(state.face && state.quality !== null && state.intent !== null);
+    $('rating-form').dataset.input = state.inputOpen ? 'open' : 'closed';
+    $('submit-rating').disabled = !ready();
+  }
+
+  function ready() {
+    return state.inputOpen && state.face !== null && state.quality !== null && state.intent !== null;
   }
 
   // ---- participant ----------------------------------------------------------------------
@@ -279,7 +295,7 @@
 
   function askParticipant() {
     clearTimeout(state.nextTimer);
-    state.face = null;
+    closeInput();
     $('participant-input').value = '';
     $('participant-error').classList.add('hidden');
     show('participant-view');
@@ -287,10 +303,31 @@
   }
 
   // ---- faces ----------------------------------------------------------------------------
-  function resetChoices() {
+  // No face on screen: nothing selected, no input taken, the old image hidden.
+  function closeInput() {
+    state.faceSeq++;
+    state.inputOpen = false;
+    state.face = null;
     state.quality = null;
     state.intent = null;
+    const img = $('face-image');
+    delete img.dataset.faceId;
+    img.closest('.face-frame').classList.add('pending');
     syncChoices();
+  }
+
+  // The face is on screen: input opens, with nothing selected, and its shown time starts.
+  function openInput(face) {
+    state.face = face;
+    state.quality = null;
+    state.intent = null;
+    state.inputOpen = true;
+    state.shownAt = performance.now();
+    syncChoices();
+  }
+
+  function shownMs() {
+    return Math.min(MAX_SHOWN_MS, Math.max(0, Math.round(performance.now() - state.shownAt)));
   }
 
   function waitForFace(message) {
@@ -303,8 +340,7 @@
   async function loadNext() {
     clearTimeout(state.nextTimer);
     if (!state.participant) return;
-    state.face = null;
-    resetChoices();
+    closeInput();
     // Send what is queued first, so the server does not offer a face already rated here.
     if (outbox().length > 0) await flush();
     let res;
@@ -334,18 +370,28 @@
     showFace(face);
   }
 
+  // Loads the face's image; input opens once it is painted (two animation frames after the
+  // load: the first runs before the paint that shows it).
   function showFace(face) {
+    closeInput();
+    const seq = state.faceSeq;
     const img = $('face-image');
     const url = face.features
       ? S.renderUrl(face.features, { size: 360 })
       : '/v1/faces/' + encodeURIComponent(face.id) + '.svg?size=360';
     img.onload = () => {
-      state.face = face;
+      if (seq !== state.faceSeq) return;
       img.dataset.faceId = face.id;
+      img.closest('.face-frame').classList.remove('pending');
       $('face-waiting').classList.add('hidden');
-      syncChoices();
+      requestAnimationFrame(() => requestAnimationFrame(() => {
+        if (seq === state.faceSeq) openInput(face);
+      }));
     };
-    img.onerror = () => waitForFace('Could not load the face image — retrying…');
+    img.onerror = () => {
+      if (seq === state.faceSeq) waitForFace('Could not load the face image — retrying…');
+    };
+    img.removeAttribute('src');  // the same URL again must load (and fire onload) again
     img.src = url;
     $('face-caption').textContent = 'Face ' + face.id;
     show('rating-view');
@@ -353,7 +399,7 @@
 
   function submitRating(ev) {
     ev.preventDefault();
-    if (!(state.face && state.quality !== null && state.intent !== null)) return;
+    if (!ready()) return;
     const response = {
       id: uuid(),
       face_id: state.face.id,
@@ -361,14 +407,14 @@
       quality: state.quality,
       intent: state.intent,
       created_at: new Date().toISOString().replace(/\.\d{3}Z$/, 'Z'),
+      shown_ms: shownMs(),
     };
     enqueue(response);
     const countKey = COUNT_KEY + state.participant;
     S.storage.setItem(countKey, String(Number(S.storage.getItem(countKey) || 0) + 1));
     $('face-waiting').textContent = 'Loading the next face…';
     $('face-waiting').classList.remove('hidden');
-    state.face = null;
-    syncChoices();
+    closeInput();
     flush().then(loadNext);
   }
 
