@@ -41,6 +41,12 @@ if(SMILED_BUILD_SERVER)
   smiled_require(SQLite3_FOUND libsqlite3-dev "SQLite 3")
   pkg_check_modules(HTTPLIB QUIET IMPORTED_TARGET cpp-httplib)
   smiled_require(HTTPLIB_FOUND libcpp-httplib-dev "cpp-httplib")
+  # utfcpp is header only; Debian puts <utf8.h> on the default include path.
+  find_path(UTF8CPP_INCLUDE_DIR utf8.h PATH_SUFFIXES utf8cpp)
+  if(UTF8CPP_INCLUDE_DIR)
+    set(UTF8CPP_FOUND TRUE)
+  endif()
+  smiled_require(UTF8CPP_FOUND libutfcpp-dev "utfcpp")
   find_package(Threads REQUIRED)
 endif()
 

@@ -9,7 +9,7 @@
 
 #include "server/config.h"
 #include "server/http/http_server.h"
-#include "server/http/metrics.h"
+#include "server/metrics/metrics.h"
 #include "server/storage/store.h"
 #include "server/trainer/trainer.h"
 

@@ -4,7 +4,7 @@
 
 #include <fmt/format.h>
 
-#include "server/http/metrics.h"
+#include "server/metrics/metrics.h"
 #include "server/model/model_json.h"
 #include "smiled/rig_io.h"
 

@@ -10,7 +10,7 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
-#include "server/http/metrics.h"
+#include "server/metrics/metrics.h"
 #include "server/model/model_json.h"
 #include "server/trainer/trainer_json.h"
 

@@ -23,7 +23,7 @@
 #include "server/api/api.h"
 #include "server/config.h"
 #include "server/http/http.h"
-#include "server/http/metrics.h"
+#include "server/metrics/metrics.h"
 #include "server/rigs/rig_cache.h"
 #include "server/storage/store.h"
 #include "server/trainer/trainer.h"

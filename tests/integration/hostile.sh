@@ -402,23 +402,13 @@ printf 'POST /v1/responses HTTP/1.1\r\nHost: x\r\nContent-Type: application/json
 raw_send 6
 expect_raw 413 "Content-Length 100 MB, small body" closed-ok
 alive "100 MB Content-Length"
-printf 'POST /v1/responses HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %d\r\nContent-Length: 5\r\nConnection: close\r\n\r\n%s' "${#body}" "$body" >"$WORK/raw.bin"
-raw_send 6
-expect_raw 400 "duplicate Content-Length" closed-ok
-alive "duplicate Content-Length"
-printf 'POST /v1/responses HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %d\r\nContent-Length: %d\r\nConnection: close\r\n\r\n%s' "${#body}" "${#body}" "$body" >"$WORK/raw.bin"
-raw_send 6
-expect_raw 400 "duplicate equal Content-Length" closed-ok
+# Duplicate (also equal) Content-Length and CL + TE: tests/server/admission_test.cpp.
 for cl in -1 ' 12abc' '0x10' '1,1' '+5'; do
   printf 'POST /v1/responses HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %s\r\nConnection: close\r\n\r\n%s' "$cl" "$body" >"$WORK/raw.bin"
   raw_send 6
   expect_raw 400 "Content-Length '$cl'" closed-ok
 done
 alive "malformed Content-Length"
-printf 'POST /v1/responses HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %d\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n%s' "${#body}" "$body" >"$WORK/raw.bin"
-raw_send 6
-expect_raw "400 411" "Content-Length + Transfer-Encoding (smuggling)" closed-ok
-alive "CL+TE"
 # Content-Length larger than what is sent: the body read must end at the read timeout.
 printf 'POST /v1/responses HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 5000\r\nConnection: close\r\n\r\n{"responses":' >"$WORK/raw.bin"
 raw_send 12
@@ -460,6 +450,57 @@ printf '\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03' >"$WORK/raw.bin"
 raw_send 6
 expect_raw "400" "a TLS ClientHello" closed-ok
 alive "unknown methods"
+
+# ---- Host header (RFC 9112 §3.2) -------------------------------------------------------------
+log "Host header"
+printf 'GET /healthz HTTP/1.1\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "HTTP/1.1 without Host"
+printf 'GET /healthz HTTP/1.1\r\nHost: a\r\nHost: b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "HTTP/1.1 with two Host fields"
+printf 'GET /healthz HTTP/1.0\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+check "HTTP/1.0 without Host: 200 (got $(rawq .status))" test "$(rawq .status)" = 200
+alive "Host header"
+
+# ---- junk request lines: bounded metrics, UTF-8 /metrics, escaped access log -----------------
+log "junk request lines"
+junk() {  # junk FROM TO: for each i, one request line of each junk kind
+  "$PY" - "$PORT" "$1" "$2" <<'PYEOF'
+import socket, sys
+port, a, b = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+for i in range(a, b):
+    for line in (b"T%dX /healthz HTTP/1.1" % i, b"\xff%d /healthz HTTP/1.1" % i,
+                 b"\x1b[31mG%d /healthz HTTP/1.1" % i, b"GET /junk%d HTTP/1.1" % i):
+        s = socket.create_connection(("127.0.0.1", port), timeout=5)
+        s.sendall(line + b"\r\nHost: x\r\nConnection: close\r\n\r\n")
+        while s.recv(65536):
+            pass
+        s.close()
+PYEOF
+}
+series() { grep -c '^smiled_http_' "$WORK/h.body"; }
+utf8_file() { "$PY" -c 'import sys; open(sys.argv[1], "rb").read().decode("utf-8")' "$1"; }
+junk 0 1
+hcall_nocap GET /metrics
+hcall_nocap GET /metrics  # now /metrics counts itself too
+series0=$(series)
+junk 1 150
+hcall_nocap GET /metrics
+series1=$(series)
+log "  http series: $series0 before, $series1 after 600 junk requests"
+check "junk: /metrics answers 200" test "$STATUS" = 200
+check "junk: the series count stays fixed ($series0 -> $series1)" test "$series0" = "$series1"
+check "junk: /metrics is valid UTF-8" utf8_file "$WORK/h.body"
+check "junk: no junk method is a label" body_lacks 'T7X'
+check "junk: junk methods count as other" grep -q 'method="other"' "$WORK/h.body"
+no_esc_in() { ! grep -q $'\x1b' "$1"; }
+# The text log shows the ESC as \x1b, and the peer even though the line did not parse.
+junk_line_has_peer() { grep -aF '\x1b[31mG7 ' "$1" | grep -q 'remote_addr=127\.0\.0\.1 '; }
+check "junk: the access log has no raw ESC byte" no_esc_in "$WORK/server.log"
+check "junk: the access log names the peer on junk lines" junk_line_has_peer "$WORK/server.log"
+alive "junk request lines"
 
 # ---- path traversal, NUL, invalid UTF-8 in paths ---------------------------------------------
 log "path traversal and bad paths"
@@ -533,13 +574,7 @@ expect_one_of 415 "text/plain body"
 hcall POST /v1/responses -H 'Content-Type: application/x-www-form-urlencoded' --data-binary @"$WORK/one.json"
 log "  form-urlencoded body -> $STATUS"
 expect_one_of 415 "form body"
-hcall POST /v1/responses -H 'Content-Type: application/x-www-form-urlencoded' --data 'a=1&b=2'
-expect_one_of 415 "form fields"
-hcall POST /v1/rigs -H 'Content-Type: multipart/form-data; boundary=x' \
-  --data-binary $'--x\r\nContent-Disposition: form-data; name="a"\r\n\r\n1\r\n--x--\r\n'
-expect_one_of 415 "multipart body"
-hcall POST "/v1/responses?x=1" -H 'Content-Type: Application/X-WWW-Form-Urlencoded ; charset=utf-8' --data 'a=1'
-expect_one_of 415 "form body, mixed case, parameters"
+# Multipart and mixed-case form media types: tests/server/admission_test.cpp.
 alive "content types"
 
 # ---- glTF uploads -------------------------------------------------------------------------------
@@ -685,13 +720,8 @@ auth_case 200 "healthz without a token" GET /healthz
 auth_case 401 "smiles without a token" GET '/v1/smiles?level=High&count=1'
 auth_case 401 "smiles with an unknown token" GET '/v1/smiles?level=High&count=1' \
   -H "Authorization: Bearer ${CLIENT:0:31}x"
-auth_case 401 "smiles with the token as Basic" GET '/v1/smiles?level=High&count=1' \
-  -H "Authorization: Basic $CLIENT"
-auth_case 401 "empty bearer" GET '/v1/smiles?level=High&count=1' -H 'Authorization: Bearer '
-auth_case 401 "prefix of a token" GET '/v1/smiles?level=High&count=1' \
-  -H "Authorization: Bearer ${CLIENT:0:16}"
-auth_case 401 "token plus suffix" GET '/v1/smiles?level=High&count=1' \
-  -H "Authorization: Bearer ${CLIENT}x"
+# Basic instead of Bearer, empty bearer, prefix / suffix of a token:
+# tests/server/admission_test.cpp.
 auth_case 401 "8 kB token" GET '/v1/smiles?level=High&count=1' \
   -H "Authorization: Bearer $(head -c 8000 /dev/zero | tr '\0' 'A')"
 auth_case 200 "admin token on a client route" GET /v1/rigs -H "Authorization: Bearer $ADMIN"

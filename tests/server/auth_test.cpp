@@ -12,7 +12,7 @@
 
 #include "server/http/auth.h"
 #include "server/http/http_server.h"
-#include "server/http/metrics.h"
+#include "server/metrics/metrics.h"
 
 namespace {
 

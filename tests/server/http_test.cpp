@@ -22,9 +22,9 @@
 
 #include "server/http/http.h"
 #include "server/http/http_server.h"
-#include "server/http/metrics.h"
 #include "server/http/problem.h"
 #include "server/http/signals.h"
+#include "server/metrics/metrics.h"
 
 namespace {
 

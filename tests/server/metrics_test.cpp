@@ -1,5 +1,11 @@
 // tests/server/metrics_test.cpp — the Prometheus registry and its text format; the edge's
 // request metrics; log configuration.
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <arpa/inet.h>
+
 #include <regex>
 #include <sstream>
 #include <string>
@@ -14,7 +20,8 @@
 
 #include "server/http/http_server.h"
 #include "server/http/logging.h"
-#include "server/http/metrics.h"
+#include "server/http/utf8_text.h"
+#include "server/metrics/metrics.h"
 
 namespace {
 
@@ -54,6 +61,36 @@ void CheckExposition(const std::string& text) {
       }
     }
   }
+}
+
+// Sends `bytes` on a fresh connection and reads until the server closes it (the edge
+// records a request before it closes, so metrics are up to date afterwards).
+std::string RawExchange(int port, const std::string& bytes) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  REQUIRE(fd >= 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  REQUIRE(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0);
+  timeval tv{5, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  (void)::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL);
+  std::string out;
+  char buf[4096];
+  for (ssize_t n; (n = ::recv(fd, buf, sizeof(buf), 0)) > 0;) out.append(buf, n);
+  ::close(fd);
+  return out;
+}
+
+// The number of sample lines of `family` in an exposition text.
+std::size_t SeriesCount(const std::string& text, const std::string& family) {
+  std::size_t n = 0;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind(family + "{", 0) == 0 || line.rfind(family + " ", 0) == 0) ++n;
+  }
+  return n;
 }
 
 }  // namespace
@@ -231,4 +268,64 @@ TEST_CASE("logging: the access log carries request id, route, status, latency, p
   CHECK(j["status"] == 200);
   CHECK(j["remote_addr"] == "127.0.0.1");
   CHECK(j["latency_ms"].get<double>() >= 0.0);
+}
+
+TEST_CASE("metrics: label values are escaped and always valid UTF-8", "[metrics]") {
+  Metrics m;
+  m.GetCounter("t_total", "help with \\ and\nnewline", {{"v", "a\\b\"c\nd"}}).Inc();
+  m.GetCounter("t_total", "", {{"v", std::string("\xff\xfeok\xc0\xae")}}).Inc();
+  const std::string text = m.Render();
+  CheckExposition(text);
+  CHECK(text.find("# HELP t_total help with \\\\ and\\nnewline\n") != std::string::npos);
+  CHECK(text.find("t_total{v=\"a\\\\b\\\"c\\nd\"} 1\n") != std::string::npos);
+  CHECK(smiled::server::IsValidUtf8(text));
+  CHECK(text.find("ok") != std::string::npos);
+}
+
+TEST_CASE("metrics: junk request lines add no series and keep /metrics UTF-8", "[metrics]") {
+  spdlog::set_level(spdlog::level::warn);
+  smiled::server::HttpServerOptions o;
+  o.threads = 2;
+  o.keep_alive_timeout_ms = 300ms;
+  o.idle_interval = 20ms;
+  o.access_log = false;
+  auto metrics = std::make_shared<Metrics>();
+  smiled::server::HttpServer server(o, metrics);
+  server.Route("GET", "/healthz", smiled::server::PublicRoute("/healthz"),
+               [](const smiled::server::HttpRequest&) {
+                 return smiled::server::HttpResponse::Json(200, "{}");
+               });
+  REQUIRE(server.Bind("127.0.0.1", 0).ok());
+  std::thread t([&] { (void)server.Listen(); });
+  // Every kind of junk once, so that each (route, method, status) it can reach exists.
+  auto junk = [&](int i) {
+    const std::string n = std::to_string(i);
+    RawExchange(server.port(),
+                "T" + n + "X /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    RawExchange(server.port(),
+                "\xff" + n + " /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    RawExchange(server.port(),
+                "G\x1b[31m" + n + " /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    RawExchange(server.port(),
+                "BREW" + n + " /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    RawExchange(server.port(),
+                "GET /nope" + n + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    RawExchange(server.port(), "GET /healthz HTTP/1.1\r\nConnection: close\r\n\r\n");
+  };
+  junk(0);
+  const std::string before = metrics->Render();
+  for (int i = 1; i <= 40; ++i) junk(i);
+  const std::string after = metrics->Render();
+  server.Stop();
+  t.join();
+  CHECK(SeriesCount(after, "smiled_http_requests_total") ==
+        SeriesCount(before, "smiled_http_requests_total"));
+  CHECK(SeriesCount(after, "smiled_http_request_duration_seconds_count") ==
+        SeriesCount(before, "smiled_http_request_duration_seconds_count"));
+  CHECK(smiled::server::IsValidUtf8(after));
+  CheckExposition(after);
+  CHECK(after.find("method=\"other\"") != std::string::npos);
+  CHECK(after.find("T1X") == std::string::npos);
+  CHECK(after.find("BREW") == std::string::npos);
+  CHECK(after.find("/nope") == std::string::npos);
 }

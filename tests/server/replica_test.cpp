@@ -11,8 +11,8 @@
 #include <catch2/catch.hpp>
 
 #include "server/api/api.h"
-#include "server/http/metrics.h"
 #include "server/http/problem.h"
+#include "server/metrics/metrics.h"
 #include "server/replica/primary_client.h"
 #include "server/replica/replica.h"
 #include "server/replica/replica_routes.h"

@@ -29,7 +29,7 @@
 #include "server/api/api.h"
 #include "server/config.h"
 #include "server/http/http_server.h"
-#include "server/http/metrics.h"
+#include "server/metrics/metrics.h"
 #include "server/rigs/rig_cache.h"
 #include "server/simulate/simulate.h"
 #include "server/storage/store.h"

@@ -1,5 +1,5 @@
-// server/http/metrics.cpp — Prometheus registry (see metrics.h).
-#include "server/http/metrics.h"
+// server/metrics/metrics.cpp — Prometheus registry (see metrics.h).
+#include "server/metrics/metrics.h"
 
 #include <algorithm>
 #include <cctype>
@@ -8,6 +8,8 @@
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
+
+#include "server/http/utf8_text.h"
 
 namespace smiled::server {
 namespace {
@@ -54,8 +56,10 @@ std::string Escape(std::string_view s, bool quote) {
   return out;
 }
 
-std::string EscapeHelp(std::string_view s) { return Escape(s, /*quote=*/false); }
-std::string EscapeLabelValue(std::string_view s) { return Escape(s, /*quote=*/true); }
+// Invalid UTF-8 becomes U+FFFD first: the exposition format is UTF-8 (a scraper rejects
+// the whole page otherwise).
+std::string EscapeHelp(std::string_view s) { return Escape(ToValidUtf8(s), /*quote=*/false); }
+std::string EscapeLabelValue(std::string_view s) { return Escape(ToValidUtf8(s), /*quote=*/true); }
 
 // `{a="1",b="2"}` (empty string for no labels); `extra` is appended (histogram `le`).
 std::string RenderLabels(const Labels& labels, std::string_view extra_name = {},

@@ -1,4 +1,4 @@
-// server/http/metrics.h — a small Prometheus registry (text exposition format 0.0.4).
+// server/metrics/metrics.h — a small Prometheus registry (text exposition format 0.0.4).
 //
 // Counters, gauges and histograms, each identified by a metric name plus a set of labels.
 // Components ask the registry for a metric once and keep the reference (it stays valid
@@ -25,8 +25,8 @@
 // Thread-safety: every member function may be called concurrently. Gauge callbacks run
 // while Render() holds the registry lock: they must be fast and must not call into the
 // registry.
-#ifndef SMILED_SERVER_HTTP_METRICS_H_
-#define SMILED_SERVER_HTTP_METRICS_H_
+#ifndef SMILED_SERVER_METRICS_METRICS_H_
+#define SMILED_SERVER_METRICS_METRICS_H_
 
 #include <atomic>
 #include <cstdint>
@@ -150,4 +150,4 @@ std::string FormatMetricValue(double v);
 
 }  // namespace smiled::server
 
-#endif  // SMILED_SERVER_HTTP_METRICS_H_
+#endif  // SMILED_SERVER_METRICS_METRICS_H_
