@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -14,6 +15,7 @@
 #include "server/api/api.h"
 #include "server/api/api_util.h"
 #include "server/model/model_json.h"
+#include "server/storage/rfc3339.h"
 #include "server/web/web_routes.h"
 
 namespace smiled::server {
@@ -45,47 +47,16 @@ bool IsUuid(std::string_view s) {
   return true;
 }
 
-// RFC 3339 date-time: YYYY-MM-DDTHH:MM:SS[.frac](Z|±HH:MM), with field ranges checked.
-bool IsRfc3339(std::string_view s) {
-  auto digits = [&](std::size_t at, std::size_t n, int lo, int hi) {
-    if (at + n > s.size()) return false;
-    int v = 0;
-    for (std::size_t i = at; i < at + n; ++i) {
-      if (!std::isdigit(static_cast<unsigned char>(s[i]))) return false;
-      v = v * 10 + (s[i] - '0');
-    }
-    return v >= lo && v <= hi;
-  };
-  if (s.size() < 20 || s.size() > 40) return false;
-  if (!digits(0, 4, 0, 9999) || s[4] != '-' || !digits(5, 2, 1, 12) || s[7] != '-' ||
-      !digits(8, 2, 1, 31) || (s[10] != 'T' && s[10] != 't') || !digits(11, 2, 0, 23) ||
-      s[13] != ':' || !digits(14, 2, 0, 59) || s[16] != ':' || !digits(17, 2, 0, 60)) {
-    return false;
-  }
-  std::size_t i = 19;
-  if (i < s.size() && s[i] == '.') {
-    ++i;
-    const std::size_t start = i;
-    while (i < s.size() && std::isdigit(static_cast<unsigned char>(s[i]))) ++i;
-    if (i == start) return false;
-  }
-  if (i < s.size() && (s[i] == 'Z' || s[i] == 'z')) return i + 1 == s.size();
-  if (i < s.size() && (s[i] == '+' || s[i] == '-')) {
-    return i + 6 == s.size() && digits(i + 1, 2, 0, 23) && s[i + 3] == ':' &&
-           digits(i + 4, 2, 0, 59);
-  }
-  return false;
-}
+// shown_ms: how long the face was shown before the rating (issue 18); at most a day.
+constexpr std::int64_t kMaxShownMs = 86'400'000;
 
 json NullableNumber(bool present, double v) { return present ? json(v) : json(nullptr); }
 
 json FaceJson(const storage::FaceWithAggregate& f, const FaceState& state) {
   const auto& a = f.aggregate;
-  const double features[3] = {f.face.features.lip_corner_angle,
-                              f.face.features.lip_corner_extension, f.face.features.dental_show};
   json j = {{"id", f.face.id},
             {"label", f.face.label},
-            {"features", FeaturesToJson(features)},
+            {"features", FeaturesToJson(f.face.features.data())},
             {"n", a.n},
             {"mean", NullableNumber(a.n > 0, a.mean)},
             {"sd", NullableNumber(a.n > 1, a.sd())},
@@ -115,11 +86,11 @@ class IngestRoutes {
     }
     storage::Face face;
     face.id = id;
-    double f[3];
-    if (Status s = FeaturesFromJson(body->value("features", json()), "features", f); !s.ok()) {
+    if (Status s =
+            FeaturesFromJson(body->value("features", json()), "features", face.features.data());
+        !s.ok()) {
       return ProblemFromStatus(s);
     }
-    face.features = {f[0], f[1], f[2]};
     if (body->contains("label")) {
       const json& label = (*body)["label"];
       if (!label.is_string() || label.get<std::string>().size() > 256) {
@@ -153,9 +124,9 @@ class IngestRoutes {
     auto face = c_.store->GetFace(req.path_params.at(0));
     if (!face) return ProblemFromStatus(face.error());
     FaceSvgInput point;
-    point.lip_corner_angle = face->face.features.lip_corner_angle;
-    point.lip_corner_extension = face->face.features.lip_corner_extension;
-    point.dental_show = face->face.features.dental_show;
+    point.lip_corner_angle = face->face.features[kLipCornerAngle];
+    point.lip_corner_extension = face->face.features[kLipCornerExtension];
+    point.dental_show = face->face.features[kDentalShow];
     return FaceSvgResponse(req, point, "Face " + face->face.id);
   }
 
@@ -198,11 +169,9 @@ class IngestRoutes {
                      "urn:smiled:problem:survey-complete");
     }
     const auto& f = (*next)->face;
-    const double features[3] = {f.features.lip_corner_angle, f.features.lip_corner_extension,
-                                f.features.dental_show};
     return JsonReply(200, {{"face",
                             {{"id", f.id},
-                             {"features", FeaturesToJson(features)},
+                             {"features", FeaturesToJson(f.features.data())},
                              {"svg", "/v1/faces/" + f.id + ".svg"}}},
                            {"participant_id", *participant}});
   }
@@ -235,90 +204,143 @@ class IngestRoutes {
     }
     std::vector<storage::Response> batch;
     std::vector<FieldError> errors;
-    std::vector<std::pair<std::size_t, std::string>> face_refs;  // (item, face_id)
     batch.reserve(it->size());
     for (std::size_t i = 0; i < it->size(); ++i) {
-      const json& item = (*it)[i];
-      const std::string at = Index("responses", i);
-      if (!item.is_object()) {
-        errors.push_back({at, "must be an object"});
-        continue;
-      }
-      storage::Response r;
-      const std::size_t before = errors.size();
-      for (auto f = item.begin(); f != item.end(); ++f) {
-        static const char* kKnown[] = {"id",      "face_id", "participant_id",
-                                       "quality", "intent",  "created_at"};
-        if (std::none_of(std::begin(kKnown), std::end(kKnown),
-                         [&](const char* k) { return f.key() == k; })) {
-          errors.push_back({Join(at, f.key()), "is not a known field"});
-        }
-      }
-      auto text = [&](const char* name, auto valid, const char* rule) -> std::string {
-        auto v = item.find(name);
-        if (v == item.end()) {
-          errors.push_back({Join(at, name), "is required"});
-        } else if (!v->is_string() || !valid(v->get<std::string>())) {
-          errors.push_back({Join(at, name), rule});
-        } else {
-          return v->get<std::string>();
-        }
-        return {};
-      };
-      r.id = text("id", IsUuid, "must be a UUID (8-4-4-4-12 hex digits)");
-      r.face_id = text("face_id", IsFaceId, "must match ^[A-Za-z0-9_-]{1,64}$");
-      if (!r.face_id.empty()) face_refs.emplace_back(i, r.face_id);
-      r.participant_id =
-          text("participant_id", IsParticipantId, "must match ^[A-Za-z0-9._:@-]{1,128}$");
-      r.created_at = text("created_at", IsRfc3339, "must be an RFC 3339 date-time");
-      const auto& intents = c_.config->intents;
-      r.intent = text(
-          "intent",
-          [&](const std::string& s) {
-            return std::find(intents.begin(), intents.end(), s) != intents.end();
-          },
-          "must be one of the configured intents");
-      auto q = item.find("quality");
-      if (q == item.end()) {
-        errors.push_back({Join(at, "quality"), "is required"});
-      } else if (!q->is_number_integer() || q->get<std::int64_t>() < c_.config->quality_min ||
-                 q->get<std::int64_t>() > c_.config->quality_max) {
-        errors.push_back(
-            {Join(at, "quality"), fmt::format("must be an integer in [{}, {}]",
-                                              c_.config->quality_min, c_.config->quality_max)});
-      } else {
-        r.quality = q->get<std::int64_t>();
-      }
-      if (errors.size() == before) batch.push_back(std::move(r));
+      auto r = ParseResponse((*it)[i], Index("responses", i), &errors);
+      if (r) batch.push_back(std::move(*r));
     }
     // Unknown faces are listed with the other errors (the store checks again, atomically).
-    std::vector<std::string> face_ids;
-    face_ids.reserve(face_refs.size());
-    for (const auto& ref : face_refs) face_ids.push_back(ref.second);
-    auto missing = c_.store->MissingFaces(std::move(face_ids));
-    if (!missing) return ProblemFromStatus(missing.error());
-    if (!missing->empty()) {
-      const std::set<std::string> unknown(missing->begin(), missing->end());
-      for (const auto& [i, face_id] : face_refs) {
-        if (unknown.count(face_id) != 0) {
-          errors.push_back(
-              {Join(Index("responses", i), "face_id"), fmt::format("unknown face '{}'", face_id)});
-        }
-      }
-    }
+    if (Status s = AddUnknownFaces(*it, &errors); !s.ok()) return ProblemFromStatus(s);
     if (!errors.empty()) {
       // The count first: the order of evaluation of the arguments is unspecified.
       std::string detail = fmt::format("{} invalid field(s); nothing was stored", errors.size());
       return ValidationProblem(std::move(detail), std::move(errors));
     }
-    // The same id twice in one batch with different content is a conflict too.
-    auto result = c_.store->InsertResponses(std::move(batch));
+    return StoreBatch(std::move(batch));
+  }
+
+  // One batch item; nullopt (and its errors appended, each with its path) if invalid.
+  std::optional<storage::Response> ParseResponse(const json& item, const std::string& at,
+                                                 std::vector<FieldError>* errors) const {
+    if (!item.is_object()) {
+      errors->push_back({at, "must be an object"});
+      return std::nullopt;
+    }
+    const std::size_t before = errors->size();
+    static const char* kKnown[] = {"id",     "face_id",    "participant_id", "quality",
+                                   "intent", "created_at", "shown_ms"};
+    for (auto f = item.begin(); f != item.end(); ++f) {
+      if (std::none_of(std::begin(kKnown), std::end(kKnown),
+                       [&](const char* k) { return f.key() == k; })) {
+        errors->push_back({Join(at, f.key()), "is not a known field"});
+      }
+    }
+    auto text = [&](const char* name, auto check) -> std::string {
+      auto v = item.find(name);
+      if (v == item.end()) {
+        errors->push_back({Join(at, name), "is required"});
+      } else if (std::string why = check(*v); !why.empty()) {
+        errors->push_back({Join(at, name), std::move(why)});
+      } else {
+        return v->get<std::string>();
+      }
+      return {};
+    };
+    auto rule = [](auto valid, const char* message) {
+      return [valid, message](const json& v) -> std::string {
+        return v.is_string() && valid(v.get<std::string>()) ? "" : message;
+      };
+    };
+    storage::Response r;
+    r.id = text("id", rule(IsUuid, "must be a UUID (8-4-4-4-12 hex digits)"));
+    r.face_id = text("face_id", rule(IsFaceId, "must match ^[A-Za-z0-9_-]{1,64}$"));
+    r.participant_id =
+        text("participant_id", rule(IsParticipantId, "must match ^[A-Za-z0-9._:@-]{1,128}$"));
+    r.created_at = text("created_at", [](const json& v) -> std::string {
+      if (!v.is_string()) return "must be an RFC 3339 date-time";
+      auto t = storage::ParseRfc3339(v.get<std::string>());
+      return t ? "" : "must be an RFC 3339 date-time that exists: " + t.error().message();
+    });
+    const auto& intents = c_.config->intents;
+    r.intent =
+        text("intent", rule(
+                           [&](const std::string& s) {
+                             return std::find(intents.begin(), intents.end(), s) != intents.end();
+                           },
+                           "must be one of the configured intents"));
+    r.quality = Integer(item, at, "quality", c_.config->quality_min, c_.config->quality_max,
+                        /*required=*/true, errors)
+                    .value_or(0);
+    r.shown_ms = Integer(item, at, "shown_ms", 0, kMaxShownMs, /*required=*/false, errors);
+    if (errors->size() != before) return std::nullopt;
+    return r;
+  }
+
+  // item[name] as an integer in [lo, hi]; nullopt when absent or invalid (then an error
+  // naming at.name is appended, for a missing one only if required).
+  static std::optional<std::int64_t> Integer(const json& item, const std::string& at,
+                                             const char* name, std::int64_t lo, std::int64_t hi,
+                                             bool required, std::vector<FieldError>* errors) {
+    auto q = item.find(name);
+    if (q == item.end()) {
+      if (required) errors->push_back({Join(at, name), "is required"});
+      return std::nullopt;
+    }
+    if (!q->is_number_integer() ||
+        (q->is_number_unsigned() && q->get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) ||
+        q->get<std::int64_t>() < lo || q->get<std::int64_t>() > hi) {
+      errors->push_back({Join(at, name), fmt::format("must be an integer in [{}, {}]", lo, hi)});
+      return std::nullopt;
+    }
+    return q->get<std::int64_t>();
+  }
+
+  // Appends "responses[i].face_id: unknown face" for every item naming a face not stored.
+  Status AddUnknownFaces(const json& items, std::vector<FieldError>* errors) const {
+    std::vector<std::pair<std::size_t, std::string>> refs;  // (item, face_id)
+    for (std::size_t i = 0; i < items.size(); ++i) {
+      const json& item = items[i];
+      if (!item.is_object()) continue;
+      auto f = item.find("face_id");
+      if (f == item.end() || !f->is_string() || !IsFaceId(f->get<std::string>())) continue;
+      refs.emplace_back(i, f->get<std::string>());
+    }
+    std::vector<std::string> face_ids;
+    face_ids.reserve(refs.size());
+    for (const auto& ref : refs) face_ids.push_back(ref.second);
+    auto missing = c_.store->MissingFaces(std::move(face_ids));
+    if (!missing) return missing.error();
+    const std::set<std::string> unknown(missing->begin(), missing->end());
+    for (const auto& [i, face_id] : refs) {
+      if (unknown.count(face_id) != 0) {
+        errors->push_back(
+            {Join(Index("responses", i), "face_id"), fmt::format("unknown face '{}'", face_id)});
+      }
+    }
+    return Status::Ok();
+  }
+
+  // Stores a valid batch: 200 with the counts, 409 listing every conflicting id (the same
+  // id twice in one batch with different content is a conflict too), or the store's error.
+  HttpResponse StoreBatch(std::vector<storage::Response> batch) const {
+    std::vector<storage::ResponseConflict> conflicts;
+    auto result = c_.store->InsertResponses(std::move(batch), &conflicts);
     if (!result) {
       const Status& s = result.error();
       if (s.code() == StatusCode::kAlreadyExists) {
-        return Problem(409, "Conflict",
-                       s.message() + "; nothing was stored (a response id can be used once)",
-                       {{s.field(), s.message()}});
+        std::vector<FieldError> errors;
+        for (const auto& c : conflicts) {
+          errors.push_back({Join(Index("responses", c.index), "id"),
+                            fmt::format("response id '{}' is already stored with different "
+                                        "content ({} differ)",
+                                        c.id, c.differs)});
+        }
+        if (errors.empty()) errors.push_back({s.field(), s.message()});
+        std::string detail = fmt::format(
+            "{} response id(s) already stored with different content; nothing was stored (a "
+            "response id can be used once)",
+            errors.size());
+        return Problem(409, "Conflict", std::move(detail), std::move(errors));
       }
       if (s.code() == StatusCode::kInvalidArgument) {
         return ValidationProblem(s.message() + "; nothing was stored", {{s.field(), s.message()}});

@@ -79,19 +79,12 @@ std::string Uuid4(Rng& rng) {
                      hi & 0xffff, lo >> 48, lo & 0xffffffffffffULL);
 }
 
-std::string Rfc3339Seconds(std::int64_t unix_seconds) {
-  auto t = static_cast<std::time_t>(unix_seconds);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  return fmt::format("{:04}-{:02}-{:02}T{:02}:{:02}:{:02}Z", tm.tm_year + 1900, tm.tm_mon + 1,
-                     tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec);
-}
-
-nlohmann::ordered_json FeaturesJson(const storage::FaceFeatures& f) {
+// The features in smiled::kFeatureNames order (an ordered document, for readers' eyes).
+nlohmann::ordered_json FeaturesJson(const FeatureVector& f) {
   nlohmann::ordered_json j;
-  j["lip_corner_angle"] = f.lip_corner_angle;
-  j["lip_corner_extension"] = f.lip_corner_extension;
-  j["dental_show"] = f.dental_show;
+  for (int k = 0; k < kNumFeatures; ++k) {
+    j[std::string(smiled::kFeatureNames[static_cast<std::size_t>(k)])] = f[k];
+  }
   return j;
 }
 
@@ -138,7 +131,7 @@ std::vector<storage::Face> DefaultStimulusSweep() {
         storage::Face f;
         f.id = fmt::format("f{:03}", faces.size());
         f.label = fmt::format("sweep {}-{}-{} (simulated)", a + 1, e + 1, d + 1);
-        f.features = {kAngles[a], kExtensions[e], kDentals[d]};
+        f.features = FeatureVector(kAngles[a], kExtensions[e], kDentals[d]);
         faces.push_back(std::move(f));
       }
     }
@@ -146,10 +139,10 @@ std::vector<storage::Face> DefaultStimulusSweep() {
   return faces;
 }
 
-double PerceivedHappiness(const storage::FaceFeatures& f) {
-  const double a = (f.lip_corner_angle - 18.0) / 26.0;
-  const double e = (f.lip_corner_extension - 0.48) / 0.18;
-  const double d = (f.dental_show - 0.10) / 0.16;
+double PerceivedHappiness(const FeatureVector& f) {
+  const double a = (f[kLipCornerAngle] - 18.0) / 26.0;
+  const double e = (f[kLipCornerExtension] - 0.48) / 0.18;
+  const double d = (f[kDentalShow] - 0.10) / 0.16;
   const double rise_angle = 1.0 - a * a;
   const double rise_extension = 1.0 - e * e;
   const double teeth = 1.0 - d * d;
@@ -232,8 +225,8 @@ Result<SimulatedSurvey> Simulate(const SimulationOptions& o) {
       r.face_id = out.faces[f].id;
       r.participant_id = participant;
       r.quality = std::clamp<std::int64_t>(std::lround(perceived), 1, 7);
-      r.intent = DrawIntent(answer_rng, perceived, out.faces[f].features.dental_show);
-      r.created_at = Rfc3339Seconds(t);
+      r.intent = DrawIntent(answer_rng, perceived, out.faces[f].features[kDentalShow]);
+      r.created_at = storage::FormatRfc3339Seconds(t);
       out.responses.push_back(std::move(r));
     }
   }

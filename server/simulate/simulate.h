@@ -72,7 +72,7 @@ struct SimulatedSurvey {
 std::vector<storage::Face> DefaultStimulusSweep();
 
 // The perception model h(face) on the 1..7 scale (see the top of this file).
-double PerceivedHappiness(const storage::FaceFeatures& features);
+double PerceivedHappiness(const FeatureVector& features);
 
 // Runs the simulated survey. Errors: options.Validate().
 Result<SimulatedSurvey> Simulate(const SimulationOptions& options = {});

@@ -45,6 +45,7 @@
 
 #include "server/storage/group_commit.h"
 #include "server/storage/migrations.h"
+#include "server/storage/rfc3339.h"  // FormatRfc3339 (store timestamps)
 #include "server/storage/sqlite.h"
 #include "server/storage/types.h"
 #include "smiled/status.h"
@@ -140,15 +141,19 @@ class Store {
   // ---- responses --------------------------------------------------------------------
 
   // Stores a batch of responses, all-or-nothing, and updates the faces' aggregates in the
-  // same transaction. Idempotent: an id already stored with the same content (face_id,
-  // participant_id, quality, intent, created_at) counts as a duplicate and changes
-  // nothing; with different content the whole batch fails with kAlreadyExists naming
-  // "responses[i].id". Errors: kInvalidArgument "responses[i].face_id" for an unknown
-  // face, "responses[i].id" for an empty id, "responses[i].quality" beyond ±10^6 (the
-  // exact sums must not overflow); storage faults (nothing stored). Value
-  // ranges (quality scale, intent set, UUID syntax) are the caller's to validate.
+  // same transaction. Ids are compared and stored in lower case (UUIDs are
+  // case-insensitive). Idempotent: an id already stored with the same content (face_id,
+  // participant_id, quality, intent, created_at as an instant, shown_ms) counts as a
+  // duplicate and changes nothing; with different content the whole batch fails with
+  // kAlreadyExists naming the first "responses[i].id", and `*conflicts` (if given) lists
+  // every conflicting item. Errors: kInvalidArgument "responses[i].face_id" for an
+  // unknown face, "responses[i].id" for an empty id, "responses[i].quality" beyond ±10^6
+  // (the exact sums must not overflow), "responses[i].shown_ms" if negative; storage
+  // faults (nothing stored). Value ranges (quality scale, intent set, UUID and date
+  // syntax) are the caller's to validate.
   // Returns after the COMMIT holding the batch (durable per StoreOptions::synchronous).
-  Result<InsertResponsesResult> InsertResponses(std::vector<Response> responses);
+  Result<InsertResponsesResult> InsertResponses(std::vector<Response> responses,
+                                                std::vector<ResponseConflict>* conflicts = nullptr);
 
   // The least-rated face (fewest responses; ties: smallest id) that `participant_id` has
   // not rated yet; nullopt when none is left (or there are no faces).
@@ -217,9 +222,6 @@ class Store {
 // `smiled migrate`: opens the database with `options` (migrate forced on), applies
 // pending migrations and closes it again. Same errors as Store::Open.
 Result<OpenReport> MigrateDatabase(StoreOptions options);
-
-// RFC 3339 UTC with milliseconds: "2026-12-12T10:15:00.123Z".
-std::string FormatRfc3339(std::chrono::system_clock::time_point t);
 
 }  // namespace smiled::server::storage
 

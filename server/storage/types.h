@@ -8,30 +8,26 @@
 #define SMILED_SERVER_STORAGE_TYPES_H_
 
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "smiled/features.h"
 #include "smiled/stats.h"
 #include "smiled/status.h"
 
 namespace smiled::server::storage {
-
-// A point of facial space (DESIGN §2), in degrees / IPD units.
-struct FaceFeatures {
-  double lip_corner_angle = 0.0;
-  double lip_corner_extension = 0.0;
-  double dental_show = 0.0;
-  friend bool operator==(const FaceFeatures&, const FaceFeatures&) = default;
-};
 
 // A stimulus as stored. created_at/updated_at are set by the store (RFC 3339 UTC) and
 // ignored on input.
 struct Face {
   std::string id;
   std::string label;
-  FaceFeatures features;
+  // A point of facial space (DESIGN §2) in degrees / IPD units, smiled::kFeatureNames order.
+  FeatureVector features = FeatureVector::Zero();
   std::string created_at;
   std::string updated_at;
 };
@@ -64,20 +60,30 @@ struct FaceWithAggregate {
 };
 
 // One survey answer. received_at is set by the store and ignored on input; the other
-// fields are compared for idempotency (same id + same content = duplicate).
+// fields are compared for idempotency (same id + same content = duplicate; created_at is
+// compared as an instant, so "…T11:15:00+01:00" replays "…T10:15:00Z").
 struct Response {
-  std::string id;  // client-made UUID
+  std::string id;  // client-made UUID; the store keeps it in lower case
   std::string face_id;
   std::string participant_id;
   std::int64_t quality = 0;
   std::string intent;
   std::string created_at;   // RFC 3339, as the client sent it
   std::string received_at;  // set by the store
+  // How long the face was shown before this rating, in ms (issue 18); nullopt = not sent.
+  std::optional<std::int64_t> shown_ms;
 };
 
 struct InsertResponsesResult {
   std::int64_t accepted = 0;    // newly stored
   std::int64_t duplicates = 0;  // already stored with the same content (replays)
+};
+
+// A batch item whose id is stored (or earlier in the batch) with other content.
+struct ResponseConflict {
+  std::size_t index = 0;  // position in the batch
+  std::string id;         // canonical (lower-case) id
+  std::string differs;    // the fields that differ, e.g. "quality, shown_ms"
 };
 
 struct UpsertFacesResult {

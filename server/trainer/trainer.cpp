@@ -315,9 +315,7 @@ TrainingAttempt Trainer::Train(const std::string& trigger, bool force) {
     for (std::size_t i = 0; i < snapshot->faces.size(); ++i) {
       const auto& f = snapshot->faces[i].face.features;
       const auto row = static_cast<Eigen::Index>(i);
-      stimuli(row, 0) = f.lip_corner_angle;
-      stimuli(row, 1) = f.lip_corner_extension;
-      stimuli(row, 2) = f.dental_show;
+      stimuli.row(row) = f.transpose();
     }
     auto scaling = Scaling::Fit(options_.scaling, stimuli);
     if (!scaling) return finish("failed", scaling.error().ToString());
@@ -360,9 +358,7 @@ TrainingAttempt Trainer::Train(const std::string& trigger, bool force) {
         const auto& f = snapshot->faces[row_of.at(id)];
         ModelFace mf;
         mf.id = id;
-        mf.features[0] = f.face.features.lip_corner_angle;
-        mf.features[1] = f.face.features.lip_corner_extension;
-        mf.features[2] = f.face.features.dental_show;
+        for (int k = 0; k < 3; ++k) mf.features[k] = f.face.features[k];
         mf.mean = verdicts->faces[row_of.at(id)].mean;
         mf.bin = static_cast<int>(b.index);
         doc.faces.push_back(std::move(mf));

@@ -63,16 +63,16 @@ TEST_CASE("simulate: the default sweep of DESIGN §2", "[simulate]") {
   REQUIRE(faces.size() == 64);
   CHECK(faces[0].id == "f000");
   CHECK(faces[63].id == "f063");
-  CHECK(faces[0].features == storage::FaceFeatures{-8.0, 0.34, 0.0});
-  CHECK(faces[63].features == storage::FaceFeatures{16.0, 0.52, 0.24});
+  CHECK(faces[0].features == smiled::FeatureVector(-8.0, 0.34, 0.0));
+  CHECK(faces[63].features == smiled::FeatureVector(16.0, 0.52, 0.24));
   // i = 16a + 4e + d; label 1-based "sweep A-E-D".
-  CHECK(faces[41].features == storage::FaceFeatures{8.0, 0.46, 0.08});
+  CHECK(faces[41].features == smiled::FeatureVector(8.0, 0.46, 0.08));
   CHECK(faces[41].label == "sweep 3-3-2 (simulated)");
   std::set<double> angles, extensions, dentals;
   for (const auto& f : faces) {
-    angles.insert(f.features.lip_corner_angle);
-    extensions.insert(f.features.lip_corner_extension);
-    dentals.insert(f.features.dental_show);
+    angles.insert(f.features[smiled::kLipCornerAngle]);
+    extensions.insert(f.features[smiled::kLipCornerExtension]);
+    dentals.insert(f.features[smiled::kDentalShow]);
     CHECK_THAT(f.label, Catch::EndsWith("(simulated)"));
   }
   CHECK(angles == std::set<double>{-8, 0, 8, 16});
@@ -81,9 +81,8 @@ TEST_CASE("simulate: the default sweep of DESIGN §2", "[simulate]") {
 }
 
 TEST_CASE("simulate: the perception model has a sweet spot", "[simulate]") {
-  using storage::FaceFeatures;
   auto h = [](double a, double e, double d) {
-    return simulate::PerceivedHappiness(FaceFeatures{a, e, d});
+    return simulate::PerceivedHappiness(smiled::FeatureVector(a, e, d));
   };
   // Rises with the corner angle and with extension (up to their peaks).
   CHECK(h(-8, 0.40, 0.08) < h(0, 0.40, 0.08));

@@ -101,7 +101,7 @@ Face MakeFace(const std::string& id, double angle = 0.0) {
   Face f;
   f.id = id;
   f.label = "test " + id;
-  f.features = {angle, 0.4, 0.08};
+  f.features = smiled::FeatureVector(angle, 0.4, 0.08);
   return f;
 }
 
@@ -314,7 +314,7 @@ TEST_CASE("storage: faces upsert, get and list", "[storage]") {
   auto a = store->GetFace("a");
   REQUIRE(a);
   CHECK(a->face.label == "renamed");
-  CHECK(a->face.features.lip_corner_angle == 16.0);
+  CHECK(a->face.features[smiled::kLipCornerAngle] == 16.0);
   CHECK(a->aggregate.n == 0);
   CHECK_FALSE(a->face.created_at.empty());
   auto list = store->ListFaces();
@@ -327,7 +327,7 @@ TEST_CASE("storage: faces upsert, get and list", "[storage]") {
   CHECK(missing.error().code() == StatusCode::kNotFound);
 
   Face bad = MakeFace("c");
-  bad.features.dental_show = std::nan("");
+  bad.features[smiled::kDentalShow] = std::nan("");
   auto rb = store->UpsertFaces({MakeFace("d"), bad});
   REQUIRE_FALSE(rb);
   CHECK(rb.error().code() == StatusCode::kInvalidArgument);

@@ -1,0 +1,242 @@
+// Faces and their aggregates: reads, upserts and the training fingerprint (store_jobs.h).
+#include <bit>
+#include <cmath>
+#include <set>
+
+#include <fmt/format.h>
+
+#include "server/storage/store_jobs.h"
+
+namespace smiled::server::storage::jobs {
+
+namespace {
+
+// FNV-1a, 64 bit: the data fingerprint's hash (change detection, not security).
+class Fnv1a {
+ public:
+  void Bytes(std::string_view s) {
+    for (unsigned char ch : s) {
+      h_ ^= ch;
+      h_ *= 0x100000001b3ULL;
+    }
+    Int(static_cast<std::int64_t>(s.size()));  // length-delimited
+  }
+  void Int(std::int64_t v) {
+    auto u = static_cast<std::uint64_t>(v);
+    for (int i = 0; i < 8; ++i) {
+      h_ ^= (u >> (8 * i)) & 0xff;
+      h_ *= 0x100000001b3ULL;
+    }
+  }
+  void Double(double d) { Int(std::bit_cast<std::int64_t>(d)); }
+  std::uint64_t value() const { return h_; }
+
+ private:
+  std::uint64_t h_ = 0xcbf29ce484222325ULL;
+};
+
+// The feature columns of `faces`, in smiled::kFeatureNames order (columns 2..4 below).
+constexpr std::string_view kSelectFaces =
+    "SELECT f.id, f.label, f.lip_corner_angle, f.lip_corner_extension, f.dental_show, "
+    "f.created_at, f.updated_at, COALESCE(a.n, 0), COALESCE(a.mean, 0), COALESCE(a.m2, 0), "
+    "COALESCE(a.sum_quality, 0), COALESCE(a.sum_quality_sq, 0) "
+    "FROM faces f LEFT JOIN face_aggregates a ON a.face_id = f.id ";
+constexpr int kFirstFeatureColumn = 2;
+
+FaceWithAggregate FaceFromRow(const Statement& s) {
+  FaceWithAggregate f;
+  f.face.id = s.ColumnText(0);
+  f.face.label = s.ColumnText(1);
+  for (int k = 0; k < kNumFeatures; ++k)
+    f.face.features[k] = s.ColumnDouble(kFirstFeatureColumn + k);
+  f.face.created_at = s.ColumnText(5);
+  f.face.updated_at = s.ColumnText(6);
+  f.aggregate.n = s.ColumnInt(7);
+  f.aggregate.mean = s.ColumnDouble(8);
+  f.aggregate.m2 = s.ColumnDouble(9);
+  f.aggregate.sum_quality = s.ColumnInt(10);
+  f.aggregate.sum_quality_sq = s.ColumnInt(11);
+  return f;
+}
+
+Result<std::int64_t> TotalResponses(Connection& c) {
+  // Every response belongs to exactly one face and bumps its aggregate in the same
+  // transaction, so the sum of n is the response count, in O(faces).
+  return c.QueryInt("SELECT COALESCE(SUM(n), 0) FROM face_aggregates");
+}
+
+Result<bool> FaceExists(Connection& c, const std::string& id) {
+  auto s = c.Prepare("SELECT 1 FROM faces WHERE id = ?1");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, id);
+  auto row = (*s)->Step();
+  if (!row) return Unexpected(row.error());
+  return *row;
+}
+
+// The path of the first non-finite feature of `f` ("faces[i].features.dental_show"), or "".
+std::string NonFiniteFeature(const Face& f, const std::string& field) {
+  for (int k = 0; k < kNumFeatures; ++k) {
+    if (!std::isfinite(f.features[k])) {
+      return fmt::format("{}.features.{}", field, kFeatureNames[static_cast<std::size_t>(k)]);
+    }
+  }
+  return {};
+}
+
+Status UpsertFace(Connection& c, const Face& f, const std::string& now) {
+  auto s = c.Prepare(
+      "INSERT INTO faces (id, label, lip_corner_angle, lip_corner_extension, dental_show, "
+      "created_at, updated_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?6) ON CONFLICT (id) DO "
+      "UPDATE SET label = excluded.label, lip_corner_angle = excluded.lip_corner_angle, "
+      "lip_corner_extension = excluded.lip_corner_extension, dental_show = "
+      "excluded.dental_show, updated_at = excluded.updated_at");
+  if (!s) return s.error();
+  (*s)->Bind(1, f.id).Bind(2, f.label);
+  for (int k = 0; k < kNumFeatures; ++k) (*s)->Bind(3 + k, f.features[k]);
+  (*s)->Bind(6, now);
+  if (Status st = (*s)->Run(); !st.ok()) return st;
+  auto a = c.Prepare("INSERT OR IGNORE INTO face_aggregates (face_id) VALUES (?1)");
+  if (!a) return a.error();
+  (*a)->Bind(1, f.id);
+  return (*a)->Run();
+}
+
+}  // namespace
+
+Status ExecCached(Connection& c, std::string_view sql) {
+  auto stmt = c.Prepare(sql);
+  if (!stmt) return stmt.error();
+  return (*stmt)->Run();
+}
+
+// Welford's floating-point moments depend on insertion order; the integer sums do not,
+// so the fingerprint hashes ids, features, n and the exact sums.
+std::string Fingerprint(const std::vector<FaceWithAggregate>& faces, std::int64_t responses) {
+  Fnv1a h;
+  h.Int(static_cast<std::int64_t>(faces.size()));
+  for (const auto& f : faces) {
+    h.Bytes(f.face.id);
+    for (int k = 0; k < kNumFeatures; ++k) h.Double(f.face.features[k]);
+    h.Int(f.aggregate.n);
+    h.Int(f.aggregate.sum_quality);
+    h.Int(f.aggregate.sum_quality_sq);
+  }
+  return fmt::format("v1-r{}-{:016x}", responses, h.value());
+}
+
+Result<std::vector<FaceWithAggregate>> LoadFaces(Connection& c) {
+  std::vector<FaceWithAggregate> faces;
+  {
+    auto s = c.Prepare(std::string(kSelectFaces) + "ORDER BY f.id");
+    if (!s) return Unexpected(s.error());
+    for (;;) {
+      auto row = (*s)->Step();
+      if (!row) return Unexpected(row.error());
+      if (!*row) break;
+      faces.push_back(FaceFromRow(**s));
+    }
+  }
+  auto s = c.Prepare("SELECT face_id, intent, n FROM face_intents ORDER BY face_id, intent");
+  if (!s) return Unexpected(s.error());
+  std::size_t j = 0;
+  for (;;) {
+    auto row = (*s)->Step();
+    if (!row) return Unexpected(row.error());
+    if (!*row) break;
+    const std::string face_id = (*s)->ColumnText(0);
+    while (j < faces.size() && faces[j].face.id < face_id) ++j;
+    if (j < faces.size() && faces[j].face.id == face_id) {
+      faces[j].aggregate.intents[(*s)->ColumnText(1)] = (*s)->ColumnInt(2);
+    }
+  }
+  return faces;
+}
+
+Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::string& id) {
+  std::optional<FaceWithAggregate> face;
+  {
+    auto s = c.Prepare(std::string(kSelectFaces) + "WHERE f.id = ?1");
+    if (!s) return Unexpected(s.error());
+    (*s)->Bind(1, id);
+    auto row = (*s)->Step();
+    if (!row) return Unexpected(row.error());
+    if (!*row) return face;
+    face = FaceFromRow(**s);
+  }
+  auto s = c.Prepare("SELECT intent, n FROM face_intents WHERE face_id = ?1 ORDER BY intent");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, id);
+  for (;;) {
+    auto row = (*s)->Step();
+    if (!row) return Unexpected(row.error());
+    if (!*row) break;
+    face->aggregate.intents[(*s)->ColumnText(0)] = (*s)->ColumnInt(1);
+  }
+  return face;
+}
+
+Result<std::optional<FaceWithAggregate>> LoadSurveyNext(Connection& c,
+                                                        const std::string& participant_id) {
+  std::string id;
+  {
+    auto s = c.Prepare(
+        "SELECT f.id FROM faces f LEFT JOIN face_aggregates a ON a.face_id = f.id "
+        "WHERE NOT EXISTS (SELECT 1 FROM responses r WHERE r.participant_id = ?1 "
+        "AND r.face_id = f.id) ORDER BY COALESCE(a.n, 0), f.id LIMIT 1");
+    if (!s) return Unexpected(s.error());
+    (*s)->Bind(1, participant_id);
+    auto row = (*s)->Step();
+    if (!row) return Unexpected(row.error());
+    if (!*row) return std::optional<FaceWithAggregate>{};
+    id = (*s)->ColumnText(0);
+  }
+  return LoadFace(c, id);
+}
+
+Result<std::vector<std::string>> LoadMissingFaces(Connection& c,
+                                                  const std::vector<std::string>& ids) {
+  std::vector<std::string> missing;
+  std::set<std::string> seen;
+  for (const std::string& id : ids) {
+    if (!seen.insert(id).second) continue;
+    auto exists = FaceExists(c, id);
+    if (!exists) return Unexpected(exists.error());
+    if (!*exists) missing.push_back(id);
+  }
+  return missing;
+}
+
+Result<Counts> LoadCounts(Connection& c) {
+  Counts counts;
+  auto faces = c.QueryInt("SELECT count(*) FROM faces");
+  if (!faces) return Unexpected(faces.error());
+  auto responses = TotalResponses(c);
+  if (!responses) return Unexpected(responses.error());
+  counts.faces = *faces;
+  counts.responses = *responses;
+  return counts;
+}
+
+Result<UpsertFacesResult> UpsertFaces(Connection& c, const std::vector<Face>& faces,
+                                      const std::string& now) {
+  UpsertFacesResult result;
+  for (std::size_t i = 0; i < faces.size(); ++i) {
+    const Face& f = faces[i];
+    const std::string field = fmt::format("faces[{}]", i);
+    if (f.id.empty()) {
+      return Unexpected(Status::InvalidArgument("the face id is empty", field + ".id"));
+    }
+    if (std::string bad = NonFiniteFeature(f, field); !bad.empty()) {
+      return Unexpected(
+          Status::InvalidArgument(fmt::format("{}: features must be finite", field), bad));
+    }
+    auto exists = FaceExists(c, f.id);
+    if (!exists) return Unexpected(exists.error());
+    if (Status st = UpsertFace(c, f, now); !st.ok()) return Unexpected(st);
+    ++(*exists ? result.updated : result.created);
+  }
+  return result;
+}
+
+}  // namespace smiled::server::storage::jobs

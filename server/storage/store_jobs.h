@@ -1,0 +1,69 @@
+// server/storage/store_jobs.h — the SQL behind Store (internal to server/storage).
+//
+// Each function runs on a Connection it is handed: a writer job inside the group-commit
+// SAVEPOINT (GroupCommitWriter), or a read inside Store's read transaction. They hold no
+// state; errors are the Store's (store.h). Split by table family:
+//   face_rows.cpp          faces, aggregates, the training fingerprint
+//   response_ingest.cpp    responses: idempotency, conflicts, aggregate deltas
+//   record_rows.cpp        model versions and rigs
+//
+// Thread-safety: free functions on a connection the caller uses exclusively.
+#ifndef SMILED_SERVER_STORAGE_STORE_JOBS_H_
+#define SMILED_SERVER_STORAGE_STORE_JOBS_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/storage/sqlite.h"
+#include "server/storage/types.h"
+#include "smiled/status.h"
+
+namespace smiled::server::storage::jobs {
+
+// Prepares (cached) and runs one statement without results.
+Status ExecCached(Connection& c, std::string_view sql);
+
+// ---- faces (face_rows.cpp) -------------------------------------------------------------
+
+// All faces (ordered by id) with aggregates and intent counts.
+Result<std::vector<FaceWithAggregate>> LoadFaces(Connection& c);
+// One face with aggregate and intents; nullopt if absent.
+Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::string& id);
+// The least-rated face `participant_id` has not rated (ties: smallest id); nullopt if none.
+Result<std::optional<FaceWithAggregate>> LoadSurveyNext(Connection& c,
+                                                        const std::string& participant_id);
+// The ids of `ids` that are not faces, in order, each once.
+Result<std::vector<std::string>> LoadMissingFaces(Connection& c,
+                                                  const std::vector<std::string>& ids);
+Result<Counts> LoadCounts(Connection& c);
+// The trainer's input, canonically hashed: "v1-r<responses>-<16 hex digits>".
+std::string Fingerprint(const std::vector<FaceWithAggregate>& faces, std::int64_t responses);
+Result<UpsertFacesResult> UpsertFaces(Connection& c, const std::vector<Face>& faces,
+                                      const std::string& now);
+
+// ---- responses (response_ingest.cpp) -----------------------------------------------------
+
+// Lower-cases ASCII letters: the canonical form of a UUID.
+std::string CanonicalResponseId(std::string_view id);
+// Inserts `responses` (see Store::InsertResponses); conflicts go to `*conflicts` (not null).
+Result<InsertResponsesResult> InsertResponses(Connection& c, const std::vector<Response>& responses,
+                                              const std::string& received_at,
+                                              std::vector<ResponseConflict>* conflicts);
+
+// ---- models and rigs (record_rows.cpp) ---------------------------------------------------
+
+Result<std::int64_t> SaveModel(Connection& c, const ModelRecord& m);
+Result<std::optional<ModelRecord>> LoadLatestModel(Connection& c);
+Result<std::optional<ModelRecord>> LoadModel(Connection& c, std::int64_t version);
+Result<std::vector<ModelInfo>> LoadModels(Connection& c);
+Result<bool> PutRig(Connection& c, const Rig& r);  // true if new
+Result<std::optional<Rig>> LoadRig(Connection& c, const std::string& id);
+Result<std::vector<RigInfo>> LoadRigs(Connection& c);
+Result<bool> DeleteRig(Connection& c, const std::string& id);  // true if it existed
+
+}  // namespace smiled::server::storage::jobs
+
+#endif  // SMILED_SERVER_STORAGE_STORE_JOBS_H_
