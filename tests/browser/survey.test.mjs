@@ -242,6 +242,7 @@ async function freshParticipant(page, id) {
 test('survey: taps while the next face loads do not carry over to it', async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
+  await page.setViewportSize({ width: 768, height: 1024 });  // a portrait tablet, as reported
   const net = await routeSurvey(page);
   await freshParticipant(page, 'browser-race');
   const first = await shownFace(page);
@@ -259,6 +260,7 @@ test('survey: taps while the next face loads do not carry over to it', async () 
   assert.deepEqual(await choices(page), { checked: [], nextDisabled: true }, 'nothing is taken between faces');
   assert.equal(await page.$eval('#face-image', (img) => getComputedStyle(img).visibility), 'hidden',
     'the rated face is not shown while the next one loads');
+  await page.waitForTimeout(SLACK_MS + 200);  // a slow network: longer than the slack below
   net.release();
   net.hold = true;
   assert.ok(await net.held('image'), 'the page loads the next face\'s image');
@@ -292,6 +294,7 @@ test('survey: taps while the next face loads do not carry over to it', async () 
 test('survey: taps while offline between faces do not carry over to the next face', async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
+  await page.setViewportSize({ width: 1024, height: 768 });  // a landscape tablet
   const net = await routeSurvey(page);
   await freshParticipant(page, 'browser-offline-race');
   const first = await shownFace(page);
