@@ -27,7 +27,6 @@
 #include <cerrno>
 #include <cstring>
 #include <mutex>
-#include <random>
 #include <regex>
 #include <utility>
 #include <vector>
@@ -42,6 +41,7 @@
 #include "server/http/edge_transport.h"
 #include "server/http/httplib_override.h"
 #include "server/http/problem.h"
+#include "server/http/request_id.h"
 #include "server/metrics/metrics.h"
 
 namespace smiled::server {
@@ -69,24 +69,6 @@ bool IsInjectedHeader(std::string_view name) {
     if (EqualsIgnoreCase(name, h)) return true;
   }
   return false;
-}
-
-std::string NewRequestId() {
-  thread_local std::mt19937_64 rng{[] {
-    std::random_device rd;
-    std::seed_seq seq{rd(), rd(), rd(), rd()};
-    return std::mt19937_64(seq);
-  }()};
-  return fmt::format("{:016x}{:016x}", rng(), rng());
-}
-
-bool ValidRequestId(std::string_view id) {
-  if (id.empty() || id.size() > 128) return false;
-  for (char c : id) {
-    const auto u = static_cast<unsigned char>(c);
-    if (!(std::isalnum(u) || c == '-' || c == '_' || c == '.' || c == ':')) return false;
-  }
-  return true;
 }
 
 // The admission input from httplib's parsed request (without the injected headers).

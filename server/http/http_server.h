@@ -5,6 +5,8 @@
 //  - the route matched (else 404; 405 with Allow when the path exists for other methods;
 //    OPTIONS answers 204 with Allow); the path is decoded, has no control characters,
 //    no "." / ".." segments, is valid UTF-8 and at most max_path_bytes (else 400 / 414);
+//  - an HTTP/1.1 request has exactly one Host header field, HTTP/1.0 at most one (else
+//    400, RFC 9112 §3.2);
 //  - the bearer token grants the route's role (else 401 with WWW-Authenticate, or 403);
 //  - request framing is safe: no Transfer-Encoding (chunked → 411 on body routes, 413 on
 //    routes without a body), no Content-Encoding (415), a single numeric Content-Length
@@ -14,7 +16,10 @@
 //  - the body is fully read (at most the cap) into HttpRequest::body.
 // And on every response: X-Request-Id (a valid client value echoed, else 32 random hex
 // digits), problem+json for every error the edge or the library produces, no internals
-// (a throwing handler becomes a generic 500), an access-log line and request metrics.
+// (a throwing handler becomes a generic 500), an access-log line and request metrics
+// whose labels are bounded (unknown methods count as "other"; see access_log.h).
+// The rules themselves are a pure function in admission.h; the transport is in
+// edge_transport.h and the one reach into httplib's internals in httplib_override.h.
 //
 // Capacity: `threads` workers; accepted connections wait in a queue of `max_queued`;
 // beyond that a connection is answered 503 + Retry-After at once (a canned response

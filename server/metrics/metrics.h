@@ -15,7 +15,9 @@
 //                             [&cache] { return double(cache.size()); });
 //
 // The HTTP edge records smiled_http_requests_total{route,method,status} and
-// smiled_http_request_duration_seconds{route,method} itself.
+// smiled_http_request_duration_seconds{route,method} itself, with bounded label values
+// (server/http/access_log.h). Label values are escaped (backslash, quote, newline) and
+// invalid UTF-8 in them becomes U+FFFD, so the exposition is always valid UTF-8.
 //
 // Names must match [a-zA-Z_:][a-zA-Z0-9_:]*, label names [a-zA-Z_][a-zA-Z0-9_]* (not
 // starting "__", not "le" on histograms); invalid characters are replaced by '_' and

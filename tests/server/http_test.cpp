@@ -255,6 +255,29 @@ TEST_CASE("http: unknown routes and methods answer problem+json 404/405", "[http
   ExpectStillServing(srv);
 }
 
+TEST_CASE("http: HTTP/1.1 needs exactly one Host header (RFC 9112 3.2)", "[http]") {
+  Running srv(MakeServer());
+  std::string raw = RawExchange(srv.port(), "GET /fast HTTP/1.1\r\nConnection: close\r\n\r\n");
+  CHECK(StatusOf(raw) == 400);
+  CHECK(HasHeader(raw, "Content-Type: application/problem+json"));
+  CHECK(raw.find("needs a Host header field") != std::string::npos);
+  raw = RawExchange(srv.port(),
+                    "GET /fast HTTP/1.1\r\nHost: a\r\nHost: b\r\nConnection: close\r\n\r\n");
+  CHECK(StatusOf(raw) == 400);
+  CHECK(raw.find("more than one Host") != std::string::npos);
+  // A body that follows a missing Host is not read: the connection closes after the 400.
+  bool closed = false;
+  raw = RawExchange(srv.port(), "POST /echo HTTP/1.1\r\nContent-Length: 3\r\n\r\nabc", 2000ms,
+                    &closed);
+  CHECK(StatusOf(raw) == 400);
+  CHECK(closed);
+  // HTTP/1.0 may omit Host.
+  raw = RawExchange(srv.port(), "GET /fast HTTP/1.0\r\n\r\n");
+  CHECK(raw.rfind("HTTP/1.", 0) == 0);
+  CHECK(raw.substr(9, 3) == "200");
+  ExpectStillServing(srv);
+}
+
 TEST_CASE("http: X-Request-Id is echoed when valid, generated otherwise", "[http]") {
   Running srv(MakeServer());
   auto c = srv.Client();
