@@ -53,7 +53,8 @@ async function faceN(id) {
 test('survey: a typed participant rates a face and the response is stored', async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
-  const { posted } = await routeSurvey(page);
+  const net = await routeSurvey(page);
+  const { posted } = net;
   await page.goto(server.base + '/survey/');
   await page.fill('#participant-input', 'browser-p1');
   await screenshot(page, 'survey-participant');
@@ -76,13 +77,8 @@ test('survey: a typed participant rates a face and the response is stored', asyn
   assert.ok(!Number.isNaN(Date.parse(sent.created_at)), 'created_at ' + sent.created_at);
   // In the database: the face's aggregate counts it, and the row is there.
   await until('face ' + faceId + ' n to grow', async () => (await faceN(faceId)) === n0 + 1, 10000);
-  const rows = sqliteResponse(server.db, sent.id);
-  if (rows !== null) {
-    assert.equal(rows.length, 1);
-    assert.equal(rows[0].face_id, faceId);
-    assert.equal(rows[0].quality, 6);
-    assert.equal(rows[0].intent, 'happy');
-  }
+  await assertAccepted(net);
+  assertStored(sent, { face_id: faceId, participant_id: 'browser-p1', quality: 6, intent: 'happy' });
   // The next face is another one (the participant has rated this one).
   const next = await shownFace(page);
   assert.notEqual(next, faceId);
@@ -95,7 +91,8 @@ test('survey: a typed participant rates a face and the response is stored', asyn
 test('survey: a rating made while the server is down is delivered when it is back', async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
-  const { posted } = await routeSurvey(page);
+  const net = await routeSurvey(page);
+  const { posted } = net;
   await page.goto(server.base + '/survey/');
   // A fresh tablet: the first test left its participant in this context's storage.
   await page.evaluate(() => localStorage.clear());
@@ -124,8 +121,8 @@ test('survey: a rating made while the server is down is delivered when it is bac
   await until('face ' + faceId + ' n to grow', async () => (await faceN(faceId)) === n0 + 1, 15000);
   const delivered = posted.filter((r) => r.id === queued[0].id);
   assert.ok(delivered.length >= 1, 'the queued id was posted');
-  const rows = sqliteResponse(server.db, queued[0].id);
-  if (rows !== null) assert.equal(rows.length, 1);
+  await assertAccepted(net);
+  assertStored(queued[0], { face_id: faceId, participant_id: participant, quality: 3, intent: 'neutral' });
   const next = await shownFace(page);
   assert.notEqual(next, faceId);
   await screenshot(page, 'survey-back-online');
@@ -158,23 +155,14 @@ async function tapRatingNow(page, quality, intent) {
 // Routes the survey's API calls. `net.offline` makes them fail as with no network;
 // `net.hold` holds /v1/survey/next and the face images back until `net.release()` (each
 // held request is announced: `await net.held(kind)`). Every POST /v1/responses item the
-// page sends is recorded in `net.posted`. Until the server knows `shown_ms` (the storage
-// branch), it answers 422 "is not a known field" for it: then, and only then, the items go
-// to the server again without it (so they are still stored), and `net.shownMsRefused`
-// counts that.
-function refusesShownMs(text) {
-  try {
-    return JSON.parse(text).errors.some((e) => /\.shown_ms$/.test(e.path) && /not a known field/.test(e.message));
-  } catch (e) {
-    return false;
-  }
-}
-
+// page sends is recorded in `net.posted`, and every answer to it in `net.answers` (status
+// and body; `net.pending` counts those not answered yet): the tests require all answers
+// to be 2xx.
 async function routeSurvey(page) {
   const waiters = [];
   let gate = null;
   const net = {
-    offline: false, posted: [], shownMsRefused: 0, heldKinds: [],
+    offline: false, posted: [], answers: [], pending: 0, heldKinds: [],
     get hold() { return gate !== null; },
     set hold(on) {
       if (on && !gate) { let open; gate = new Promise((r) => { open = r; }); gate.open = open; }
@@ -204,21 +192,20 @@ async function routeSurvey(page) {
       return route.continue();
     }
     if (req.method() !== 'POST') return route.continue();
-    const body = req.postDataJSON();
-    net.posted.push(...body.responses);
+    net.posted.push(...req.postDataJSON().responses);
+    net.pending++;
+    let res;
+    let text;
     try {
-      let res = await route.fetch();
-      let text = await res.text();
-      if (res.status() === 422 && refusesShownMs(text)) {
-        net.shownMsRefused++;
-        const stripped = body.responses.map(({ shown_ms, ...rest }) => rest);
-        res = await route.fetch({ postData: JSON.stringify({ responses: stripped }) });
-        text = await res.text();
-      }
-      return route.fulfill({ response: res, body: text });
+      res = await route.fetch();
+      text = await res.text();
     } catch (e) {
       return route.abort('connectionrefused');  // the server is down
+    } finally {
+      net.pending--;
     }
+    net.answers.push({ status: res.status(), body: text });
+    return route.fulfill({ response: res, body: text });
   });
   return net;
 }
@@ -231,6 +218,23 @@ function assertShownMs(r, atLeast, atMost) {
   assert.ok(Number.isInteger(r.shown_ms), 'shown_ms is an integer: ' + JSON.stringify(r));
   assert.ok(r.shown_ms >= atLeast && r.shown_ms <= atMost,
     'shown_ms ' + r.shown_ms + ' not in [' + atLeast + ', ' + atMost + ']');
+}
+
+// Once every POST /v1/responses is answered: the server answered at least one, and all
+// were accepted (a 422, e.g. for shown_ms, fails the test).
+async function assertAccepted(net) {
+  await until('the POSTs to /v1/responses to be answered', () => net.pending === 0, 10000);
+  assert.ok(net.answers.length >= 1, 'the server answered a POST /v1/responses');
+  for (const a of net.answers) assert.ok(a.status >= 200 && a.status < 300, 'POST /v1/responses → ' + a.status + ' ' + a.body);
+}
+
+// The rating `sent` (as the page posted it) is one row in the database, with its fields
+// and its shown_ms.
+function assertStored(sent, want) {
+  assert.ok(Number.isInteger(sent.shown_ms), 'the page sent shown_ms: ' + JSON.stringify(sent));
+  const rows = sqliteResponse(server.db, sent.id);
+  assert.equal(rows.length, 1, 'rows for ' + sent.id + ': ' + JSON.stringify(rows));
+  assert.deepEqual(rows[0], Object.assign({ id: sent.id, shown_ms: sent.shown_ms }, want));
 }
 
 async function freshParticipant(page, id) {
@@ -286,7 +290,9 @@ test('survey: taps while the next face loads do not carry over to it', async () 
   assert.deepEqual([net.posted[1].face_id, net.posted[1].quality, net.posted[1].intent], [second, 5, 'happy']);
   assertShownMs(net.posted[1], 300, dt1 + SLACK_MS);
   assert.ok(transition > SLACK_MS, 'the transition (' + transition + ' ms) is longer than the slack: the bound means something');
-  if (net.shownMsRefused > 0) console.log('note: the server refused shown_ms ' + net.shownMsRefused + ' time(s) (422)');
+  await assertAccepted(net);
+  assertStored(net.posted[0], { face_id: first, participant_id: 'browser-race', quality: 2, intent: 'angry' });
+  assertStored(net.posted[1], { face_id: second, participant_id: 'browser-race', quality: 5, intent: 'happy' });
   assert.deepEqual(problems.pageErrors, []);
   await page.close();
 });
@@ -329,6 +335,8 @@ test('survey: taps while offline between faces do not carry over to the next fac
   assert.ok(sent.length >= 1, 'the queued rating was delivered');
   assert.equal(sent[0].shown_ms, queued[0].shown_ms);
   assert.equal(net.posted.filter((r) => r.quality === 7).length, 0, 'no phantom rating was posted');
+  await assertAccepted(net);
+  assertStored(queued[0], { face_id: first, participant_id: 'browser-offline-race', quality: 2, intent: 'angry' });
   await screenshot(page, 'survey-offline-race-next-face');
   assert.deepEqual(problems.pageErrors, []);
   await page.close();

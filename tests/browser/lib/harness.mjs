@@ -179,17 +179,20 @@ export async function screenshot(page, name) {
   return file;
 }
 
-// Rows of the responses table for `id`, read with the sqlite3 CLI (null when the CLI is
-// not installed).
+// Rows of the responses table for `id` (id, face_id, participant_id, quality, intent,
+// shown_ms), read with the sqlite3 CLI: no HTTP route returns stored responses. The CLI is
+// a test dependency (docker/debian-packages.txt); without it this throws, so a database
+// check never passes by being skipped.
 export function sqliteResponse(db, id) {
-  try {
-    execFileSync('sqlite3', ['-version'], { stdio: 'ignore' });
-  } catch (e) {
-    return null;
-  }
   if (!/^[0-9a-fA-F-]{36}$/.test(id)) throw new Error('not a uuid: ' + id);
-  const out = execFileSync('sqlite3', ['-readonly', '-json', db,
-    "SELECT id, face_id, participant_id, quality, intent FROM responses WHERE id = '" + id + "'"]).toString();
+  let out;
+  try {
+    out = execFileSync('sqlite3', ['-readonly', '-json', db,
+      "SELECT id, face_id, participant_id, quality, intent, shown_ms FROM responses WHERE id = '" + id + "'"]).toString();
+  } catch (e) {
+    if (e.code === 'ENOENT') throw new Error('the sqlite3 CLI is not installed (Debian: sqlite3); the browser tests read the database with it');
+    throw e;
+  }
   return out.trim() ? JSON.parse(out) : [];
 }
 
