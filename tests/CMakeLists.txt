@@ -77,7 +77,8 @@ if(CLANG_FORMAT AND NOT SMILED_SANITIZE)
 endif()
 
 # openapi.redocly: proto/openapi.json lints clean (no error, no warning) under the pinned
-# Redocly CLI (tests/openapi/redocly/package-lock.json), with tests/openapi/redocly.yaml.
+# Redocly CLI (tests/openapi/redocly/package-lock.json), with the root redocly.yaml (the
+# config a plain `redocly lint proto/openapi.json` from the repository root finds).
 # The fixture installs it with `npm ci` into the build dir in the test stage, never at build
 # time; it reaches only the npm registry, and nothing when the install is current.
 find_program(SMILED_NODE_LINT node)
@@ -91,7 +92,7 @@ if(SMILED_NODE_LINT AND SMILED_NPM_LINT AND NOT SMILED_SANITIZE)
                        FIXTURES_SETUP smiled_redocly_npm)
   add_test(NAME openapi.redocly
            COMMAND "${SMILED_NODE_LINT}" "${_redocly_src}/lint.mjs" "${_redocly_npm}/node_modules"
-                   "${CMAKE_CURRENT_SOURCE_DIR}/openapi/redocly.yaml"
+                   "${CMAKE_SOURCE_DIR}/redocly.yaml"
                    "${CMAKE_SOURCE_DIR}/proto/openapi.json")
   set_tests_properties(openapi.redocly PROPERTIES LABELS format TIMEOUT 120
                        FIXTURES_REQUIRED smiled_redocly_npm)

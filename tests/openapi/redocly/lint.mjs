@@ -1,4 +1,4 @@
-// openapi.redocly: `redocly lint` of the OpenAPI document with tests/openapi/redocly.yaml;
+// openapi.redocly: `redocly lint` of the OpenAPI document with the root redocly.yaml;
 // fails on any error OR warning (redocly itself exits 0 on warnings). Prints the findings
 // in redocly's stylish format, then the totals.
 //   node lint.mjs <node_modules dir> <redocly.yaml> <openapi.json>

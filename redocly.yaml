@@ -1,12 +1,14 @@
-# Redocly CLI configuration for proto/openapi.json (ctest openapi.redocly runs
-# `redocly lint --config tests/openapi/redocly.yaml proto/openapi.json`; any error or
-# warning fails it). The recommended ruleset, with the plugin that knows
-# `x-smiled-edge-responses`.
+# Redocly CLI configuration for proto/openapi.json. It sits at the repository root because
+# Redocly looks for redocly.yaml only in the current folder: `redocly lint
+# proto/openapi.json` run from the root uses it. ctest openapi.redocly runs
+# `redocly lint --config redocly.yaml proto/openapi.json` with the pinned CLI
+# (tests/openapi/redocly/package-lock.json); any error or warning fails it. The recommended
+# ruleset, with the plugin that knows `x-smiled-edge-responses`.
 telemetry: off
 extends:
   - recommended
 plugins:
-  - ./redocly-smiled-plugin.mjs
+  - ./tests/openapi/redocly-smiled-plugin.mjs  # relative to this file
 rules:
   # The two web pages are served at /survey/ and /dashboard/ on purpose: each is a
   # directory whose HTML loads its assets by relative URL (`survey.css`,
