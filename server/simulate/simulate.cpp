@@ -96,6 +96,7 @@ nlohmann::ordered_json ResponseJson(const storage::Response& r) {
   j["quality"] = r.quality;
   j["intent"] = r.intent;
   j["created_at"] = r.created_at;
+  if (r.shown_ms) j["shown_ms"] = *r.shown_ms;
   return j;
 }
 

@@ -2,8 +2,6 @@
 // (store_jobs.h, Store::InsertResponses).
 #include <map>
 
-#include <sqlite3.h>
-
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -132,7 +130,7 @@ Result<bool> InsertRow(Connection& c, const std::string& id, const Response& r,
     (*s)->BindNull(8);
   }
   if (Status st = (*s)->Run(); !st.ok()) {
-    if (((*s)->last_rc() & 0xff) == SQLITE_CONSTRAINT) {
+    if (IsSqliteConstraint((*s)->last_rc())) {
       return Unexpected(Status::InvalidArgument(
           fmt::format("{}: rejected by the database: {}", field, st.message()), field));
     }

@@ -15,55 +15,59 @@ std::string_view ErrorName(int rc) {
 
 }  // namespace
 
-bool IsFatalSqliteCode(int rc) {
-  switch (rc & 0xff) {
-    case SQLITE_FULL:
-    case SQLITE_IOERR:
-    case SQLITE_READONLY:
-    case SQLITE_CANTOPEN:
-    case SQLITE_BUSY:
-    case SQLITE_LOCKED:
-    case SQLITE_NOMEM:
-    case SQLITE_PROTOCOL:
-    case SQLITE_CORRUPT:
-    case SQLITE_NOTADB:
-    case SQLITE_INTERRUPT:
-    case SQLITE_ABORT:
-      return true;
-    default:
-      return false;
+namespace {
+
+// The one table from SQLite primary result codes to smiled's vocabulary (sqlite.h).
+struct SqliteCodeRow {
+  int code;
+  StatusCode status;
+  bool fatal;  // the enclosing transaction cannot be trusted any more
+};
+constexpr SqliteCodeRow kSqliteCodes[] = {
+    {SQLITE_FULL, StatusCode::kUnavailable, true},
+    {SQLITE_IOERR, StatusCode::kUnavailable, true},
+    {SQLITE_READONLY, StatusCode::kUnavailable, true},
+    {SQLITE_CANTOPEN, StatusCode::kUnavailable, true},
+    {SQLITE_BUSY, StatusCode::kUnavailable, true},
+    {SQLITE_LOCKED, StatusCode::kUnavailable, true},
+    {SQLITE_NOMEM, StatusCode::kUnavailable, true},
+    {SQLITE_PROTOCOL, StatusCode::kUnavailable, true},
+    {SQLITE_INTERRUPT, StatusCode::kUnavailable, true},
+    {SQLITE_CORRUPT, StatusCode::kDataLoss, true},
+    {SQLITE_NOTADB, StatusCode::kDataLoss, true},
+    {SQLITE_ABORT, StatusCode::kInternal, true},
+    {SQLITE_CONSTRAINT, StatusCode::kAlreadyExists, false},
+};
+
+const SqliteCodeRow* FindCode(int rc) {
+  for (const SqliteCodeRow& row : kSqliteCodes) {
+    if (row.code == (rc & 0xff)) return &row;
   }
+  return nullptr;
 }
 
+}  // namespace
+
+bool IsFatalSqliteCode(int rc) {
+  const SqliteCodeRow* row = FindCode(rc);
+  return row != nullptr && row->fatal;
+}
+
+bool IsSqliteConstraint(int rc) { return (rc & 0xff) == SQLITE_CONSTRAINT; }
+
 Status SqliteStatus(int rc, std::string_view what, sqlite3* db) {
+  const SqliteCodeRow* row = FindCode(rc);
+  const StatusCode code = row != nullptr ? row->status : StatusCode::kInternal;
+  if ((rc & 0xff) == SQLITE_FULL) {
+    return Status(code, fmt::format("{}: database or disk is full (sqlite code {})", what, rc));
+  }
   std::string detail;
   if (db != nullptr && sqlite3_errcode(db) == rc) {
     detail = sqlite3_errmsg(db);
   } else {
     detail = std::string(ErrorName(rc));
   }
-  std::string msg = fmt::format("{}: {} (sqlite code {})", what, detail, rc);
-  switch (rc & 0xff) {
-    case SQLITE_FULL:
-      return Status::Unavailable(
-          fmt::format("{}: database or disk is full (sqlite code {})", what, rc));
-    case SQLITE_IOERR:
-    case SQLITE_READONLY:
-    case SQLITE_CANTOPEN:
-    case SQLITE_BUSY:
-    case SQLITE_LOCKED:
-    case SQLITE_NOMEM:
-    case SQLITE_PROTOCOL:
-    case SQLITE_INTERRUPT:
-      return Status::Unavailable(std::move(msg));
-    case SQLITE_CORRUPT:
-    case SQLITE_NOTADB:
-      return Status::DataLoss(std::move(msg));
-    case SQLITE_CONSTRAINT:
-      return Status::AlreadyExists(std::move(msg));
-    default:
-      return Status::Internal(std::move(msg));
-  }
+  return Status(code, fmt::format("{}: {} (sqlite code {})", what, detail, rc));
 }
 
 // --- Statement -----------------------------------------------------------------------

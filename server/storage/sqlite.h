@@ -21,17 +21,21 @@ struct sqlite3_stmt;
 
 namespace smiled::server::storage {
 
-// Maps a SQLite result code to smiled's vocabulary:
-//   FULL, IOERR*, READONLY*, CANTOPEN, BUSY, LOCKED, NOMEM, PROTOCOL -> kUnavailable
+// Maps a SQLite result code to smiled's vocabulary (one table, kSqliteCodes in sqlite.cpp):
+//   FULL, IOERR*, READONLY*, CANTOPEN, BUSY, LOCKED, NOMEM, PROTOCOL,
+//   INTERRUPT                                                         -> kUnavailable
 //   CORRUPT, NOTADB                                                   -> kDataLoss
 //   CONSTRAINT*                                                       -> kAlreadyExists
-//   anything else                                                     -> kInternal
+//   anything else (ABORT too)                                         -> kInternal
 // The message is "<what>: <sqlite errmsg> (<extended code name>)".
 Status SqliteStatus(int rc, std::string_view what, sqlite3* db = nullptr);
 
 // True for the codes after which the enclosing transaction cannot be trusted any more
 // (disk full, I/O error, read-only, busy, corrupt...): the writer aborts the whole group.
 bool IsFatalSqliteCode(int rc);
+
+// True for SQLITE_CONSTRAINT and its extended codes (a row the schema refuses).
+bool IsSqliteConstraint(int rc);
 
 class Connection;
 

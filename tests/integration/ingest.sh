@@ -75,6 +75,65 @@ call POST /v1/responses -H 'Content-Type: application/json' -d '{"responses":[{"
 expect_problem 400 "truncated JSON"
 call POST /v1/responses -H 'Content-Type: text/plain' -d '{"responses":[]}'
 expect_problem 415 "wrong content type"
+# Response ids are UUIDs, compared without case (issue 14).
+post_one() { call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$1]}"; }
+item() {  # item ID CREATED_AT QUALITY [EXTRA_JSON_MEMBERS]
+  printf '{"id":"%s","face_id":"f002","participant_id":"it-case","quality":%s,"intent":"happy","created_at":"%s"%s}' \
+    "$1" "$3" "$2" "${4:+,$4}"
+}
+call GET /v1/faces/f002
+n_before=$(jqb .n)
+post_one "$(item 7aaaaaaa-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4)"
+check "a lower-case id is accepted" test "$(jqb .accepted)" = 1
+post_one "$(item 7AAAAAAA-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4)"
+expect_status 200 "the same UUID in upper case"
+check "the upper-case UUID is a duplicate" test "$(jqb -c '[.accepted, .duplicates]')" = '[0,1]'
+post_one "$(item 7AAAAAAA-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 5)"
+expect_problem 409 "the upper-case UUID with another quality"
+check "409 names the upper-case item" test "$(jqb '.errors[0].path')" = "responses[0].id"
+call GET /v1/faces/f002
+check "the UUID is counted once" test "$(jqb .n)" = $((n_before + 1))
+
+# Impossible dates are refused; a leap second is valid; replays compare instants (issue 14).
+for when in 2026-02-30T00:00:00Z 2026-04-31T12:00:00Z 2100-02-29T00:00:00Z; do
+  post_one "$(item 7bbbbbbb-2222-4333-8444-555555555555 "$when" 4)"
+  expect_problem 422 "created_at $when"
+  check "422 names created_at for $when" test "$(jqb -c '[.errors[].path]')" = '["responses[0].created_at"]'
+done
+post_one "$(item 7ccccccc-2222-4333-8444-555555555555 2016-12-31T23:59:60Z 4)"
+expect_status 200 "a leap second"
+post_one "$(item 7ddddddd-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4)"
+expect_status 200 "a response at 10:15Z"
+post_one "$(item 7ddddddd-2222-4333-8444-555555555555 2026-12-12T11:15:00+01:00 4)"
+expect_status 200 "the same instant written with an offset"
+check "the same instant is a duplicate" test "$(jqb .duplicates)" = 1
+post_one "$(item 7ddddddd-2222-4333-8444-555555555555 2026-12-12T10:15:00+01:00 4)"
+expect_problem 409 "another instant"
+
+# A 409 lists every conflicting id (issue 14).
+call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$(item 7ddddddd-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 6),$(item 7eeeeeee-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4),$(item 7AAAAAAA-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 1)]}"
+expect_problem 409 "two conflicting ids in one batch"
+check "409 lists both conflicting ids" test "$(jqb -c '[.errors[].path]')" = '["responses[0].id","responses[2].id"]'
+post_one "$(item 7eeeeeee-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4)"
+check "the conflicting batch stored nothing" test "$(jqb .accepted)" = 1
+
+# shown_ms: optional, bounded, stored, part of the replay comparison (issue 18).
+post_one "$(item 7fffffff-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 '"shown_ms":1500')"
+expect_status 200 "a response with shown_ms"
+post_one "$(item 7fffffff-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 '"shown_ms":1500')"
+check "the same shown_ms is a duplicate" test "$(jqb -c '[.accepted, .duplicates]')" = '[0,1]'
+post_one "$(item 7fffffff-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 '"shown_ms":1501')"
+expect_problem 409 "another shown_ms"
+post_one "$(item 7fffffff-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4)"
+expect_problem 409 "shown_ms left out on a replay"
+for bad_ms in -1 86400001 1.5 '"12"' null; do
+  post_one "$(item 70000000-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 "\"shown_ms\":$bad_ms")"
+  expect_problem 422 "shown_ms $bad_ms"
+  check "422 names shown_ms for $bad_ms" test "$(jqb -c '[.errors[].path]')" = '["responses[0].shown_ms"]'
+done
+post_one "$(item 70000000-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 '"shown_ms":86400000')"
+expect_status 200 "the largest shown_ms"
+
 call PUT /v1/faces/f999 -H 'Content-Type: application/json' -d '{"features":{"lip_corner_angle":"x","lip_corner_extension":0.4,"dental_show":0}}'
 expect_problem 422 "face with a string feature"
 check "names the feature" test "$(jqb '.errors[0].path')" = "features.lip_corner_angle"

@@ -763,3 +763,215 @@ TEST_CASE("storage: a full write queue answers Unavailable at once and stores no
   CHECK(RawInt(dir.File("queue.db"), "SELECT count(*) FROM t") == 2);
   CHECK(RawInt(dir.File("queue.db"), "SELECT count(*) FROM t WHERE v = 3") == 0);
 }
+
+TEST_CASE("storage: response ids are compared and stored in lower case (issue 14)", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("case.db")));
+  SeedFaces(*store, 2);
+  const std::string lower = "0d9f3c5e-7a51-4c1e-9b1e-2f6a9c1d4e77";
+  const std::string upper = "0D9F3C5E-7A51-4C1E-9B1E-2F6A9C1D4E77";
+  REQUIRE(store->InsertResponses({MakeResponse(upper, "f000", "p1", 5)})->accepted == 1);
+  CHECK(RawInt(dir.File("case.db"), "SELECT count(*) FROM responses WHERE id = '" + lower + "'") ==
+        1);
+  auto replay = store->InsertResponses({MakeResponse(lower, "f000", "p1", 5)});
+  REQUIRE(replay);
+  CHECK(replay->accepted == 0);
+  CHECK(replay->duplicates == 1);
+  auto mixed = store->InsertResponses(
+      {MakeResponse("0d9F3c5E-7a51-4c1e-9b1e-2f6a9c1d4e77", "f000", "p1", 5)});
+  REQUIRE(mixed);
+  CHECK(mixed->duplicates == 1);
+  auto other = store->InsertResponses({MakeResponse(lower, "f000", "p1", 6)});
+  REQUIRE_FALSE(other);
+  CHECK(other.error().code() == StatusCode::kAlreadyExists);
+  CHECK(other.error().field() == "responses[0].id");
+  CHECK(store->GetCounts()->responses == 1);
+  CHECK(store->GetFace("f000")->aggregate.n == 1);
+  // Within one batch too.
+  auto both = store->InsertResponses(
+      {MakeResponse("aaaaaaaa-7a51-4c1e-9b1e-2f6a9c1d4e77", "f001", "p1", 3),
+       MakeResponse("AAAAAAAA-7A51-4C1E-9B1E-2F6A9C1D4E77", "f001", "p1", 3)});
+  REQUIRE(both);
+  CHECK(both->accepted == 1);
+  CHECK(both->duplicates == 1);
+  CHECK(store->GetFace("f001")->aggregate.n == 1);
+}
+
+TEST_CASE("storage: replays compare created_at as an instant (issue 14)", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("instant.db")));
+  SeedFaces(*store, 1);
+  Response r = MakeResponse("11111111-2222-4333-8444-555555555555", "f000", "p1", 5);
+  r.created_at = "2026-12-12T10:15:00Z";
+  REQUIRE(store->InsertResponses({r})->accepted == 1);
+  Response same = r;
+  same.created_at = "2026-12-12T11:15:00+01:00";
+  auto dup = store->InsertResponses({same});
+  REQUIRE(dup);
+  CHECK(dup->duplicates == 1);
+  same.created_at = "2026-12-12T10:15:00.000z";
+  CHECK(store->InsertResponses({same})->duplicates == 1);
+  Response later = r;
+  later.created_at = "2026-12-12T10:15:00+01:00";  // an hour earlier
+  auto conflict = store->InsertResponses({later});
+  REQUIRE_FALSE(conflict);
+  CHECK(conflict.error().code() == StatusCode::kAlreadyExists);
+  CHECK_THAT(conflict.error().message(), Catch::Contains("created_at"));
+  CHECK(store->GetCounts()->responses == 1);
+}
+
+TEST_CASE("storage: shown_ms is stored and part of the idempotency check (issue 18)", "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("shown.db");
+  auto store = MustOpen(Options(path));
+  SeedFaces(*store, 1);
+  Response with = MakeResponse("11111111-2222-4333-8444-000000000001", "f000", "p1", 5);
+  with.shown_ms = 1234;
+  Response without = MakeResponse("11111111-2222-4333-8444-000000000002", "f000", "p2", 6);
+  REQUIRE(store->InsertResponses({with, without})->accepted == 2);
+  CHECK(RawInt(path, "SELECT shown_ms FROM responses WHERE id LIKE '%0001'") == 1234);
+  CHECK(RawInt(path, "SELECT shown_ms IS NULL FROM responses WHERE id LIKE '%0002'") == 1);
+  CHECK(store->InsertResponses({with, without})->duplicates == 2);
+
+  std::vector<ResponseConflict> conflicts;
+  Response changed = with;
+  changed.shown_ms = 1235;
+  Response added = without;
+  added.shown_ms = 0;
+  Response dropped = with;
+  dropped.shown_ms.reset();
+  auto bad = store->InsertResponses({changed}, &conflicts);
+  REQUIRE_FALSE(bad);
+  CHECK(bad.error().code() == StatusCode::kAlreadyExists);
+  REQUIRE(conflicts.size() == 1);
+  CHECK(conflicts[0].differs == "shown_ms");
+  CHECK_FALSE(store->InsertResponses({added}));
+  CHECK_FALSE(store->InsertResponses({dropped}));
+
+  Response negative = MakeResponse("11111111-2222-4333-8444-000000000003", "f000", "p3", 5);
+  negative.shown_ms = -1;
+  auto neg = store->InsertResponses({negative});
+  REQUIRE_FALSE(neg);
+  CHECK(neg.error().code() == StatusCode::kInvalidArgument);
+  CHECK(neg.error().field() == "responses[0].shown_ms");
+  CHECK(store->GetCounts()->responses == 2);
+}
+
+TEST_CASE("storage: a conflict lists every conflicting item (issue 14)", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("conflicts.db")));
+  SeedFaces(*store, 2);
+  const Response a = MakeResponse("11111111-2222-4333-8444-00000000000a", "f000", "p1", 5);
+  const Response b = MakeResponse("11111111-2222-4333-8444-00000000000b", "f001", "p1", 5);
+  REQUIRE(store->InsertResponses({a, b}));
+  Response a2 = a;
+  a2.quality = 2;
+  Response b2 = b;
+  b2.intent = "sad";
+  b2.participant_id = "p9";
+  const Response fresh = MakeResponse("11111111-2222-4333-8444-00000000000c", "f000", "p2", 4);
+  Response fresh2 = fresh;
+  fresh2.quality = 1;
+  std::vector<ResponseConflict> conflicts;
+  auto r = store->InsertResponses({a2, fresh, a, b2, fresh2}, &conflicts);
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code() == StatusCode::kAlreadyExists);
+  CHECK(r.error().field() == "responses[0].id");
+  CHECK_THAT(r.error().message(), Catch::Contains("2 more"));
+  REQUIRE(conflicts.size() == 3);
+  CHECK(conflicts[0].index == 0);
+  CHECK(conflicts[0].differs == "quality");
+  CHECK(conflicts[1].index == 3);
+  CHECK(conflicts[1].id == b.id);
+  CHECK(conflicts[1].differs == "participant_id, intent");
+  CHECK(conflicts[2].index == 4);  // the same id earlier in the batch
+  CHECK(store->GetCounts()->responses == 2);
+  CHECK(store->GetFace("f000")->aggregate.n == 1);
+  // A later success leaves the list empty.
+  REQUIRE(store->InsertResponses({fresh}, &conflicts));
+  CHECK(conflicts.empty());
+}
+
+TEST_CASE("storage: migration 0002 merges response ids that differ by case (issue 14)",
+          "[storage]") {
+  TempDir dir;
+  const std::string path = dir.File("old.db");
+  auto migrations = EmbeddedMigrations();
+  REQUIRE(migrations);
+  REQUIRE(migrations->size() >= 2);
+  // A database as the schema-1 smiled left it, with the case defect in it: f1 counted the
+  // same UUID twice (seq 1 and 2), f2 is clean.
+  RawExec(path,
+          std::string((*migrations)[0].sql) +
+              fmt::format("PRAGMA application_id = {}; PRAGMA user_version = 1;", kApplicationId));
+  RawExec(path, R"sql(
+    INSERT INTO faces (id, lip_corner_angle, lip_corner_extension, dental_show, created_at,
+                       updated_at) VALUES
+      ('f1', 0, 0.4, 0.08, '2026-01-01T00:00:00Z', '2026-01-01T00:00:00Z'),
+      ('f2', 8, 0.4, 0.08, '2026-01-01T00:00:00Z', '2026-01-01T00:00:00Z'),
+      ('f3', 9, 0.4, 0.08, '2026-01-01T00:00:00Z', '2026-01-01T00:00:00Z');
+    INSERT INTO responses (seq, id, face_id, participant_id, quality, intent, created_at,
+                           received_at) VALUES
+      (1, 'AAAAAAAA-2222-4333-8444-555555555555', 'f1', 'p1', 5, 'happy',
+       '2026-12-12T10:15:00Z', '2026-12-12T10:15:01Z'),
+      (2, 'aaaaaaaa-2222-4333-8444-555555555555', 'f1', 'p1', 7, 'sad',
+       '2026-12-12T10:15:00Z', '2026-12-12T10:15:02Z'),
+      (3, 'Bbbbbbbb-2222-4333-8444-555555555555', 'f2', 'p1', 3, 'happy',
+       '2026-12-12T10:15:00Z', '2026-12-12T10:15:03Z'),
+      (4, 'cccccccc-2222-4333-8444-555555555555', 'f1', 'p2', 4, 'happy',
+       '2026-12-12T10:15:00Z', '2026-12-12T10:15:04Z'),
+      (5, 'dddddddd-2222-4333-8444-555555555555', 'f3', 'p2', 2, 'sad',
+       '2026-12-12T10:15:00Z', '2026-12-12T10:15:05Z'),
+      (6, 'DDDDDDDD-2222-4333-8444-555555555555', 'f3', 'p2', 2, 'sad',
+       '2026-12-12T10:15:00Z', '2026-12-12T10:15:06Z');
+    INSERT INTO face_aggregates VALUES
+      ('f1', 3, 5.333333333333333, 4.666666666666667, 16, 90),
+      ('f2', 1, 3.0, 0.0, 3, 9),
+      ('f3', 2, 2.0, 0.0, 4, 8);
+    INSERT INTO face_intents VALUES ('f1', 'happy', 2), ('f1', 'sad', 1), ('f2', 'happy', 1),
+      ('f3', 'sad', 2);
+  )sql");
+
+  auto store = MustOpen(Options(path));
+  CHECK(store->open_report().migrations.from_version == 1);
+  CHECK(store->open_report().migrations.to_version == LatestSchemaVersion());
+  CHECK(store->open_report().migrations.applied.at(0) ==
+        "migrations/0002_response_ids_shown_ms.sql");
+  CHECK(store->GetCounts()->responses == 4);
+  CHECK(RawInt(path, "SELECT count(*) FROM responses WHERE id <> lower(id)") == 0);
+  CHECK(RawInt(path, "SELECT count(*) FROM responses WHERE seq IN (1, 3, 4, 5)") == 4);
+  CHECK(RawInt(path, "SELECT count(*) FROM responses WHERE shown_ms IS NOT NULL") == 0);
+
+  // The first stored row of the pair is kept, and f1's aggregate is that of (5, 4).
+  auto f1 = store->GetFace("f1");
+  REQUIRE(f1);
+  CHECK(f1->aggregate.n == 2);
+  CHECK(f1->aggregate.sum_quality == 9);
+  CHECK(f1->aggregate.sum_quality_sq == 41);
+  CHECK(f1->aggregate.mean == Approx(4.5));
+  CHECK(f1->aggregate.m2 == Approx(0.5));
+  CHECK(f1->aggregate.intents == std::map<std::string, std::int64_t>{{"happy", 2}});
+  auto f3 = store->GetFace("f3");
+  CHECK(f3->aggregate.n == 1);
+  CHECK(f3->aggregate.sum_quality == 2);
+  CHECK(f3->aggregate.m2 == 0.0);
+  CHECK(f3->aggregate.intents == std::map<std::string, std::int64_t>{{"sad", 1}});
+  // An unaffected face keeps its row as it was.
+  auto f2 = store->GetFace("f2");
+  CHECK(f2->aggregate.n == 1);
+  CHECK(f2->aggregate.intents == std::map<std::string, std::int64_t>{{"happy", 1}});
+
+  // Aggregates equal a recomputation from the remaining rows, for every face.
+  CHECK(RawInt(path,
+               "SELECT count(*) FROM face_aggregates a WHERE a.n <> (SELECT count(*) FROM "
+               "responses r WHERE r.face_id = a.face_id) OR a.sum_quality <> (SELECT "
+               "COALESCE(SUM(quality), 0) FROM responses r WHERE r.face_id = a.face_id)") == 0);
+
+  // Replays of the kept row in either case are duplicates; of the dropped one, a conflict.
+  Response kept = MakeResponse("AAAAAAAA-2222-4333-8444-555555555555", "f1", "p1", 5);
+  CHECK(store->InsertResponses({kept})->duplicates == 1);
+  kept.id = "aaaaaaaa-2222-4333-8444-555555555555";
+  CHECK(store->InsertResponses({kept})->duplicates == 1);
+  Response dropped = MakeResponse("aaaaaaaa-2222-4333-8444-555555555555", "f1", "p1", 7, "sad");
+  CHECK_FALSE(store->InsertResponses({dropped}));
+}
