@@ -41,6 +41,9 @@ if(SMILED_BUILD_SERVER)
   smiled_require(SQLite3_FOUND libsqlite3-dev "SQLite 3")
   pkg_check_modules(HTTPLIB QUIET IMPORTED_TARGET cpp-httplib)
   smiled_require(HTTPLIB_FOUND libcpp-httplib-dev "cpp-httplib")
+  # libcrypto's SHA-256 (EVP) for content-addressed rig ids.
+  find_package(OpenSSL QUIET)
+  smiled_require(OPENSSL_FOUND libssl-dev "OpenSSL (libcrypto)")
   find_package(Threads REQUIRED)
 endif()
 

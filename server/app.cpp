@@ -93,7 +93,7 @@ int Fail(const std::string& what, const Status& status) {
 std::vector<RouteInfo> PrimaryRoutes() {
   ServeConfig config;
   HttpServer server(HttpOptionsFrom(config), std::make_shared<Metrics>());
-  ApiContext context{&config, nullptr, nullptr, nullptr, std::make_shared<Metrics>()};
+  ApiContext context{&config, nullptr, nullptr, nullptr, std::make_shared<Metrics>(), SeedSource{}};
   RegisterAllRoutes(server, context);
   return server.Routes();
 }
@@ -141,7 +141,7 @@ int RunReplica(const ServeConfig& config, const TrainerOptions& trainer_options,
                         PrimaryRoutes());
   // The shared groups after the replica's own routes, which shadow every handler that
   // would need the (absent) store or rig cache.
-  ApiContext context{&config, nullptr, &holder, nullptr, metrics};
+  ApiContext context{&config, nullptr, &holder, nullptr, metrics, RandomSeedSource()};
   RegisterAllRoutes(server, context);
   replica.Start();
   const int code = ListenUntilSignalled(server, config);
@@ -222,7 +222,7 @@ int RunServe(const ServeConfig& config) {
   }
 
   RigCache rigs(**store, metrics);
-  ApiContext context{&config, store->get(), &trainer, &rigs, metrics};
+  ApiContext context{&config, store->get(), &trainer, &rigs, metrics, RandomSeedSource()};
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(*tokens);
   RegisterAllRoutes(server, context);

@@ -198,6 +198,7 @@ class GltfFile {
   Result<int> MeshNode(int mesh, int requested_node) const;
   Result<int> NodeByName(std::string_view name, const std::string& field) const;
   Result<const Json*> Object(const char* array, std::uint64_t index) const;
+  const Json& doc() const { return doc_; }
 
  private:
   Result<std::span<const std::uint8_t>> BufferData(std::uint64_t index) const;
@@ -926,6 +927,27 @@ Result<GltfFile*> OpenFile(GltfFile& file, std::span<const std::uint8_t> glb,
   return &file;
 }
 
+// The "name" member of a glTF object, or "" when absent or not a string.
+std::string NameOf(const Json& object) {
+  if (!object.is_object()) return {};
+  const auto name = object.find("name");
+  return name != object.end() && name->is_string() ? name->get<std::string>() : std::string();
+}
+
+GlbMeshInfo MeshInfo(const Json& mesh) {
+  GlbMeshInfo info;
+  info.name = NameOf(mesh);
+  const auto prims = mesh.is_object() ? mesh.find("primitives") : mesh.end();
+  if (!mesh.is_object() || prims == mesh.end() || !prims->is_array()) return info;
+  info.primitives = prims->size();
+  if (prims->empty() || !(*prims)[0].is_object()) return info;
+  const Json& p0 = (*prims)[0];
+  if (const auto targets = p0.find("targets"); targets != p0.end() && targets->is_array()) {
+    info.morph_targets = targets->size();
+  }
+  return info;
+}
+
 bool ParseDouble(std::string_view text, double* out) {
   while (!text.empty() && text.front() == ' ') text.remove_prefix(1);
   while (!text.empty() && text.back() == ' ') text.remove_suffix(1);
@@ -1076,6 +1098,30 @@ Result<Rig> LoadGltfRig(std::span<const std::uint8_t> glb, const GltfRigSpec& sp
   }
   if (Status s = ValidateRig(rig); !s.ok()) return Unexpected(s);
   return rig;
+}
+
+Result<GlbInfo> InspectGlb(std::span<const std::uint8_t> glb, const GltfLoadOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  GltfFile file;
+  if (Status s = file.Open(glb, options); !s.ok()) return Unexpected(s);
+  const Json& doc = file.doc();
+  GlbInfo info;
+  if (const auto meshes = doc.find("meshes"); meshes != doc.end()) {  // an array (Open)
+    for (const Json& mesh : *meshes) {
+      info.meshes.push_back(MeshInfo(mesh));
+      if (info.first_morph_mesh < 0 && info.meshes.back().morph_targets > 0) {
+        info.first_morph_mesh = static_cast<int>(info.meshes.size() - 1);
+      }
+    }
+  }
+  if (const auto scenes = doc.find("scenes"); scenes != doc.end() && scenes->is_array()) {
+    std::size_t scene = 0;
+    if (const auto s = doc.find("scene"); s != doc.end() && s->is_number_unsigned()) {
+      scene = s->get<std::size_t>();
+    }
+    if (scene < scenes->size()) info.scene_name = NameOf((*scenes)[scene]);
+  }
+  return info;
 }
 
 Result<GltfPrimitiveData> ReadGltfPrimitive(std::span<const std::uint8_t> glb, int mesh,

@@ -7,6 +7,7 @@
 
 #include <memory>
 
+#include "server/api/api_util.h"
 #include "server/config.h"
 #include "server/http/http_server.h"
 #include "server/http/metrics.h"
@@ -24,6 +25,9 @@ struct ApiContext {
   Trainer* trainer = nullptr;
   RigCache* rigs = nullptr;
   std::shared_ptr<Metrics> metrics;
+  // The seed of a request that gives none (app.cpp: RandomSeedSource()). Empty: such
+  // requests get a 500 naming the missing wiring.
+  SeedSource seeds;
 };
 
 // GET /healthz, /readyz, /metrics, /v1/openapi.json.

@@ -3,6 +3,8 @@
 #include <charconv>
 #include <cmath>
 #include <map>
+#include <memory>
+#include <mutex>
 #include <random>
 
 #include <fmt/format.h>
@@ -81,16 +83,75 @@ Parsed<json> ParseJsonObject(const HttpRequest& request) {
   return j;
 }
 
+std::vector<std::string> QueryNames(std::string_view text) {
+  auto hex = [](char c) -> int {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+  };
+  std::vector<std::string> names;
+  while (!text.empty()) {
+    const std::size_t amp = text.find('&');
+    const std::string_view pair = text.substr(0, amp);
+    text = amp == std::string_view::npos ? std::string_view() : text.substr(amp + 1);
+    if (pair.empty()) continue;
+    const std::string_view raw = pair.substr(0, pair.find('='));
+    std::string name;
+    for (std::size_t i = 0; i < raw.size(); ++i) {
+      if (raw[i] == '+') {
+        name += ' ';
+      } else if (raw[i] == '%' && i + 2 < raw.size() && hex(raw[i + 1]) >= 0 &&
+                 hex(raw[i + 2]) >= 0) {
+        name += static_cast<char>(hex(raw[i + 1]) * 16 + hex(raw[i + 2]));
+        i += 2;
+      } else {
+        name += raw[i];
+      }
+    }
+    names.push_back(std::move(name));
+  }
+  return names;
+}
+
 Status CheckQuery(const HttpRequest& request, std::initializer_list<std::string_view> allowed) {
-  std::map<std::string, int> seen;
-  for (const auto& [name, value] : request.query) {
+  auto check = [&](const std::string& name, std::map<std::string, int>& seen) -> Status {
     bool known = false;
     for (std::string_view a : allowed) known = known || name == a;
     if (!known) return Status::InvalidArgument("is not a parameter of this route", "query." + name);
-    if (++seen[name] > 1)
+    if (++seen[name] > 1) {
       return Status::InvalidArgument("is given more than once", "query." + name);
+    }
+    return Status::Ok();
+  };
+  std::map<std::string, int> parsed, raw;
+  for (const auto& [name, value] : request.query) {
+    if (Status s = check(name, parsed); !s.ok()) return s;
+  }
+  for (const std::string& name : QueryNames(request.query_text)) {
+    if (Status s = check(name, raw); !s.ok()) return s;
   }
   return Status::Ok();
+}
+
+Result<std::int64_t> ParseModelVersion(std::string_view text, const std::string& field) {
+  std::int64_t v = 0;
+  const bool digits = !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
+  const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (!digits || ec != std::errc() || ptr != text.data() + text.size() || v < 1 ||
+      v > kMaxModelVersion) {
+    return Unexpected(Status::InvalidArgument(
+        fmt::format("must be an integer in [1, {}]", kMaxModelVersion), field));
+  }
+  return v;
+}
+
+Result<std::optional<std::int64_t>> QueryModelVersion(const HttpRequest& request) {
+  auto text = request.Query("model_version");
+  if (!text) return std::optional<std::int64_t>();
+  auto v = ParseModelVersion(*text, "query.model_version");
+  if (!v) return Unexpected(v.error());
+  return std::optional<std::int64_t>(*v);
 }
 
 Result<std::optional<std::int64_t>> QueryInt(const HttpRequest& request, std::string_view name,
@@ -182,9 +243,16 @@ HttpResponse WithProblemMembers(HttpResponse problem, const json& members) {
   return problem;
 }
 
-std::uint64_t FreshSeed() {
-  static thread_local std::mt19937_64 engine{std::random_device{}()};
-  return engine() & ((std::uint64_t{1} << 53) - 1);
+SeedSource RandomSeedSource() {
+  struct Engine {
+    std::mutex mu;
+    std::mt19937_64 engine{std::random_device{}()};  // GUARDED_BY(mu)
+  };
+  auto state = std::make_shared<Engine>();
+  return [state] {
+    std::lock_guard<std::mutex> lock(state->mu);
+    return SeedBits(state->engine());
+  };
 }
 
 }  // namespace smiled::server

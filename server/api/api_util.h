@@ -5,6 +5,7 @@
 #define SMILED_SERVER_API_API_UTIL_H_
 
 #include <cstdint>
+#include <functional>
 #include <initializer_list>
 #include <optional>
 #include <string>
@@ -36,8 +37,23 @@ HttpResponse JsonReply(int status, const nlohmann::json& body);
 // Nesting deeper than 64 levels is a 400 (no stack exhaustion on hostile input).
 Parsed<nlohmann::json> ParseJsonObject(const HttpRequest& request);
 
-// 422 for any query parameter not in `allowed` or given twice (field "query.<name>").
+// 422 for any query parameter not in `allowed` or given more than once (field
+// "query.<name>"), with equal values too: repeats are counted in the raw query text
+// (HttpRequest::query_text), since the parsed `query` drops a pair repeated verbatim.
 Status CheckQuery(const HttpRequest& request, std::initializer_list<std::string_view> allowed);
+
+// The names of the raw query `text` ("a=1&b&a=2" -> a, b, a), percent-decoded, '+' as a
+// space, in order, repeats kept; empty segments skipped.
+std::vector<std::string> QueryNames(std::string_view text);
+
+// The contract's ModelVersion maximum (proto/openapi.json: 1..2147483647).
+inline constexpr std::int64_t kMaxModelVersion = 2147483647;
+// A model version as the path (/v1/model/versions/{v}) or the query (?model_version=) gives
+// it: decimal digits only, in [1, kMaxModelVersion]. The one parser of both forms, so that
+// they agree. Errors: InvalidArgument naming `field`.
+Result<std::int64_t> ParseModelVersion(std::string_view text, const std::string& field);
+// ?model_version= through ParseModelVersion: absent -> nullopt.
+Result<std::optional<std::int64_t>> QueryModelVersion(const HttpRequest& request);
 
 // Strict query parameters: absent → nullopt; present but malformed or out of range →
 // InvalidArgument naming "query.<name>".
@@ -63,8 +79,18 @@ HttpResponse ValidationProblem(std::string detail, std::vector<FieldError> error
 // ("params", "levels", "training"; RFC 9457 §3.2). Members already present are replaced.
 HttpResponse WithProblemMembers(HttpResponse problem, const nlohmann::json& members);
 
-// A random seed below 2^53 (exact in JavaScript), for requests that give none.
-std::uint64_t FreshSeed();
+// Chooses the seed of a request that gives none; every value must be below 2^53 (exact in
+// JavaScript). Called from any handler thread at once, so it must be thread-safe. Injected
+// through ApiContext::seeds (app.cpp wires RandomSeedSource(); tests a fixed sequence).
+using SeedSource = std::function<std::uint64_t()>;
+
+// Seeds from a std::mt19937_64 seeded once from std::random_device, guarded by its own
+// mutex (each call of RandomSeedSource() makes an independent source).
+SeedSource RandomSeedSource();
+// The low 53 bits of `value`: what a source must return.
+inline std::uint64_t SeedBits(std::uint64_t value) {
+  return value & ((std::uint64_t{1} << 53) - 1);
+}
 
 }  // namespace smiled::server
 

@@ -22,7 +22,7 @@ HttpResponse NoModelProblem(const Trainer& trainer) {
 }
 
 Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Trainer& trainer) {
-  auto version = QueryInt(request, "model_version", 1, std::numeric_limits<std::int64_t>::max());
+  auto version = QueryModelVersion(request);
   if (!version) return Fail(ProblemFromStatus(version.error()));
   if (*version) {
     auto model = trainer.Version(**version);
@@ -93,7 +93,8 @@ json ParamsJson(const PvlParams& p, bool m_auto) {
           {"m_rule", m_auto ? "auto" : "fixed"}};
 }
 
-Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
+Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer,
+                                 const SeedSource& seeds) {
   auto model = ModelFor(request, trainer);
   if (!model) return Fail(model.error());
   auto level = LevelFor(request, **model);
@@ -117,8 +118,12 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
     overrides->m = *m;
     overrides->m_auto = false;
   }
-  auto sampled = (*model)->Sample(*level, static_cast<std::size_t>(count->value_or(1)),
-                                  seed->value_or(FreshSeed()), *overrides);
+  if (!*seed && !seeds) {
+    return Fail(ProblemFromStatus(Status::Internal("no seed source is wired (ApiContext::seeds)")));
+  }
+  const std::uint64_t chosen = *seed ? **seed : SeedBits(seeds());
+  auto sampled =
+      (*model)->Sample(*level, static_cast<std::size_t>(count->value_or(1)), chosen, *overrides);
   if (!sampled) {
     const Status& s = sampled.error();
     if (s.code() == StatusCode::kFailedPrecondition) {

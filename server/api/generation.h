@@ -32,8 +32,10 @@ struct Generated {
   SmilesResult result;
 };
 // Parses level, count, seed, m, r, n, t, model_version and samples. An empty positive
-// region is a 422 "empty-region" problem carrying the parameters.
-Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer);
+// region is a 422 "empty-region" problem carrying the parameters. Without a `seed`
+// parameter the seed comes from `seeds` (a 500 when it is empty).
+Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer,
+                                 const SeedSource& seeds);
 
 // {"m","r","n","t","r_rule","m_rule"} of the parameters used.
 nlohmann::json ParamsJson(const PvlParams& params, bool m_auto = false);

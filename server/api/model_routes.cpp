@@ -70,11 +70,10 @@ class ModelRoutes {
   HttpResponse GetVersion(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     const std::string& text = req.path_params.at(0);
-    std::int64_t v = 0;
-    if (text.empty() || text.size() > 18 ||
-        text.find_first_not_of("0123456789") != std::string::npos || (v = std::stoll(text)) < 1) {
-      return ValidationProblem("invalid version", {{"path.v", "must be a positive integer"}});
-    }
+    auto parsed = ParseModelVersion(text, "path.v");
+    if (!parsed)
+      return ValidationProblem("invalid version", {{"path.v", parsed.error().message()}});
+    const std::int64_t v = *parsed;
     auto record = c_.store->GetModel(v);
     if (!record) return ProblemFromStatus(record.error());
     // Versions are immutable: a strong ETag from version + fingerprint, cacheable for ever
@@ -168,7 +167,7 @@ class ModelRoutes {
         !s.ok()) {
       return ProblemFromStatus(s);
     }
-    auto generated = GenerateSmiles(req, *c_.trainer);
+    auto generated = GenerateSmiles(req, *c_.trainer, c_.seeds);
     if (!generated) return generated.error();
     const SmilesResult& s = generated->result;
     json points = json::array();

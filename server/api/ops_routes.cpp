@@ -52,7 +52,8 @@ void RegisterOpsRoutes(HttpServer& server, const ApiContext& c) {
   server.ServeMetrics("/metrics");
 
   server.Route("GET", "/v1/openapi.json", RouteOptions{Role::kNone, 0, "/v1/openapi.json"},
-               [](const HttpRequest&) {
+               [](const HttpRequest& req) {
+                 if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
                  auto doc = FindEmbeddedAsset("openapi.json");
                  if (!doc) return Problem(404, "Not Found", "no OpenAPI document was built in");
                  HttpResponse r = HttpResponse::Json(200, std::string(*doc));

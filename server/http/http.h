@@ -41,6 +41,7 @@ struct HttpRequest {
   std::string method;  // "GET", "POST", ...
   std::string path;    // decoded path, no query
   std::multimap<std::string, std::string> query;
+  std::string query_text;  // the raw query after '?', undecoded (CheckQuery counts repeats)
   // Header names are stored lower-case.
   std::multimap<std::string, std::string> headers;
   std::string body;

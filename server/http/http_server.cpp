@@ -1108,6 +1108,8 @@ void EdgeCore::Dispatch(const httplib::Request& req, httplib::Response& res) {
   hr.method = req.method;
   hr.path = req.path;
   for (const auto& [k, v] : req.params) hr.query.emplace(k, v);
+  if (auto q = req.target.find('?'); q != std::string::npos)
+    hr.query_text = req.target.substr(q + 1);
   for (const auto& [k, v] : req.headers) {
     if (IsInjectedHeader(k)) continue;
     std::string key = k;

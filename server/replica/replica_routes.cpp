@@ -90,11 +90,9 @@ HttpResponse Ready(const ReplicaRoutesContext& c) {
 HttpResponse Snapshot(const ReplicaRoutesContext& c, const HttpRequest& req) {
   if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
   const std::string& text = req.path_params.at(0);
-  std::int64_t v = 0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (ec != std::errc() || end != text.data() + text.size() || v < 1 || text[0] == '+') {
-    return ValidationProblem("invalid version", {{"path.v", "must be a positive integer"}});
-  }
+  auto parsed = ParseModelVersion(text, "path.v");
+  if (!parsed) return ValidationProblem("invalid version", {{"path.v", parsed.error().message()}});
+  const std::int64_t v = *parsed;
   auto model = c.holder->Version(v);
   if (!model) {
     if (model.error().code() == StatusCode::kNotFound) {

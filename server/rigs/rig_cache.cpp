@@ -1,8 +1,10 @@
 #include "server/rigs/rig_cache.h"
 
+#include <array>
 #include <utility>
 
 #include <fmt/format.h>
+#include <openssl/evp.h>
 
 #include "server/http/metrics.h"
 #include "server/model/model_json.h"
@@ -29,11 +31,43 @@ RigCache::RigCache(storage::Store& store, std::shared_ptr<Metrics> metrics, RigC
   }
 }
 
-std::string RigCache::RigId(std::string_view format, std::string_view compact_json) {
+namespace {
+
+// What the id hashes: the format name, a newline, the compact JSON.
+std::string IdInput(std::string_view format, std::string_view compact_json) {
   std::string text;
   text.reserve(format.size() + 1 + compact_json.size());
   text.append(format).append("\n").append(compact_json);
-  return "rig_" + StableHash(text);
+  return text;
+}
+
+}  // namespace
+
+Result<std::string> Sha256Hex(std::string_view bytes) {
+  std::array<unsigned char, EVP_MAX_MD_SIZE> digest{};
+  unsigned int length = 0;
+  // EVP_Digest of in-memory input fails only when libcrypto cannot allocate.
+  if (EVP_Digest(bytes.data(), bytes.size(), digest.data(), &length, EVP_sha256(), nullptr) != 1 ||
+      length != 32) {
+    return Unexpected(Status::Internal("libcrypto could not compute a SHA-256"));
+  }
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out(2 * length, '0');
+  for (unsigned int i = 0; i < length; ++i) {
+    out[2 * i] = kHex[digest[i] >> 4];
+    out[2 * i + 1] = kHex[digest[i] & 0xf];
+  }
+  return out;
+}
+
+Result<std::string> RigCache::RigId(std::string_view format, std::string_view compact_json) {
+  Result<std::string> hex = Sha256Hex(IdInput(format, compact_json));
+  if (!hex) return Unexpected(hex.error());
+  return "rig_" + hex->substr(0, kRigIdHexDigits);
+}
+
+std::string RigCache::LegacyRigId(std::string_view format, std::string_view compact_json) {
+  return "rig_" + StableHash(IdInput(format, compact_json));
 }
 
 Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig& record) {
@@ -108,16 +142,37 @@ Result<std::shared_ptr<const RegisteredRig>> RigCache::Get(const std::string& id
   return *built;
 }
 
-Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view format) {
-  if (Status s = ValidateRig(rig); !s.ok()) return Unexpected(s);
-  std::string text = WriteCompactRig(rig);
-  const std::string id = RigId(format, text);
-
-  // Identical content registered before: answer it unchanged (created_at kept).
+Result<std::optional<RigCache::Registered>> RigCache::FindExisting(std::string_view format,
+                                                                   const std::string& text,
+                                                                   const std::string& id) {
   if (auto existing = Get(id))
     return Registered{*existing, false};
   else if (existing.error().code() != StatusCode::kNotFound)
     return Unexpected(existing.error());
+  // The same content stored by an earlier release under its 64-bit FNV id: the same rig
+  // (the stored text is compared, so an FNV collision is never taken for it).
+  auto legacy = Get(LegacyRigId(format, text));
+  if (!legacy) {
+    if (legacy.error().code() == StatusCode::kNotFound) return std::optional<Registered>();
+    return Unexpected(legacy.error());
+  }
+  if ((*legacy)->format == format && WriteCompactRig(*(*legacy)->rig) == text) {
+    return Registered{*legacy, false};
+  }
+  return std::optional<Registered>();
+}
+
+Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view format) {
+  if (Status s = ValidateRig(rig); !s.ok()) return Unexpected(s);
+  std::string text = WriteCompactRig(rig);
+  const Result<std::string> hashed = RigId(format, text);
+  if (!hashed) return Unexpected(hashed.error());
+  const std::string& id = *hashed;
+
+  // Identical content registered before: answer it unchanged (created_at kept).
+  auto existing = FindExisting(format, text, id);
+  if (!existing) return Unexpected(existing.error());
+  if (*existing) return std::move(**existing);
 
   // Check what will be stored parses back into a usable rig before storing it.
   storage::Rig record{id, rig.name, std::string(format), std::move(text), ""};
@@ -125,12 +180,20 @@ Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view
     if (probe.error().code() == StatusCode::kInvalidArgument) return Unexpected(probe.error());
     return Unexpected(Status::Internal(probe.error().ToString()));
   }
-  Result<bool> created = store_.PutRig(std::move(record));
-  if (!created) return Unexpected(created.error());
-  // Serve what the store holds (with its created_at), exactly as a later reload will.
-  auto stored = Get(id);
+  std::uint64_t epoch = 0;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    epoch = epoch_;
+  }
+  // Insert-or-find and read back in one store transaction: a DELETE racing this upload
+  // runs wholly before (the rig is created again) or after (it is found), never between.
+  auto stored = store_.FindOrPutRig(std::move(record));
   if (!stored) return Unexpected(stored.error());
-  return Registered{*stored, *created};
+  // Serve what the store holds (with its created_at), exactly as a later reload will.
+  auto built = Build(stored->rig);
+  if (!built) return Unexpected(Status::Internal(built.error().ToString()));
+  Insert(*built, epoch);
+  return Registered{*built, stored->created};
 }
 
 Result<std::vector<std::shared_ptr<const RegisteredRig>>> RigCache::List() {

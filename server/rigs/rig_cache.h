@@ -8,9 +8,13 @@
 // needs the GLB again. The rig served — before and after a restart alike — is the one
 // parsed back from that stored text, so answers do not depend on cache state.
 //
-// Rig ids are content addressed: "rig_" + 16 hex digits of FNV-1a 64 (StableHash) over
-// the format name and the compact JSON. Registering identical content again finds the
-// existing rig.
+// Rig ids are content addressed: "rig_" + the first 60 hex digits (240 bits) of the
+// SHA-256 (OpenSSL libcrypto) of the format name, a newline and the compact JSON, so that
+// replicas can fetch rigs by id without two contents ever sharing one (a collision needs
+// ~2^120 hashes; the contract's RigId allows 64 characters, hence 60 digits, not 64).
+// Registering identical content again finds the existing rig. Rigs stored by earlier
+// releases keep their ids ("rig_" + 16 hex digits of FNV-1a 64): they are served, solved
+// and deleted by those ids, and an upload of their content finds them.
 //
 // Thread-safety: every member function may be called concurrently from any thread. The
 // cache map and LRU list are guarded by mu_; loads from the store and parsing run outside
@@ -25,6 +29,7 @@
 #include <list>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -39,6 +44,10 @@
 namespace smiled::server {
 
 class Metrics;
+
+// The 64 lower-case hex digits of the SHA-256 of `bytes` (OpenSSL EVP). Errors: Internal
+// when libcrypto fails (out of memory).
+Result<std::string> Sha256Hex(std::string_view bytes);
 
 // A registered rig as the routes serve it. Immutable once built.
 struct RegisteredRig {
@@ -63,8 +72,13 @@ class RigCache {
   RigCache(const RigCache&) = delete;
   RigCache& operator=(const RigCache&) = delete;
 
-  // The id a rig of this content and format gets ("rig_" + 16 hex digits).
-  static std::string RigId(std::string_view format, std::string_view compact_json);
+  // Hex digits of SHA-256 in a rig id.
+  static constexpr std::size_t kRigIdHexDigits = 60;
+  // The id a rig of this content and format gets ("rig_" + kRigIdHexDigits hex digits).
+  // Errors: Internal (libcrypto out of memory).
+  static Result<std::string> RigId(std::string_view format, std::string_view compact_json);
+  // The id earlier releases gave it ("rig_" + 16 hex digits of FNV-1a 64); read only.
+  static std::string LegacyRigId(std::string_view format, std::string_view compact_json);
 
   struct Registered {
     std::shared_ptr<const RegisteredRig> rig;
@@ -95,6 +109,9 @@ class RigCache {
     std::list<std::string>::iterator lru;  // position in lru_
   };
 
+  // The rig of this content already registered (under `id` or its legacy id), if any.
+  Result<std::optional<Registered>> FindExisting(std::string_view format, const std::string& text,
+                                                 const std::string& id);
   // Parses a stored record into a RegisteredRig.
   static Result<std::shared_ptr<const RegisteredRig>> Build(const storage::Rig& record);
   // Inserts unless a delete happened since `epoch`; evicts down to the bounds.

@@ -899,6 +899,37 @@ Result<bool> Store::PutRig(Rig rig) {
   });
 }
 
+Result<Store::FoundOrPutRig> Store::FindOrPutRig(Rig rig) {
+  if (rig.id.empty()) return Unexpected(Status::InvalidArgument("the rig id is empty", "id"));
+  if (rig.created_at.empty()) rig.created_at = Now();
+  auto r = std::make_shared<const Rig>(std::move(rig));
+  return writer_->Run<FoundOrPutRig>([r](Connection& c) -> Result<FoundOrPutRig> {
+    FoundOrPutRig out;
+    {
+      auto s = c.Prepare(
+          "INSERT INTO rigs (id, name, format, data, created_at) VALUES (?1, ?2, ?3, ?4, ?5) "
+          "ON CONFLICT (id) DO NOTHING");
+      if (!s) return Unexpected(s.error());
+      (*s)->Bind(1, r->id)
+          .Bind(2, r->name)
+          .Bind(3, r->format)
+          .BindBlob(4, r->data)
+          .Bind(5, r->created_at);
+      if (Status st = (*s)->Run(); !st.ok()) return Unexpected(st);
+      out.created = c.changes() > 0;
+    }
+    auto s = c.Prepare("SELECT id, name, format, data, created_at FROM rigs WHERE id = ?1");
+    if (!s) return Unexpected(s.error());
+    (*s)->Bind(1, r->id);
+    auto row = (*s)->Step();
+    if (!row) return Unexpected(row.error());
+    if (!*row) return Unexpected(Status::Internal(fmt::format("rig '{}' vanished", r->id)));
+    out.rig = Rig{(*s)->ColumnText(0), (*s)->ColumnText(1), (*s)->ColumnText(2),
+                  (*s)->ColumnBlob(3), (*s)->ColumnText(4)};
+    return out;
+  });
+}
+
 Result<Rig> Store::GetRig(const std::string& id) {
   auto rig = Read<std::optional<Rig>>([&](Connection& c) -> Result<std::optional<Rig>> {
     auto s = c.Prepare("SELECT id, name, format, data, created_at FROM rigs WHERE id = ?1");

@@ -184,6 +184,15 @@ class Store {
   // Inserts or replaces a rig by id. Returns true if it was new. Errors: kInvalidArgument
   // for an empty id; storage faults.
   Result<bool> PutRig(Rig rig);
+  // The rig stored under rig.id after inserting `rig` unless one exists (then it is kept
+  // unchanged), read in the same write transaction: a concurrent DeleteRig runs wholly
+  // before or after, so the answer is always a row. `created` is true if it was new.
+  // Errors: kInvalidArgument for an empty id; storage faults.
+  struct FoundOrPutRig {
+    Rig rig;
+    bool created = false;
+  };
+  Result<FoundOrPutRig> FindOrPutRig(Rig rig);
   // Errors: kNotFound.
   Result<Rig> GetRig(const std::string& id);
   // All rigs, ordered by id, without their payloads.

@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "server/api/api_util.h"
 #include "server/embedded_assets.h"
 #include "server/http/problem.h"
 
@@ -246,8 +247,11 @@ Result<FaceSvgOptions> ParseFaceSvgOptions(const HttpRequest& request) {
   return options;
 }
 
-HttpResponse FaceSvgResponse(const HttpRequest& request, const FaceSvgInput& point,
-                             std::string_view default_title) {
+namespace {
+
+// The SVG once the query is known to be valid.
+HttpResponse SvgReply(const HttpRequest& request, const FaceSvgInput& point,
+                      std::string_view default_title) {
   auto options = ParseFaceSvgOptions(request);
   if (!options) {
     return InvalidQuery({FieldError{options.error().field(), options.error().message()}});
@@ -261,8 +265,24 @@ HttpResponse FaceSvgResponse(const HttpRequest& request, const FaceSvgInput& poi
   return r;
 }
 
+}  // namespace
+
+HttpResponse FaceSvgResponse(const HttpRequest& request, const FaceSvgInput& point,
+                             std::string_view default_title) {
+  // Unknown (or repeated) parameters are a 422, as on every /v1/ route (issue 14).
+  if (Status s = CheckQuery(request, {"size", "title", "label", "background"}); !s.ok()) {
+    return InvalidQuery({FieldError{s.field(), s.message()}});
+  }
+  return SvgReply(request, point, default_title);
+}
+
 HttpResponse HandleRenderSvg(const HttpRequest& request) {
   std::vector<FieldError> errors;
+  if (Status s = CheckQuery(request, {kFeatureNames[0], kFeatureNames[1], kFeatureNames[2], "size",
+                                      "title", "label", "background"});
+      !s.ok()) {
+    errors.push_back({s.field(), s.message()});
+  }
   FaceSvgInput point;
   for (int i = 0; i < 3; ++i) {
     const std::string name = kFeatureNames[i];
@@ -293,7 +313,7 @@ HttpResponse HandleRenderSvg(const HttpRequest& request) {
   auto options = ParseFaceSvgOptions(request);
   if (!options) errors.push_back({options.error().field(), options.error().message()});
   if (!errors.empty()) return InvalidQuery(std::move(errors));
-  return FaceSvgResponse(request, point);
+  return SvgReply(request, point, "");
 }
 
 void RegisterWebRoutes(HttpServer& server) {

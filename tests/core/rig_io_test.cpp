@@ -834,3 +834,103 @@ TEST_CASE("rig_io: random byte flips never crash the GLB loader", "[rig_io]") {
 
 }  // namespace
 }  // namespace smiled
+
+TEST_CASE("rig_io: CompactRigOptions tighten the compact form (issue 14)", "[rig_io]") {
+  CompactRigOptions strict;
+  strict.reject_unknown_fields = true;
+  strict.min_name_length = 1;
+  strict.max_name_length = 8;
+  strict.max_blendshape_name_length = 14;
+  strict.min_blendshapes = 1;
+  strict.max_blendshapes = 2;
+  REQUIRE(strict.Validate().ok());
+  REQUIRE(ParseCompactRig(SmallCompactRig(), strict));
+  // The defaults ignore unknown members; strict options name the first one.
+  Json doc = Json::parse(SmallCompactRig());
+  doc["bogus"] = 1;
+  CHECK(ParseCompactRig(doc.dump()));
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "bogus");
+  doc = Json::parse(SmallCompactRig());
+  doc["blendshapes"][1]["extra"] = true;
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "blendshapes[1].extra");
+  doc = Json::parse(SmallCompactRig());
+  doc["correctives"][0]["extra"] = true;
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "correctives[0].extra");
+  doc = Json::parse(SmallCompactRig());
+  doc["frame"] = "annotations are known fields";
+  CHECK(ParseCompactRig(doc.dump(), strict));
+  // Lengths and counts.
+  doc = Json::parse(SmallCompactRig());
+  doc["name"] = "much-too-long";
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "name");
+  doc["name"] = "";
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "name");
+  CHECK(ParseCompactRig(doc.dump()));  // empty is fine by default
+  doc = Json::parse(SmallCompactRig());
+  doc["blendshapes"][0]["name"] = "aVeryLongShapeName";
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "blendshapes[0].name");
+  doc = Json::parse(SmallCompactRig());
+  doc["blendshapes"] = Json::array();
+  doc.erase("correctives");
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "blendshapes");
+  doc.erase("blendshapes");
+  CHECK(ParseCompactRig(doc.dump()).error().message() == "is required");
+  // Options that contradict themselves or core's limits are refused.
+  CompactRigOptions bad;
+  bad.min_name_length = 9;
+  bad.max_name_length = 8;
+  CHECK_FALSE(bad.Validate().ok());
+  CHECK_FALSE(ParseCompactRig(SmallCompactRig(), bad));
+  bad = {};
+  bad.max_blendshapes = kMaxRigBlendshapes + 1;
+  CHECK_FALSE(bad.Validate().ok());
+}
+
+TEST_CASE("rig_io: CompactRigFromJson reads a parsed value like the text (issue 14)", "[rig_io]") {
+  const nlohmann::json value = nlohmann::json::parse(SmallCompactRig());
+  Result<Rig> from_value = CompactRigFromJson(value);
+  // nlohmann::json sorts keys: the same rig as the text of its own dump.
+  Result<Rig> from_text = ParseCompactRig(value.dump());
+  REQUIRE(from_value);
+  REQUIRE(from_text);
+  CHECK(WriteCompactRig(*from_value) == WriteCompactRig(*from_text));
+  CHECK_FALSE(CompactRigFromJson(nlohmann::json::array()));
+}
+
+TEST_CASE("rig_io: InspectGlb reads meshes and the scene name (issue 14)", "[rig_io]") {
+  Json doc = {
+      {"asset", {{"version", "2.0"}}},
+      {"scene", 1},
+      {"scenes", Json::array({{{"name", "first"}}, {{"name", "Face scene"}}})},
+      {"meshes",
+       Json::array(
+           {{{"name", "body"}, {"primitives", Json::array({Json::object()})}},
+            {{"name", "head"},
+             {"primitives",
+              Json::array({{{"targets", Json::array({Json::object(), Json::object()})}}})}}})}};
+  const std::vector<std::uint8_t> glb = PackGlb(doc, {});
+  Result<GlbInfo> info = InspectGlb(glb);
+  REQUIRE(info);
+  CHECK(info->scene_name == "Face scene");
+  REQUIRE(info->meshes.size() == 2);
+  CHECK(info->meshes[0].name == "body");
+  CHECK(info->meshes[0].primitives == 1);
+  CHECK(info->meshes[0].morph_targets == 0);
+  CHECK(info->meshes[1].morph_targets == 2);
+  CHECK(info->first_morph_mesh == 1);
+  doc.erase("scenes");
+  doc["meshes"][1]["primitives"][0].erase("targets");
+  info = InspectGlb(PackGlb(doc, {}));
+  REQUIRE(info);
+  CHECK(info->scene_name.empty());
+  CHECK(info->first_morph_mesh == -1);
+  // The container errors of LoadGltfRig.
+  std::vector<std::uint8_t> truncated = glb;
+  truncated.resize(16);
+  CHECK(InspectGlb(truncated).error().code() == StatusCode::kDataLoss);
+  const std::string text = "not a glb at all";
+  CHECK(InspectGlb(std::span<const std::uint8_t>(reinterpret_cast<const std::uint8_t*>(text.data()),
+                                                 text.size()))
+            .error()
+            .code() == StatusCode::kInvalidArgument);
+}

@@ -74,8 +74,9 @@ inline ApiEnv& Env() {
     to.debounce.max_staleness = std::chrono::hours(48);
     e->trainer = std::make_unique<server::Trainer>(*e->store, to, e->metrics);
     e->rigs = std::make_unique<server::RigCache>(*e->store, e->metrics);
-    e->context =
-        server::ApiContext{&e->config, e->store.get(), e->trainer.get(), e->rigs.get(), e->metrics};
+    auto next = std::make_shared<std::uint64_t>(0);  // one fuzz thread: seeds 1, 2, 3, ...
+    e->context = server::ApiContext{&e->config,    e->store.get(), e->trainer.get(),
+                                    e->rigs.get(), e->metrics,     [next] { return ++*next; }};
     // Remove the scratch files at exit; the process is going away anyway.
     static const std::string cleanup = tmpl;
     std::atexit([] {

@@ -57,7 +57,7 @@ start_server --demo
 call POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$RIG_FILE"
 expect_status 201 "POST /v1/rigs (compact JSON)"
 RIG=$(jqb .id)
-check "rig id is rig_ + 16 hex" grep -Eq '^rig_[0-9a-f]{16}$' <<<"$RIG"
+check "rig id is rig_ + 60 hex (SHA-256, issue 14)" grep -Eq '^rig_[0-9a-f]{60}$' <<<"$RIG"
 check "Location header" grep -qi "^location: /v1/rigs/$RIG" <<<"$HEADERS"
 check "format json" test "$(jqb .format)" = json
 NEUTRAL=$(jqb -c .neutral)
@@ -331,6 +331,50 @@ call GET "/v1/rigs/$DOOMED/smiles?level=High"
 expect_problem 404 "deleted rig has no smiles"
 call POST "/v1/rigs/$DOOMED/solve" -H 'Content-Type: application/json' -d "{\"targets\": $TARGETS}"
 expect_problem 404 "deleted rig cannot be solved"
+
+# Issue 14: an upload racing DELETEs of the same content creates or finds the rig (never 404).
+(for _ in $(seq 1 150); do
+  curl -s -o /dev/null -X DELETE "$BASE/v1/rigs/$DOOMED" || true
+done) &
+RACER=$!
+RACE_BAD=0
+for _ in $(seq 1 150); do
+  code=$(curl -s -o /dev/null -w '%{http_code}' -X POST -H 'Content-Type: application/json' \
+    --data-binary "@$WORK/small.rig.json" "$BASE/v1/rigs" || echo 000)
+  [[ $code == 200 || $code == 201 ]] || RACE_BAD=$((RACE_BAD + 1))
+done
+wait "$RACER"
+check "uploads racing deletes: every answer 200/201 (issue 14)" test "$RACE_BAD" = 0
+
+# Issue 14: unknown and repeated query parameters are 422 on every /v1/ route.
+call GET "/v1/render.svg?lip_corner_angle=10&lip_corner_extension=0.4&dental_show=0.1&width=15"
+expect_problem 422 "render.svg with an unknown parameter"
+check "render.svg names query.width" test "$(jqb '.errors[0].path')" = query.width
+FACE_SVG=$(curl -s "$BASE/v1/survey/next" | jq -r '[.. | .svg? // empty] | first // empty')
+check "survey/next names a face SVG" test -n "$FACE_SVG"
+call GET "$FACE_SVG?width=15"
+expect_problem 422 "faces/{id}.svg with an unknown parameter"
+call GET "$FACE_SVG?size=64"
+expect_status 200 "faces/{id}.svg with a known parameter"
+call GET "/v1/openapi.json?width=15"
+expect_problem 422 "openapi.json with an unknown parameter"
+call GET "/v1/rigs/$RIG/smiles?level=High&seed=1&model_version=1&model_version=1"
+expect_problem 422 "a parameter repeated with an equal value"
+check "repeat names query.model_version" test "$(jqb '.errors[0].path')" = query.model_version
+call GET "/v1/render.svg?lip_corner_angle=10&lip_corner_extension=0.4&dental_show=0.1&size=64&size=64"
+expect_problem 422 "render.svg with a repeated equal parameter"
+
+# Issue 14: both forms of a model version follow the contract's maximum (2147483647).
+call GET "/v1/rigs/$RIG/smiles?level=High&seed=1&model_version=2147483648"
+expect_problem 422 "?model_version= above 2^31-1"
+call GET "/v1/rigs/$RIG/smiles?level=High&seed=1&model_version=9223372036854775807"
+expect_problem 422 "?model_version=2^63-1"
+call GET "/v1/rigs/$RIG/smiles?level=High&seed=1&model_version=2147483647"
+expect_problem 404 "?model_version= at the maximum, unknown"
+call GET /v1/model/versions/2147483648
+expect_problem 422 "/v1/model/versions/{v} above 2^31-1"
+call GET /v1/model/versions/2147483647
+expect_problem 404 "/v1/model/versions/{v} at the maximum, unknown"
 
 # Restart: the rigs survive (reloaded from SQLite) and answer identically.
 call GET "/v1/rigs/$RIG/smiles?level=High&count=5&seed=42"

@@ -56,8 +56,8 @@ struct Primary {
     REQUIRE(simulate::SeedIfEmpty(*store, *survey));
     trainer = std::make_unique<Trainer>(*store, TrainerOptions{}, metrics);
     REQUIRE(trainer->RetrainNow("startup").outcome == "published");
-    RegisterAllRoutes(http.server,
-                      ApiContext{&config, store.get(), trainer.get(), nullptr, metrics});
+    RegisterAllRoutes(http.server, ApiContext{&config, store.get(), trainer.get(), nullptr, metrics,
+                                              RandomSeedSource()});
     http.Start();
   }
   ~Primary() {

@@ -2,13 +2,16 @@
 // on an ephemeral port: registration (JSON, GLB errors), listing, deletion, the solve and
 // the rig smiles, on a small synthetic rig built here. The shared facecap rig is tested
 // in facecap_routes_test.cpp.
+#include <atomic>
 #include <cmath>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
+#include "server/api/api_util.h"
 #include "server/rigs/rig_cache.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
@@ -139,8 +142,12 @@ TEST_CASE("rig routes: register, re-register, get, list, delete", "[rig_routes]"
   INFO(created.text);
   REQUIRE(created.status == 201);
   const std::string id = created.body["id"].get<std::string>();
-  CHECK(id.size() == 4 + 16);
+  // Issue 14: "rig_" + 60 hex digits of the SHA-256 of format + "\n" + compact JSON.
+  CHECK(id.size() == 4 + 60);
   CHECK(id.rfind("rig_", 0) == 0);
+  auto parsed = ParseCompactRig(rig.dump());
+  REQUIRE(parsed);
+  CHECK(id == *server::RigCache::RigId("json", WriteCompactRig(*parsed)));
   CHECK(created.location == "/v1/rigs/" + id);
   CHECK(created.body["name"] == "synthetic-crud");
   CHECK(created.body["format"] == "json");
@@ -458,3 +465,141 @@ TEST_CASE("rig routes: rig smiles are deterministic for a seed", "[rig_routes]")
 }
 
 }  // namespace
+
+TEST_CASE("rig ids: SHA-256 through libcrypto (issue 14)", "[rig_routes]") {
+  CHECK(*server::Sha256Hex("abc") ==
+        "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  CHECK(*server::Sha256Hex("") ==
+        "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  CHECK(*server::RigCache::RigId("json", "{}") != *server::RigCache::RigId("glb", "{}"));
+  CHECK(server::RigCache::LegacyRigId("json", "{}").size() == 4 + 16);
+}
+
+TEST_CASE("rig ids: a rig stored under its old FNV id keeps answering (issue 14)", "[rig_routes]") {
+  const json rig = SyntheticRig("legacy");
+  auto parsed = ParseCompactRig(rig.dump());
+  REQUIRE(parsed);
+  parsed->name = "synthetic-legacy";
+  const std::string text = WriteCompactRig(*parsed);
+  const std::string old_id = server::RigCache::LegacyRigId("json", text);
+  REQUIRE(TheService().store().PutRig({old_id, "synthetic-legacy", "json", text, ""}));
+
+  Reply got = GetPath("/v1/rigs/" + old_id);
+  INFO(got.text);
+  CHECK(got.status == 200);
+  CHECK(got.body["id"] == old_id);
+  const json target = FeaturesAt(rig, {{"mouthSmileLeft", 0.5}});
+  CHECK(PostJson("/v1/rigs/" + old_id + "/solve", {{"targets", {target}}}).status == 200);
+  // Uploading the same content finds it under its old id (200, not a second rig).
+  Reply again = PostJson("/v1/rigs", rig);
+  INFO(again.text);
+  CHECK(again.status == 200);
+  CHECK(again.body["id"] == old_id);
+  CHECK(DeletePath("/v1/rigs/" + old_id).status == 204);
+  CHECK(IsProblem(GetPath("/v1/rigs/" + old_id), 404));
+  // Then a new upload gets the SHA-256 id.
+  Reply fresh = PostJson("/v1/rigs", rig);
+  CHECK(fresh.status == 201);
+  CHECK(fresh.body["id"].get<std::string>().size() == 4 + 60);
+  CHECK(DeletePath("/v1/rigs/" + fresh.body["id"].get<std::string>()).status == 204);
+}
+
+TEST_CASE("rig routes: an upload racing DELETEs of its content is never a 404 (issue 14)",
+          "[rig_routes]") {
+  const json rig = SyntheticRig("race");
+  const std::string id = Register(rig);
+  std::atomic<bool> stop{false};
+  std::thread deleter([&] {
+    httplib::Client c = TheService().Client();
+    while (!stop.load()) (void)c.Delete(("/v1/rigs/" + id).c_str());
+  });
+  int bad = 0;
+  std::string last;
+  httplib::Client c = TheService().Client();
+  for (int i = 0; i < 200; ++i) {
+    auto r = c.Post("/v1/rigs", rig.dump(), "application/json");
+    if (!r || (r->status != 200 && r->status != 201)) {
+      ++bad;
+      last = r ? std::to_string(r->status) + " " + r->body : "no answer";
+    }
+  }
+  stop = true;
+  deleter.join();
+  INFO(last);
+  CHECK(bad == 0);
+}
+
+TEST_CASE("store: FindOrPutRig creates or finds in one transaction (issue 14)", "[rig_routes]") {
+  auto& store = TheService().store();
+  const server::storage::Rig record{"rig_findorput", "n", "json", "{\"a\":1}", ""};
+  auto first = store.FindOrPutRig(record);
+  REQUIRE(first);
+  CHECK(first->created);
+  CHECK(first->rig.data == record.data);
+  CHECK_FALSE(first->rig.created_at.empty());
+  server::storage::Rig other = record;
+  other.data = "{\"a\":2}";
+  auto second = store.FindOrPutRig(other);
+  REQUIRE(second);
+  CHECK_FALSE(second->created);
+  CHECK(second->rig.data == record.data);  // kept unchanged
+  CHECK(second->rig.created_at == first->rig.created_at);
+  CHECK(store.DeleteRig("rig_findorput").ok());
+  CHECK_FALSE(store.FindOrPutRig({"", "n", "json", "{}", ""}));
+}
+
+TEST_CASE("query parameters: repeats refused even with equal values (issue 14)", "[rig_routes]") {
+  server::HttpRequest req;
+  req.query = {{"model_version", "1"}};  // what the edge keeps of a verbatim repeat
+  req.query_text = "model_version=1&model_version=1";
+  Status s = server::CheckQuery(req, {"model_version"});
+  CHECK(s.code() == StatusCode::kInvalidArgument);
+  CHECK(s.field() == "query.model_version");
+  req.query_text = "model_version=1&model%5Fversion=1";
+  CHECK_FALSE(server::CheckQuery(req, {"model_version"}).ok());
+  req.query_text = "model_version=1";
+  CHECK(server::CheckQuery(req, {"model_version"}).ok());
+  CHECK(server::QueryNames("a=1&&b&c+d=%41&a=") == std::vector<std::string>{"a", "b", "c d", "a"});
+
+  const std::string id = Register(SyntheticRig("repeats"));
+  Reply r = GetPath("/v1/rigs/" + id + "/smiles?level=High&seed=1&model_version=1&model_version=1");
+  INFO(r.text);
+  CHECK(IsProblem(r, 422));
+  CHECK(FirstErrorPath(r) == "query.model_version");
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "?x=1&x=1"), 422));
+}
+
+TEST_CASE("model versions: one parser with the contract's maximum (issue 14)", "[rig_routes]") {
+  CHECK(*server::ParseModelVersion("1", "f") == 1);
+  CHECK(*server::ParseModelVersion("2147483647", "f") == 2147483647);
+  for (const char* bad : {"", "0", "-1", "+1", "2147483648", "9223372036854775807",
+                          "99999999999999999999", "1e3", " 1", "0x1"}) {
+    INFO(bad);
+    auto v = server::ParseModelVersion(bad, "query.model_version");
+    REQUIRE_FALSE(v);
+    CHECK(v.error().field() == "query.model_version");
+  }
+  const std::string id = Register(SyntheticRig("versions"));
+  // Both forms: 422 above 2^31-1, 404 below it for an unknown version.
+  Reply q = GetPath("/v1/rigs/" + id + "/smiles?level=High&seed=1&model_version=2147483648");
+  CHECK(IsProblem(q, 422));
+  CHECK(FirstErrorPath(q) == "query.model_version");
+  CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&seed=1&model_version=2147483647"),
+                  404));
+  Reply p = GetPath("/v1/model/versions/2147483648");
+  CHECK(IsProblem(p, 422));
+  CHECK(FirstErrorPath(p) == "path.v");
+  CHECK(IsProblem(GetPath("/v1/model/versions/2147483647"), 404));
+}
+
+TEST_CASE("rig smiles without a seed take it from the injected source (issue 14)", "[rig_routes]") {
+  const std::string id = Register(SyntheticRig("seeds"));
+  Reply a = GetPath("/v1/rigs/" + id + "/smiles?level=High&count=1");
+  Reply b = GetPath("/v1/rigs/" + id + "/smiles?level=High&count=1");
+  REQUIRE(a.status == 200);
+  REQUIRE(b.status == 200);
+  // The test service's source counts 1, 2, 3, ...: consecutive requests, consecutive seeds.
+  CHECK(b.body["seed"].get<std::uint64_t>() == a.body["seed"].get<std::uint64_t>() + 1);
+  const server::SeedSource real = server::RandomSeedSource();
+  for (int i = 0; i < 100; ++i) CHECK(real() < (std::uint64_t{1} << 53));
+}

@@ -16,6 +16,7 @@
 
 #include <unistd.h>
 
+#include <atomic>
 #include <ctime>
 #include <filesystem>
 #include <memory>
@@ -67,7 +68,10 @@ class RouteTestService {
     trainer_ = std::make_unique<server::Trainer>(*store_, server::TrainerOptions{}, metrics_);
     REQUIRE(trainer_->RetrainNow("startup").outcome == "published");
     rigs_ = std::make_unique<server::RigCache>(*store_, metrics_);
-    context_ = server::ApiContext{&config_, store_.get(), trainer_.get(), rigs_.get(), metrics_};
+    // Requests without a seed get 1, 2, 3, ... (deterministic, thread-safe).
+    auto next = std::make_shared<std::atomic<std::uint64_t>>(0);
+    context_ = server::ApiContext{&config_,    store_.get(), trainer_.get(),
+                                  rigs_.get(), metrics_,     [next] { return ++*next; }};
     server::HttpServerOptions h;
     h.threads = 4;
     h.access_log = false;

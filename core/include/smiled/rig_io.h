@@ -18,6 +18,7 @@
 //    KHR_texture_transform, EXT_texture_webp, EXT_texture_avif, KHR_materials_*) are
 //    ignored since no geometry depends on them; any other required extension (e.g.
 //    KHR_draco_mesh_compression) is UNIMPLEMENTED, naming every such extension.
+//    InspectGlb() reads the same container for the upload defaults (mesh, name).
 //
 // Errors (never a crash, for any byte string): INVALID_ARGUMENT for malformed content (with
 // a field path such as "blendshapes[3].deltas.upper_lip" or "accessors[8].count"),
@@ -39,6 +40,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <nlohmann/json_fwd.hpp>
 
 #include "smiled/rig.h"
 #include "smiled/status.h"
@@ -46,6 +48,29 @@
 namespace smiled {
 
 // ---- compact JSON ------------------------------------------------------------------------
+
+// How strictly the compact form is read. The defaults read files (extra annotations
+// ignored, core's limits); the HTTP API tightens them to its contract (proto/openapi.json
+// CompactRig).
+struct CompactRigOptions {
+  // Refuse members the compact form does not define, at the top level (besides the
+  // annotations "frame", "source", "description", "control_point_note"), in blendshapes[i]
+  // and in correctives[i]: INVALID_ARGUMENT "is not a known field" naming the first.
+  // Off: they are ignored.
+  bool reject_unknown_fields = false;
+  // "name", when present, must have min_name_length..max_name_length bytes.
+  std::size_t min_name_length = 0;
+  std::size_t max_name_length = kMaxNameLength;
+  // The longest blendshapes[i].name accepted, in bytes.
+  std::size_t max_blendshape_name_length = kMaxNameLength;
+  // How many blendshapes "blendshapes" must hold.
+  std::size_t min_blendshapes = 0;
+  std::size_t max_blendshapes = kMaxRigBlendshapes;
+
+  // INVALID_ARGUMENT unless min <= max for each bound and every maximum is within core's
+  // limits (kMaxNameLength, kMaxRigBlendshapes).
+  Status Validate() const;
+};
 
 // Parses the compact form:
 //   {"name": "...", "units": "cm", "up": [0,1,0],                       (all optional)
@@ -55,9 +80,15 @@ namespace smiled {
 //    "correctives": [{"name": "...", "shapes": ["jawOpen", "mouthSmileLeft"],
 //                     "deltas": {...}}]}                                  (optional)
 // A point missing from a shape's deltas has zero delta; a delta for an unknown point is an
-// error. source_name defaults to name. Unknown top-level keys are ignored. The result
-// passes ValidateRig().
-Result<Rig> ParseCompactRig(std::string_view json);
+// error. source_name defaults to name. Control points keep the text's order. The result
+// passes ValidateRig(). Errors: INVALID_ARGUMENT naming the first bad field (also for
+// options that fail Validate(), and for text that is not JSON).
+Result<Rig> ParseCompactRig(std::string_view json, const CompactRigOptions& options = {});
+
+// The same from an already parsed JSON value (e.g. a member of a request body), so a
+// caller never serialises it again to parse it. Control points come in the value's key
+// order (sorted, for nlohmann::json).
+Result<Rig> CompactRigFromJson(const nlohmann::json& json, const CompactRigOptions& options = {});
 
 // The compact JSON form of a rig (doubles written with round-trip precision).
 // Precondition: ValidateRig(rig).ok().
@@ -106,6 +137,26 @@ struct GltfLoadOptions {
 // one blendshape per morph target of the primitive, in file order.
 Result<Rig> LoadGltfRig(std::span<const std::uint8_t> glb, const GltfRigSpec& spec,
                         const GltfLoadOptions& options = {});
+
+// What a GLB's container and JSON chunk say about its meshes and scene, read without
+// decoding any buffer: the defaults of an upload that names no mesh or rig name.
+struct GlbMeshInfo {
+  std::string name;               // meshes[i].name; empty when absent or not a string
+  std::size_t primitives = 0;     // entries of meshes[i].primitives
+  std::size_t morph_targets = 0;  // targets of primitives[0]
+};
+struct GlbInfo {
+  std::vector<GlbMeshInfo> meshes;  // in file order
+  // The name of the default scene ("scene", else scenes[0]); empty when absent.
+  std::string scene_name;
+  // The first mesh whose primitive 0 has morph targets; -1 when none has.
+  int first_morph_mesh = -1;
+};
+
+// Reads the container (header, chunks) and the JSON chunk of a GLB. Errors as
+// LoadGltfRig's for the container (INVALID_ARGUMENT not a GLB / bad JSON, DATA_LOSS
+// truncated, UNIMPLEMENTED other versions); never a crash for any byte string.
+Result<GlbInfo> InspectGlb(std::span<const std::uint8_t> glb, const GltfLoadOptions& options = {});
 
 // One primitive of a GLB mesh, decoded (for inspection, rendering and tests).
 struct GltfPrimitiveData {

@@ -1,0 +1,154 @@
+// The solving half of the rig routes (rig_solve.h).
+#include "server/api/rig_solve.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <set>
+#include <string>
+#include <utility>
+
+#include <fmt/format.h>
+
+#include "server/model/model_json.h"
+#include "smiled/scaling.h"
+
+namespace smiled::server::rig_api {
+
+using nlohmann::json;
+
+Eigen::Vector3d FeatureScale(const Model* model) {
+  Eigen::Vector3d scale = kDefaultFeatureScale;
+  if (model == nullptr || model->scaling().dim() != kNumFeatures) return scale;
+  for (int i = 0; i < kNumFeatures; ++i) {
+    const double d = model->scaling().divisor(i);
+    if (std::isfinite(d) && d > 0.0) scale(i) = d;
+  }
+  return scale;
+}
+
+// Checks the names against the rig and builds core's options.
+SolverOptions ResolveOptions(const SolveOptionsInput& in, const Rig& rig,
+                             const Eigen::Vector3d& scale, Errors* errors) {
+  SolverOptions o;
+  o.regularization = in.regularization;
+  o.max_iterations = in.max_iterations;
+  o.feature_scale = scale;
+  o.feature_weights = in.feature_weights;
+  auto known = [&](const NamedField& n, std::string_view what) {
+    if (FindBlendshape(rig, n.name) >= 0) return true;
+    errors->Add(n.field, fmt::format("{}'{}' is not a blendshape of this rig", what, n.name));
+    return false;
+  };
+  std::set<std::string> subset;
+  if (in.blendshapes) {
+    for (const NamedField& n : *in.blendshapes) {
+      if (!known(n, "")) continue;
+      if (!subset.insert(n.name).second) {
+        errors->Add(n.field, fmt::format("'{}' is listed twice", n.name));
+        continue;
+      }
+      o.blendshapes.push_back(n.name);
+    }
+  }
+  auto in_subset = [&](const NamedField& n, std::string_view where) {
+    if (!in.blendshapes || subset.count(n.name) != 0) return true;
+    errors->Add(n.field, fmt::format("'{}' must also be listed in {}", n.name, where));
+    return false;
+  };
+  const std::string subset_field =
+      in.blendshapes && !in.blendshapes->empty()
+          ? in.blendshapes->front().field.substr(0, in.blendshapes->front().field.find('['))
+          : std::string("blendshapes");
+  std::set<std::string> tied;
+  for (const auto& [a, b] : in.symmetric) {
+    const bool ok_a = known(a, "") && in_subset(a, subset_field);
+    const bool ok_b = known(b, "") && in_subset(b, subset_field);
+    if (!ok_a || !ok_b) continue;
+    if (a.name == b.name) {
+      errors->Add(b.field, "a pair needs two different blendshapes");
+      continue;
+    }
+    bool twice = false;
+    for (const NamedField* n : {&a, &b}) {
+      if (!tied.insert(n->name).second) {
+        errors->Add(n->field, fmt::format("'{}' is in more than one pair", n->name));
+        twice = true;
+      }
+    }
+    if (!twice) o.symmetric.emplace_back(a.name, b.name);
+  }
+  for (const auto& [n, value] : in.w0) {
+    if (!known(n, "") || !in_subset(n, subset_field)) continue;
+    o.rest_weights.emplace_back(n.name, value);
+  }
+  return o;
+}
+
+// The default solve set of GET /v1/rigs/{id}/smiles: the rig's ARKit mouth shapes, which
+// make symmetric-looking smiles and solve ~3x faster than all 52 ARKit shapes (measured on
+// facecap: p50 0.8 ms vs 2.2 ms for count=10); a rig with none of them uses every shape
+// that moves a control point the features read, and failing that every shape.
+constexpr std::array<std::string_view, 12> kMouthShapes = {
+    "jawOpen",           "mouthSmileLeft",     "mouthSmileRight",     "mouthFrownLeft",
+    "mouthFrownRight",   "mouthStretchLeft",   "mouthStretchRight",   "mouthUpperUpLeft",
+    "mouthUpperUpRight", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthPucker"};
+
+std::vector<NamedField> DefaultSmileShapes(const Rig& rig) {
+  std::vector<NamedField> out;
+  for (std::string_view name : kMouthShapes) {
+    if (FindBlendshape(rig, name) >= 0) out.push_back({std::string(name), "query.blendshapes"});
+  }
+  if (!out.empty()) return out;
+  std::vector<int> feature_points;
+  for (std::string_view p : kRequiredPoints) feature_points.push_back(FindControlPoint(rig, p));
+  for (const Blendshape& b : rig.blendshapes) {
+    bool moves = false;
+    for (int p : feature_points) moves = moves || (p >= 0 && !b.deltas.col(p).isZero(0.0));
+    if (moves) out.push_back({b.name, "query.blendshapes"});
+  }
+  if (out.empty()) {
+    for (const Blendshape& b : rig.blendshapes) out.push_back({b.name, "query.blendshapes"});
+  }
+  return out;
+}
+
+Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& options,
+                                          std::span<const FeatureVector> targets) {
+  Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, options);
+  if (!solver) {
+    // The names were checked already; what is left is an option core refuses.
+    const Status& s = solver.error();
+    if (s.code() == StatusCode::kInvalidArgument || s.code() == StatusCode::kNotFound) {
+      return Fail(
+          ValidationProblem("invalid solve options: " + s.message(), {{s.field(), s.message()}}));
+    }
+    return Fail(ProblemFromStatus(s));
+  }
+  SolverSummary summary = solver->MakeSummary();
+  std::vector<SolvedPoint> out;
+  out.reserve(targets.size());
+  for (const FeatureVector& t : targets) {
+    solver->Solve(t, &summary);
+    SolvedPoint p;
+    p.weights = json::object();
+    for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+      p.weights[rig.blendshapes[b].name] = summary.weights(static_cast<Eigen::Index>(b));
+    }
+    p.achieved = summary.achieved;
+    p.residual = summary.residual;
+    p.reachable = summary.reachable;
+    p.iterations = summary.iterations;
+    p.termination = SolverTerminationName(summary.termination);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+json SolutionJson(SolvedPoint&& p) {
+  return {{"weights", std::move(p.weights)}, {"achieved", FeaturesToJson(p.achieved.data())},
+          {"residual", p.residual},          {"reachable", p.reachable},
+          {"iterations", p.iterations},      {"termination", std::string(p.termination)}};
+}
+
+}  // namespace smiled::server::rig_api

@@ -1,0 +1,60 @@
+// server/api/rig_solve.h — the solving half of the rig routes: a request's options checked
+// against a rig and turned into core's SolverOptions, the default smile shapes, and the
+// deterministic solve of many targets (fixed solver seed, nothing shared between
+// requests), serialised in the contract's shape (proto/openapi.json RigSolution).
+//
+// Thread-safety: free functions on values; safe from any thread.
+#ifndef SMILED_SERVER_API_RIG_SOLVE_H_
+#define SMILED_SERVER_API_RIG_SOLVE_H_
+
+#include <cstddef>
+#include <span>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "server/api/api.h"
+#include "server/api/rig_request.h"
+#include "server/model/model.h"
+#include "smiled/rig.h"
+#include "smiled/solver.h"
+
+namespace smiled::server::rig_api {
+
+// The default S of DESIGN §5: the model's scaled space (divisor per feature), else the
+// ranges of the default sweep (no model, or a model without a 3-feature scaling).
+Eigen::Vector3d FeatureScale(const Model* model);
+
+// Checks the names of `in` against `rig` (unknown, listed twice, outside the subset, in
+// two pairs: each an error naming the request's field) and builds core's options.
+SolverOptions ResolveOptions(const SolveOptionsInput& in, const Rig& rig,
+                             const Eigen::Vector3d& scale, Errors* errors);
+
+// The default solve set of GET /v1/rigs/{id}/smiles (see rig_solve.cpp).
+std::vector<NamedField> DefaultSmileShapes(const Rig& rig);
+
+// One solved target in the contract's shape (weights over every blendshape of the rig).
+struct SolvedPoint {
+  nlohmann::json weights;
+  FeatureVector achieved;
+  double residual = 0.0;
+  bool reachable = false;
+  int iterations = 0;
+  std::string_view termination;
+};
+
+// Solves every target with one solver: 422 for options core refuses, else the problem of
+// the core error.
+Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& options,
+                                          std::span<const FeatureVector> targets);
+nlohmann::json SolutionJson(SolvedPoint&& p);
+
+// POST /v1/rigs/{id}/solve, POST /v1/solve and GET /v1/rigs/{id}/smiles (solve_routes.cpp);
+// `upload_bytes` bounds the inline-rig body.
+void RegisterSolveRoutes(HttpServer& server, const ApiContext& context, std::size_t upload_bytes);
+
+}  // namespace smiled::server::rig_api
+
+#endif  // SMILED_SERVER_API_RIG_SOLVE_H_

@@ -1,0 +1,156 @@
+// The solve routes (DESIGN §5, §6; proto/openapi.json): POST /v1/rigs/{id}/solve,
+// POST /v1/solve (rig inline) and GET /v1/rigs/{id}/smiles (sample + solve: the runtime call
+// of a game).
+//
+// Handlers parse and validate everything first (rig_request.h: 422 listing the bad fields),
+// then call the rig cache and core's BlendshapeSolver (rig_solve.h), then serialise. The
+// solve is deterministic (fixed solver seed, no state shared between requests), so the same
+// rig, options, model version and seed give byte-identical answers on any thread and across
+// restarts.
+#include <algorithm>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "server/api/api_util.h"
+#include "server/api/generation.h"
+#include "server/api/rig_request.h"
+#include "server/api/rig_solve.h"
+#include "server/model/model_json.h"
+#include "server/rigs/rig_cache.h"
+
+namespace smiled::server::rig_api {
+namespace {
+
+using nlohmann::json;
+
+// The requested shapes, or the default set plus the shapes of any tied pair the client
+// named.
+void DefaultBlendshapes(const Rig& rig, SolveOptionsInput* input) {
+  if (input->blendshapes) return;
+  input->blendshapes = DefaultSmileShapes(rig);
+  for (const auto& pair : input->symmetric) {
+    for (const NamedField& n : pair) {
+      const bool listed = std::any_of(input->blendshapes->begin(), input->blendshapes->end(),
+                                      [&](const NamedField& b) { return b.name == n.name; });
+      if (!listed) input->blendshapes->push_back(n);
+    }
+  }
+}
+
+class SolveRoutes {
+ public:
+  explicit SolveRoutes(const ApiContext& c) : c_(c) {}
+
+  HttpResponse Solve(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    auto rig = LookupRig(*c_.rigs, req);
+    if (!rig) return rig.error();
+    auto body = ParseJsonObject(req);
+    if (!body) return body.error();
+    Errors errors;
+    if (Status s = CheckFields(*body, "", {"targets", "options"}); !s.ok()) errors.Add(s);
+    return SolveBody(*(*rig)->rig, *body, &errors);
+  }
+
+  HttpResponse SolveInline(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    auto body = ParseJsonObject(req);
+    if (!body) return body.error();
+    Errors errors;
+    if (Status s = CheckFields(*body, "", {"rig", "targets", "options"}); !s.ok()) errors.Add(s);
+    auto it = body->find("rig");
+    if (it == body->end()) {
+      errors.Add("rig", "is required");
+      return errors.Reply("request");
+    }
+    auto rig = ParseRigObject(*it, "rig", "request");
+    if (!rig) return rig.error();
+    // The same checks a registered rig passes (defined neutral features).
+    const Eigen::VectorXd zero =
+        Eigen::VectorXd::Zero(static_cast<Eigen::Index>(rig->blendshapes.size()));
+    if (auto neutral = RigFeatures(*rig, zero); !neutral) {
+      errors.Add("rig.control_points",
+                 "the neutral face has no features: " + neutral.error().message());
+    }
+    return SolveBody(*rig, *body, &errors);
+  }
+
+  HttpResponse Smiles(const HttpRequest& req) const {
+    if (Status s =
+            CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "model_version",
+                             "regularization", "max_iterations", "blendshapes", "symmetric"});
+        !s.ok()) {
+      return ProblemFromStatus(s);
+    }
+    auto rig = LookupRig(*c_.rigs, req);
+    if (!rig) return rig.error();
+    Errors errors;
+    SolveOptionsInput input = ParseOptionsQuery(req, &errors);
+    if (!errors.empty()) return errors.Reply("query");
+    auto generated = GenerateSmiles(req, *c_.trainer, c_.seeds);
+    if (!generated) return generated.error();
+    const Rig& r = *(*rig)->rig;
+    DefaultBlendshapes(r, &input);
+    SolverOptions options = ResolveOptions(input, r, FeatureScale(generated->model.get()), &errors);
+    if (!errors.empty()) return errors.Reply("query");
+    const SmilesResult& s = generated->result;
+    std::vector<FeatureVector> targets;
+    targets.reserve(s.points.size());
+    for (const auto& p : s.points) targets.emplace_back(p[0], p[1], p[2]);
+    auto solved = SolveAll(r, options, targets);
+    if (!solved) return solved.error();
+    json smiles = json::array();
+    for (std::size_t i = 0; i < targets.size(); ++i) {
+      json one = SolutionJson(std::move((*solved)[i]));
+      one["point"] = FeaturesToJson(targets[i].data());
+      smiles.push_back(std::move(one));
+    }
+    return JsonReply(200, {{"model_version", generated->model->version()},
+                           {"level", s.label},
+                           {"seed", s.seed},
+                           {"rig", (*rig)->id},
+                           {"params", ParamsJson(s.params, s.m_auto)},
+                           {"acceptance_rate", s.acceptance_rate},
+                           {"smiles", std::move(smiles)}});
+  }
+
+ private:
+  HttpResponse SolveBody(const Rig& rig, const json& body, Errors* errors) const {
+    std::vector<FeatureVector> targets = ParseTargets(body, errors);
+    SolveOptionsInput input;
+    if (auto it = body.find("options"); it != body.end()) {
+      input = ParseOptionsJson(*it, "options", errors);
+    }
+    if (!errors->empty()) return errors->Reply("request");
+    const std::shared_ptr<const Model> model = c_.trainer ? c_.trainer->Current() : nullptr;
+    SolverOptions options = ResolveOptions(input, rig, FeatureScale(model.get()), errors);
+    if (!errors->empty()) return errors->Reply("request");
+    auto solved = SolveAll(rig, options, targets);
+    if (!solved) return solved.error();
+    json solutions = json::array();
+    for (SolvedPoint& p : *solved) solutions.push_back(SolutionJson(std::move(p)));
+    return JsonReply(200, {{"solutions", std::move(solutions)}});
+  }
+
+  ApiContext c_;
+};
+
+}  // namespace
+
+void RegisterSolveRoutes(HttpServer& server, const ApiContext& context, std::size_t upload_bytes) {
+  auto self = std::make_shared<SolveRoutes>(context);
+  auto route = [&](const char* method, const char* pattern, const char* name, std::size_t body,
+                   HttpResponse (SolveRoutes::*fn)(const HttpRequest&) const) {
+    server.Route(method, pattern, RouteOptions{Role::kClient, body, name},
+                 [self, fn](const HttpRequest& r) { return ((*self).*fn)(r); });
+  };
+  route("POST", "/v1/rigs/([^/]+)/solve", "/v1/rigs/{id}/solve",
+        std::min(kSolveBodyBytes, upload_bytes), &SolveRoutes::Solve);
+  route("POST", "/v1/solve", "/v1/solve", upload_bytes, &SolveRoutes::SolveInline);
+  route("GET", "/v1/rigs/([^/]+)/smiles", "/v1/rigs/{id}/smiles", 0, &SolveRoutes::Smiles);
+}
+
+}  // namespace smiled::server::rig_api
