@@ -181,20 +181,6 @@ Result<Partition> OptimalPartition(std::span<const double> sorted_values, std::i
 
 // ---- Rebin ---------------------------------------------------------------------------------
 
-std::string_view RejectionCauseName(RejectionCause cause) {
-  switch (cause) {
-    case RejectionCause::kTooFewDistinctMeans:
-      return "too_few_distinct_means";
-    case RejectionCause::kTestUndefined:
-      return "test_undefined";
-    case RejectionCause::kAnovaNotSignificant:
-      return "anova_not_significant";
-    case RejectionCause::kAdjacentPairNotSignificant:
-      return "adjacent_pair_not_significant";
-  }
-  return "unknown";
-}
-
 Status RebinOptions::Validate() const {
   if (k_max < 2) {
     return Status::InvalidArgument("must be >= 2, got " + std::to_string(k_max), "k_max");

@@ -835,6 +835,9 @@ TEST_CASE("rig_io: random byte flips never crash the GLB loader", "[rig_io]") {
 }  // namespace
 }  // namespace smiled
 
+namespace smiled {
+namespace {
+
 TEST_CASE("rig_io: CompactRigOptions tighten the compact form (issue 14)", "[rig_io]") {
   CompactRigOptions strict;
   strict.reject_unknown_fields = true;
@@ -908,7 +911,7 @@ TEST_CASE("rig_io: InspectGlb reads meshes and the scene name (issue 14)", "[rig
             {{"name", "head"},
              {"primitives",
               Json::array({{{"targets", Json::array({Json::object(), Json::object()})}}})}}})}};
-  const std::vector<std::uint8_t> glb = PackGlb(doc, {});
+  const std::vector<std::uint8_t> glb = testing::PackGlb(doc, {});
   Result<GlbInfo> info = InspectGlb(glb);
   REQUIRE(info);
   CHECK(info->scene_name == "Face scene");
@@ -920,7 +923,7 @@ TEST_CASE("rig_io: InspectGlb reads meshes and the scene name (issue 14)", "[rig
   CHECK(info->first_morph_mesh == 1);
   doc.erase("scenes");
   doc["meshes"][1]["primitives"][0].erase("targets");
-  info = InspectGlb(PackGlb(doc, {}));
+  info = InspectGlb(testing::PackGlb(doc, {}));
   REQUIRE(info);
   CHECK(info->scene_name.empty());
   CHECK(info->first_morph_mesh == -1);
@@ -934,3 +937,6 @@ TEST_CASE("rig_io: InspectGlb reads meshes and the scene name (issue 14)", "[rig
             .error()
             .code() == StatusCode::kInvalidArgument);
 }
+
+}  // namespace
+}  // namespace smiled

@@ -15,7 +15,20 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
+  // The API's strict options accept a subset of what the defaults accept.
+  smiled::CompactRigOptions strict;
+  strict.reject_unknown_fields = true;
+  strict.min_name_length = 1;
+  strict.max_name_length = 128;
+  strict.max_blendshape_name_length = 128;
+  strict.min_blendshapes = 1;
+  strict.max_blendshapes = 1024;
+  const bool strict_ok = smiled::ParseCompactRig(text, strict).has_value();
   smiled::Result<smiled::Rig> rig = smiled::ParseCompactRig(text);
+  if (strict_ok && !rig) {
+    std::fprintf(stderr, "strict options accepted a rig the defaults refuse\n");
+    std::abort();
+  }
   if (!rig) return 0;
   if (!smiled::ValidateRig(*rig).ok()) {
     std::fprintf(stderr, "ParseCompactRig returned a rig that fails ValidateRig\n");

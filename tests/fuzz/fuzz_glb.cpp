@@ -1,4 +1,4 @@
-// libFuzzer target: the GLB importer, smiled::LoadGltfRig and smiled::ReadGltfPrimitive
+// libFuzzer target: the GLB importer, smiled::InspectGlb, LoadGltfRig and ReadGltfPrimitive
 // (core/include/smiled/rig_io.h), which read the model/gltf-binary body of POST /v1/rigs.
 // rig_io.h promises an error, never a crash, for any byte string. The landmarks are vertex
 // indices 0..5 and a node name, so a well-formed seed reaches the whole import; the first
@@ -35,6 +35,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // The server's limits, smaller decode cap so that one input cannot take seconds.
   smiled::GltfLoadOptions options;
   options.max_decoded_bytes = std::size_t{64} << 20;
+
+  // InspectGlb (the upload defaults) must never crash either, and must name a mesh that
+  // exists when it names one.
+  if (auto info = smiled::InspectGlb(glb, options); info) {
+    if (info->first_morph_mesh >= static_cast<int>(info->meshes.size())) {
+      std::fprintf(stderr, "InspectGlb named a mesh past the end\n");
+      std::abort();
+    }
+  }
 
   smiled::GltfRigSpec spec;
   spec.name = "fuzz";

@@ -350,7 +350,7 @@ check "uploads racing deletes: every answer 200/201 (issue 14)" test "$RACE_BAD"
 call GET "/v1/render.svg?lip_corner_angle=10&lip_corner_extension=0.4&dental_show=0.1&width=15"
 expect_problem 422 "render.svg with an unknown parameter"
 check "render.svg names query.width" test "$(jqb '.errors[0].path')" = query.width
-FACE_SVG=$(curl -s "$BASE/v1/survey/next" | jq -r '[.. | .svg? // empty] | first // empty')
+FACE_SVG=$(curl -s "$BASE/v1/survey/next?participant_id=rigs-it" | jq -r '.face.svg // empty')
 check "survey/next names a face SVG" test -n "$FACE_SVG"
 call GET "$FACE_SVG?width=15"
 expect_problem 422 "faces/{id}.svg with an unknown parameter"

@@ -113,7 +113,6 @@ enum class RejectionCause {
   kAnovaNotSignificant,         // ANOVA p >= alpha
   kAdjacentPairNotSignificant,  // some adjacent bins' p_adj >= alpha
 };
-std::string_view RejectionCauseName(RejectionCause cause);
 
 struct KRejection {
   std::int64_t k = 0;
