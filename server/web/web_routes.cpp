@@ -1,6 +1,7 @@
 // server/web/web_routes.cpp — pages, their assets and /v1/render.svg (see web_routes.h).
 #include "server/web/web_routes.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -312,7 +313,16 @@ HttpResponse HandleRenderSvg(const HttpRequest& request) {
   }
   auto options = ParseFaceSvgOptions(request);
   if (!options) errors.push_back({options.error().field(), options.error().message()});
-  if (!errors.empty()) return InvalidQuery(std::move(errors));
+  if (!errors.empty()) {
+    // A repeated parameter is named by CheckQuery and by its own parse: list it once.
+    std::vector<FieldError> unique;
+    for (FieldError& e : errors) {
+      const bool listed = std::any_of(unique.begin(), unique.end(),
+                                      [&](const FieldError& u) { return u.path == e.path; });
+      if (!listed) unique.push_back(std::move(e));
+    }
+    return InvalidQuery(std::move(unique));
+  }
   return SvgReply(request, point, "");
 }
 
