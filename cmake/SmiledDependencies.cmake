@@ -54,6 +54,9 @@ if(SMILED_BUILD_SERVER)
   smiled_require(DATE_FOUND libhowardhinnant-date-dev "Howard Hinnant's date (header only)")
   add_library(smiled::date INTERFACE IMPORTED)
   target_include_directories(smiled::date SYSTEM INTERFACE "${DATE_INCLUDE_DIR}")
+  # libcrypto's SHA-256 (EVP) for content-addressed rig ids.
+  find_package(OpenSSL QUIET)
+  smiled_require(OPENSSL_FOUND libssl-dev "OpenSSL (libcrypto)")
   find_package(Threads REQUIRED)
 endif()
 
