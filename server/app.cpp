@@ -18,6 +18,7 @@
 #include "server/http/logging.h"
 #include "server/http/metrics.h"
 #include "server/http/signals.h"
+#include "server/model/model_registry.h"
 #include "server/replica/primary_client.h"
 #include "server/replica/replica.h"
 #include "server/replica/replica_routes.h"
@@ -34,7 +35,8 @@ using std::chrono::duration_cast;
 using Seconds = std::chrono::duration<double>;
 
 Result<TrainerOptions> TrainerOptionsFrom(const ServeConfig& c) {
-  TrainerOptions o;
+  TrainerOptions t;
+  TrainModelOptions& o = t.model;
   o.suppression.min_responses = c.min_responses;
   auto fence = ParseSeFence(c.se_fence);
   if (!fence) return Unexpected(fence.error());
@@ -52,11 +54,11 @@ Result<TrainerOptions> TrainerOptionsFrom(const ServeConfig& c) {
   auto scaling = ParseScalingMethod(c.scaling);
   if (!scaling) return Unexpected(scaling.error());
   o.scaling = *scaling;
-  o.debounce.quiet = duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_quiet_s));
-  o.debounce.max_staleness =
+  t.debounce.quiet = duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_quiet_s));
+  t.debounce.max_staleness =
       duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_max_staleness_s));
-  if (Status s = o.Validate(); !s.ok()) return Unexpected(s);
-  return o;
+  if (Status s = t.Validate(); !s.ok()) return Unexpected(s);
+  return t;
 }
 
 HttpServerOptions HttpOptionsFrom(const ServeConfig& c) {
@@ -93,7 +95,7 @@ int Fail(const std::string& what, const Status& status) {
 std::vector<RouteInfo> PrimaryRoutes() {
   ServeConfig config;
   HttpServer server(HttpOptionsFrom(config), std::make_shared<Metrics>());
-  ApiContext context{&config, nullptr, nullptr, nullptr, std::make_shared<Metrics>()};
+  ApiContext context{&config, nullptr, nullptr, nullptr, nullptr, std::make_shared<Metrics>()};
   RegisterAllRoutes(server, context);
   return server.Routes();
 }
@@ -113,8 +115,7 @@ int ListenUntilSignalled(HttpServer& server, const ServeConfig& config) {
 
 // `serve --replica-of URL` (DESIGN §10): no database; the model comes from the primary's
 // snapshots; routes that need the database answer 421 (server/replica/replica_routes.h).
-int RunReplica(const ServeConfig& config, const TrainerOptions& trainer_options,
-               const std::shared_ptr<const TokenStore>& tokens) {
+int RunReplica(const ServeConfig& config, const std::shared_ptr<const TokenStore>& tokens) {
   PrimaryClientOptions client_options;
   client_options.base_url = config.replica_of;
   client_options.token = config.replica_token;
@@ -129,23 +130,27 @@ int RunReplica(const ServeConfig& config, const TrainerOptions& trainer_options,
   if (Status s = options.Validate(); !s.ok()) return Fail("invalid configuration", s);
 
   auto metrics = std::make_shared<Metrics>();
-  Trainer holder(trainer_options, metrics);
-  Replica replica(options, std::move(*client), holder, metrics);
-  holder.SetVersionSource([&replica](std::int64_t v) { return replica.FetchVersion(v); });
-  spdlog::info("replica of {} (no database; checks every {:.1f} s)", replica.primary(),
+  // Versions this replica does not hold come from the primary (requests start after
+  // `replica` is built, so the loader never sees it null).
+  std::unique_ptr<Replica> replica;
+  ModelRegistry models(
+      ModelRegistryOptions{}, [&replica](std::int64_t v) { return replica->FetchVersion(v); },
+      metrics);
+  replica = std::make_unique<Replica>(options, std::move(*client), models, metrics, SystemClock());
+  spdlog::info("replica of {} (no database; checks every {:.1f} s)", replica->primary(),
                config.replica_poll_s);
 
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(tokens);
-  RegisterReplicaRoutes(server, ReplicaRoutesContext{&replica, &holder, config.max_body_bytes},
+  RegisterReplicaRoutes(server, ReplicaRoutesContext{replica.get(), &models, config.max_body_bytes},
                         PrimaryRoutes());
   // The shared groups after the replica's own routes, which shadow every handler that
   // would need the (absent) store or rig cache.
-  ApiContext context{&config, nullptr, &holder, nullptr, metrics};
+  ApiContext context{&config, nullptr, &models, nullptr, nullptr, metrics};
   RegisterAllRoutes(server, context);
-  replica.Start();
+  replica->Start();
   const int code = ListenUntilSignalled(server, config);
-  replica.Stop();
+  replica->Stop();
   if (code == 0) spdlog::info("stopped cleanly");
   return code;
 }
@@ -174,7 +179,7 @@ int RunServe(const ServeConfig& config) {
   if (Status s = CheckBindSecurity(config.bind, **tokens); !s.ok()) {
     return Fail("refusing to start", s);
   }
-  if (config.replica()) return RunReplica(config, *trainer_options, *tokens);
+  if (config.replica()) return RunReplica(config, *tokens);
 
   storage::StoreOptions store_options;
   store_options.path = config.db_path;
@@ -210,19 +215,22 @@ int RunServe(const ServeConfig& config) {
   }
 
   auto metrics = std::make_shared<Metrics>();
-  Trainer trainer(**store, *trainer_options, metrics);
+  storage::Store& db = **store;
+  ModelRegistry models(ModelRegistryOptions{}, StoreVersionLoader(db), metrics);
+  Trainer trainer(db, models, *trainer_options, metrics, SystemClock());
   if (Status s = trainer.RestoreLatest(); !s.ok()) return Fail("reading model versions", s);
-  if (!trainer.Current()) {
+  if (!models.Current()) {
+    // A failure here is logged and reported (GET /readyz); the process serves on.
     const TrainingAttempt a = trainer.RetrainNow("startup");
-    if (a.outcome != "published") {
+    if (a.outcome != TrainOutcome::kPublished) {
       spdlog::warn("no model yet ({}): generation answers 503 until enough data arrive", a.reason);
     }
   } else {
     trainer.NotifyIngest();  // catch up with data stored after the last training, if any
   }
 
-  RigCache rigs(**store, metrics);
-  ApiContext context{&config, store->get(), &trainer, &rigs, metrics};
+  RigCache rigs(db, metrics);
+  ApiContext context{&config, &db, &models, &trainer, &rigs, metrics};
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(*tokens);
   RegisterAllRoutes(server, context);

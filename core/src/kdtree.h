@@ -6,10 +6,17 @@
 // radius handed to it is inflated slightly and every candidate is re-tested with
 // PvlDistance(q, p) < r: the answer is exactly that of a brute-force loop.
 //
+// Far points: a squared distance beyond DBL_MAX (coordinates apart by more than ~1e154,
+// e.g. unscaled features) is +inf, and nanoflann neither reports nor keeps such a point
+// (its k-NN result set only accepts distances below DBL_MAX) and prunes cells at +inf. So
+// Nearest() tops up from a full scan whenever the tree returns fewer than k points: it
+// always answers min(k, size()) points.
+//
 // Thread-safety: immutable after construction; queries may run concurrently.
 #ifndef SMILED_CORE_SRC_KDTREE_H_
 #define SMILED_CORE_SRC_KDTREE_H_
 
+#include <algorithm>
 #include <cstddef>
 #include <memory>
 #include <utility>
@@ -47,24 +54,41 @@ class PointIndex {
     tree_->radiusSearchCustomCallback(q, cb, nanoflann::SearchParams(32, 0.0f, false));
   }
 
-  // The k nearest points to q (k <= size()), as (index, PvlDistance), sorted by distance.
+  // The min(k, size()) nearest points to q, as (index, PvlDistance), sorted by distance
+  // (ties by index).
   std::vector<std::pair<std::size_t, double>> Nearest(const double* q, std::size_t k) const {
     std::vector<std::pair<std::size_t, double>> out;
     if (!tree_ || k == 0) return out;
+    k = std::min(k, size());
     std::vector<std::size_t> idx(k);
     std::vector<double> d2(k);
     const std::size_t found = tree_->knnSearch(q, k, idx.data(), d2.data());
+    if (found < k) return NearestByScan(q, k);  // some squared distances overflowed
     out.reserve(found);
     for (std::size_t j = 0; j < found; ++j) {
       out.emplace_back(idx[j], PvlDistance(q, point(idx[j]), dim()));
     }
-    std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
-      return a.second < b.second || (a.second == b.second && a.first < b.first);
-    });
+    std::sort(out.begin(), out.end(), ByDistance);
     return out;
   }
 
  private:
+  static bool ByDistance(const std::pair<std::size_t, double>& a,
+                         const std::pair<std::size_t, double>& b) {
+    return a.second < b.second || (a.second == b.second && a.first < b.first);
+  }
+
+  // Nearest() by computing every distance (+inf included, never NaN for finite points).
+  std::vector<std::pair<std::size_t, double>> NearestByScan(const double* q, std::size_t k) const {
+    std::vector<std::pair<std::size_t, double>> all;
+    all.reserve(size());
+    for (std::size_t i = 0; i < size(); ++i) all.emplace_back(i, PvlDistance(q, point(i), dim()));
+    std::partial_sort(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(k), all.end(),
+                      ByDistance);
+    all.resize(k);
+    return all;
+  }
+
   struct Cloud {
     std::vector<double> pts;
     std::size_t dim;

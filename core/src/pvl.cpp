@@ -95,6 +95,10 @@ Result<PvlData> PvlData::Create(PvlDataset dataset) {
   auto impl = std::make_shared<Impl>();
   impl->dim = dataset.scaling.dim();
   const Eigen::MatrixXd s = dataset.scaling.ForwardRows(dataset.features);
+  if (!s.allFinite()) {
+    return Unexpected(
+        Status::InvalidArgument("features are not finite once scaled (too far apart)", "features"));
+  }
   impl->scaled.resize(static_cast<std::size_t>(s.size()));
   for (Eigen::Index i = 0; i < s.rows(); ++i) {
     for (Eigen::Index j = 0; j < s.cols(); ++j) {
@@ -147,7 +151,10 @@ Result<double> PvlData::AutoRadius(int n, double factor) const {
   const double r = factor * median;
   if (!(r >= 1e-12) || !std::isfinite(r)) {
     return Unexpected(
-        Status::OutOfRange("r = auto is " + Num(r) + " (faces coincide); give r explicitly", "r"));
+        Status::OutOfRange("r = auto is " + Num(r) +
+                               (std::isfinite(r) ? " (faces coincide)" : " (faces too far apart)") +
+                               "; give r explicitly",
+                           "r"));
   }
   return r;
 }

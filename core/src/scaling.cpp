@@ -82,6 +82,12 @@ Status Scaling::Validate() const {
       return Status::InvalidArgument("lower exceeds upper for feature " + std::to_string(j),
                                      "scaling.lower");
     }
+    // A width beyond DBL_MAX would scale every point to NaN (inf / inf).
+    if (!std::isfinite(upper(j) - lower(j))) {
+      return Status::InvalidArgument("the range of feature " + std::to_string(j) +
+                                         " is too wide to scale (upper - lower overflows)",
+                                     "scaling.upper");
+    }
   }
   if (method == ScalingMethod::kZScore) {
     if (mean.size() != lower.size() || sd.size() != lower.size()) {

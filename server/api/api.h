@@ -1,6 +1,6 @@
 // server/api/api.h — the routes of API v1 (DESIGN §6), grouped by who calls them. Each
 // Register* function adds its routes to the server; handlers parse the request, call the
-// store / trainer / rig cache, and serialise the answer (proto/openapi.json is the
+// store / model registry / trainer / rig cache, and serialise the answer (proto/openapi.json is the
 // contract). They never throw and answer problem+json for every error.
 #ifndef SMILED_SERVER_API_API_H_
 #define SMILED_SERVER_API_API_H_
@@ -10,6 +10,7 @@
 #include "server/config.h"
 #include "server/http/http_server.h"
 #include "server/http/metrics.h"
+#include "server/model/model_registry.h"
 #include "server/storage/store.h"
 #include "server/trainer/trainer.h"
 
@@ -21,7 +22,8 @@ class RigCache;
 struct ApiContext {
   const ServeConfig* config = nullptr;
   storage::Store* store = nullptr;
-  Trainer* trainer = nullptr;
+  ModelRegistry* models = nullptr;  // the served model versions (every model read)
+  Trainer* trainer = nullptr;       // retrain, ingest notices, face states; null on a replica
   RigCache* rigs = nullptr;
   std::shared_ptr<Metrics> metrics;
 };

@@ -8,8 +8,17 @@ namespace smiled::server {
 
 using nlohmann::json;
 
-HttpResponse NoModelProblem(const Trainer& trainer) {
-  const TrainingStatus status = trainer.status();
+TrainingStatus TrainingStatusOf(const ApiContext& c) {
+  if (c.trainer) return c.trainer->status();
+  TrainingStatus s;
+  s.state = "idle";
+  s.serving_version = c.models->CurrentVersion();
+  s.last_published_at = c.models->last_published_at();
+  return s;
+}
+
+HttpResponse NoModelProblem(const ApiContext& c) {
+  const TrainingStatus status = TrainingStatusOf(c);
   std::string why = "no model has been published yet";
   if (status.last_attempt && !status.last_attempt->reason.empty()) {
     why += ": " + status.last_attempt->reason;
@@ -21,11 +30,11 @@ HttpResponse NoModelProblem(const Trainer& trainer) {
   return r;
 }
 
-Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Trainer& trainer) {
+Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, const ApiContext& c) {
   auto version = QueryInt(request, "model_version", 1, std::numeric_limits<std::int64_t>::max());
   if (!version) return Fail(ProblemFromStatus(version.error()));
   if (*version) {
-    auto model = trainer.Version(**version);
+    auto model = c.models->Version(**version);
     if (!model) {
       if (model.error().code() == StatusCode::kNotFound) {
         return Fail(Problem(404, "Not Found", fmt::format("no model version {}", **version),
@@ -35,8 +44,8 @@ Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Traine
     }
     return *model;
   }
-  auto current = trainer.Current();
-  if (!current) return Fail(NoModelProblem(trainer));
+  auto current = c.models->Current();
+  if (!current) return Fail(NoModelProblem(c));
   return current;
 }
 
@@ -93,8 +102,8 @@ json ParamsJson(const PvlParams& p, bool m_auto) {
           {"m_rule", m_auto ? "auto" : "fixed"}};
 }
 
-Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer) {
-  auto model = ModelFor(request, trainer);
+Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c) {
+  auto model = ModelFor(request, c);
   if (!model) return Fail(model.error());
   auto level = LevelFor(request, **model);
   if (!level) return Fail(level.error());

@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "server/api/api.h"
 #include "server/api/api_util.h"
 #include "server/model/model.h"
 #include "server/trainer/trainer.h"
@@ -17,11 +18,16 @@ namespace smiled::server {
 // Largest `count` of one request.
 inline constexpr std::int64_t kMaxCount = 1000;
 
+// The trainer's status on a primary; on a replica (no trainer) "idle" with the served
+// version of the registry.
+TrainingStatus TrainingStatusOf(const ApiContext& context);
+
 // 503 urn:smiled:problem:no-model with the "training" status and Retry-After.
-HttpResponse NoModelProblem(const Trainer& trainer);
+HttpResponse NoModelProblem(const ApiContext& context);
 
 // `model_version` if given (404 when unknown), else the current model (503 no-model).
-Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request, Trainer& trainer);
+Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request,
+                                              const ApiContext& context);
 // The required `level` (a label or bin index; 422 listing the valid ones).
 Parsed<int> LevelFor(const HttpRequest& request, const Model& model);
 // m (number or "auto"), r (number or "auto"), n, t from the query; `with_m` false ignores m.
@@ -33,7 +39,7 @@ struct Generated {
 };
 // Parses level, count, seed, m, r, n, t, model_version and samples. An empty positive
 // region is a 422 "empty-region" problem carrying the parameters.
-Parsed<Generated> GenerateSmiles(const HttpRequest& request, Trainer& trainer);
+Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& context);
 
 // {"m","r","n","t","r_rule","m_rule"} of the parameters used.
 nlohmann::json ParamsJson(const PvlParams& params, bool m_auto = false);

@@ -116,7 +116,7 @@ class IngestRoutes {
     storage::Face face;
     face.id = id;
     double f[3];
-    if (Status s = FeaturesFromJson(body->value("features", json()), "features", f); !s.ok()) {
+    if (Status s = FaceFeaturesFromJson(body->value("features", json()), "features", f); !s.ok()) {
       return ProblemFromStatus(s);
     }
     face.features = {f[0], f[1], f[2]};

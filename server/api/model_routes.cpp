@@ -38,9 +38,9 @@ class ModelRoutes {
 
   HttpResponse GetModel(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
-    auto model = c_.trainer->Current();
-    if (!model) return NoModelProblem(*c_.trainer);
-    std::string body = WithTraining(model->json(), c_.trainer->status());
+    auto model = c_.models->Current();
+    if (!model) return NoModelProblem(c_);
+    std::string body = WithTraining(model->json(), TrainingStatusOf(c_));
     // The body changes with the training status too, so the ETag is of the body itself.
     const std::string etag = fmt::format("\"m{}-{}\"", model->version(), StableHash(body));
     HttpResponse r = HttpResponse::Json(200, std::move(body));
@@ -56,7 +56,7 @@ class ModelRoutes {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     auto versions = c_.store->ListModels();
     if (!versions) return ProblemFromStatus(versions.error());
-    const auto current = c_.trainer->Current();
+    const auto current = c_.models->Current();
     json list = json::array();
     for (auto it = versions->rbegin(); it != versions->rend(); ++it) {
       list.push_back({{"version", it->version},
@@ -95,12 +95,14 @@ class ModelRoutes {
   HttpResponse Retrain(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     const TrainingAttempt a = c_.trainer->RetrainNow("manual", /*force=*/false);
-    const auto model = c_.trainer->Current();
-    if (a.outcome == "published" || (a.outcome == "unchanged" && model)) {
-      return HttpResponse::Json(a.outcome == "published" ? 201 : 200,
+    const auto model = c_.models->Current();
+    const bool published = a.outcome == TrainOutcome::kPublished;
+    if (published || (a.outcome == TrainOutcome::kUnchanged && model)) {
+      return HttpResponse::Json(published ? 201 : 200,
                                 WithTraining(model->json(), c_.trainer->status()));
     }
-    const bool insignificant = a.outcome == "insignificant";
+    const bool insignificant =
+        a.outcome == TrainOutcome::kInsignificant || a.outcome == TrainOutcome::kNoData;
     HttpResponse r =
         Problem(insignificant ? 409 : 503, insignificant ? "Insignificant" : "Training failed",
                 a.reason, {}, insignificant ? "urn:smiled:problem:insignificant" : "about:blank");
@@ -114,7 +116,7 @@ class ModelRoutes {
         !s.ok()) {
       return ProblemFromStatus(s);
     }
-    auto model = ModelFor(req, *c_.trainer);
+    auto model = ModelFor(req, c_);
     if (!model) return model.error();
     auto level = LevelFor(req, **model);
     if (!level) return level.error();
@@ -168,7 +170,7 @@ class ModelRoutes {
         !s.ok()) {
       return ProblemFromStatus(s);
     }
-    auto generated = GenerateSmiles(req, *c_.trainer);
+    auto generated = GenerateSmiles(req, c_);
     if (!generated) return generated.error();
     const SmilesResult& s = generated->result;
     json points = json::array();

@@ -1,5 +1,10 @@
 // Operations: GET /healthz (liveness), /readyz (database answers and a model is
-// published), /metrics (Prometheus), /v1/openapi.json (the embedded contract).
+// published; "degraded" while the last training failed or found no significant k, so the
+// served model is older than the data), /metrics (Prometheus), /v1/openapi.json (the embedded
+// contract).
+#include <optional>
+#include <string>
+
 #include <nlohmann/json.hpp>
 
 #include "server/api/api.h"
@@ -22,9 +27,11 @@ void RegisterOpsRoutes(HttpServer& server, const ApiContext& c) {
     auto counts = c.store->GetCounts();
     checks["database"] = counts ? "ok" : counts.error().message();
     ready = ready && counts.has_value();
-    const auto model = c.trainer->Current();
+    const auto model = c.models->Current();
+    const std::optional<std::string> degraded = c.trainer->degraded();
     if (model) {
       checks["model"] = "serving version " + std::to_string(model->version());
+      if (degraded) checks["training"] = *degraded;
     } else {
       const TrainingStatus s = c.trainer->status();
       std::string why = "no model published";
@@ -33,6 +40,12 @@ void RegisterOpsRoutes(HttpServer& server, const ApiContext& c) {
       }
       checks["model"] = why;
       ready = false;
+    }
+    if (ready && degraded) {
+      return JsonReply(200, {{"status", "degraded"},
+                             {"reason", *degraded},
+                             {"model_version", model->version()},
+                             {"checks", checks}});
     }
     if (ready) {
       return JsonReply(

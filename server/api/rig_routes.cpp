@@ -736,7 +736,7 @@ class RigRoutes {
     Errors errors;
     SolveOptionsInput input = ParseOptionsQuery(req, &errors);
     if (!errors.empty()) return errors.Reply("query");
-    auto generated = GenerateSmiles(req, *c_.trainer);
+    auto generated = GenerateSmiles(req, c_);
     if (!generated) return generated.error();
     const Rig& r = *(*rig)->rig;
     if (!input.blendshapes) {
@@ -810,7 +810,7 @@ class RigRoutes {
       input = ParseOptionsJson(*it, "options", errors);
     }
     if (!errors->empty()) return errors->Reply("request");
-    const std::shared_ptr<const Model> model = c_.trainer ? c_.trainer->Current() : nullptr;
+    const std::shared_ptr<const Model> model = c_.models ? c_.models->Current() : nullptr;
     SolverOptions options = ResolveOptions(input, rig, FeatureScale(model.get()), errors);
     if (!errors->empty()) return errors->Reply("request");
     auto solved = SolveAll(rig, options, targets);

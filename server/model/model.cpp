@@ -27,7 +27,7 @@ std::string Key(int level, const PvlOptions& o) {
 
 }  // namespace
 
-Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document) {
+Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const Renderer& render) {
   if (document.labels.size() < 1) {
     return Unexpected(Status::InvalidArgument("a model needs at least one bin", "bins"));
   }
@@ -57,10 +57,15 @@ Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document) {
     model->defaults_.push_back(std::make_shared<const LevelRuntime>(
         LevelRuntime{std::move(*classifier), std::move(*cover)}));
   }
+  if (render) model->doc_.json = render(*model);
   return std::shared_ptr<const Model>(std::move(model));
 }
 
 PvlParams Model::default_params() const { return defaults_.front()->classifier.params(); }
+
+const PvlLevelReport& Model::level_report(int level) const {
+  return defaults_.at(static_cast<std::size_t>(level))->classifier.report();
+}
 
 Result<int> Model::ResolveLevel(std::string_view level) const {
   const std::string wanted = Lower(level);

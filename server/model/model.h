@@ -16,6 +16,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <list>
 #include <map>
 #include <memory>
@@ -88,7 +89,12 @@ class Model {
   // Validates the document and builds the runtime (classifier + cover per level at the
   // default parameters). Errors: InvalidArgument/DataLoss when the document is inconsistent;
   // the PVL errors (e.g. r = auto with too few faces).
-  static Result<std::shared_ptr<const Model>> Create(ModelDocument document);
+  // `render`, when given, writes document.json from the built model (the trainer: the
+  // per-level PVL reports come from the classifiers built here, so PVL is trained once per
+  // model); without it, document.json is kept as given (a persisted document).
+  using Renderer = std::function<std::string(const Model&)>;
+  static Result<std::shared_ptr<const Model>> Create(ModelDocument document,
+                                                     const Renderer& render = nullptr);
 
   std::int64_t version() const { return doc_.version; }
   const std::string& created_at() const { return doc_.created_at; }
@@ -100,6 +106,8 @@ class Model {
   const Scaling& scaling() const { return doc_.scaling; }
   // The default parameters with r resolved (level 0's classifier's params).
   PvlParams default_params() const;
+  // What training `level`'s classifier at the default parameters found (margins, kept).
+  const PvlLevelReport& level_report(int level) const;
 
   // A level given as a label ("High", case-insensitive) or a bin index ("3").
   // Errors: InvalidArgument naming field "level" and listing the valid values.

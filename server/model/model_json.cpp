@@ -3,6 +3,8 @@
 #include <cmath>
 #include <utility>
 
+#include <fmt/format.h>
+
 namespace smiled::server {
 namespace {
 
@@ -27,7 +29,167 @@ json FeaturesFromVector(const Eigen::VectorXd& v) {
   return FeaturesToJson(a);
 }
 
+// JSON numbers must be finite; NaN/inf become null.
+json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+// One entry per label of `doc` (the parser reads the labels back from here), with the
+// statistics of the report's bin when it has one.
+json BinsJson(const ModelDocument& doc, const std::vector<Bin>& bins) {
+  json out = json::array();
+  for (std::size_t i = 0; i < doc.labels.size(); ++i) {
+    if (i < bins.size()) {
+      const Bin& b = bins[i];
+      out.push_back({{"index", i},
+                     {"label", doc.labels[i]},
+                     {"lower", b.lower},
+                     {"upper", b.upper},
+                     {"mean", b.mean},
+                     {"faces", b.face_ids}});
+      continue;
+    }
+    json faces = json::array();
+    for (const ModelFace& f : doc.faces) {
+      if (f.bin == static_cast<int>(i)) faces.push_back(f.id);
+    }
+    out.push_back({{"index", i}, {"label", doc.labels[i]}, {"faces", faces}});
+  }
+  return out;
+}
+
+json PosthocJson(const ModelReport& r) {
+  json pairs = json::array();
+  for (const BinPair& p : r.bins.pairs) {
+    pairs.push_back({{"a", p.a},
+                     {"b", p.b},
+                     {"diff", -p.comparison.diff},  // mean(b) - mean(a), a below b
+                     {"q", p.comparison.q},
+                     {"p_adj", p.comparison.p_adj},
+                     {"significant", p.comparison.significant},
+                     {"adjacent", p.comparison.b == p.comparison.a + 1}});
+  }
+  return {{"method", std::string(PosthocMethodName(r.rebin.posthoc))},
+          {"alpha", r.rebin.alpha},
+          {"pairs", pairs}};
+}
+
+json AnovaJson(const std::optional<AnovaTable>& table) {
+  if (!table) return nullptr;
+  const AnovaTable& a = *table;
+  return {{"method", std::string(AnovaMethodName(a.method))},
+          {"ss_between", a.ss_between},
+          {"ss_within", a.ss_within},
+          {"df_between", a.df_between},
+          {"df_within", a.df_within},
+          {"ms_between", a.ms_between},
+          {"ms_within", a.ms_within},
+          {"f", Number(a.f)},
+          {"p", a.p}};
+}
+
+json PvlJson(const ModelDocument& doc, const ModelReport& r) {
+  json levels = json::object();
+  for (std::size_t level = 0; level < r.levels.size() && level < doc.labels.size(); ++level) {
+    const PvlLevelReport& l = r.levels[level];
+    json margins = json::array();
+    for (double m : l.margins) margins.push_back(Number(m));
+    levels[doc.labels[level]] = {{"index", level},
+                                 {"positives", l.positives},
+                                 {"kept", l.kept},
+                                 {"margins", margins},
+                                 {"negatives", l.negatives}};
+  }
+  return {{"defaults",
+           {{"m", r.defaults.m},
+            {"r", r.defaults.r},
+            {"r_rule", doc.pvl_defaults.r ? "fixed" : "auto"},
+            {"r_auto_factor", doc.pvl_defaults.r_auto_factor},
+            {"n", r.defaults.n},
+            {"t", r.defaults.t}}},
+          {"levels", levels}};
+}
+
+json ExcludedJson(const SuppressionResult& s) {
+  json excluded = json::array();
+  for (const FaceVerdict& v : s.faces) {
+    if (v.status != FaceStatus::kExcluded) continue;
+    json e = {{"id", v.id}, {"reason", std::string(SuppressionReasonName(v.reason))}};
+    if (v.se) e["se"] = *v.se;
+    excluded.push_back(std::move(e));
+  }
+  return excluded;
+}
+
 }  // namespace
+
+Status CheckFeatureBounds(const double features[3], const std::string& field) {
+  for (int i = 0; i < 3; ++i) {
+    const FeatureBound& b = kFeatureBounds[i];
+    if (!(features[i] >= b.lower && features[i] <= b.upper)) {  // NaN fails too
+      return Status::InvalidArgument(fmt::format("must be in [{}, {}]{}", b.lower, b.upper, b.unit),
+                                     field + "." + kFeatureNames[i]);
+    }
+  }
+  return Status::Ok();
+}
+
+Status FaceFeaturesFromJson(const json& j, const std::string& field, double out[3]) {
+  if (Status s = FeaturesFromJson(j, field, out); !s.ok()) return s;
+  return CheckFeatureBounds(out, field);
+}
+
+json RejectionToJson(const KRejection& r) {
+  json j = {{"k", r.k}, {"detail", r.message}};
+  switch (r.cause) {
+    case RejectionCause::kTooFewDistinctMeans:
+      j["reason"] = "too_few_faces";
+      break;
+    case RejectionCause::kTestUndefined:
+      j["reason"] = "empty_bin";
+      break;
+    case RejectionCause::kAnovaNotSignificant:
+      j["reason"] = "anova_not_significant";
+      break;
+    case RejectionCause::kAdjacentPairNotSignificant:
+      j["reason"] = "posthoc_not_significant";
+      break;
+  }
+  if (r.anova_p && std::isfinite(*r.anova_p)) j["p"] = *r.anova_p;
+  return j;
+}
+
+std::string ModelDocumentToJson(const ModelDocument& doc, const ModelReport& r) {
+  json training_set = json::array();
+  for (const ModelFace& f : doc.faces) {
+    training_set.push_back(
+        {{"id", f.id}, {"bin", f.bin}, {"mean", f.mean}, {"features", FeaturesToJson(f.features)}});
+  }
+  json rejected = json::array();
+  for (const KRejection& k : r.bins.rejected) rejected.push_back(RejectionToJson(k));
+  const json document = {
+      {"version", doc.version},
+      {"created_at", doc.created_at},
+      {"fingerprint", doc.fingerprint},
+      {"k", r.bins.k},
+      {"k_max", r.rebin.k_max},
+      {"alpha", r.rebin.alpha},
+      {"min_responses", r.min_responses},
+      {"data",
+       {{"faces", r.faces},
+        {"used", r.suppression.used},
+        {"pending", r.suppression.pending},
+        {"excluded", r.suppression.excluded},
+        {"responses", r.responses}}},
+      {"scaling", ScalingToJson(doc.scaling)},
+      {"bins", BinsJson(doc, r.bins.bins)},
+      {"anova", AnovaJson(r.bins.anova)},
+      {"posthoc", PosthocJson(r)},
+      {"rejected_k", rejected},
+      {"excluded", ExcludedJson(r.suppression)},
+      {"pvl", PvlJson(doc, r)},
+      {"training_set", training_set},
+  };
+  return document.dump();
+}
 
 std::string StableHash(std::string_view text) {
   std::uint64_t h = 14695981039346656037ull;

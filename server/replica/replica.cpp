@@ -12,11 +12,6 @@
 #include "server/storage/store.h"
 
 namespace smiled::server {
-namespace {
-
-std::string Now() { return storage::FormatRfc3339(std::chrono::system_clock::now()); }
-
-}  // namespace
 
 Status ReplicaOptions::Validate() const {
   if (poll < std::chrono::milliseconds(1)) {
@@ -29,11 +24,12 @@ Status ReplicaOptions::Validate() const {
   return Status::Ok();
 }
 
-Replica::Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client, Trainer& holder,
-                 std::shared_ptr<Metrics> metrics)
+Replica::Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client,
+                 ModelRegistry& models, std::shared_ptr<Metrics> metrics, WallClock clock)
     : options_(std::move(options)),
       client_(std::move(client)),
-      holder_(holder),
+      models_(models),
+      clock_(std::move(clock)),
       metrics_(std::move(metrics)) {
   status_.primary = client_->base_url();
   status_.state = "waiting";
@@ -128,7 +124,7 @@ Status Replica::Fetch(std::int64_t v) {
   }
   auto model = Model::Create(std::move(*doc));
   if (!model) return reject(model.error());
-  holder_.PublishSnapshot(*model);
+  models_.Publish(*model);
   if (snapshots_) snapshots_->Inc();
   spdlog::info("replica: serving model version {} from {} ({} bytes, ETag {})", v,
                client_->base_url(), bytes, res->etag.empty() ? "none" : res->etag);
@@ -145,15 +141,15 @@ Status Replica::SyncOnce() {
       std::lock_guard lock(mu_);
       status_.primary_version = *v;
     }
-    const auto current = holder_.Current();
+    const auto current = models_.Current();
     if (!current || current->version() != *v) result = Fetch(*v);
   }
-  const auto serving = holder_.Current();
+  const auto serving = models_.Current();
   std::lock_guard lock(mu_);
   status_.serving_version = serving ? serving->version() : 0;
   if (result.ok()) {
     status_.state = "synced";
-    status_.last_sync_at = Now();
+    status_.last_sync_at = storage::FormatRfc3339(clock_());
     status_.last_error.clear();
     status_.consecutive_failures = 0;
   } else {

@@ -2,8 +2,8 @@
 // opens no database: it polls its primary's GET /v1/model for the serving version, fetches
 // that version's immutable snapshot from GET /v1/model/versions/{v} (If-None-Match with the
 // ETag of a snapshot it already rejected, so a broken document is not downloaded again),
-// rebuilds it with ParseModelDocument + Model::Create and publishes it into the Trainer
-// the generation routes read (Trainer::PublishSnapshot).
+// rebuilds it with ParseModelDocument + Model::Create and publishes it into the
+// ModelRegistry the generation routes read.
 //
 // Failure never unpublishes: a primary that is down, slow or answering garbage, or a
 // snapshot that does not rebuild, leaves the last good model serving; it is logged at
@@ -24,8 +24,9 @@
 #include <string>
 #include <thread>
 
+#include "server/model/clock.h"
+#include "server/model/model_registry.h"
 #include "server/replica/primary_client.h"
-#include "server/trainer/trainer.h"
 #include "smiled/status.h"
 
 namespace smiled::server {
@@ -56,9 +57,9 @@ struct ReplicaStatus {
 
 class Replica {
  public:
-  // `holder` must outlive the replica; `metrics` may be null.
-  Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client, Trainer& holder,
-          std::shared_ptr<Metrics> metrics);
+  // `models` must outlive the replica; `metrics` may be null; `clock` stamps last_sync_at.
+  Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client, ModelRegistry& models,
+          std::shared_ptr<Metrics> metrics, WallClock clock = SystemClock());
   ~Replica();  // Stop()
   Replica(const Replica&) = delete;
   Replica& operator=(const Replica&) = delete;
@@ -74,7 +75,7 @@ class Replica {
   // is never removed.
   Status SyncOnce();
 
-  // The document text of version `v` from the primary (for Trainer::SetVersionSource:
+  // The document text of version `v` from the primary (the registry's VersionLoader:
   // model_version pinning of versions this replica does not hold). Errors: NotFound when
   // the primary has no such version; Unavailable otherwise.
   Result<std::string> FetchVersion(std::int64_t v) const;
@@ -90,7 +91,8 @@ class Replica {
 
   const ReplicaOptions options_;
   const std::unique_ptr<PrimaryClient> client_;
-  Trainer& holder_;
+  ModelRegistry& models_;
+  const WallClock clock_;
 
   mutable std::mutex mu_;
   std::condition_variable wake_;

@@ -69,7 +69,7 @@ HttpResponse Ready(const ReplicaRoutesContext& c) {
   } else {
     checks["primary"] = st.last_sync_at.empty() ? "not checked yet" : "in sync";
   }
-  const auto model = c.holder->Current();
+  const auto model = c.models->Current();
   if (model) {
     checks["model"] = fmt::format("serving version {}{}", model->version(),
                                   st.state == "stale" ? " (the last good model: stale)" : "");
@@ -95,7 +95,7 @@ HttpResponse Snapshot(const ReplicaRoutesContext& c, const HttpRequest& req) {
   if (ec != std::errc() || end != text.data() + text.size() || v < 1 || text[0] == '+') {
     return ValidationProblem("invalid version", {{"path.v", "must be a positive integer"}});
   }
-  auto model = c.holder->Version(v);
+  auto model = c.models->Version(v);
   if (!model) {
     if (model.error().code() == StatusCode::kNotFound) {
       return Problem(404, "Not Found", fmt::format("no model version {}", v));

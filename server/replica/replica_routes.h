@@ -8,7 +8,7 @@
 //    registry and rig-based calls, retrain, the version list) answers 421 Misdirected
 //    Request, type urn:smiled:problem:replica-read-only, naming the primary. The
 //    generation routes (GET /v1/smiles, POST /v1/solve, GET /v1/model, /v1/model/tradeoff)
-//    stay with the shared handlers, which read the model holder only.
+//    stay with the shared handlers, which read the model registry only.
 #ifndef SMILED_SERVER_REPLICA_REPLICA_ROUTES_H_
 #define SMILED_SERVER_REPLICA_REPLICA_ROUTES_H_
 
@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "server/http/http_server.h"
+#include "server/model/model_registry.h"
 #include "server/replica/replica.h"
-#include "server/trainer/trainer.h"
 
 namespace smiled::server {
 
@@ -29,7 +29,7 @@ bool ServedByReplica(const std::string& method, const std::string& path_template
 // Pointers are non-owning and outlive the server.
 struct ReplicaRoutesContext {
   Replica* replica = nullptr;
-  Trainer* holder = nullptr;
+  ModelRegistry* models = nullptr;
   std::size_t max_body_bytes = 0;  // body cap of refused body routes (so they answer 421)
 };
 

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <exception>
+#include <map>
 #include <utility>
 
 #include <fmt/format.h>
@@ -18,79 +18,60 @@ namespace smiled::server {
 namespace {
 
 using nlohmann::json;
-using Clock = std::chrono::steady_clock;
-
-std::string NowRfc3339() { return storage::FormatRfc3339(std::chrono::system_clock::now()); }
-
-// JSON numbers must be finite; NaN/inf become null.
-json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-
-json RejectionJson(const KRejection& r, const std::vector<std::string>& labels_for_k) {
-  json j = {{"k", r.k}, {"detail", r.message}};
-  switch (r.cause) {
-    case RejectionCause::kTooFewDistinctMeans:
-      j["reason"] = "too_few_faces";
-      break;
-    case RejectionCause::kTestUndefined:
-      j["reason"] = "empty_bin";
-      break;
-    case RejectionCause::kAnovaNotSignificant:
-      j["reason"] = "anova_not_significant";
-      break;
-    case RejectionCause::kAdjacentPairNotSignificant:
-      j["reason"] = "posthoc_not_significant";
-      break;
-  }
-  if (r.anova_p && std::isfinite(*r.anova_p)) j["p"] = *r.anova_p;
-  (void)labels_for_k;
-  return j;
-}
 
 json AttemptJson(const TrainingAttempt& a) {
   json rejected = json::array();
-  for (const KRejection& r : a.rejected_k) rejected.push_back(RejectionJson(r, {}));
+  for (const KRejection& r : a.rejected_k) rejected.push_back(RejectionToJson(r));
   return {{"started_at", a.started_at},
           {"finished_at", a.finished_at},
           {"duration_seconds", a.duration_seconds},
           {"trigger", a.trigger},
-          {"outcome", a.outcome},
+          {"outcome", std::string(TrainOutcomeName(a.outcome))},
           {"version", a.version > 0 ? json(a.version) : json(nullptr)},
           {"reason", a.reason.empty() ? json(nullptr) : json(a.reason)},
           {"rejected_k", rejected}};
 }
 
+constexpr TrainOutcome kOutcomes[] = {TrainOutcome::kPublished, TrainOutcome::kUnchanged,
+                                      TrainOutcome::kInsignificant, TrainOutcome::kNoData,
+                                      TrainOutcome::kFailed};
+constexpr const char* kRetrainsHelp = "Trainings by outcome";
+
 }  // namespace
 
-Status TrainerOptions::Validate() const {
-  if (Status s = suppression.Validate(); !s.ok()) return s;
-  if (Status s = rebin.Validate(); !s.ok()) return s;
-  if (Status s = pvl.Validate(); !s.ok()) return s;
-  return Status::Ok();
+bool IsDegradingOutcome(TrainOutcome outcome) {
+  return outcome != TrainOutcome::kPublished && outcome != TrainOutcome::kUnchanged;
 }
 
-Trainer::Trainer(storage::Store& store, TrainerOptions options, std::shared_ptr<Metrics> metrics)
-    : Trainer(&store, std::move(options), std::move(metrics)) {}
+ModelRegistry::VersionLoader StoreVersionLoader(storage::Store& store) {
+  return [&store](std::int64_t version) -> Result<std::string> {
+    auto record = store.GetModel(version);
+    if (!record) return Unexpected(record.error());
+    return std::move(record->json);
+  };
+}
 
-Trainer::Trainer(TrainerOptions options, std::shared_ptr<Metrics> metrics)
-    : Trainer(nullptr, std::move(options), std::move(metrics)) {}
+Status TrainerOptions::Validate() const { return model.Validate(); }
 
-Trainer::Trainer(storage::Store* store, TrainerOptions options, std::shared_ptr<Metrics> metrics)
-    : store_(store), options_(std::move(options)), metrics_(std::move(metrics)) {
+Trainer::Trainer(storage::Store& store, ModelRegistry& models, TrainerOptions options,
+                 std::shared_ptr<Metrics> metrics, WallClock clock)
+    : store_(store),
+      models_(models),
+      options_(std::move(options)),
+      metrics_(std::move(metrics)),
+      clock_(std::move(clock)) {
   if (metrics_) {
-    const char* help = "Trainings by outcome";
-    retrains_ok_ = &metrics_->GetCounter("smiled_retrains_total", help, {{"outcome", "published"}});
-    retrains_failed_ =
-        &metrics_->GetCounter("smiled_retrains_total", help, {{"outcome", "failed"}});
-    retrains_insignificant_ =
-        &metrics_->GetCounter("smiled_retrains_total", help, {{"outcome", "insignificant"}});
-    retrains_unchanged_ =
-        &metrics_->GetCounter("smiled_retrains_total", help, {{"outcome", "unchanged"}});
+    for (TrainOutcome o : kOutcomes) {  // every series exists from the start, at 0
+      metrics_->GetCounter("smiled_retrains_total", kRetrainsHelp,
+                           {{"outcome", std::string(TrainOutcomeName(o))}});
+    }
     retrain_seconds_ =
         &metrics_->GetHistogram("smiled_retrain_duration_seconds", "Wall time of a training", {},
                                 Metrics::ExponentialBuckets(0.001, 2, 16));
-    model_version_ = &metrics_->GetGauge("smiled_model_version", "Published model version");
+    degraded_ = &metrics_->GetGauge(
+        "smiled_model_degraded",
+        "1 while the last training failed or found no significant k (the previous model serves)");
   }
-  if (!store_) return;  // a replica never trains
   debouncer_ = std::make_unique<Debouncer>(options_.debounce, [this] {
     scheduled_ = false;
     Train("ingest", /*force=*/false);
@@ -103,37 +84,15 @@ void Trainer::Stop() {
   if (debouncer_) debouncer_->Stop();
 }
 
-std::shared_ptr<const Model> Trainer::Current() const { return current_.load(); }
-
-void Trainer::Publish(std::shared_ptr<const Model> model) {
-  if (model_version_) model_version_->Set(static_cast<double>(model->version()));
-  {
-    std::lock_guard lock(mu_);
-    last_published_at_ = model->created_at();
-    pinned_[model->version()] = model;
-    while (pinned_.size() > options_.pinned_cache + 1) pinned_.erase(pinned_.begin());
-  }
-  current_.store(std::move(model));
-}
-
-void Trainer::PublishSnapshot(std::shared_ptr<const Model> model) {
-  if (!model) return;
-  if (const auto current = current_.load(); current && current->version() == model->version()) {
-    return;
-  }
-  Publish(std::move(model));
-}
-
-void Trainer::SetVersionSource(VersionSource source) { source_ = std::move(source); }
+std::string Trainer::Now() const { return storage::FormatRfc3339(clock_()); }
 
 Status Trainer::RestoreLatest() {
-  if (!store_) return Status::Ok();
-  auto versions = store_->ListModels();
+  auto versions = store_.ListModels();
   if (!versions) return versions.error();
   for (auto it = versions->rbegin(); it != versions->rend(); ++it) {
-    auto model = Version(it->version);
+    auto model = models_.Version(it->version);
     if (model) {
-      Publish(*model);
+      models_.Publish(*model);
       spdlog::info("serving persisted model version {} (created {})", (*model)->version(),
                    (*model)->created_at());
       return Status::Ok();
@@ -144,46 +103,7 @@ Status Trainer::RestoreLatest() {
   return Status::Ok();
 }
 
-Result<std::shared_ptr<const Model>> Trainer::Version(std::int64_t version) {
-  {
-    std::lock_guard lock(mu_);
-    if (auto it = pinned_.find(version); it != pinned_.end()) return it->second;
-  }
-  std::string text;
-  if (store_) {
-    auto record = store_->GetModel(version);
-    if (!record) return Unexpected(record.error());
-    text = std::move(record->json);
-  } else {
-    if (!source_) {
-      return Unexpected(Status::NotFound(fmt::format("no model version {}", version)));
-    }
-    auto fetched = source_(version);
-    if (!fetched) return Unexpected(fetched.error());
-    text = std::move(*fetched);
-  }
-  auto doc = ParseModelDocument(std::move(text));
-  if (!doc) return Unexpected(doc.error());
-  auto model = Model::Create(std::move(*doc));
-  if (!model) {
-    return Unexpected(Status::DataLoss(
-        fmt::format("model version {} does not rebuild: {}", version, model.error().ToString())));
-  }
-  std::lock_guard lock(mu_);
-  pinned_[version] = *model;
-  // Keep the current version plus the most recently loaded others.
-  const auto current = current_.load();
-  while (pinned_.size() > options_.pinned_cache + 1) {
-    auto victim = pinned_.begin();
-    if (current && victim->first == current->version()) ++victim;
-    if (victim == pinned_.end()) break;
-    pinned_.erase(victim);
-  }
-  return *model;
-}
-
 void Trainer::NotifyIngest() {
-  if (!debouncer_) return;
   scheduled_ = true;
   debouncer_->Notify();
 }
@@ -195,31 +115,19 @@ TrainingAttempt Trainer::RetrainNow(const std::string& trigger, bool force) {
 TrainingStatus Trainer::status() const {
   TrainingStatus s;
   s.state = running_ ? "running" : scheduled_ ? "scheduled" : "idle";
-  const auto current = current_.load();
-  s.serving_version = current ? current->version() : 0;
+  s.serving_version = models_.CurrentVersion();
+  s.last_published_at = models_.last_published_at();
   std::lock_guard lock(mu_);
   s.last_attempt = last_attempt_;
-  s.last_published_at = last_published_at_;
   return s;
 }
 
-std::string Trainer::OptionsFingerprint() const {
-  // Everything in the options that changes the trained model: a restart with other
-  // settings retrains even though the data are the same.
-  std::string labels;
-  for (const auto& [k, names] : options_.rebin.labels) {
-    labels += std::to_string(k) + ":";
-    for (const auto& n : names) labels += n + ",";
-  }
-  return fmt::format(
-      "min={} se={} fence={:a} kmax={} alpha={:a} anova={} posthoc={} "
-      "labels={} m={} n={} t={:a} r={} rf={:a} scaling={}",
-      options_.suppression.min_responses, options_.suppression.exclude_se_outliers,
-      options_.suppression.fence_multiplier, options_.rebin.k_max, options_.rebin.alpha,
-      AnovaMethodName(options_.rebin.anova), PosthocMethodName(options_.rebin.posthoc), labels,
-      options_.pvl.m, options_.pvl.n, options_.pvl.t,
-      options_.pvl.r ? fmt::format("{:a}", *options_.pvl.r) : "auto", options_.pvl.r_auto_factor,
-      ScalingMethodName(options_.scaling));
+std::optional<std::string> Trainer::degraded() const {
+  std::lock_guard lock(mu_);
+  if (!last_attempt_ || !IsDegradingOutcome(last_attempt_->outcome)) return std::nullopt;
+  return fmt::format("the last training ({}, {}) was {}: {}", last_attempt_->trigger,
+                     last_attempt_->finished_at, TrainOutcomeName(last_attempt_->outcome),
+                     last_attempt_->reason);
 }
 
 Result<std::vector<FaceState>> Trainer::FaceStates(
@@ -231,10 +139,10 @@ Result<std::vector<FaceState>> Trainer::FaceStates(
     if (!agg) return Unexpected(agg.error());
     aggregates.push_back({f.face.id, *agg});
   }
-  auto verdicts = Suppress(aggregates, options_.suppression);
+  auto verdicts = Suppress(aggregates, options_.model.suppression);
   if (!verdicts) return Unexpected(verdicts.error());
   std::map<std::string, std::string> bin_of;
-  if (const auto model = current_.load()) {
+  if (const auto model = models_.Current()) {
     for (const ModelFace& f : model->document().faces) {
       bin_of[f.id] = model->labels()[static_cast<std::size_t>(f.bin)];
     }
@@ -250,246 +158,99 @@ Result<std::vector<FaceState>> Trainer::FaceStates(
   return out;
 }
 
+ModelVersion Trainer::TrainAndPersist(bool force) {
+  ModelVersion failed;
+  auto snapshot = store_.ReadTrainingSnapshot();
+  if (!snapshot) {
+    failed.reason = snapshot.error().ToString();
+    return failed;
+  }
+  ModelStamp stamp;
+  stamp.fingerprint = ModelFingerprint(*snapshot, options_.model);
+  if (const auto previous = models_.Current();
+      !force && previous && previous->fingerprint() == stamp.fingerprint) {
+    ModelVersion unchanged;
+    unchanged.outcome = TrainOutcome::kUnchanged;
+    return unchanged;
+  }
+  auto latest = store_.LatestModel();
+  if (!latest) {
+    failed.reason = latest.error().ToString();
+    return failed;
+  }
+  stamp.version = *latest ? (*latest)->version + 1 : 1;
+  stamp.created_at = Now();
+  ModelVersion trained = TrainModel(*snapshot, options_.model, stamp);
+  if (trained.outcome != TrainOutcome::kPublished) return trained;
+
+  storage::ModelRecord record;
+  record.version = trained.model->version();
+  record.created_at = trained.model->created_at();
+  record.fingerprint = trained.model->fingerprint();
+  record.json = trained.model->json();
+  if (auto saved = store_.SaveModel(std::move(record)); !saved) {
+    failed.reason = saved.error().ToString();
+    failed.rejected_k = std::move(trained.rejected_k);
+    return failed;
+  }
+  models_.Publish(trained.model);
+  return trained;
+}
+
 TrainingAttempt Trainer::Train(const std::string& trigger, bool force) {
   std::lock_guard train_lock(train_mu_);
   running_ = true;
-  const auto t0 = Clock::now();
+  const auto t0 = clock_();
   TrainingAttempt attempt;
-  attempt.started_at = NowRfc3339();
+  attempt.started_at = storage::FormatRfc3339(t0);
   attempt.trigger = trigger;
-  const auto previous = current_.load();
-  attempt.version = previous ? previous->version() : 0;
-
-  auto finish = [&](std::string outcome, std::string reason) {
-    attempt.outcome = std::move(outcome);
-    attempt.reason = std::move(reason);
-    attempt.finished_at = NowRfc3339();
-    attempt.duration_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    if (retrain_seconds_) retrain_seconds_->Observe(attempt.duration_seconds);
-    Counter* c = attempt.outcome == "published"       ? retrains_ok_
-                 : attempt.outcome == "unchanged"     ? retrains_unchanged_
-                 : attempt.outcome == "insignificant" ? retrains_insignificant_
-                                                      : retrains_failed_;
-    if (c) c->Inc();
-    if (attempt.outcome == "failed") {
-      spdlog::error("training ({}) failed: {}", trigger, attempt.reason);
-    } else if (attempt.outcome == "insignificant") {
-      spdlog::warn("training ({}) published nothing: {}", trigger, attempt.reason);
-    } else {
-      spdlog::info("training ({}): {} version {} in {:.3f} s", trigger, attempt.outcome,
-                   attempt.version, attempt.duration_seconds);
-    }
-    {
-      std::lock_guard lock(mu_);
-      last_attempt_ = attempt;
-    }
-    running_ = false;
-    return attempt;
-  };
-
-  if (!store_)
-    return finish("failed", "this instance is a replica: it has no database to train on");
+  ModelVersion result;
   try {
-    auto snapshot = store_->ReadTrainingSnapshot();
-    if (!snapshot) return finish("failed", snapshot.error().ToString());
-    const std::string fingerprint =
-        fmt::format("{}|{}", snapshot->fingerprint, StableHash(OptionsFingerprint()));
-    if (!force && previous && previous->fingerprint() == fingerprint) {
-      return finish("unchanged", "");
-    }
-
-    // DESIGN §3: aggregates → pending / excluded / used.
-    std::vector<FaceAggregate> aggregates;
-    aggregates.reserve(snapshot->faces.size());
-    for (const auto& f : snapshot->faces) {
-      auto agg = f.aggregate.ToAggregate();
-      if (!agg) return finish("failed", "face " + f.face.id + ": " + agg.error().ToString());
-      aggregates.push_back({f.face.id, *agg});
-    }
-    auto verdicts = Suppress(aggregates, options_.suppression);
-    if (!verdicts) return finish("failed", verdicts.error().ToString());
-    if (snapshot->faces.empty()) return finish("insignificant", "no faces are stored yet");
-
-    // The scaling is fitted to the whole stimulus set (its bounding box), DESIGN §2.
-    Eigen::MatrixXd stimuli(static_cast<Eigen::Index>(snapshot->faces.size()), 3);
-    for (std::size_t i = 0; i < snapshot->faces.size(); ++i) {
-      const auto& f = snapshot->faces[i].face.features;
-      const auto row = static_cast<Eigen::Index>(i);
-      stimuli(row, 0) = f.lip_corner_angle;
-      stimuli(row, 1) = f.lip_corner_extension;
-      stimuli(row, 2) = f.dental_show;
-    }
-    auto scaling = Scaling::Fit(options_.scaling, stimuli);
-    if (!scaling) return finish("failed", scaling.error().ToString());
-
-    std::vector<FaceMean> means;
-    std::map<std::string, std::size_t> row_of;
-    for (std::size_t i = 0; i < verdicts->faces.size(); ++i) {
-      if (verdicts->faces[i].status != FaceStatus::kUsed) continue;
-      means.push_back({verdicts->faces[i].id, verdicts->faces[i].mean});
-      row_of[verdicts->faces[i].id] = i;
-    }
-    auto rebin = Rebin(means, options_.rebin);
-    if (!rebin) return finish("failed", rebin.error().ToString());
-    attempt.rejected_k = rebin->rejected;
-    if (rebin->k == 0) {
-      return finish("insignificant",
-                    fmt::format("no k in [2, {}] is significant at alpha={}: {}",
-                                options_.rebin.k_max, options_.rebin.alpha, rebin->reason));
-    }
-
-    // The model document (DESIGN §6 GET /v1/model).
-    ModelDocument doc;
-    auto latest = store_->LatestModel();
-    if (!latest) return finish("failed", latest.error().ToString());
-    doc.version = *latest ? (*latest)->version + 1 : 1;
-    doc.created_at = NowRfc3339();
-    doc.fingerprint = fingerprint;
-    doc.scaling = *scaling;
-    doc.pvl_defaults = options_.pvl;
-    json bins = json::array();
-    for (const Bin& b : rebin->bins) {
-      doc.labels.push_back(b.label);
-      bins.push_back({{"index", b.index},
-                      {"label", b.label},
-                      {"lower", b.lower},
-                      {"upper", b.upper},
-                      {"mean", b.mean},
-                      {"faces", b.face_ids}});
-      for (const std::string& id : b.face_ids) {
-        const auto& f = snapshot->faces[row_of.at(id)];
-        ModelFace mf;
-        mf.id = id;
-        mf.features[0] = f.face.features.lip_corner_angle;
-        mf.features[1] = f.face.features.lip_corner_extension;
-        mf.features[2] = f.face.features.dental_show;
-        mf.mean = verdicts->faces[row_of.at(id)].mean;
-        mf.bin = static_cast<int>(b.index);
-        doc.faces.push_back(std::move(mf));
-      }
-    }
-    std::sort(doc.faces.begin(), doc.faces.end(),
-              [](const ModelFace& a, const ModelFace& b) { return a.id < b.id; });
-
-    // PVL reports per level (the classifiers are rebuilt identically by Model::Create).
-    PvlDataset dataset;
-    dataset.features.resize(static_cast<Eigen::Index>(doc.faces.size()), 3);
-    for (std::size_t i = 0; i < doc.faces.size(); ++i) {
-      dataset.ids.push_back(doc.faces[i].id);
-      dataset.labels.push_back(doc.faces[i].bin);
-      for (int j = 0; j < 3; ++j) {
-        dataset.features(static_cast<Eigen::Index>(i), j) = doc.faces[i].features[j];
-      }
-    }
-    dataset.num_levels = static_cast<int>(doc.labels.size());
-    dataset.scaling = *scaling;
-    auto data = PvlData::Create(std::move(dataset));
-    if (!data) return finish("failed", data.error().ToString());
-    json levels = json::object();
-    PvlParams defaults;
-    for (int level = 0; level < data->num_levels(); ++level) {
-      auto classifier = PvlClassifier::Train(*data, level, options_.pvl);
-      if (!classifier) return finish("failed", classifier.error().ToString());
-      const PvlLevelReport& r = classifier->report();
-      defaults = classifier->params();
-      json margins = json::array();
-      for (double m : r.margins) margins.push_back(Number(m));
-      levels[doc.labels[static_cast<std::size_t>(level)]] = {{"index", level},
-                                                             {"positives", r.positives},
-                                                             {"kept", r.kept},
-                                                             {"margins", margins},
-                                                             {"negatives", r.negatives}};
-    }
-
-    json excluded = json::array();
-    for (const FaceVerdict& v : verdicts->faces) {
-      if (v.status != FaceStatus::kExcluded) continue;
-      json e = {{"id", v.id}, {"reason", std::string(SuppressionReasonName(v.reason))}};
-      if (v.se) e["se"] = *v.se;
-      excluded.push_back(std::move(e));
-    }
-    json pairs = json::array();
-    for (const BinPair& p : rebin->pairs) {
-      pairs.push_back({{"a", p.a},
-                       {"b", p.b},
-                       {"diff", -p.comparison.diff},  // mean(b) - mean(a), a below b
-                       {"q", p.comparison.q},
-                       {"p_adj", p.comparison.p_adj},
-                       {"significant", p.comparison.significant},
-                       {"adjacent", p.comparison.b == p.comparison.a + 1}});
-    }
-    const AnovaTable& anova = *rebin->anova;
-    json training_set = json::array();
-    for (const ModelFace& f : doc.faces) {
-      training_set.push_back({{"id", f.id},
-                              {"bin", f.bin},
-                              {"mean", f.mean},
-                              {"features", FeaturesToJson(f.features)}});
-    }
-    json rejected = json::array();
-    for (const KRejection& r : rebin->rejected) rejected.push_back(RejectionJson(r, {}));
-    json document = {
-        {"version", doc.version},
-        {"created_at", doc.created_at},
-        {"fingerprint", doc.fingerprint},
-        {"k", rebin->k},
-        {"k_max", options_.rebin.k_max},
-        {"alpha", options_.rebin.alpha},
-        {"min_responses", options_.suppression.min_responses},
-        {"data",
-         {{"faces", snapshot->faces.size()},
-          {"used", verdicts->used},
-          {"pending", verdicts->pending},
-          {"excluded", verdicts->excluded},
-          {"responses", snapshot->responses}}},
-        {"scaling", ScalingToJson(*scaling)},
-        {"bins", bins},
-        {"anova",
-         {{"method", std::string(AnovaMethodName(anova.method))},
-          {"ss_between", anova.ss_between},
-          {"ss_within", anova.ss_within},
-          {"df_between", anova.df_between},
-          {"df_within", anova.df_within},
-          {"ms_between", anova.ms_between},
-          {"ms_within", anova.ms_within},
-          {"f", Number(anova.f)},
-          {"p", anova.p}}},
-        {"posthoc",
-         {{"method", std::string(PosthocMethodName(options_.rebin.posthoc))},
-          {"alpha", options_.rebin.alpha},
-          {"pairs", pairs}}},
-        {"rejected_k", rejected},
-        {"excluded", excluded},
-        {"pvl",
-         {{"defaults",
-           {{"m", defaults.m},
-            {"r", defaults.r},
-            {"r_rule", options_.pvl.r ? "fixed" : "auto"},
-            {"r_auto_factor", options_.pvl.r_auto_factor},
-            {"n", defaults.n},
-            {"t", defaults.t}}},
-          {"levels", levels}}},
-        {"training_set", training_set},
-    };
-    doc.json = document.dump();
-
-    auto model = Model::Create(std::move(doc));
-    if (!model) return finish("failed", model.error().ToString());
-    storage::ModelRecord record;
-    record.version = (*model)->version();
-    record.created_at = (*model)->created_at();
-    record.fingerprint = (*model)->fingerprint();
-    record.json = (*model)->json();
-    auto saved = store_->SaveModel(std::move(record));
-    if (!saved) return finish("failed", saved.error().ToString());
-    Publish(*model);
-    attempt.version = (*model)->version();
-    return finish("published", "");
+    result = TrainAndPersist(force);
   } catch (const std::exception& e) {
-    // Core and storage report errors as Status; this is a last line of defence (e.g.
-    // bad_alloc) so the trainer thread never dies.
-    return finish("failed", std::string("internal error: ") + e.what());
+    // TrainModel catches its own; this covers the store and publishing (e.g. bad_alloc),
+    // so that neither the debouncer's thread nor a request thread ever sees an exception.
+    result = ModelVersion{};
+    result.reason = std::string("internal error: ") + e.what();
+  } catch (...) {
+    result = ModelVersion{};
+    result.reason = "internal error: unknown exception";
   }
+  const auto t1 = clock_();
+  attempt.finished_at = storage::FormatRfc3339(t1);
+  Record(attempt, std::move(result), std::max(0.0, std::chrono::duration<double>(t1 - t0).count()));
+  running_ = false;
+  return attempt;
+}
+
+void Trainer::Record(TrainingAttempt& attempt, ModelVersion result, double duration_seconds) {
+  attempt.outcome = result.outcome;
+  attempt.reason = std::move(result.reason);
+  attempt.rejected_k = std::move(result.rejected_k);
+  attempt.duration_seconds = duration_seconds;
+  attempt.version = result.model ? result.model->version() : models_.CurrentVersion();
+  const std::string_view name = TrainOutcomeName(attempt.outcome);
+  if (metrics_) {
+    metrics_->GetCounter("smiled_retrains_total", kRetrainsHelp, {{"outcome", std::string(name)}})
+        .Inc();
+  }
+  if (retrain_seconds_) retrain_seconds_->Observe(duration_seconds);
+  const bool degraded = IsDegradingOutcome(attempt.outcome);
+  if (degraded_) degraded_->Set(degraded ? 1.0 : 0.0);
+  const std::string serving = attempt.version > 0
+                                  ? fmt::format("still serving version {}", attempt.version)
+                                  : std::string("no model to serve");
+  if (attempt.outcome == TrainOutcome::kFailed) {
+    spdlog::error("training ({}) failed: {}; {}", attempt.trigger, attempt.reason, serving);
+  } else if (degraded) {
+    spdlog::warn("training ({}) published nothing ({}): {}; {}", attempt.trigger, name,
+                 attempt.reason, serving);
+  } else {
+    spdlog::info("training ({}): {} version {} in {:.3f} s", attempt.trigger, name, attempt.version,
+                 duration_seconds);
+  }
+  std::lock_guard lock(mu_);
+  last_attempt_ = attempt;
 }
 
 json TrainingStatusToJson(const TrainingStatus& s) {

@@ -348,3 +348,39 @@ TEST_CASE("pvl: hold-one-out copy drops exactly one face", "[pvl]") {
   CHECK(fold.scaled_point(5)[2] == data->scaled_point(6)[2]);
   CHECK(fold.domain_upper() == data->domain_upper());
 }
+
+// Regression (issue 14): under scaling none, a face with lip_corner_extension 1e155 puts
+// squared distances beyond DBL_MAX; the k-d tree's k-nearest search then found nothing and
+// r = auto / the margins read the back() of an empty vector (SIGSEGV). Every finite input
+// must train (or fail with a Status), and the nearest neighbours stay those of a full scan.
+TEST_CASE("pvl: squared distances that overflow still find the k nearest", "[pvl]") {
+  std::vector<std::vector<double>> pts = {
+      {0.0, 0.0, 0.0}, {0.0, 0.1, 0.0}, {0.0, 0.2, 0.1}, {0.0, 0.3, 0.0},   {0.0, 0.4, 0.2},
+      {0.0, 0.5, 0.0}, {0.0, 0.6, 0.1}, {0.0, 0.7, 0.0}, {0.0, 1e155, 0.0}, {0.0, 1e300, 1e300}};
+  const std::vector<int> labels = {0, 0, 0, 0, 0, 1, 1, 1, 1, 1};
+  auto data = PvlData::Create(FromScaled(pts, labels, 2));
+  REQUIRE(data);
+  PvlOptions o;  // r = auto, n = 6
+  o.n = 3;
+  for (int level = 0; level < 2; ++level) {
+    auto clf = PvlClassifier::Train(*data, level, o);
+    REQUIRE(clf);
+    CHECK(std::isfinite(clf->params().r));
+    CHECK(clf->report().margins.size() == 5);
+    const Oracle oracle(*data, level, o.m, clf->params().r, o.n, o.t);
+    for (int i = 0; i < data->size(); ++i) {
+      CHECK(clf->Predict(data->scaled_point(i)) == oracle.Predict(data->scaled_point(i)).positive);
+    }
+  }
+  // Only far faces: every distance overflows, r = auto is not finite -> a Status, no crash.
+  auto far = PvlData::Create(FromScaled({{0.0}, {1e300}, {-1e300}}, {0, 1, 0}, 2));
+  REQUIRE(far);
+  PvlOptions one;
+  one.n = 1;
+  auto clf = PvlClassifier::Train(*far, 0, one);
+  if (!clf) CHECK(clf.error().field() == "r");
+  one.r = 1.0;
+  auto fixed = PvlClassifier::Train(*far, 0, one);
+  REQUIRE(fixed);
+  CHECK(std::isinf(fixed->report().margins[0]));
+}

@@ -312,3 +312,38 @@ TEST_CASE("sampler: options are validated", "[sampler]") {
   CHECK(none.termination == SampleTermination::kCompleted);
   CHECK(none.points.rows() == 0);
 }
+
+// Regression (issue 14): a face at 1e155 in unscaled facial space (the server's
+// `--scaling none` with an extreme lip_corner_extension) must build a cover and sample, or
+// fail with a Status; it crashed the process before.
+TEST_CASE("sampler: a far face in unscaled space builds and samples", "[sampler]") {
+  PvlDataset ds;
+  ds.features.resize(10, 3);
+  for (int i = 0; i < 10; ++i) {
+    ds.features.row(i) << 0.0, 0.34 + 0.02 * i, 0.01 * (i % 3);
+    ds.ids.push_back("f" + std::to_string(i));
+    ds.labels.push_back(i < 5 ? 0 : 1);
+  }
+  ds.features(9, 1) = 1e155;
+  ds.num_levels = 2;
+  ds.scaling = *Scaling::Fit(ScalingMethod::kNone, ds.features);
+  auto data = PvlData::Create(ds);
+  REQUIRE(data);
+  PvlOptions o;
+  o.n = 3;
+  for (int level = 0; level < 2; ++level) {
+    auto clf = PvlClassifier::Train(*data, level, o);
+    REQUIRE(clf);
+    auto cover = PvlCover::Build(*clf);
+    if (!cover) continue;  // a Status is an acceptable answer; a crash is not
+    SampleOptions so;
+    so.count = 5;
+    so.seed = 7;
+    so.max_attempts = 100000;
+    auto sampled = SampleExact(*cover, so);
+    if (sampled && sampled->termination == SampleTermination::kCompleted) {
+      CHECK(sampled->points.rows() == 5);
+      CHECK(sampled->points.allFinite());
+    }
+  }
+}

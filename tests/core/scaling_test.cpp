@@ -83,3 +83,14 @@ TEST_CASE("scaling: degenerate axis and errors", "[scaling]") {
   CHECK_FALSE(Scaling::FromParameters(ScalingMethod::kZScore, lo, lo));  // no mean/sd
   CHECK_FALSE(smiled::ParseScalingMethod("robust"));
 }
+
+// Regression (issue 14): a range wider than DBL_MAX scaled every point to NaN.
+TEST_CASE("scaling: a range whose width overflows is refused", "[scaling]") {
+  Eigen::MatrixXd pts(2, 1);
+  pts << -1e308, 1e308;
+  auto s = Scaling::Fit(ScalingMethod::kMinMax, pts);
+  REQUIRE_FALSE(s);
+  CHECK(s.error().field() == "scaling.upper");
+  pts << 0.0, 1e155;  // wide, but the width is finite
+  CHECK(Scaling::Fit(ScalingMethod::kNone, pts));
+}

@@ -5,6 +5,7 @@
 #   fuzz_api_rigs    POST /v1/solve, POST /v1/rigs json + glb (handlers, real store)
 #   fuzz_compact_rig smiled::ParseCompactRig (+ write/reparse round trip)
 #   fuzz_glb         smiled::LoadGltfRig, smiled::ReadGltfPrimitive
+#   fuzz_train       server TrainModel and core PVL on arbitrary faces and ratings
 # Seeds: corpus/<target without fuzz_>/ (regenerate with make_seeds.py). CTest: fuzz.<target>
 # runs SMILED_FUZZ_SECONDS over a scratch copy of the corpus; any crash fails it and leaves
 # the input under ${CMAKE_BINARY_DIR}/fuzz-artifacts/.
@@ -54,6 +55,7 @@ smiled_add_fuzzer(fuzz_glb smiled_core)
 if(TARGET smiled_server_lib)
   smiled_add_fuzzer(fuzz_api_ingest smiled_server_lib)
   smiled_add_fuzzer(fuzz_api_rigs smiled_server_lib)
+  smiled_add_fuzzer(fuzz_train smiled_server_lib)
   foreach(t fuzz_api_ingest fuzz_api_rigs)
     target_include_directories(${t} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
   endforeach()

@@ -33,6 +33,7 @@ namespace smiled::fuzz {
 struct ApiEnv {
   server::ServeConfig config;
   std::unique_ptr<server::storage::Store> store;
+  std::unique_ptr<server::ModelRegistry> models;
   std::unique_ptr<server::Trainer> trainer;
   std::unique_ptr<server::RigCache> rigs;
   std::shared_ptr<server::Metrics> metrics = std::make_shared<server::Metrics>();
@@ -72,10 +73,12 @@ inline ApiEnv& Env() {
     server::TrainerOptions to;
     to.debounce.quiet = std::chrono::hours(24);
     to.debounce.max_staleness = std::chrono::hours(48);
-    e->trainer = std::make_unique<server::Trainer>(*e->store, to, e->metrics);
+    e->models = std::make_unique<server::ModelRegistry>(
+        server::ModelRegistryOptions{}, server::StoreVersionLoader(*e->store), e->metrics);
+    e->trainer = std::make_unique<server::Trainer>(*e->store, *e->models, to, e->metrics);
     e->rigs = std::make_unique<server::RigCache>(*e->store, e->metrics);
-    e->context =
-        server::ApiContext{&e->config, e->store.get(), e->trainer.get(), e->rigs.get(), e->metrics};
+    e->context = server::ApiContext{&e->config,       e->store.get(), e->models.get(),
+                                    e->trainer.get(), e->rigs.get(),  e->metrics};
     // Remove the scratch files at exit; the process is going away anyway.
     static const std::string cleanup = tmpl;
     std::atexit([] {

@@ -313,4 +313,76 @@ else
   log "  (mount -t tmpfs not permitted here: full-disk case skipped)"
 fi
 
+
+# ---- an extreme face (issue 14) ------------------------------------------------------
+# Under --scaling none, a face with lip_corner_extension >= 1e155 was accepted and the
+# next training died with SIGSEGV, and so did every restart (exit 139). The parser now
+# refuses it; one stored past the parser (inserted with sqlite3, as a database from before
+# the bounds would hold it) fails the training, which is reported, and never the process.
+log "an extreme face: refused, and a stored one cannot crash training or start-up"
+EXTREME='{"features": {"lip_corner_angle": 0, "lip_corner_extension": 1e155, "dental_show": 0}}'
+insert_extreme() {  # insert_extreme DB ID
+  sqlite3 "$1" "INSERT INTO faces (id, label, lip_corner_angle, lip_corner_extension,
+    dental_show, created_at, updated_at) VALUES ('$2', 'extreme', 0, 1e155, 0,
+    '2026-12-18T00:00:00.000Z', '2026-12-18T00:00:00.000Z');
+    INSERT INTO face_aggregates (face_id) VALUES ('$2');"
+}
+DB="$WORK/extreme.db" start_server --demo --scaling none
+call PUT /v1/faces/extreme1 "${JSON[@]}" --data "$EXTREME"
+expect_problem 422 "extreme face: PUT"
+check "extreme face: the problem names the field" \
+  test "$(jqb '[.errors[]?.field] | index("features.lip_corner_extension") != null')" = true
+call PUT /v1/faces/extreme2 "${JSON[@]}" \
+  --data '{"features": {"lip_corner_angle": 91, "lip_corner_extension": 0.4, "dental_show": 0}}'
+expect_problem 422 "angle beyond 90 degrees: PUT"
+call GET /v1/faces/extreme1
+expect_status 404 "extreme face: not stored"
+call GET /readyz
+expect_status 200 "extreme face: still ready"
+check "extreme face: ready, not degraded" test "$(jqb .status)" = ready
+good_version=$(jqb .model_version)
+stop_server
+check "extreme face: stopped cleanly" bash -c 'tail -n 5 "$1" | grep -q "stopped cleanly"' _ "$WORK/server.log"
+
+# Stored past the parser: the start-up catch-up training fails; the last good model serves.
+insert_extreme "$WORK/extreme.db" extreme-db
+DB="$WORK/extreme.db" start_server --scaling none
+for _ in $(seq 1 100); do
+  call GET /readyz
+  [[ $(jqb .status) == degraded ]] && break
+  sleep 0.1
+done
+expect_status 200 "stored extreme face: readyz"
+check "stored extreme face: readyz says degraded" test "$(jqb .status)" = degraded
+check "stored extreme face: the reason names the face ($(jqb .reason))" \
+  bash -c 'grep -q "extreme-db" <<<"$1"' _ "$(jqb .reason)"
+check "stored extreme face: the last good model serves" test "$(jqb .model_version)" = "$good_version"
+call GET "/v1/smiles?level=0&count=3&seed=1"
+expect_status 200 "stored extreme face: generation from the last good model"
+call POST /v1/model/retrain
+expect_problem 503 "stored extreme face: a manual retrain fails"
+check "stored extreme face: outcome failed" test "$(jqb .training.last_attempt.outcome)" = failed
+call GET /metrics
+check "stored extreme face: smiled_model_degraded 1" grep -q '^smiled_model_degraded 1' <<<"$BODY"
+check "stored extreme face: failed trainings counted" \
+  grep -qE '^smiled_retrains_total\{outcome="failed"\} [1-9]' <<<"$BODY"
+check "stored extreme face: server alive" kill -0 "$SERVER_PID"
+stop_server
+check "stored extreme face: stopped cleanly" \
+  bash -c 'tail -n 5 "$1" | grep -q "stopped cleanly"' _ "$WORK/server.log"
+
+# No model persisted yet: the start-up training itself fails, and the server still starts.
+"$SMILED_BIN" migrate --db "$WORK/extreme2.db" >/dev/null
+insert_extreme "$WORK/extreme2.db" extreme-only
+DB="$WORK/extreme2.db" start_server --scaling none
+call GET /healthz
+expect_status 200 "start-up training fails: healthz"
+call GET /readyz
+expect_problem 503 "start-up training fails: not ready (no model)"
+check "start-up training fails: readyz says why" \
+  bash -c 'grep -q "extreme-only" <<<"$1"' _ "$(jqb .checks.model)"
+stop_server
+check "start-up training fails: stopped cleanly" \
+  bash -c 'tail -n 5 "$1" | grep -q "stopped cleanly"' _ "$WORK/server.log"
+
 finish

@@ -54,10 +54,12 @@ struct Primary {
     auto survey = simulate::Simulate();
     REQUIRE(survey);
     REQUIRE(simulate::SeedIfEmpty(*store, *survey));
-    trainer = std::make_unique<Trainer>(*store, TrainerOptions{}, metrics);
-    REQUIRE(trainer->RetrainNow("startup").outcome == "published");
-    RegisterAllRoutes(http.server,
-                      ApiContext{&config, store.get(), trainer.get(), nullptr, metrics});
+    models = std::make_unique<ModelRegistry>(ModelRegistryOptions{}, StoreVersionLoader(*store),
+                                             metrics);
+    trainer = std::make_unique<Trainer>(*store, *models, TrainerOptions{}, metrics);
+    REQUIRE(trainer->RetrainNow("startup").outcome == TrainOutcome::kPublished);
+    RegisterAllRoutes(http.server, ApiContext{&config, store.get(), models.get(), trainer.get(),
+                                              nullptr, metrics});
     http.Start();
   }
   ~Primary() {
@@ -69,11 +71,12 @@ struct Primary {
   ServeConfig config;
   std::shared_ptr<Metrics> metrics = std::make_shared<Metrics>();
   std::unique_ptr<storage::Store> store;
+  std::unique_ptr<ModelRegistry> models;
   std::unique_ptr<Trainer> trainer;
   Running http;
 };
 
-std::unique_ptr<Replica> MakeReplica(const std::string& url, Trainer& holder) {
+std::unique_ptr<Replica> MakeReplica(const std::string& url, ModelRegistry& holder) {
   ReplicaOptions o;
   o.primary.base_url = url;
   o.primary.timeout = std::chrono::milliseconds(2000);
@@ -111,17 +114,18 @@ TEST_CASE("replica: which routes a replica serves", "[replica]") {
 
 TEST_CASE("replica: syncs from a primary, follows it, survives its death", "[replica]") {
   auto primary = std::make_unique<Primary>();
-  Trainer holder(TrainerOptions{}, std::make_shared<Metrics>());
-  CHECK(holder.RetrainNow("manual").outcome == "failed");  // no database: never trains
-  auto replica = MakeReplica(primary->http.url(), holder);
-  holder.SetVersionSource([&](std::int64_t v) { return replica->FetchVersion(v); });
+  std::unique_ptr<Replica> replica;
+  ModelRegistry holder(
+      ModelRegistryOptions{}, [&](std::int64_t v) { return replica->FetchVersion(v); },
+      std::make_shared<Metrics>());
+  replica = MakeReplica(primary->http.url(), holder);
   CHECK(replica->status().state == "waiting");
   REQUIRE(!holder.Current());
 
   const smiled::Status first = replica->SyncOnce();
   REQUIRE(first.ok());
   const auto served = holder.Current();
-  const auto original = primary->trainer->Current();
+  const auto original = primary->models->Current();
   REQUIRE(served);
   CHECK(served->version() == original->version());
   CHECK(served->json() == original->json());
@@ -144,7 +148,7 @@ TEST_CASE("replica: syncs from a primary, follows it, survives its death", "[rep
   REQUIRE(more);
   REQUIRE(primary->store->InsertResponses(more->responses));
   const TrainingAttempt next = primary->trainer->RetrainNow("manual");
-  REQUIRE(next.outcome == "published");
+  REQUIRE(next.outcome == TrainOutcome::kPublished);
   REQUIRE(replica->SyncOnce().ok());
   CHECK(holder.Current()->version() == next.version);
   // The old version stays reachable (pinned cache), as on the primary.
@@ -184,7 +188,7 @@ TEST_CASE("replica: a broken snapshot is rejected once and not downloaded again"
   });
   fake.Start();
 
-  Trainer holder(TrainerOptions{}, std::make_shared<Metrics>());
+  ModelRegistry holder(ModelRegistryOptions{}, nullptr, std::make_shared<Metrics>());
   auto replica = MakeReplica(fake.url(), holder);
   const smiled::Status s1 = replica->SyncOnce();
   CHECK(s1.code() == smiled::StatusCode::kDataLoss);
@@ -201,14 +205,14 @@ TEST_CASE("replica: a broken snapshot is rejected once and not downloaded again"
 
 TEST_CASE("replica: the poll thread publishes and stops promptly", "[replica]") {
   Primary primary;
-  Trainer holder(TrainerOptions{}, std::make_shared<Metrics>());
+  ModelRegistry holder(ModelRegistryOptions{}, nullptr, std::make_shared<Metrics>());
   auto replica = MakeReplica(primary.http.url(), holder);
   replica->Start();
   for (int i = 0; i < 100 && !holder.Current(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   REQUIRE(holder.Current());
-  CHECK(holder.Current()->version() == primary.trainer->Current()->version());
+  CHECK(holder.Current()->version() == primary.models->Current()->version());
   const auto t0 = std::chrono::steady_clock::now();
   replica->Stop();
   CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(1));

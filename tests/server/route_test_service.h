@@ -64,10 +64,14 @@ class RouteTestService {
     REQUIRE(survey);
     REQUIRE(server::simulate::SeedIfEmpty(*store_, *survey));
     metrics_ = std::make_shared<server::Metrics>();
-    trainer_ = std::make_unique<server::Trainer>(*store_, server::TrainerOptions{}, metrics_);
-    REQUIRE(trainer_->RetrainNow("startup").outcome == "published");
+    models_ = std::make_unique<server::ModelRegistry>(
+        server::ModelRegistryOptions{}, server::StoreVersionLoader(*store_), metrics_);
+    trainer_ =
+        std::make_unique<server::Trainer>(*store_, *models_, server::TrainerOptions{}, metrics_);
+    REQUIRE(trainer_->RetrainNow("startup").outcome == server::TrainOutcome::kPublished);
     rigs_ = std::make_unique<server::RigCache>(*store_, metrics_);
-    context_ = server::ApiContext{&config_, store_.get(), trainer_.get(), rigs_.get(), metrics_};
+    context_ = server::ApiContext{&config_,       store_.get(), models_.get(),
+                                  trainer_.get(), rigs_.get(),  metrics_};
     server::HttpServerOptions h;
     h.threads = 4;
     h.access_log = false;
@@ -99,6 +103,7 @@ class RouteTestService {
   }
   server::storage::Store& store() { return *store_; }
   server::Trainer& trainer() { return *trainer_; }
+  server::ModelRegistry& models() { return *models_; }
   server::RigCache& rigs() { return *rigs_; }
   server::Metrics& metrics() { return *metrics_; }
 
@@ -108,6 +113,7 @@ class RouteTestService {
   server::ServeConfig config_;
   std::unique_ptr<server::storage::Store> store_;
   std::shared_ptr<server::Metrics> metrics_;
+  std::unique_ptr<server::ModelRegistry> models_;
   std::unique_ptr<server::Trainer> trainer_;
   std::unique_ptr<server::RigCache> rigs_;
   server::ApiContext context_;

@@ -1,0 +1,204 @@
+#include "server/model/train_model.h"
+
+#include <algorithm>
+#include <exception>
+#include <map>
+#include <utility>
+
+#include <fmt/format.h>
+
+#include "server/model/model_json.h"
+
+namespace smiled::server {
+namespace {
+
+ModelVersion Failed(std::string reason) {
+  ModelVersion out;
+  out.outcome = TrainOutcome::kFailed;
+  out.reason = std::move(reason);
+  return out;
+}
+
+// DESIGN §3: aggregates → pending / excluded / used, in snapshot order.
+Result<SuppressionResult> SuppressFaces(const storage::TrainingSnapshot& snapshot,
+                                        const SuppressionOptions& options) {
+  std::vector<FaceAggregate> aggregates;
+  aggregates.reserve(snapshot.faces.size());
+  for (const auto& f : snapshot.faces) {
+    auto agg = f.aggregate.ToAggregate();
+    if (!agg) {
+      return Unexpected(
+          Status(agg.error().code(), "face " + f.face.id + ": " + agg.error().message()));
+    }
+    aggregates.push_back({f.face.id, *agg});
+  }
+  return Suppress(aggregates, options);
+}
+
+// The scaling is fitted to the whole stimulus set (its bounding box), DESIGN §2. Every
+// face must lie in kFeatureBounds: the parser refuses others, so one here was stored by
+// other means, and is reported rather than trained on.
+Result<Scaling> FitScaling(const storage::TrainingSnapshot& snapshot, ScalingMethod method) {
+  Eigen::MatrixXd stimuli(static_cast<Eigen::Index>(snapshot.faces.size()), 3);
+  for (std::size_t i = 0; i < snapshot.faces.size(); ++i) {
+    const auto f = FeaturesOf(snapshot.faces[i].face);
+    if (Status s = CheckFeatureBounds(f.data(), "features"); !s.ok()) {
+      return Unexpected(Status::InvalidArgument(
+          fmt::format("stored face {}: {} {}", snapshot.faces[i].face.id, s.field(), s.message()),
+          s.field()));
+    }
+    for (int j = 0; j < 3; ++j) stimuli(static_cast<Eigen::Index>(i), j) = f[j];
+  }
+  return Scaling::Fit(method, stimuli);
+}
+
+// The used faces in their bins, ordered by id.
+std::vector<ModelFace> BinnedFaces(const storage::TrainingSnapshot& snapshot,
+                                   const SuppressionResult& verdicts, const RebinResult& rebin) {
+  std::map<std::string, std::size_t> row_of;
+  for (std::size_t i = 0; i < verdicts.faces.size(); ++i) row_of[verdicts.faces[i].id] = i;
+  std::vector<ModelFace> faces;
+  for (const Bin& b : rebin.bins) {
+    for (const std::string& id : b.face_ids) {
+      const std::size_t row = row_of.at(id);
+      ModelFace mf;
+      mf.id = id;
+      const auto f = FeaturesOf(snapshot.faces[row].face);
+      std::copy(f.begin(), f.end(), mf.features);
+      mf.mean = verdicts.faces[row].mean;
+      mf.bin = static_cast<int>(b.index);
+      faces.push_back(std::move(mf));
+    }
+  }
+  std::sort(faces.begin(), faces.end(),
+            [](const ModelFace& a, const ModelFace& b) { return a.id < b.id; });
+  return faces;
+}
+
+ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
+                   const ModelStamp& stamp) {
+  auto verdicts = SuppressFaces(snapshot, options.suppression);
+  if (!verdicts) return Failed(verdicts.error().ToString());
+  if (snapshot.faces.empty()) {
+    ModelVersion out;
+    out.outcome = TrainOutcome::kNoData;
+    out.reason = "no faces are stored yet";
+    return out;
+  }
+  auto scaling = FitScaling(snapshot, options.scaling);
+  if (!scaling) return Failed(scaling.error().ToString());
+
+  std::vector<FaceMean> means;
+  for (const FaceVerdict& v : verdicts->faces) {
+    if (v.status == FaceStatus::kUsed) means.push_back({v.id, v.mean});
+  }
+  auto rebin = Rebin(means, options.rebin);
+  if (!rebin) return Failed(rebin.error().ToString());
+  if (rebin->k == 0) {
+    ModelVersion out;
+    out.outcome = TrainOutcome::kInsignificant;
+    out.rejected_k = rebin->rejected;
+    out.reason = fmt::format("no k in [2, {}] is significant at alpha={}: {}", options.rebin.k_max,
+                             options.rebin.alpha, rebin->reason);
+    return out;
+  }
+
+  ModelDocument doc;
+  doc.version = stamp.version;
+  doc.created_at = stamp.created_at;
+  doc.fingerprint = stamp.fingerprint;
+  doc.scaling = *scaling;
+  doc.pvl_defaults = options.pvl;
+  for (const Bin& b : rebin->bins) doc.labels.push_back(b.label);
+  doc.faces = BinnedFaces(snapshot, *verdicts, *rebin);
+
+  ModelReport report;
+  report.rebin = options.rebin;
+  report.min_responses = options.suppression.min_responses;
+  report.faces = static_cast<std::int64_t>(snapshot.faces.size());
+  report.responses = snapshot.responses;
+  report.suppression = std::move(*verdicts);
+  report.bins = std::move(*rebin);
+  // Model::Create trains the classifiers once; the document is written from them.
+  auto model = Model::Create(std::move(doc), [&report](const Model& m) {
+    report.defaults = m.default_params();
+    for (int level = 0; level < static_cast<int>(m.labels().size()); ++level) {
+      report.levels.push_back(m.level_report(level));
+    }
+    return ModelDocumentToJson(m.document(), report);
+  });
+  ModelVersion out;
+  out.rejected_k = report.bins.rejected;
+  if (!model) {
+    out.outcome = TrainOutcome::kFailed;
+    out.reason = model.error().ToString();
+    return out;
+  }
+  out.outcome = TrainOutcome::kPublished;
+  out.model = std::move(*model);
+  out.levels = std::move(report.levels);
+  return out;
+}
+
+}  // namespace
+
+std::string_view TrainOutcomeName(TrainOutcome outcome) {
+  switch (outcome) {
+    case TrainOutcome::kPublished:
+      return "published";
+    case TrainOutcome::kUnchanged:
+      return "unchanged";
+    case TrainOutcome::kInsignificant:
+      return "insignificant";
+    case TrainOutcome::kNoData:
+      return "no_data";
+    case TrainOutcome::kFailed:
+      return "failed";
+  }
+  return "failed";
+}
+
+Status TrainModelOptions::Validate() const {
+  if (Status s = suppression.Validate(); !s.ok()) return s;
+  if (Status s = rebin.Validate(); !s.ok()) return s;
+  if (Status s = pvl.Validate(); !s.ok()) return s;
+  return Status::Ok();
+}
+
+std::string TrainModelOptions::Fingerprint() const {
+  // A restart with other settings retrains even though the data are the same.
+  std::string label_text;
+  for (const auto& [k, names] : rebin.labels) {
+    label_text += std::to_string(k) + ":";
+    for (const auto& n : names) label_text += n + ",";
+  }
+  return fmt::format(
+      "min={} se={} fence={:a} kmax={} alpha={:a} anova={} posthoc={} "
+      "labels={} m={} n={} t={:a} r={} rf={:a} scaling={}",
+      suppression.min_responses, suppression.exclude_se_outliers, suppression.fence_multiplier,
+      rebin.k_max, rebin.alpha, AnovaMethodName(rebin.anova), PosthocMethodName(rebin.posthoc),
+      label_text, pvl.m, pvl.n, pvl.t, pvl.r ? fmt::format("{:a}", *pvl.r) : "auto",
+      pvl.r_auto_factor, ScalingMethodName(scaling));
+}
+
+std::array<double, 3> FeaturesOf(const storage::Face& face) {
+  const auto& f = face.features;
+  return {f.lip_corner_angle, f.lip_corner_extension, f.dental_show};
+}
+
+std::string ModelFingerprint(const storage::TrainingSnapshot& snapshot,
+                             const TrainModelOptions& options) {
+  return fmt::format("{}|{}", snapshot.fingerprint, StableHash(options.Fingerprint()));
+}
+
+ModelVersion TrainModel(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
+                        const ModelStamp& stamp) {
+  try {
+    return Train(snapshot, options, stamp);
+  } catch (const std::exception& e) {
+    // Core reports errors as Status; this is the last line of defence (e.g. bad_alloc).
+    return Failed(std::string("internal error: ") + e.what());
+  }
+}
+
+}  // namespace smiled::server

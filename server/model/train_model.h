@@ -1,0 +1,81 @@
+// server/model/train_model.h — one training run as a pure function (DESIGN §1): a snapshot
+// of the stored survey in, a model version (or why there is none) out. Suppression (pending,
+// se outliers) → scaling fitted to every stimulus → rebinning (optimal partition + ANOVA +
+// post-hoc) → PVL per bin → the model document. No store, no clock, no randomness: the
+// caller passes the version number, creation time and fingerprint, and persists and
+// publishes the result (server/trainer/).
+//
+// Thread-safety: a free function on values; safe from any thread.
+#ifndef SMILED_SERVER_MODEL_TRAIN_MODEL_H_
+#define SMILED_SERVER_MODEL_TRAIN_MODEL_H_
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/model/model.h"
+#include "server/storage/types.h"
+#include "smiled/binning.h"
+#include "smiled/pvl.h"
+#include "smiled/scaling.h"
+#include "smiled/stats.h"
+
+namespace smiled::server {
+
+// What a training run led to. TrainModel answers kPublished (a model to publish),
+// kInsignificant, kNoData or kFailed; kUnchanged is the trainer's (same data, same options).
+enum class TrainOutcome {
+  kPublished,      // a new version
+  kUnchanged,      // the data and options fingerprint equals the serving model's
+  kInsignificant,  // no k in [2, k_max] qualified
+  kNoData,         // no faces are stored yet
+  kFailed,         // an error (the reason says which)
+};
+// "published", "unchanged", "insignificant", "no_data", "failed" (logs, JSON, metric labels).
+std::string_view TrainOutcomeName(TrainOutcome outcome);
+
+// Everything in the configuration that changes the trained model.
+struct TrainModelOptions {
+  SuppressionOptions suppression;
+  RebinOptions rebin;
+  PvlOptions pvl;  // defaults of the published model (r unset = auto)
+  ScalingMethod scaling = ScalingMethod::kMinMax;
+
+  Status Validate() const;
+  // A stable text of every field above: equal options <=> equal fingerprints.
+  std::string Fingerprint() const;
+};
+
+// The identity of the version a run would publish, decided by the caller.
+struct ModelStamp {
+  std::int64_t version = 1;
+  std::string created_at;   // RFC 3339
+  std::string fingerprint;  // ModelFingerprint(snapshot, options)
+};
+
+struct ModelVersion {
+  TrainOutcome outcome = TrainOutcome::kFailed;
+  std::string reason;  // why not kPublished; empty when kPublished
+  std::vector<KRejection> rejected_k;
+  std::shared_ptr<const Model> model;  // set iff kPublished (its json() is the document)
+  std::vector<PvlLevelReport> levels;  // kPublished: one report per bin, index order
+};
+
+// A stored face's features in kFeatureNames order: the one place the trainer reads them.
+std::array<double, 3> FeaturesOf(const storage::Face& face);
+
+// The fingerprint of the model `snapshot` and `options` train: equal for equal input.
+std::string ModelFingerprint(const storage::TrainingSnapshot& snapshot,
+                             const TrainModelOptions& options);
+
+// Trains on `snapshot` (faces ordered by id). Never throws: every error, including an
+// exception from below and a stored face outside kFeatureBounds, is a kFailed with the reason.
+ModelVersion TrainModel(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
+                        const ModelStamp& stamp);
+
+}  // namespace smiled::server
+
+#endif  // SMILED_SERVER_MODEL_TRAIN_MODEL_H_

@@ -1,0 +1,149 @@
+// TrainModel (server/model/train_model.h): a pure function of snapshot, options and stamp.
+#include "server/model/train_model.h"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "server/model/model_json.h"
+
+using namespace smiled;
+using namespace smiled::server;
+
+namespace {
+
+// `groups` groups of `per_group` faces on the sweep grid; group g's faces have mean
+// quality base + step * g over n ratings with sample sd `sd`.
+storage::TrainingSnapshot Survey(int groups, int per_group, double step, double sd = 0.3,
+                                 double jitter = 0.01) {
+  const std::int64_t n = 30;
+  const double base = 1.0;
+  storage::TrainingSnapshot s;
+  int i = 0;
+  for (int g = 0; g < groups; ++g) {
+    for (int j = 0; j < per_group; ++j, ++i) {
+      storage::FaceWithAggregate f;
+      char id[16];
+      std::snprintf(id, sizeof id, "f%03d", i);
+      f.face.id = id;
+      f.face.features = {-8.0 + 8.0 * (i % 4), 0.34 + 0.06 * ((i / 4) % 4), 0.08 * (i % 3)};
+      f.aggregate.n = n;
+      f.aggregate.mean = base + step * g + jitter * j;
+      f.aggregate.m2 = sd * sd * static_cast<double>(n - 1);
+      s.faces.push_back(f);
+      s.responses += n;
+    }
+  }
+  s.fingerprint = "test";
+  return s;
+}
+
+ModelStamp Stamp(std::int64_t version = 3) {
+  return {version, "2026-12-18T12:00:00Z", "fp-" + std::to_string(version)};
+}
+
+}  // namespace
+
+TEST_CASE("train_model: a clear survey publishes a model with one report per bin", "[train]") {
+  const auto snapshot = Survey(4, 5, 1.0);
+  const ModelVersion v = TrainModel(snapshot, {}, Stamp());
+  REQUIRE(v.outcome == TrainOutcome::kPublished);
+  CHECK(v.reason.empty());
+  REQUIRE(v.model);
+  CHECK(v.model->version() == 3);
+  CHECK(v.model->created_at() == "2026-12-18T12:00:00Z");
+  CHECK(v.model->fingerprint() == "fp-3");
+  CHECK(v.model->labels().size() == 4);
+  REQUIRE(v.levels.size() == v.model->labels().size());
+  const auto doc = nlohmann::json::parse(v.model->json());
+  CHECK(doc["k"] == 4);
+  CHECK(doc["data"]["faces"] == 20);
+  CHECK(doc["data"]["responses"] == 600);
+  CHECK(doc["training_set"].size() == 20);
+  for (std::size_t level = 0; level < v.levels.size(); ++level) {
+    const auto& label = v.model->labels()[level];
+    CHECK(doc["pvl"]["levels"][label]["positives"].size() == v.levels[level].positives.size());
+    CHECK(v.levels[level].positives.size() == 5);
+  }
+  // No clock, no randomness: the same input gives the same document, byte for byte.
+  const ModelVersion again = TrainModel(snapshot, {}, Stamp());
+  REQUIRE(again.model);
+  CHECK(again.model->json() == v.model->json());
+}
+
+TEST_CASE("train_model: equal means are insignificant, with every rejected k", "[train]") {
+  const ModelVersion v = TrainModel(Survey(1, 12, 0.0, 0.8, /*jitter=*/0.0), {}, Stamp());
+  CHECK(v.outcome == TrainOutcome::kInsignificant);
+  CHECK_FALSE(v.model);
+  CHECK_THAT(v.reason, Catch::Contains("no k in [2, 4] is significant"));
+  CHECK(v.rejected_k.size() == 3);  // k = 4, 3, 2
+  CHECK(TrainOutcomeName(v.outcome) == "insignificant");
+}
+
+TEST_CASE("train_model: no faces is no data", "[train]") {
+  const ModelVersion v = TrainModel(storage::TrainingSnapshot{}, {}, Stamp());
+  CHECK(v.outcome == TrainOutcome::kNoData);
+  CHECK(v.reason == "no faces are stored yet");
+  CHECK_FALSE(v.model);
+  CHECK(TrainOutcomeName(v.outcome) == "no_data");
+}
+
+TEST_CASE("train_model: failures are outcomes, never crashes", "[train]") {
+  SECTION("a stored face outside the feature bounds (regression: 1e155 crashed)") {
+    for (ScalingMethod m : {ScalingMethod::kNone, ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
+      auto snapshot = Survey(4, 5, 1.0);
+      snapshot.faces[7].face.features = {0.0, 1e155, 0.0};  // brace form: any feature type
+      TrainModelOptions o;
+      o.scaling = m;
+      const ModelVersion v = TrainModel(snapshot, o, Stamp());
+      CHECK(v.outcome == TrainOutcome::kFailed);
+      CHECK_THAT(v.reason, Catch::Contains("f007") &&
+                               Catch::Contains("features.lip_corner_extension") &&
+                               Catch::Contains("[0, 2]"));
+      CHECK_FALSE(v.model);
+    }
+  }
+  SECTION("a corrupt aggregate") {
+    auto snapshot = Survey(4, 5, 1.0);
+    snapshot.faces[2].aggregate.m2 = -1.0;
+    const ModelVersion v = TrainModel(snapshot, {}, Stamp());
+    CHECK(v.outcome == TrainOutcome::kFailed);
+    CHECK_THAT(v.reason, Catch::Contains("face f002"));
+  }
+  SECTION("PVL cannot resolve r = auto with too few faces") {
+    TrainModelOptions o;
+    o.pvl.n = 50;  // more witnesses than faces
+    const ModelVersion v = TrainModel(Survey(4, 5, 1.0), o, Stamp());
+    CHECK(v.outcome == TrainOutcome::kFailed);
+    CHECK_THAT(v.reason, Catch::Contains("r = auto"));
+  }
+}
+
+TEST_CASE("train_model: every feature at its bounds trains", "[train]") {
+  auto snapshot = Survey(4, 5, 1.0);
+  for (std::size_t i = 0; i < 3; ++i) {
+    snapshot.faces[i].face.features = {kFeatureBounds[0].lower, kFeatureBounds[1].upper,
+                                       kFeatureBounds[2].upper};
+    snapshot.faces[i + 3].face.features = {kFeatureBounds[0].upper, kFeatureBounds[1].lower,
+                                           kFeatureBounds[2].lower};
+  }
+  for (ScalingMethod m : {ScalingMethod::kNone, ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
+    TrainModelOptions o;
+    o.scaling = m;
+    CHECK(TrainModel(snapshot, o, Stamp()).outcome == TrainOutcome::kPublished);
+  }
+}
+
+TEST_CASE("train_model: the fingerprint follows data and options", "[train]") {
+  const auto s = Survey(2, 3, 1.0);
+  TrainModelOptions a, b;
+  b.pvl.m = 9;
+  CHECK(ModelFingerprint(s, a) == ModelFingerprint(s, a));
+  CHECK(ModelFingerprint(s, a) != ModelFingerprint(s, b));
+  auto t = s;
+  t.fingerprint = "other";
+  CHECK(ModelFingerprint(s, a) != ModelFingerprint(t, a));
+}
