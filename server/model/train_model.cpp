@@ -44,8 +44,7 @@ Result<Scaling> FitScaling(const storage::TrainingSnapshot& snapshot, ScalingMet
     const auto f = FeaturesOf(snapshot.faces[i].face);
     if (Status s = CheckFeatureBounds(f.data(), "features"); !s.ok()) {
       return Unexpected(Status::InvalidArgument(
-          fmt::format("stored face {}: {} {}", snapshot.faces[i].face.id, s.field(), s.message()),
-          s.field()));
+          fmt::format("stored face {}: {} {}", snapshot.faces[i].face.id, s.field(), s.message())));
     }
     for (int j = 0; j < 3; ++j) stimuli(static_cast<Eigen::Index>(i), j) = f[j];
   }

@@ -125,9 +125,9 @@ TrainingStatus Trainer::status() const {
 std::optional<std::string> Trainer::degraded() const {
   std::lock_guard lock(mu_);
   if (!last_attempt_ || !IsDegradingOutcome(last_attempt_->outcome)) return std::nullopt;
-  return fmt::format("the last training ({}, {}) was {}: {}", last_attempt_->trigger,
-                     last_attempt_->finished_at, TrainOutcomeName(last_attempt_->outcome),
-                     last_attempt_->reason);
+  return fmt::format("the last training ({}, {}) published nothing ({}): {}",
+                     last_attempt_->trigger, last_attempt_->finished_at,
+                     TrainOutcomeName(last_attempt_->outcome), last_attempt_->reason);
 }
 
 Result<std::vector<FaceState>> Trainer::FaceStates(

@@ -331,7 +331,7 @@ DB="$WORK/extreme.db" start_server --demo --scaling none
 call PUT /v1/faces/extreme1 "${JSON[@]}" --data "$EXTREME"
 expect_problem 422 "extreme face: PUT"
 check "extreme face: the problem names the field" \
-  test "$(jqb '[.errors[]?.field] | index("features.lip_corner_extension") != null')" = true
+  test "$(jqb '[.errors[]?.path] | index("features.lip_corner_extension") != null')" = true
 call PUT /v1/faces/extreme2 "${JSON[@]}" \
   --data '{"features": {"lip_corner_angle": 91, "lip_corner_extension": 0.4, "dental_show": 0}}'
 expect_problem 422 "angle beyond 90 degrees: PUT"
