@@ -7,9 +7,13 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <thread>
 
+#include <httplib.h>
 #include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
 
+#include "server/api/api.h"
 #include "server/http/metrics.h"
 #include "server/simulate/simulate.h"
 
@@ -154,4 +158,46 @@ TEST_CASE("trainer: face states follow the current model's bins", "[trainer]") {
   int binned = 0;
   for (const FaceState& s : *states) binned += s.bin ? 1 : 0;
   CHECK(binned == static_cast<int>(f.models->Current()->document().faces.size()));
+}
+
+TEST_CASE("trainer: an insignificant retrain keeps serving; /readyz is 200 degraded", "[trainer]") {
+  Fixture f(/*seed=*/true);
+  REQUIRE(f.trainer->RetrainNow("startup").outcome == TrainOutcome::kPublished);
+  const auto served = f.models->Current();
+  // Other options over the same data and registry: nothing is significant at this alpha.
+  TrainerOptions strict = f.trainer->options();
+  strict.model.rebin.alpha = 1e-300;
+  auto metrics = std::make_shared<Metrics>();
+  Trainer trainer(*f.store, *f.models, strict, metrics, f.clock.clock());
+  const TrainingAttempt a = trainer.RetrainNow("manual");
+  CHECK(a.outcome == TrainOutcome::kInsignificant);
+  CHECK_FALSE(a.rejected_k.empty());
+  CHECK(f.models->Current() == served);
+  REQUIRE(trainer.degraded());
+  CHECK_THAT(*trainer.degraded(), Catch::Contains("insignificant"));
+  CHECK_THAT(metrics->Render(),
+             Catch::Contains(R"(smiled_retrains_total{outcome="insignificant"} 1)"));
+
+  ServeConfig config;
+  HttpServerOptions h;
+  h.access_log = false;
+  HttpServer server(h, metrics);
+  RegisterOpsRoutes(server,
+                    ApiContext{&config, f.store.get(), f.models.get(), &trainer, nullptr, metrics});
+  REQUIRE(server.Bind("127.0.0.1", 0).ok());
+  std::thread thread([&] { (void)server.Listen(); });
+  httplib::Client client("127.0.0.1", server.port());
+  auto res = client.Get("/readyz");
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  const auto body = nlohmann::json::parse(res->body);
+  CHECK(body["status"] == "degraded");
+  CHECK(body["model_version"] == served->version());
+  CHECK_THAT(body["reason"].get<std::string>(), Catch::Contains("no k in [2, 4]"));
+  // A training that publishes again clears it.
+  REQUIRE(f.trainer->RetrainNow("manual", /*force=*/true).outcome == TrainOutcome::kPublished);
+  CHECK_FALSE(f.trainer->degraded());
+  server.Stop();
+  thread.join();
+  trainer.Stop();
 }
