@@ -113,7 +113,7 @@ void CheckCore(const storage::TrainingSnapshot& s, const TrainModelOptions& o) {
     const auto f = FeaturesOf(s.faces[i].face);
     for (int j = 0; j < 3; ++j) ds.features(static_cast<Eigen::Index>(i), j) = f[j];
     ds.ids.push_back(s.faces[i].face.id);
-    ds.labels.push_back(s.faces[i].aggregate.n % 2);
+    ds.labels.push_back(static_cast<int>(s.faces[i].aggregate.n % 2));
   }
   ds.num_levels = 2;
   auto scaling = Scaling::Fit(o.scaling, ds.features);
