@@ -46,7 +46,8 @@ Result<Scaling> FitScaling(const storage::TrainingSnapshot& snapshot, ScalingMet
       return Unexpected(Status::InvalidArgument(
           fmt::format("stored face {}: {} {}", snapshot.faces[i].face.id, s.field(), s.message())));
     }
-    for (int j = 0; j < 3; ++j) stimuli(static_cast<Eigen::Index>(i), j) = f[j];
+    for (int j = 0; j < 3; ++j)
+      stimuli(static_cast<Eigen::Index>(i), j) = f[static_cast<std::size_t>(j)];
   }
   return Scaling::Fit(method, stimuli);
 }
