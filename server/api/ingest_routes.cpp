@@ -87,7 +87,7 @@ class IngestRoutes {
     storage::Face face;
     face.id = id;
     if (Status s =
-            FeaturesFromJson(body->value("features", json()), "features", face.features.data());
+            FaceFeaturesFromJson(body->value("features", json()), "features", face.features.data());
         !s.ok()) {
       return ProblemFromStatus(s);
     }

@@ -90,7 +90,7 @@ class SolveRoutes {
     Errors errors;
     SolveOptionsInput input = ParseOptionsQuery(req, &errors);
     if (!errors.empty()) return errors.Reply("query");
-    auto generated = GenerateSmiles(req, *c_.trainer, c_.seeds);
+    auto generated = GenerateSmiles(req, c_);
     if (!generated) return generated.error();
     const Rig& r = *(*rig)->rig;
     DefaultBlendshapes(r, &input);
@@ -125,7 +125,7 @@ class SolveRoutes {
       input = ParseOptionsJson(*it, "options", errors);
     }
     if (!errors->empty()) return errors->Reply("request");
-    const std::shared_ptr<const Model> model = c_.trainer ? c_.trainer->Current() : nullptr;
+    const std::shared_ptr<const Model> model = c_.models ? c_.models->Current() : nullptr;
     SolverOptions options = ResolveOptions(input, rig, FeatureScale(model.get()), errors);
     if (!errors->empty()) return errors->Reply("request");
     auto solved = SolveAll(rig, options, targets);

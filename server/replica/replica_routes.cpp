@@ -69,7 +69,7 @@ HttpResponse Ready(const ReplicaRoutesContext& c) {
   } else {
     checks["primary"] = st.last_sync_at.empty() ? "not checked yet" : "in sync";
   }
-  const auto model = c.holder->Current();
+  const auto model = c.models->Current();
   if (model) {
     checks["model"] = fmt::format("serving version {}{}", model->version(),
                                   st.state == "stale" ? " (the last good model: stale)" : "");
@@ -93,7 +93,7 @@ HttpResponse Snapshot(const ReplicaRoutesContext& c, const HttpRequest& req) {
   auto parsed = ParseModelVersion(text, "path.v");
   if (!parsed) return ValidationProblem("invalid version", {{"path.v", parsed.error().message()}});
   const std::int64_t v = *parsed;
-  auto model = c.holder->Version(v);
+  auto model = c.models->Version(v);
   if (!model) {
     if (model.error().code() == StatusCode::kNotFound) {
       return Problem(404, "Not Found", fmt::format("no model version {}", v));
