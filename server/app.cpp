@@ -180,6 +180,7 @@ int RunServe(const ServeConfig& config) {
   if (Status s = CheckBindSecurity(config.bind, **tokens); !s.ok()) {
     return Fail("refusing to start", s);
   }
+  Model::SetMaxConcurrentTradeoffs(config.tradeoff_concurrency);
   if (config.replica()) return RunReplica(config, *tokens);
 
   storage::StoreOptions store_options;

@@ -67,6 +67,9 @@ struct ServeConfig {
   std::string scaling = "minmax";         // minmax | zscore | none
   double retrain_quiet_s = 2.0;           // debounce: train this long after the last ingest
   double retrain_max_staleness_s = 30.0;  // ... but never later than this after the first
+  // Trade-off curves not yet cached that are computed at once, over the whole process (each
+  // costs up to seconds of CPU); beyond that GET /v1/model/tradeoff and m = auto get 503.
+  int tradeoff_concurrency = 1;
 
   // --- logging
   std::string log_format = "text";  // text | json

@@ -12,123 +12,102 @@ namespace {
 
 using smiled::server::ServeConfig;
 
-void AddServeFlags(CLI::App& cmd, ServeConfig& c) {
-  cmd.add_option("--bind", c.bind, "Address to listen on (non-loopback needs tokens)")
-      ->envname("SMILED_BIND")
-      ->capture_default_str();
-  cmd.add_option("--port", c.port, "TCP port (0: any free port)")
-      ->envname("SMILED_PORT")
-      ->capture_default_str();
-  cmd.add_option("--db", c.db_path, "SQLite database file")
-      ->envname("SMILED_DB")
-      ->capture_default_str();
-  cmd.add_flag("--demo", c.demo, "Seed an empty database with the simulated demo survey")
-      ->envname("SMILED_DEMO");
-  cmd.add_flag("--seed-sweep", c.seed_sweep,
-               "Add the built-in 4x4x4 stimulus sweep faces the database lacks (no responses)")
-      ->envname("SMILED_SEED_SWEEP");
-  cmd.add_option("--demo-seed", c.demo_seed, "Seed of the simulated demo survey")
-      ->envname("SMILED_DEMO_SEED")
-      ->capture_default_str();
-  cmd.add_option("--replica-of", c.replica_of,
-                 "Run as a stateless replica of this primary (http://host:port): no database")
-      ->envname("SMILED_REPLICA_OF");
-  cmd.add_option("--replica-poll", c.replica_poll_s,
-                 "Replica: seconds between checks of the primary's model version")
-      ->envname("SMILED_REPLICA_POLL")
-      ->capture_default_str();
-  cmd.add_option("--replica-token", c.replica_token,
-                 "Replica: bearer token for the primary (env SMILED_REPLICA_TOKEN preferred)")
-      ->envname("SMILED_REPLICA_TOKEN");
-  cmd.add_option("--synchronous", c.synchronous,
-                 "SQLite synchronous: FULL survives power loss, NORMAL only process crashes, "
-                 "EXTRA is FULL plus directory syncs")
-      ->envname("SMILED_SYNCHRONOUS")
-      ->capture_default_str();
-  cmd.add_option("--threads", c.threads, "HTTP worker threads")
-      ->envname("SMILED_THREADS")
-      ->capture_default_str();
-  cmd.add_option("--max-queued", c.max_queued,
-                 "Connections waiting for a worker before 503 + Retry-After")
-      ->envname("SMILED_MAX_QUEUED")
-      ->capture_default_str();
-  cmd.add_option("--keep-alive-max", c.keep_alive_max_count, "Requests per keep-alive connection")
-      ->envname("SMILED_KEEP_ALIVE_MAX")
-      ->capture_default_str();
-  cmd.add_option("--keep-alive-timeout", c.keep_alive_timeout_s, "Keep-alive idle timeout (s)")
-      ->envname("SMILED_KEEP_ALIVE_TIMEOUT")
-      ->capture_default_str();
-  cmd.add_option("--read-timeout", c.read_timeout_s, "Socket read timeout (s)")
-      ->envname("SMILED_READ_TIMEOUT")
-      ->capture_default_str();
-  cmd.add_option("--write-timeout", c.write_timeout_s, "Socket write timeout (s)")
-      ->envname("SMILED_WRITE_TIMEOUT")
-      ->capture_default_str();
-  cmd.add_option("--max-body-bytes", c.max_body_bytes, "Largest request body of any route")
-      ->envname("SMILED_MAX_BODY_BYTES")
-      ->capture_default_str();
+// An option with its SMILED_* environment variable and its default shown in --help.
+template <class T>
+CLI::Option* Opt(CLI::App& cmd, const char* flag, T& value, const char* help, const char* env) {
+  return cmd.add_option(flag, value, help)->envname(env)->capture_default_str();
+}
+
+void AddNetworkFlags(CLI::App& cmd, ServeConfig& c) {
+  Opt(cmd, "--bind", c.bind, "Address to listen on (non-loopback needs tokens)", "SMILED_BIND");
+  Opt(cmd, "--port", c.port, "TCP port (0: any free port)", "SMILED_PORT");
+  Opt(cmd, "--threads", c.threads, "HTTP worker threads", "SMILED_THREADS");
+  Opt(cmd, "--max-queued", c.max_queued,
+      "Connections waiting for a worker before 503 + Retry-After", "SMILED_MAX_QUEUED");
+  Opt(cmd, "--keep-alive-max", c.keep_alive_max_count, "Requests per keep-alive connection",
+      "SMILED_KEEP_ALIVE_MAX");
+  Opt(cmd, "--keep-alive-timeout", c.keep_alive_timeout_s, "Keep-alive idle timeout (s)",
+      "SMILED_KEEP_ALIVE_TIMEOUT");
+  Opt(cmd, "--read-timeout", c.read_timeout_s, "Socket read timeout (s)", "SMILED_READ_TIMEOUT");
+  Opt(cmd, "--write-timeout", c.write_timeout_s, "Socket write timeout (s)",
+      "SMILED_WRITE_TIMEOUT");
+  Opt(cmd, "--max-body-bytes", c.max_body_bytes, "Largest request body of any route",
+      "SMILED_MAX_BODY_BYTES");
   cmd.add_option("--token", c.tokens, "Bearer token as role:token (admin, ingest, client)")
       ->envname("SMILED_TOKENS")
       ->delimiter(',');
   cmd.add_option("--tokens-file", c.tokens_file, "File of role:token lines")
       ->envname("SMILED_TOKENS_FILE");
-  cmd.add_option("--quality-min", c.quality_min, "Lowest smile-quality rating")
-      ->envname("SMILED_QUALITY_MIN")
-      ->capture_default_str();
-  cmd.add_option("--quality-max", c.quality_max, "Highest smile-quality rating")
-      ->envname("SMILED_QUALITY_MAX")
-      ->capture_default_str();
-  cmd.add_option("--intents", c.intents, "Emotional intents a response may name")
-      ->envname("SMILED_INTENTS")
-      ->delimiter(',')
-      ->capture_default_str();
-  cmd.add_option("--max-batch", c.max_batch, "Responses per POST /v1/responses")
-      ->envname("SMILED_MAX_BATCH")
-      ->capture_default_str();
-  cmd.add_option("--min-responses", c.min_responses, "Responses before a face is used")
-      ->envname("SMILED_MIN_RESPONSES")
-      ->capture_default_str();
-  cmd.add_option("--se-fence", c.se_fence,
-                 "Exclude faces whose se is above Q3 + this x IQR, or 'off'")
-      ->envname("SMILED_SE_FENCE")
-      ->capture_default_str();
+}
+
+void AddStorageFlags(CLI::App& cmd, ServeConfig& c) {
+  Opt(cmd, "--db", c.db_path, "SQLite database file", "SMILED_DB");
+  cmd.add_flag("--demo", c.demo, "Seed an empty database with the simulated demo survey")
+      ->envname("SMILED_DEMO");
+  cmd.add_flag("--seed-sweep", c.seed_sweep,
+               "Add the built-in 4x4x4 stimulus sweep faces the database lacks (no responses)")
+      ->envname("SMILED_SEED_SWEEP");
+  Opt(cmd, "--demo-seed", c.demo_seed, "Seed of the simulated demo survey", "SMILED_DEMO_SEED");
+  Opt(cmd, "--synchronous", c.synchronous,
+      "SQLite synchronous: FULL survives power loss, NORMAL only process crashes, "
+      "EXTRA is FULL plus directory syncs",
+      "SMILED_SYNCHRONOUS");
+}
+
+void AddReplicaFlags(CLI::App& cmd, ServeConfig& c) {
+  cmd.add_option("--replica-of", c.replica_of,
+                 "Run as a stateless replica of this primary (http://host:port): no database")
+      ->envname("SMILED_REPLICA_OF");
+  Opt(cmd, "--replica-poll", c.replica_poll_s,
+      "Replica: seconds between checks of the primary's model version", "SMILED_REPLICA_POLL");
+  cmd.add_option("--replica-token", c.replica_token,
+                 "Replica: bearer token for the primary (env SMILED_REPLICA_TOKEN preferred)")
+      ->envname("SMILED_REPLICA_TOKEN");
+}
+
+void AddSurveyFlags(CLI::App& cmd, ServeConfig& c) {
+  Opt(cmd, "--quality-min", c.quality_min, "Lowest smile-quality rating", "SMILED_QUALITY_MIN");
+  Opt(cmd, "--quality-max", c.quality_max, "Highest smile-quality rating", "SMILED_QUALITY_MAX");
+  Opt(cmd, "--intents", c.intents, "Emotional intents a response may name", "SMILED_INTENTS")
+      ->delimiter(',');
+  Opt(cmd, "--max-batch", c.max_batch, "Responses per POST /v1/responses", "SMILED_MAX_BATCH");
+}
+
+void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
+  Opt(cmd, "--min-responses", c.min_responses, "Responses before a face is used",
+      "SMILED_MIN_RESPONSES");
+  Opt(cmd, "--se-fence", c.se_fence, "Exclude faces whose se is above Q3 + this x IQR, or 'off'",
+      "SMILED_SE_FENCE");
   cmd.add_option("--bin-labels", c.bin_labels,
                  "Bin labels for a k, K=low,...,high (repeatable; env: ';' between entries)")
       ->envname("SMILED_BIN_LABELS")
       ->delimiter(';');
-  cmd.add_option("--alpha", c.alpha, "Significance level of ANOVA and post-hoc tests")
-      ->envname("SMILED_ALPHA")
-      ->capture_default_str();
-  cmd.add_option("--k-max", c.k_max, "Most bins")->envname("SMILED_K_MAX")->capture_default_str();
-  cmd.add_option("--pvl-m", c.pvl_m, "PVL: positives kept per bin")
-      ->envname("SMILED_PVL_M")
-      ->capture_default_str();
-  cmd.add_option("--pvl-n", c.pvl_n, "PVL: witnesses needed")
-      ->envname("SMILED_PVL_N")
-      ->capture_default_str();
-  cmd.add_option("--pvl-t", c.pvl_t, "PVL: vote threshold")
-      ->envname("SMILED_PVL_T")
-      ->capture_default_str();
-  cmd.add_option("--pvl-r", c.pvl_r, "PVL: radius in scaled space, or auto")
-      ->envname("SMILED_PVL_R")
-      ->capture_default_str();
-  cmd.add_option("--scaling", c.scaling, "Facial-space scaling: minmax, zscore, none")
-      ->envname("SMILED_SCALING")
-      ->capture_default_str();
-  cmd.add_option("--retrain-quiet", c.retrain_quiet_s,
-                 "Retrain this long after the last ingest (s)")
-      ->envname("SMILED_RETRAIN_QUIET")
-      ->capture_default_str();
-  cmd.add_option("--retrain-max-staleness", c.retrain_max_staleness_s,
-                 "Retrain at the latest this long after the first pending ingest (s)")
-      ->envname("SMILED_RETRAIN_MAX_STALENESS")
-      ->capture_default_str();
-  cmd.add_option("--log-format", c.log_format, "Log format: text or json")
-      ->envname("SMILED_LOG_FORMAT")
-      ->capture_default_str();
-  cmd.add_option("--log-level", c.log_level, "Log level: trace, debug, info, warn, error")
-      ->envname("SMILED_LOG_LEVEL")
-      ->capture_default_str();
+  Opt(cmd, "--alpha", c.alpha, "Significance level of ANOVA and post-hoc tests", "SMILED_ALPHA");
+  Opt(cmd, "--k-max", c.k_max, "Most bins", "SMILED_K_MAX");
+  Opt(cmd, "--pvl-m", c.pvl_m, "PVL: positives kept per bin", "SMILED_PVL_M");
+  Opt(cmd, "--pvl-n", c.pvl_n, "PVL: witnesses needed", "SMILED_PVL_N");
+  Opt(cmd, "--pvl-t", c.pvl_t, "PVL: vote threshold", "SMILED_PVL_T");
+  Opt(cmd, "--pvl-r", c.pvl_r, "PVL: radius in scaled space, or auto", "SMILED_PVL_R");
+  Opt(cmd, "--scaling", c.scaling, "Facial-space scaling: minmax, zscore, none", "SMILED_SCALING");
+  Opt(cmd, "--retrain-quiet", c.retrain_quiet_s, "Retrain this long after the last ingest (s)",
+      "SMILED_RETRAIN_QUIET");
+  Opt(cmd, "--retrain-max-staleness", c.retrain_max_staleness_s,
+      "Retrain at the latest this long after the first pending ingest (s)",
+      "SMILED_RETRAIN_MAX_STALENESS");
+  Opt(cmd, "--tradeoff-concurrency", c.tradeoff_concurrency,
+      "Trade-off curves computed at once (uncached ones cost seconds of CPU; beyond: 503)",
+      "SMILED_TRADEOFF_CONCURRENCY");
+}
+
+void AddServeFlags(CLI::App& cmd, ServeConfig& c) {
+  AddNetworkFlags(cmd, c);
+  AddStorageFlags(cmd, c);
+  AddReplicaFlags(cmd, c);
+  AddSurveyFlags(cmd, c);
+  AddTrainingFlags(cmd, c);
+  Opt(cmd, "--log-format", c.log_format, "Log format: text or json", "SMILED_LOG_FORMAT");
+  Opt(cmd, "--log-level", c.log_level, "Log level: trace, debug, info, warn, error",
+      "SMILED_LOG_LEVEL");
 }
 
 }  // namespace

@@ -200,7 +200,7 @@ Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_m
     if (auto it = tradeoff_cache_.find(key); it != tradeoff_cache_.end()) return it->second;
   }
   static std::atomic<int> running{0};
-  if (running.fetch_add(1) >= kMaxConcurrentTradeoffs) {
+  if (running.fetch_add(1) >= MaxConcurrentTradeoffs()) {
     running.fetch_sub(1);
     return Unexpected(Status::Unavailable(
         "another trade-off curve is being computed (one not yet cached costs seconds of CPU); "
@@ -218,6 +218,16 @@ Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_m
   tradeoff_cache_.emplace(key, shared);
   return shared;
 }
+
+namespace {
+std::atomic<int> max_concurrent_tradeoffs{1};
+}  // namespace
+
+void Model::SetMaxConcurrentTradeoffs(int n) {
+  max_concurrent_tradeoffs.store(std::clamp(n, 1, 64));
+}
+
+int Model::MaxConcurrentTradeoffs() { return max_concurrent_tradeoffs.load(); }
 
 Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precision_floor) const {
   if (level < 0 || level >= static_cast<int>(defaults_.size())) {

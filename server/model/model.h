@@ -26,6 +26,7 @@
 #include <string_view>
 #include <vector>
 
+#include "smiled/features.h"
 #include "smiled/pvl.h"
 #include "smiled/sampler.h"
 #include "smiled/scaling.h"
@@ -33,10 +34,6 @@
 #include "smiled/tradeoff.h"
 
 namespace smiled::server {
-
-// The three facial-space features, in the order of every Eigen vector in smiled.
-inline constexpr const char* kFeatureNames[3] = {"lip_corner_angle", "lip_corner_extension",
-                                                 "dental_show"};
 
 // A face the model was trained on.
 struct ModelFace {
@@ -126,10 +123,14 @@ class Model {
   Result<bool> Predict(int level, const double raw[3], const PvlOverrides& overrides) const;
 
   // The precision–variety curve (DESIGN §4). Results are cached per arguments. A cache
-  // miss costs up to seconds of CPU for wide m ranges, so at most
-  // kMaxConcurrentTradeoffs are computed at once in the process (over every Model): beyond
-  // that, Unavailable (a 503 + Retry-After), so tradeoff requests cannot hold every worker.
-  static constexpr int kMaxConcurrentTradeoffs = 1;
+  // miss costs up to seconds of CPU for wide m ranges, so at most MaxConcurrentTradeoffs()
+  // are computed at once in the process (over every Model): beyond that, Unavailable (a 503
+  // + Retry-After), so tradeoff requests cannot hold every worker.
+  //
+  // SetMaxConcurrentTradeoffs is a process-wide setting (--tradeoff-concurrency), made by
+  // app.cpp before the server starts; n is clamped to [1, 64]. Thread-safe.
+  static void SetMaxConcurrentTradeoffs(int n);
+  static int MaxConcurrentTradeoffs();
   static constexpr int kAutoMMax = 100;  // m = auto searches 1..min(positives, this)
   Result<std::shared_ptr<const TradeoffResult>> Tradeoff(int level, int m_min, int m_max,
                                                          const PvlOverrides& overrides,

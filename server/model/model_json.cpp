@@ -125,8 +125,9 @@ Status CheckFeatureBounds(const double features[3], const std::string& field) {
   for (int i = 0; i < 3; ++i) {
     const FeatureBound& b = kFeatureBounds[i];
     if (!(features[i] >= b.lower && features[i] <= b.upper)) {  // NaN fails too
-      return Status::InvalidArgument(fmt::format("must be in [{}, {}]{}", b.lower, b.upper, b.unit),
-                                     field + "." + kFeatureNames[i]);
+      return Status::InvalidArgument(
+          fmt::format("must be in [{}, {}]{}", b.lower, b.upper, b.unit),
+          field + "." + std::string(kFeatureNames[static_cast<std::size_t>(i)]));
     }
   }
   return Status::Ok();
@@ -205,14 +206,15 @@ std::string StableHash(std::string_view text) {
 
 json FeaturesToJson(const double features[3]) {
   json j = json::object();
-  for (int i = 0; i < 3; ++i) j[kFeatureNames[i]] = features[i];
+  for (int i = 0; i < 3; ++i)
+    j[std::string(kFeatureNames[static_cast<std::size_t>(i)])] = features[i];
   return j;
 }
 
 Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) {
   if (!j.is_object()) return Status::InvalidArgument("must be an object", field);
   for (int i = 0; i < 3; ++i) {
-    const std::string name = kFeatureNames[i];
+    const std::string name(kFeatureNames[static_cast<std::size_t>(i)]);
     auto it = j.find(name);
     if (it == j.end()) return Status::InvalidArgument("is required", field + "." + name);
     if (!it->is_number()) return Status::InvalidArgument("must be a number", field + "." + name);
@@ -230,7 +232,7 @@ Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) 
   }
   for (auto it = j.begin(); it != j.end(); ++it) {
     bool known = false;
-    for (const char* name : kFeatureNames) known = known || it.key() == name;
+    for (std::string_view name : kFeatureNames) known = known || it.key() == name;
     if (!known) return Status::InvalidArgument("is not a feature", field + "." + it.key());
   }
   return Status::Ok();

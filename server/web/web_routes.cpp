@@ -14,6 +14,7 @@
 #include "server/api/api_util.h"
 #include "server/embedded_assets.h"
 #include "server/http/problem.h"
+#include "smiled/features.h"
 
 namespace smiled::server {
 namespace {
@@ -113,8 +114,6 @@ Result<std::optional<std::string>> SingleQuery(const HttpRequest& request,
   }
   return std::optional<std::string>(first->second);
 }
-
-constexpr const char* kFeatureNames[] = {"lip_corner_angle", "lip_corner_extension", "dental_show"};
 
 double& FeatureRef(FaceSvgInput& point, int i) {
   if (i == 0) return point.lip_corner_angle;
@@ -286,7 +285,7 @@ HttpResponse HandleRenderSvg(const HttpRequest& request) {
   }
   FaceSvgInput point;
   for (int i = 0; i < 3; ++i) {
-    const std::string name = kFeatureNames[i];
+    const std::string name(kFeatureNames[static_cast<std::size_t>(i)]);
     const std::string field = "query." + name;
     auto value = SingleQuery(request, name);
     if (!value) {

@@ -1,0 +1,41 @@
+// ServeConfig::Validate (every flag is checked once at start-up, naming the flag) and the
+// process-wide trade-off concurrency that --tradeoff-concurrency sets.
+#include <catch2/catch.hpp>
+
+#include "server/config.h"
+#include "server/model/model.h"
+
+using smiled::server::Model;
+using smiled::server::ServeConfig;
+
+TEST_CASE("config: the defaults are valid", "[config]") {
+  REQUIRE(ServeConfig{}.Validate().ok());
+  CHECK(ServeConfig{}.tradeoff_concurrency == 1);
+}
+
+TEST_CASE("config: --tradeoff-concurrency must be 1..64", "[config]") {
+  for (int bad : {0, -1, 65, 1000}) {
+    ServeConfig c;
+    c.tradeoff_concurrency = bad;
+    const auto s = c.Validate();
+    INFO(bad);
+    REQUIRE_FALSE(s.ok());
+    CHECK(s.field() == "--tradeoff-concurrency");
+  }
+  for (int good : {1, 2, 64}) {
+    ServeConfig c;
+    c.tradeoff_concurrency = good;
+    CHECK(c.Validate().ok());
+  }
+}
+
+TEST_CASE("config: the trade-off concurrency is set process-wide and clamped", "[config]") {
+  const int before = Model::MaxConcurrentTradeoffs();
+  Model::SetMaxConcurrentTradeoffs(3);
+  CHECK(Model::MaxConcurrentTradeoffs() == 3);
+  Model::SetMaxConcurrentTradeoffs(0);
+  CHECK(Model::MaxConcurrentTradeoffs() == 1);
+  Model::SetMaxConcurrentTradeoffs(500);
+  CHECK(Model::MaxConcurrentTradeoffs() == 64);
+  Model::SetMaxConcurrentTradeoffs(before);
+}
