@@ -2,6 +2,7 @@
 #include "server/http/admission.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cstdint>
 #include <set>
 
@@ -77,15 +78,74 @@ std::optional<HttpResponse> CheckPath(const std::string& path, const AdmissionLi
   return std::nullopt;
 }
 
+// A token (RFC 9110 §5.6.2): a field name, so no whitespace before the colon (RFC 9112 §5.1).
+bool IsToken(std::string_view s) {
+  static constexpr std::string_view kSpecials = "!#$%&'*+-.^_`|~";
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) {
+    const auto u = static_cast<unsigned char>(c);
+    return (u < 0x80 && std::isalnum(u) != 0) || kSpecials.find(c) != std::string_view::npos;
+  });
+}
+
+// No CTL but HTAB in a field value (RFC 9110 §5.5: NUL, CR, LF are never allowed).
+bool HasControlBytes(std::string_view v) {
+  return std::any_of(v.begin(), v.end(), [](char c) {
+    const auto u = static_cast<unsigned char>(c);
+    return (u < 0x20 && c != '\t') || u == 0x7f;
+  });
+}
+
+// uri-host [":" port] (RFC 3986 §3.2.2): reg-name characters, or an IP-literal in brackets.
+bool IsHostValue(std::string_view v) {
+  static constexpr std::string_view kRegName = "-._~%!$&'()*+,;=";
+  std::string_view host = v, port;
+  if (!v.empty() && v.front() == '[') {
+    const auto close = v.find(']');
+    if (close == std::string_view::npos) return false;
+    host = v.substr(1, close - 1);
+    const std::string_view rest = v.substr(close + 1);
+    if (!rest.empty() && rest.front() != ':') return false;
+    if (!rest.empty()) port = rest.substr(1);
+    if (host.empty() || !std::all_of(host.begin(), host.end(), [](char c) {
+          return std::isxdigit(static_cast<unsigned char>(c)) != 0 || c == ':' || c == '.';
+        })) {
+      return false;
+    }
+  } else {
+    const auto colon = v.rfind(':');
+    if (colon != std::string_view::npos) {
+      host = v.substr(0, colon);
+      port = v.substr(colon + 1);
+    }
+    if (!std::all_of(host.begin(), host.end(), [](char c) {
+          const auto u = static_cast<unsigned char>(c);
+          return (u < 0x80 && std::isalnum(u) != 0) || kRegName.find(c) != std::string_view::npos;
+        })) {
+      return false;
+    }
+  }
+  return port.size() <= 5 &&
+         std::all_of(port.begin(), port.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
 // Rule 2 (httplib itself has no count limit; line length is capped at 8192).
 std::optional<HttpResponse> CheckHeaders(const RequestHead& head, const AdmissionLimits& limits) {
   if (head.headers.size() > limits.max_header_count) {
     return Problem(431, "", fmt::format("more than {} header fields", limits.max_header_count));
   }
+  for (const auto& [name, value] : head.headers) {
+    if (!IsToken(name)) return Problem(400, "", "a header field name is not a token");
+    if (HasControlBytes(value)) {
+      return Problem(400, "", fmt::format("the {} header field contains control characters", name));
+    }
+  }
   const std::size_t hosts = head.Count("Host");
   if (hosts > 1) return Problem(400, "", "the request has more than one Host header field");
   if (hosts == 0 && head.version != "HTTP/1.0") {
     return Problem(400, "", "an HTTP/1.1 request needs a Host header field");
+  }
+  if (hosts == 1 && !IsHostValue(head.Value("Host"))) {
+    return Problem(400, "", "the Host header field is not a host[:port]");
   }
   return std::nullopt;
 }

@@ -462,6 +462,25 @@ expect_raw 400 "HTTP/1.1 with two Host fields"
 printf 'GET /healthz HTTP/1.0\r\n\r\n' >"$WORK/raw.bin"
 raw_send 6
 check "HTTP/1.0 without Host: 200 (got $(rawq .status))" test "$(rawq .status)" = 200
+# An invalid Host value, a control byte in any field value, whitespace before the colon.
+printf 'GET /healthz HTTP/1.1\r\nHost: a b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "Host with a space"
+printf 'GET /healthz HTTP/1.1\r\nHost: a\001b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "Host with a control byte"
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nX-A: a\000b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "NUL in a header value"
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nUser-Agent: \033[31mred\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "ESC in a header value"
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nX-A : 1\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "whitespace before the colon"
+printf 'GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:%s\r\nConnection: close\r\n\r\n' "$PORT" >"$WORK/raw.bin"
+raw_send 6
+check "Host with a port: 200 (got $(rawq .status))" test "$(rawq .status)" = 200
 alive "Host header"
 
 # ---- junk request lines: bounded metrics, UTF-8 /metrics, escaped access log -----------------
