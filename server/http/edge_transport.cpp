@@ -111,6 +111,16 @@ std::string OverloadedResponse(const std::string& request_id, long long retry_af
       body.size(), retry_after_s, request_id, body);
 }
 
+std::string AbortedRequestLineResponse(const std::string& request_id, int status,
+                                       const std::string& detail) {
+  const std::string_view reason = ReasonPhrase(status);
+  const std::string body = ProblemBody(status, reason, detail);
+  return fmt::format(
+      "HTTP/1.1 {} {}\r\nContent-Type: application/problem+json\r\nContent-Length: {}\r\n"
+      "X-Request-Id: {}\r\nX-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n{}",
+      status, reason, body.size(), request_id, body);
+}
+
 // ---------------------------------------------------------------------------------------
 ConnStream::ConnStream(int fd, int read_timeout_ms, int write_timeout_ms,
                        std::size_t max_header_bytes, RequestState* state)

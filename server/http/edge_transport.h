@@ -49,6 +49,11 @@ std::string DiagnoseBind(const std::string& host, int port);
 
 // The complete 503 + Retry-After answer the accept thread writes when the queue is full.
 std::string OverloadedResponse(const std::string& request_id, long long retry_after_s);
+// The complete problem+json answer (with Connection: close) written straight to the socket
+// when the request line itself never completed, so the library wrote nothing: 408 when it
+// timed out, 431 when it outgrew max_header_bytes.
+std::string AbortedRequestLineResponse(const std::string& request_id, int status,
+                                       const std::string& detail);
 
 // Per-request state, shared by the hooks cpp-httplib calls on the worker thread.
 struct RequestState {

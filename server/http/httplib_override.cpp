@@ -8,9 +8,30 @@
 
 #include <exception>
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "server/http/request_id.h"
+
 namespace smiled::server::edge {
+
+namespace {
+
+// The request line timed out or outgrew the header cap: httplib returns before any
+// response, so answer 408/431 ourselves rather than close silently.
+void AnswerAbortedLine(ConnStream& strm, const RequestState& st, std::size_t max_header_bytes) {
+  const bool timeout = st.abort == RequestState::Abort::kHeaderTimeout;
+  const std::string id = NewRequestId();
+  const std::string resp = AbortedRequestLineResponse(
+      id, timeout ? 408 : 431,
+      timeout ? "the request line did not arrive in time"
+              : fmt::format("the request line exceeds {} bytes", max_header_bytes));
+  [[maybe_unused]] const ssize_t n = strm.write(resp.data(), resp.size());
+  spdlog::info("http: request line from {} {}: answered {} (request id {})", st.remote_addr,
+               timeout ? "timed out" : "too long", timeout ? 408 : 431, id);
+}
+
+}  // namespace
 
 void EdgeServer::RaiseBacklog(int backlog) {
   const socket_t s = svr_sock_;
@@ -41,6 +62,8 @@ bool EdgeServer::process_and_close_socket(socket_t sock) {
       const bool close_connection = remaining == 1 || host_->stopping();
       bool connection_closed = false;
       ret = process_request(strm, close_connection, connection_closed, nullptr);
+      if (st.abort != RequestState::Abort::kNone && !st.edge_wrote)
+        AnswerAbortedLine(strm, st, host_->max_header_bytes());
       if (st.must_close || st.abort != RequestState::Abort::kNone) {
         linger = true;
         break;

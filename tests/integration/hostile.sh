@@ -448,7 +448,8 @@ raw_send 6
 expect_raw "200 400 505" "HTTP/9.9" closed-ok
 printf '\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03' >"$WORK/raw.bin"
 raw_send 6
-expect_raw "400" "a TLS ClientHello" closed-ok
+# No line end ever comes: the read timeout answers 408 (a plain-HTTP answer is harmless).
+expect_raw "400 408" "a TLS ClientHello" closed-ok
 alive "unknown methods"
 
 # ---- Host header (RFC 9112 §3.2) -------------------------------------------------------------
@@ -564,6 +565,15 @@ printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: %s\r\nConnection: close\r\n\r
   "$(head -c 1000000 /dev/zero | tr '\0' 'b')" >"$WORK/raw.bin"
 raw_send 10
 expect_raw 431 "1 MB header line (raw)" closed-ok
+# A request line beyond the header cap, and one that never ends, get an answer (not a
+# silent close): httplib writes nothing when the first line fails (issue 14 probe).
+printf 'GET /%s HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' \
+  "$(head -c 70000 /dev/zero | tr '\0' 'a')" >"$WORK/raw.bin"
+raw_send 10
+expect_raw 431 "70 kB request line (raw)"
+printf 'GET /heal' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 408 "request line cut short (raw)"
 alive "long URLs"
 
 # ---- invalid UTF-8 in JSON strings -----------------------------------------------------------
