@@ -31,13 +31,28 @@ void RecordRequestMetrics(Metrics& metrics, const AccessRecord& r) {
       .Observe(r.seconds);
 }
 
+namespace {
+
+// s[i] starts a C1 control (U+0080..U+009F, UTF-8 C2 80..C2 9F): an 8-bit CSI (U+009B)
+// drives a terminal as ESC [ does.
+bool IsC1At(std::string_view s, std::size_t i) {
+  return static_cast<unsigned char>(s[i]) == 0xc2 && i + 1 < s.size() &&
+         static_cast<unsigned char>(s[i + 1]) >= 0x80 &&
+         static_cast<unsigned char>(s[i + 1]) <= 0x9f;
+}
+
+}  // namespace
+
 std::string EscapeForLog(std::string_view s) {
   const bool utf8 = IsValidUtf8(s);
   std::string out;
   out.reserve(s.size());
-  for (char c : s) {
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const char c = s[i];
     const auto u = static_cast<unsigned char>(c);
-    if (u < 0x20 || u == 0x7f || c == '"' || c == '\\' || (u >= 0x80 && !utf8)) {
+    if (utf8 && IsC1At(s, i)) {
+      out += fmt::format("\\xc2\\x{:02x}", static_cast<unsigned char>(s[++i]));
+    } else if (u < 0x20 || u == 0x7f || c == '"' || c == '\\' || (u >= 0x80 && !utf8)) {
       out += fmt::format("\\x{:02x}", u);
     } else {
       out += c;
@@ -68,7 +83,18 @@ std::string FormatAccessJson(const AccessRecord& r) {
                             {"latency_ms", r.seconds * 1000.0},
                             {"bytes", r.bytes},
                             {"remote_addr", r.remote_addr}};
-  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  // The dump escapes C0 controls; C1 controls (only ever inside strings) become \u0080..
+  const std::string dumped = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  std::string out;
+  out.reserve(dumped.size());
+  for (std::size_t i = 0; i < dumped.size(); ++i) {
+    if (IsC1At(dumped, i)) {
+      out += fmt::format("\\u{:04x}", static_cast<unsigned char>(dumped[++i]));
+    } else {
+      out += dumped[i];
+    }
+  }
+  return out;
 }
 
 void WriteAccessLog(const AccessRecord& r) {

@@ -74,6 +74,14 @@ std::optional<HttpResponse> CheckPath(const std::string& path, const AdmissionLi
     if (u < 0x20 || u == 0x7f) return Problem(400, "", "the path contains control characters");
   }
   if (!IsValidUtf8(path)) return Problem(400, "", "the path is not valid UTF-8");
+  // C1 controls (U+0080..U+009F, UTF-8 C2 80..C2 9F): U+009B is an 8-bit CSI.
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+    const auto lead = static_cast<unsigned char>(path[i]);
+    const auto next = static_cast<unsigned char>(path[i + 1]);
+    if (lead == 0xc2 && next >= 0x80 && next <= 0x9f) {
+      return Problem(400, "", "the path contains control characters");
+    }
+  }
   if (HasDotSegment(path)) return Problem(400, "", "the path contains '.' or '..' segments");
   return std::nullopt;
 }

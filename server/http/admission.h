@@ -3,8 +3,8 @@
 // randomness), so every rule is unit-tested in tests/server/admission_test.cpp.
 //
 // The rules, in order (the first that fails answers):
-//  1. path: at most max_path_bytes (414), absolute, no control characters, valid UTF-8,
-//     no "." / ".." segments (400);
+//  1. path: at most max_path_bytes (414), absolute, no control characters (C0, DEL, C1),
+//     valid UTF-8, no "." / ".." segments (400);
 //  2. headers: at most max_header_count fields (431); every field name a token and no
 //     control byte but HTAB in a value (400, RFC 9110 §5.5, RFC 9112 §5.1); exactly one
 //     Host on HTTP/1.1, at most one on HTTP/1.0, and its value a host[:port] (400, RFC 9112

@@ -482,6 +482,13 @@ expect_raw 400 "whitespace before the colon"
 printf 'GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:%s\r\nConnection: close\r\n\r\n' "$PORT" >"$WORK/raw.bin"
 raw_send 6
 check "Host with a port: 200 (got $(rawq .status))" test "$(rawq .status)" = 200
+# A C1 control in the path (U+009B, an 8-bit CSI), raw or percent-encoded.
+printf 'GET /v1/faces/\302\23331m HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "C1 control in the path"
+printf 'GET /v1/faces/%%C2%%9B31m HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "percent-encoded C1 control in the path"
 alive "Host header"
 
 # ---- junk request lines: bounded metrics, UTF-8 /metrics, escaped access log -----------------

@@ -76,6 +76,23 @@ TEST_CASE("access log: the JSON line is valid JSON and UTF-8", "[access_log]") {
   CHECK(j["status"] == 400);
 }
 
+TEST_CASE("access log: C1 controls (an 8-bit CSI) are escaped in both forms", "[access_log]") {
+  AccessRecord r = Junk();
+  r.method = "G\xc2\x9bT";
+  r.path =
+      "/v1/faces/\xc2\x9b"
+      "31m\xc2\x85x\xc2\xa0\xc3\xa9";  // CSI, NEL; NBSP and é stay
+  const std::string text = smiled::server::FormatAccessText(r);
+  CHECK(text.rfind("G\\xc2\\x9bT /v1/faces/\\xc2\\x9b31m\\xc2\\x85x\xc2\xa0\xc3\xa9 route=", 0) ==
+        0);
+  const std::string json = smiled::server::FormatAccessJson(r);
+  CHECK(json.find("\xc2\x9b") == std::string::npos);
+  CHECK(json.find("\xc2\x85") == std::string::npos);
+  const auto j = nlohmann::json::parse(json);
+  CHECK(j["method"] == "G\xc2\x9bT");
+  CHECK(j["path"] == r.path);
+}
+
 TEST_CASE("access log: metric labels are bounded whatever the method", "[access_log]") {
   using smiled::server::MethodLabel;
   for (const char* m : {"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"}) {

@@ -102,6 +102,11 @@ TEST_CASE("admission: the rules in order, as a table", "[admission]") {
       {"relative target", Head("GET", "healthz"), 400, "absolute path", false},
       {"NUL in the path", Head("GET", std::string("/healthz\0", 9)), 400, "control", false},
       {"CR LF in the path", Head("GET", "/v1/faces/\r\nX: 1"), 400, "control", false},
+      {"C1 control (8-bit CSI) in the path",
+       Head("GET",
+            "/v1/faces/\xc2\x9b"
+            "31m"),
+       400, "control", false},
       {"invalid UTF-8 (0xFF)", Head("GET", "/v1/faces/\xff\xfe"), 400, "UTF-8", false},
       {"overlong UTF-8 '.'", Head("GET", "/v1/faces/\xc0\xae"), 400, "UTF-8", false},
       {"truncated UTF-8", Head("GET", "/v1/faces/\xe2\x82"), 400, "UTF-8", false},
