@@ -330,15 +330,19 @@ class IngestRoutes {
       if (s.code() == StatusCode::kAlreadyExists) {
         std::vector<FieldError> errors;
         for (const auto& c : conflicts) {
-          errors.push_back({Join(Index("responses", c.index), "id"),
-                            fmt::format("response id '{}' is already stored with different "
-                                        "content ({} differ)",
-                                        c.id, c.differs)});
+          errors.push_back(
+              {Join(Index("responses", c.index), "id"),
+               c.earlier ? fmt::format("response id '{}' repeats responses[{}] of this batch "
+                                       "with different content ({} differ)",
+                                       c.id, *c.earlier, c.differs)
+                         : fmt::format("response id '{}' is already stored with different "
+                                       "content ({} differ)",
+                                       c.id, c.differs)});
         }
         if (errors.empty()) errors.push_back({s.field(), s.message()});
         std::string detail = fmt::format(
-            "{} response id(s) already stored with different content; nothing was stored (a "
-            "response id can be used once)",
+            "{} response id(s) already stored (or earlier in the batch) with different content; "
+            "nothing was stored (a response id can be used once)",
             errors.size());
         return Problem(409, "Conflict", std::move(detail), std::move(errors));
       }

@@ -195,6 +195,7 @@ Result<InsertResponsesResult> InsertResponses(Connection& c, const std::vector<R
   conflicts->clear();
   FaceCache faces;
   std::map<std::string, FaceDelta> deltas;
+  std::map<std::string, std::size_t> inserted_at;  // canonical id -> item that inserted it
   for (std::size_t i = 0; i < responses.size(); ++i) {
     const Response& r = responses[i];
     const std::string field = fmt::format("responses[{}]", i);
@@ -211,11 +212,18 @@ Result<InsertResponsesResult> InsertResponses(Connection& c, const std::vector<R
     if (!*inserted) {  // the id is stored already: a replay or a conflict
       auto diff = CompareStored(c, id, r);
       if (!diff) return Unexpected(diff.error());
-      if (!diff->empty()) conflicts->push_back({i, id, std::move(*diff)});
+      if (!diff->empty()) {
+        const auto first = inserted_at.find(id);
+        conflicts->push_back({i, id, std::move(*diff),
+                              first == inserted_at.end()
+                                  ? std::nullopt
+                                  : std::optional<std::size_t>(first->second)});
+      }
       ++result.duplicates;
       continue;
     }
     ++result.accepted;
+    inserted_at.emplace(id, i);
     FaceDelta& d = deltas[r.face_id];
     (void)d.moments.Add(static_cast<double>(r.quality));  // finite: an integer
     d.sum += r.quality;

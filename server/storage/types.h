@@ -84,6 +84,9 @@ struct ResponseConflict {
   std::size_t index = 0;  // position in the batch
   std::string id;         // canonical (lower-case) id
   std::string differs;    // the fields that differ, e.g. "quality, shown_ms"
+  // The item of this batch that carries the id first, when the id was not stored before
+  // the batch (nothing of a conflicting batch is stored, so that item is not stored either).
+  std::optional<std::size_t> earlier;
 };
 
 struct UpsertFacesResult {

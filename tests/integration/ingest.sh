@@ -117,6 +117,21 @@ check "409 lists both conflicting ids" test "$(jqb -c '[.errors[].path]')" = '["
 post_one "$(item 7eeeeeee-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4)"
 check "the conflicting batch stored nothing" test "$(jqb .accepted)" = 1
 
+# The same UUID twice in one batch (case differs): counted once; with other content a 409
+# naming the earlier item, not "already stored" (probe, issue 14).
+call GET /v1/faces/f002
+n_before=$(jqb .n)
+call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$(item 7abababa-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4),$(item 7ABABABA-2222-4333-8444-555555555555 2026-12-12T10:15:00.000Z 4)]}"
+check "one UUID twice in a batch: accepted once" test "$(jqb -c '[.accepted, .duplicates]')" = '[1,1]'
+call GET /v1/faces/f002
+check "one UUID twice in a batch: counted once" test "$(jqb .n)" = $((n_before + 1))
+call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$(item 7acacaca-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4),$(item 7ACACACA-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 5)]}"
+expect_problem 409 "one UUID twice in a batch with another quality"
+check "409 names the later item" test "$(jqb -c '[.errors[].path]')" = '["responses[1].id"]'
+check "409 says it repeats the earlier item" jq -e '.errors[0].message | contains("repeats responses[0] of this batch")' <<<"$BODY" >/dev/null
+post_one "$(item 7acacaca-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 5)"
+check "the in-batch conflict stored nothing" test "$(jqb .accepted)" = 1
+
 # shown_ms: optional, bounded, stored, part of the replay comparison (issue 18).
 post_one "$(item 7fffffff-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 '"shown_ms":1500')"
 expect_status 200 "a response with shown_ms"

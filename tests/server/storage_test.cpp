@@ -884,7 +884,9 @@ TEST_CASE("storage: a conflict lists every conflicting item (issue 14)", "[stora
   CHECK(conflicts[1].index == 3);
   CHECK(conflicts[1].id == b.id);
   CHECK(conflicts[1].differs == "participant_id, intent");
-  CHECK(conflicts[2].index == 4);  // the same id earlier in the batch
+  CHECK_FALSE(conflicts[0].earlier);  // stored before the batch
+  CHECK(conflicts[2].index == 4);     // the same id earlier in the batch
+  CHECK(conflicts[2].earlier == std::optional<std::size_t>(1));
   CHECK(store->GetCounts()->responses == 2);
   CHECK(store->GetFace("f000")->aggregate.n == 1);
   // A later success leaves the list empty.
