@@ -448,7 +448,8 @@ raw_send 6
 expect_raw "200 400 505" "HTTP/9.9" closed-ok
 printf '\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03' >"$WORK/raw.bin"
 raw_send 6
-expect_raw "400" "a TLS ClientHello" closed-ok
+# No line end ever comes: the read timeout answers 408 (a plain-HTTP answer is harmless).
+expect_raw "400 408" "a TLS ClientHello" closed-ok
 alive "unknown methods"
 
 # ---- Host header (RFC 9112 §3.2) -------------------------------------------------------------
@@ -462,6 +463,32 @@ expect_raw 400 "HTTP/1.1 with two Host fields"
 printf 'GET /healthz HTTP/1.0\r\n\r\n' >"$WORK/raw.bin"
 raw_send 6
 check "HTTP/1.0 without Host: 200 (got $(rawq .status))" test "$(rawq .status)" = 200
+# An invalid Host value, a control byte in any field value, whitespace before the colon.
+printf 'GET /healthz HTTP/1.1\r\nHost: a b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "Host with a space"
+printf 'GET /healthz HTTP/1.1\r\nHost: a\001b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "Host with a control byte"
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nX-A: a\000b\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "NUL in a header value"
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nUser-Agent: \033[31mred\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "ESC in a header value"
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nX-A : 1\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "whitespace before the colon"
+printf 'GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:%s\r\nConnection: close\r\n\r\n' "$PORT" >"$WORK/raw.bin"
+raw_send 6
+check "Host with a port: 200 (got $(rawq .status))" test "$(rawq .status)" = 200
+# A C1 control in the path (U+009B, an 8-bit CSI), raw or percent-encoded.
+printf 'GET /v1/faces/\302\23331m HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "C1 control in the path"
+printf 'GET /v1/faces/%%C2%%9B31m HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 400 "percent-encoded C1 control in the path"
 alive "Host header"
 
 # ---- junk request lines: bounded metrics, UTF-8 /metrics, escaped access log -----------------
@@ -545,6 +572,15 @@ printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: %s\r\nConnection: close\r\n\r
   "$(head -c 1000000 /dev/zero | tr '\0' 'b')" >"$WORK/raw.bin"
 raw_send 10
 expect_raw 431 "1 MB header line (raw)" closed-ok
+# A request line beyond the header cap, and one that never ends, get an answer (not a
+# silent close): httplib writes nothing when the first line fails (issue 14 probe).
+printf 'GET /%s HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' \
+  "$(head -c 70000 /dev/zero | tr '\0' 'a')" >"$WORK/raw.bin"
+raw_send 10
+expect_raw 431 "70 kB request line (raw)"
+printf 'GET /heal' >"$WORK/raw.bin"
+raw_send 6
+expect_raw 408 "request line cut short (raw)"
 alive "long URLs"
 
 # ---- invalid UTF-8 in JSON strings -----------------------------------------------------------
