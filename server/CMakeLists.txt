@@ -30,7 +30,7 @@ target_include_directories(smiled_server_lib PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}
 target_link_libraries(smiled_server_lib
   PUBLIC smiled_core nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt SQLite::SQLite3
          Threads::Threads
-  PRIVATE PkgConfig::HTTPLIB smiled::date OpenSSL::Crypto)
+  PRIVATE PkgConfig::HTTPLIB smiled::date smiled::utfcpp OpenSSL::Crypto)
 smiled_target_defaults(smiled_server_lib)
 
 add_executable(smiled main.cpp)

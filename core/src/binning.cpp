@@ -11,14 +11,12 @@
 #include <unordered_set>
 #include <utility>
 
+#include "format.h"
+
 namespace smiled {
 namespace {
 
-std::string Num(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", x);
-  return buf;
-}
+std::string Num(double x) { return FormatShort(x); }
 
 // Weighted prefix sums over the distinct values, shifted by a central value so that the
 // sum-of-squares formula S2 - S1^2/W loses little to cancellation (as Ckmeans.1d.dp does).

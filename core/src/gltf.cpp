@@ -132,51 +132,35 @@ std::size_t ComponentSize(int type) {
 
 // One component, dequantised per KHR_mesh_quantization (normalized integers map to [−1, 1]
 // or [0, 1] as in glTF 2.0 §3.11; non-normalized integers are their value).
+// A little-endian T at p (glTF buffers are little-endian, as is every target we build for).
+template <class T>
+T Load(const std::uint8_t* p) {
+  T v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
 double DecodeComponent(const std::uint8_t* p, int type, bool normalized) {
   switch (type) {
-    case kByte: {
-      std::int8_t v;
-      std::memcpy(&v, p, 1);
-      return normalized ? std::max(v / 127.0, -1.0) : v;
-    }
-    case kUnsignedByte: {
-      std::uint8_t v;
-      std::memcpy(&v, p, 1);
-      return normalized ? v / 255.0 : v;
-    }
-    case kShort: {
-      std::int16_t v;
-      std::memcpy(&v, p, 2);
-      return normalized ? std::max(v / 32767.0, -1.0) : v;
-    }
-    case kUnsignedShort: {
-      std::uint16_t v;
-      std::memcpy(&v, p, 2);
-      return normalized ? v / 65535.0 : v;
-    }
-    case kUnsignedInt: {
-      std::uint32_t v;
-      std::memcpy(&v, p, 4);
-      return normalized ? v / 4294967295.0 : v;
-    }
-    default: {
-      float v;
-      std::memcpy(&v, p, 4);
-      return v;
-    }
+    case kByte:
+      return normalized ? std::max(Load<std::int8_t>(p) / 127.0, -1.0) : Load<std::int8_t>(p);
+    case kUnsignedByte:
+      return normalized ? Load<std::uint8_t>(p) / 255.0 : Load<std::uint8_t>(p);
+    case kShort:
+      return normalized ? std::max(Load<std::int16_t>(p) / 32767.0, -1.0) : Load<std::int16_t>(p);
+    case kUnsignedShort:
+      return normalized ? Load<std::uint16_t>(p) / 65535.0 : Load<std::uint16_t>(p);
+    case kUnsignedInt:
+      return normalized ? Load<std::uint32_t>(p) / 4294967295.0 : Load<std::uint32_t>(p);
+    default:
+      return Load<float>(p);
   }
 }
 
 std::uint64_t ReadIndexValue(const std::uint8_t* p, std::size_t size) {
   if (size == 1) return *p;
-  if (size == 2) {
-    std::uint16_t v;
-    std::memcpy(&v, p, 2);
-    return v;
-  }
-  std::uint32_t v;
-  std::memcpy(&v, p, 4);
-  return v;
+  if (size == 2) return Load<std::uint16_t>(p);
+  return Load<std::uint32_t>(p);
 }
 
 struct Node {

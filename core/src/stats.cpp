@@ -11,17 +11,13 @@
 
 #include <boost/math/distributions/fisher_f.hpp>
 
+#include "format.h"
 #include "smiled/studentized_range.h"
 
 namespace smiled {
 namespace {
 
-// Shortest round-trip-ish formatting for messages ("0.02", "1.5e-07").
-std::string Num(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", x);
-  return buf;
-}
+std::string Num(double x) { return FormatShort(x); }
 
 std::string Index(std::size_t i) {
   // Appended piecewise: GCC 12 warns (-Wrestrict, a false positive) on "[" + std::string.
