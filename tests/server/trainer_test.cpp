@@ -182,8 +182,8 @@ TEST_CASE("trainer: an insignificant retrain keeps serving; /readyz is 200 degra
   HttpServerOptions h;
   h.access_log = false;
   HttpServer server(h, metrics);
-  RegisterOpsRoutes(server,
-                    ApiContext{&config, f.store.get(), f.models.get(), &trainer, nullptr, metrics});
+  RegisterOpsRoutes(server, ApiContext{&config, f.store.get(), f.models.get(), &trainer, nullptr,
+                                       metrics, RandomSeedSource()});
   REQUIRE(server.Bind("127.0.0.1", 0).ok());
   std::thread thread([&] { (void)server.Listen(); });
   httplib::Client client("127.0.0.1", server.port());
