@@ -76,6 +76,9 @@ class ModelRoutes {
     const std::int64_t v = *parsed;
     auto record = c_.store->GetModel(v);
     if (!record) return ProblemFromStatus(record.error());
+    // A row that no longer parses (a damaged database) is never served as a 200 cached for
+    // ever: a 500 problem, as a pinned ?model_version= of it gets.
+    if (auto doc = ParseModelDocument(record->json); !doc) return ProblemFromStatus(doc.error());
     // Versions are immutable: a strong ETag from version + fingerprint, cacheable for ever
     // (DESIGN §10: replicas fetch snapshots through ordinary HTTP caching).
     const std::string etag =

@@ -385,4 +385,32 @@ stop_server
 check "start-up training fails: stopped cleanly" \
   bash -c 'tail -n 5 "$1" | grep -q "stopped cleanly"' _ "$WORK/server.log"
 
+# ---- a damaged model row (probe2) ----------------------------------------------------
+# A models row edited to text that is not a document: start-up skips it and serves the
+# previous version; GET /v1/model/versions/{v} of it used to answer 200 with the broken
+# text as application/json, cacheable for a year. Now a 500 problem, as ?model_version= is.
+log "a damaged model row: start-up serves the previous version, the row is never served"
+DB="$WORK/damaged.db" start_server --demo
+call GET /readyz
+expect_status 200 "damaged model row: the demo model is published"
+stop_server
+sqlite3 "$WORK/damaged.db" "INSERT INTO models (version, created_at, fingerprint, json)
+  SELECT version + 1, created_at, fingerprint || '-damaged', '{\"broken'
+  FROM models WHERE version = (SELECT max(version) FROM models);"
+bad_version=$(sqlite3 "$WORK/damaged.db" "SELECT max(version) FROM models")
+DB="$WORK/damaged.db" start_server
+call GET /readyz
+expect_status 200 "damaged model row: ready"
+check "damaged model row: the previous version serves" \
+  test "$(jqb .model_version)" = $((bad_version - 1))
+call GET "/v1/model/versions/$bad_version"
+expect_problem 500 "damaged model row: GET /v1/model/versions/$bad_version"
+check "damaged model row: not cacheable" bash -c '! grep -qi "^cache-control: .*immutable" <<<"$1"' _ "$HEADERS"
+call GET "/v1/smiles?level=0&count=1&seed=1&model_version=$bad_version"
+expect_problem 500 "damaged model row: pinned ?model_version=$bad_version"
+call GET "/v1/model/versions/$((bad_version - 1))"
+expect_status 200 "damaged model row: the previous version still reads"
+check "damaged model row: server alive" kill -0 "$SERVER_PID"
+stop_server
+
 finish
