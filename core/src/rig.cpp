@@ -14,7 +14,7 @@ std::string Indexed(std::string_view base, std::size_t i) {
 
 Status CheckName(std::string_view name, const std::string& field) {
   if (name.empty()) return Status::InvalidArgument("must be a non-empty name", field);
-  if (name.size() > kMaxNameLength) {
+  if (NameLength(name) > kMaxNameLength) {
     return Status::InvalidArgument("is longer than 256 characters", field);
   }
   return Status::Ok();
@@ -58,7 +58,7 @@ Status ValidateRig(const Rig& rig) {
     const Blendshape& shape = rig.blendshapes[b];
     const std::string field = Indexed("blendshapes", b);
     if (Status s = CheckName(shape.name, field + ".name"); !s.ok()) return s;
-    if (shape.source_name.size() > kMaxNameLength) {
+    if (NameLength(shape.source_name) > kMaxNameLength) {
       return Status::InvalidArgument("is longer than 256 characters", field + ".source_name");
     }
     if (!seen.insert(shape.name).second) {

@@ -43,7 +43,7 @@ Status ReadString(const J& object, const char* key, const std::string& field, bo
   }
   if (!it->is_string()) return Status::InvalidArgument("must be a string", field);
   *out = it->template get<std::string>();
-  if (out->size() > max_length) {
+  if (NameLength(*out) > max_length) {
     return Status::InvalidArgument("is longer than " + std::to_string(max_length) + " characters",
                                    field);
   }
@@ -106,8 +106,8 @@ Status ReadHeader(const J& doc, const CompactRigOptions& options, Rig* rig) {
   }
   if (const auto name = doc.find("name"); name != doc.end()) {
     if (!name->is_string() ||
-        name->template get_ref<const std::string&>().size() < options.min_name_length ||
-        name->template get_ref<const std::string&>().size() > options.max_name_length) {
+        NameLength(name->template get_ref<const std::string&>()) < options.min_name_length ||
+        NameLength(name->template get_ref<const std::string&>()) > options.max_name_length) {
       return Status::InvalidArgument("must be a string of " +
                                          std::to_string(options.min_name_length) + ".." +
                                          std::to_string(options.max_name_length) + " characters",

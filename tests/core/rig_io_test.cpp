@@ -878,6 +878,22 @@ TEST_CASE("rig_io: CompactRigOptions tighten the compact form (issue 14)", "[rig
   CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "blendshapes");
   doc.erase("blendshapes");
   CHECK(ParseCompactRig(doc.dump()).error().message() == "is required");
+  // Lengths count characters (code points), as the contract's maxLength does, not bytes:
+  // eight two-byte characters fit max_name_length = 8, nine do not (probe2).
+  CHECK(NameLength("\xC3\xA9t\xC3\xA9") == 3);
+  doc = Json::parse(SmallCompactRig());
+  std::string e8;
+  for (int i = 0; i < 8; ++i) e8 += "\xC3\xA9";
+  doc["name"] = e8;
+  CHECK(ParseCompactRig(doc.dump(), strict));
+  doc["name"] = e8 + "\xC3\xA9";
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "name");
+  doc = Json::parse(SmallCompactRig());
+  doc.erase("correctives");                               // they name the shapes
+  doc["blendshapes"][0]["name"] = e8 + e8.substr(0, 12);  // 14 characters, 28 bytes
+  CHECK(ParseCompactRig(doc.dump(), strict));
+  doc["blendshapes"][0]["name"] = e8 + e8.substr(0, 14);  // 15 characters
+  CHECK(ParseCompactRig(doc.dump(), strict).error().field() == "blendshapes[0].name");
   // Options that contradict themselves or core's limits are refused.
   CompactRigOptions bad;
   bad.min_name_length = 9;

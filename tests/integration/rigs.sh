@@ -79,6 +79,18 @@ call POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$WORK/sma
 check "small rig registered" test "$STATUS" = 201 -o "$STATUS" = 200
 SMALL=$(jqb .id)
 
+# Name limits count characters, as the contract's maxLength does, not bytes (probe2): a
+# name of 100 two-byte characters is valid, one of 129 is not.
+E100=$(printf '\303\251%.0s' $(seq 1 100))
+jq --arg n "$E100" '.name = $n' "$WORK/small.rig.json" >"$WORK/e100.rig.json"
+call POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$WORK/e100.rig.json"
+check "100-character (200-byte) rig name accepted ($STATUS)" test "$STATUS" = 201 -o "$STATUS" = 200
+jq --arg n "${E100}$(printf '\303\251%.0s' $(seq 1 29))" '.name = $n' "$WORK/small.rig.json" \
+  >"$WORK/e129.rig.json"
+call POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$WORK/e129.rig.json"
+expect_problem 422 "129-character rig name"
+check "129-character rig name: names the field" test "$(jqb '.errors[0].path')" = name
+
 GLB=""
 if [[ $HAVE_FACECAP -eq 1 ]]; then
   # Pupils: the fixed points of facecap.landmarks.json mapped into the glTF world frame.

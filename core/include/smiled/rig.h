@@ -70,6 +70,15 @@ inline constexpr std::size_t kMaxRigBlendshapes = 4096;
 inline constexpr std::size_t kMaxRigCorrectives = 4096;
 inline constexpr std::size_t kMaxNameLength = 256;
 
+// The length of a name in characters (Unicode code points), as JSON Schema's maxLength
+// counts it: the bytes of `s` that do not continue a UTF-8 sequence. Every name limit
+// (kMaxNameLength, CompactRigOptions) is in these units, not in bytes.
+inline std::size_t NameLength(std::string_view s) {
+  std::size_t n = 0;
+  for (const char c : s) n += (static_cast<unsigned char>(c) & 0xC0U) != 0x80U ? 1 : 0;
+  return n;
+}
+
 // OK, or INVALID_ARGUMENT naming the first problem (field path such as
 // "blendshapes[3].name"): matrix sizes, finite numbers, non-empty unique point / shape /
 // corrective names, the five required points, corrective indices, a non-zero finite up,

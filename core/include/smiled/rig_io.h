@@ -58,10 +58,11 @@ struct CompactRigOptions {
   // and in correctives[i]: INVALID_ARGUMENT "is not a known field" naming the first.
   // Off: they are ignored.
   bool reject_unknown_fields = false;
-  // "name", when present, must have min_name_length..max_name_length bytes.
+  // "name", when present, must have min_name_length..max_name_length characters
+  // (NameLength: code points, as the contract's maxLength).
   std::size_t min_name_length = 0;
   std::size_t max_name_length = kMaxNameLength;
-  // The longest blendshapes[i].name accepted, in bytes.
+  // The longest blendshapes[i].name accepted, in characters (NameLength).
   std::size_t max_blendshape_name_length = kMaxNameLength;
   // How many blendshapes "blendshapes" must hold.
   std::size_t min_blendshapes = 0;
