@@ -133,7 +133,7 @@ std::optional<double> NumberIn(const json& v, const std::string& field, double l
 
 std::optional<NamedField> NameAt(const json& v, const std::string& field, Errors* errors) {
   if (!v.is_string() || v.get_ref<const std::string&>().empty() ||
-      v.get_ref<const std::string&>().size() > kMaxBlendshapeNameLength) {
+      NameLength(v.get_ref<const std::string&>()) > kMaxBlendshapeNameLength) {
     errors->Add(field, fmt::format("must be a blendshape name (a string of 1..{} characters)",
                                    kMaxBlendshapeNameLength));
     return std::nullopt;
@@ -277,7 +277,7 @@ SolveOptionsInput ParseOptionsQuery(const HttpRequest& req, Errors* errors) {
   if (auto text = req.Query("blendshapes")) {
     in.blendshapes.emplace();
     for (const std::string& name : SplitList(*text, ',')) {
-      if (name.empty() || name.size() > kMaxBlendshapeNameLength) {
+      if (name.empty() || NameLength(name) > kMaxBlendshapeNameLength) {
         errors->Add("query.blendshapes", "must be a comma-separated list of blendshape names");
         break;
       }
