@@ -110,9 +110,7 @@ void CheckCore(const storage::TrainingSnapshot& s, const TrainModelOptions& o) {
   PvlDataset ds;
   ds.features.resize(static_cast<Eigen::Index>(s.faces.size()), 3);
   for (std::size_t i = 0; i < s.faces.size(); ++i) {
-    const auto f = FeaturesOf(s.faces[i].face);
-    for (int j = 0; j < 3; ++j)
-      ds.features(static_cast<Eigen::Index>(i), j) = f[static_cast<std::size_t>(j)];
+    ds.features.row(static_cast<Eigen::Index>(i)) = s.faces[i].face.features.transpose();
     ds.ids.push_back(s.faces[i].face.id);
     ds.labels.push_back(static_cast<int>(s.faces[i].aggregate.n % 2));
   }
