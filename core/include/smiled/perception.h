@@ -1,0 +1,172 @@
+// smiled/perception.h — the perception model: a Gaussian-process regression of a face's
+// mean quality rating over the scaled facial space (DESIGN §11, beyond the report).
+//
+// Data (the used faces of one model version): x_i in the scaled space of §4, y_i the face's
+// mean quality, s_i its standard error (known noise). Model:
+//
+//   f ~ GP(μ0, k),  k(x, x') = σ_f² (1 + √5 d + 5 d²/3) exp(−√5 d),
+//   d = ‖(x − x') / ℓ‖ (one length scale per feature: Matérn 5/2, ARD)      (§11, eq. kernel)
+//   y_i = f(x_i) + ε_i,  ε_i ~ N(0, s_i² + σ_n²)                           (§11, eq. noise)
+//
+// θ = (ℓ_1..d, σ_f, σ_n, μ0) maximises the log marginal likelihood
+//
+//   log p(y | θ) = −½ (y − μ0)ᵀ K_y⁻¹ (y − μ0) − ½ log |K_y| − (n/2) log 2π,
+//   K_y = K + diag(s² + σ_n²)                                              (R&W eq. 2.30)
+//
+// over the box of FitOptions, with L-BFGS-B (LBFGSpp's LBFGSBSolver) on analytic
+// gradients, in log space for ℓ, σ_f, σ_n, from a fixed list of starts (deterministic).
+// The posterior of the latent mean at x (R&W eqs. 2.25–2.26), with L = chol(K_y):
+//
+//   μ(x) = μ0 + k(x)ᵀ α,  α = K_y⁻¹ (y − μ0);   σ²(x) = σ_f² − ‖L⁻¹ k(x)‖²    (§11)
+//
+// σ²(x) is clamped at 0 when rounding makes it negative (it is ≥ 0 in exact arithmetic).
+//
+// Levels (§11): boundaries halfway between neighbouring bins, b_k = (upper_k + lower_{k+1})/2
+// (upper_k = the largest face mean of bin k, lower_{k+1} the smallest of bin k+1); level k
+// is the interval [b_{k−1}, b_k), open-ended at both ends, and
+//
+//   confidence(x, k) = Φ((b_k − μ(x)) / σ(x)) − Φ((b_{k−1} − μ(x)) / σ(x))   (§11, eq. conf)
+//
+// (the indicator of μ(x) ∈ [b_{k−1}, b_k) when σ(x) = 0).
+//
+// Leave-one-out diagnostics in closed form (R&W §5.4.2, eqs. 5.10–5.12), for the noisy
+// observation y_i: μ_−i = y_i − [K_y⁻¹(y − μ0)]_i / [K_y⁻¹]_ii, σ²_−i = 1 / [K_y⁻¹]_ii.
+//
+// Thread-safety: PerceptionModel is immutable after construction; every const method may be
+// called from any number of threads at once.
+#ifndef SMILED_PERCEPTION_H_
+#define SMILED_PERCEPTION_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "smiled/status.h"
+
+namespace smiled {
+
+// What the model is fitted on. Rows of `x` are faces (scaled space), one column per feature.
+struct PerceptionData {
+  Eigen::MatrixXd x;   // n × d, scaled space
+  Eigen::VectorXd y;   // n face mean ratings
+  Eigen::VectorXd se;  // n standard errors of those means (≥ 0, finite)
+
+  // InvalidArgument naming the field ("x", "y", "se"): sizes, finite values, n ≥ 1,
+  // d in [1, 8], se ≥ 0.
+  Status Validate() const;
+};
+
+// θ. Length scales are in scaled units, one per feature.
+struct GpHyperparameters {
+  Eigen::VectorXd length_scales;  // ℓ_1..d
+  double signal_sd = 1.0;         // σ_f
+  double noise_sd = 1e-3;         // σ_n (the nugget, on top of each face's se)
+  double mean = 0.0;              // μ0
+
+  // InvalidArgument naming the field for non-finite or non-positive scales / sds.
+  Status Validate(int dim) const;
+};
+
+struct PerceptionFitOptions {
+  double min_length_scale = 0.02;  // ℓ ∈ [min, max]
+  double max_length_scale = 10.0;
+  double min_signal_sd = 1e-3;  // σ_f ∈ [min, max]
+  double max_signal_sd = 10.0;
+  double min_noise_sd = 1e-6;  // σ_n ∈ [min, max]
+  double max_noise_sd = 2.0;
+  // μ0 is bounded by [min(y) − (max(y) − min(y)) − 1, max(y) + (max(y) − min(y)) + 1].
+  // Starts: a fixed deterministic list of this many (the first is ℓ = 0.5, σ_f = sd(y),
+  // σ_n = 0.1, μ0 = mean(y)); the best log marginal likelihood wins. Range [1, 64].
+  int starts = 6;
+  int max_iterations = 200;  // L-BFGS-B iterations per start. Range [1, 10000].
+  double gradient_tolerance = 1e-8;  // projected-gradient stop (LBFGSpp epsilon)
+
+  Status Validate() const;
+};
+
+// The log marginal likelihood at θ and, when `gradient` is not null, its gradient with
+// respect to (log ℓ_1..d, log σ_f, log σ_n, μ0) (d + 3 values). A pure function: the
+// optimizer calls it and the tests check it against finite differences.
+// Errors: the Validate errors; FailedPrecondition when K_y is not positive definite.
+Result<double> LogMarginalLikelihood(const PerceptionData& data, const GpHyperparameters& theta,
+                                     Eigen::VectorXd* gradient = nullptr);
+
+struct PerceptionPrediction {
+  double mean = 0.0;  // μ(x)
+  double sd = 0.0;    // σ(x), latent (no observation noise)
+};
+
+struct LooDiagnostics {
+  Eigen::VectorXd mean;  // μ_−i per face
+  Eigen::VectorXd sd;    // σ_−i per face (includes the face's own noise)
+  double rmse = 0.0;     // sqrt(mean((y_i − μ_−i)²))
+  double coverage90 = 0.0;  // share of faces with |y_i − μ_−i| ≤ 1.6449 σ_−i
+};
+
+struct PerceptionFitSummary {
+  int starts = 0;      // starts tried
+  int iterations = 0;  // L-BFGS-B iterations, all starts
+  int best_start = 0;  // index of the winning start
+  std::string message;  // e.g. a start that failed and why; empty when all went well
+  double seconds = 0.0;
+};
+
+class PerceptionModel {
+ public:
+  // Conditions the GP on `data` at fixed θ (no fitting). Errors: Validate errors;
+  // FailedPrecondition when K_y is not positive definite.
+  static Result<PerceptionModel> Condition(PerceptionData data, const GpHyperparameters& theta);
+  // Fits θ (see the header comment), then conditions. Errors: as Condition; Internal when
+  // every start failed.
+  static Result<PerceptionModel> Fit(PerceptionData data, const PerceptionFitOptions& options = {},
+                                     PerceptionFitSummary* summary = nullptr);
+
+  int size() const;  // n
+  int dim() const;   // d
+  const PerceptionData& data() const;
+  const GpHyperparameters& hyperparameters() const;
+  double log_marginal_likelihood() const;
+
+  // μ(x) and σ(x) at a point of scaled space (dim() doubles). k(x) is computed once and
+  // shared by the mean and the variance.
+  PerceptionPrediction Predict(const double* scaled) const;
+  // μ(x) alone: O(n), no triangular solve.
+  double PredictMean(const double* scaled) const;
+  // Rows of `scaled` are points; writes one mean and sd per row.
+  void PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean,
+                    Eigen::VectorXd* sd) const;
+
+  LooDiagnostics LeaveOneOut() const;
+
+  // Internals for certified bounds over boxes (the region cover): α, the lower Cholesky
+  // factor L of K_y, and the kernel as a function of the ARD distance d.
+  const Eigen::VectorXd& alpha() const;
+  const Eigen::MatrixXd& cholesky_lower() const;
+  double KernelOfDistance(double d) const;  // σ_f² (1 + √5 d + 5d²/3) e^{−√5 d}
+  // The ARD distance d between two points of scaled space.
+  double ArdDistance(const double* a, const double* b) const;
+
+  struct Impl;
+
+ private:
+  explicit PerceptionModel(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+  std::shared_ptr<const Impl> impl_;
+};
+
+// Level intervals from the bins (§11). `bin_min[k]` / `bin_max[k]` are the smallest and
+// largest face mean of bin k, bins in ascending order of their means. Returns the k − 1
+// boundaries b_0 < … < b_{k−2} (empty for k = 1). Errors: InvalidArgument ("bins") for
+// sizes that differ, k = 0, non-finite values, or bins that overlap or are out of order.
+Result<std::vector<double>> LevelBoundaries(const std::vector<double>& bin_min,
+                                            const std::vector<double>& bin_max);
+
+// confidence(x, level) from the posterior at x (eq. conf); `boundaries` from
+// LevelBoundaries, level in [0, boundaries.size()].
+double LevelConfidence(const PerceptionPrediction& p, const std::vector<double>& boundaries,
+                       int level);
+
+}  // namespace smiled
+
+#endif  // SMILED_PERCEPTION_H_
