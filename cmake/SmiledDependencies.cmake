@@ -35,6 +35,8 @@ smiled_require(nlohmann_json_FOUND nlohmann-json3-dev "nlohmann-json")
 find_package(meshoptimizer CONFIG QUIET)
 smiled_require(meshoptimizer_FOUND libmeshoptimizer-dev "meshoptimizer")
 smiled_header_only(smiled::pcg pcg_random.hpp libpcg-cpp-dev "pcg-cpp")
+# LBFGSpp ships no CMake config on Debian: <LBFGSB.h> sits on the default include path.
+smiled_header_only(smiled::lbfgspp LBFGSB.h liblbfgspp-dev "LBFGSpp")
 
 if(SMILED_BUILD_SERVER)
   find_package(fmt CONFIG QUIET)

@@ -5,7 +5,7 @@ target_include_directories(smiled_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/inclu
                                        PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 # Public: types that appear in core's headers.
 target_link_libraries(smiled_core PUBLIC Eigen3::Eigen tl::expected smiled::pcg
-                                  PRIVATE Boost::headers nanoflann::nanoflann
+                                  PRIVATE Boost::headers nanoflann::nanoflann smiled::lbfgspp
                                           nlohmann_json::nlohmann_json
                                           meshoptimizer::meshoptimizer)
 target_compile_definitions(smiled_core PUBLIC SMILED_VERSION="${PROJECT_VERSION}")

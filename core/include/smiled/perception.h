@@ -80,7 +80,7 @@ struct PerceptionFitOptions {
   // Starts: a fixed deterministic list of this many (the first is ℓ = 0.5, σ_f = sd(y),
   // σ_n = 0.1, μ0 = mean(y)); the best log marginal likelihood wins. Range [1, 64].
   int starts = 6;
-  int max_iterations = 200;  // L-BFGS-B iterations per start. Range [1, 10000].
+  int max_iterations = 200;          // L-BFGS-B iterations per start. Range [1, 10000].
   double gradient_tolerance = 1e-8;  // projected-gradient stop (LBFGSpp epsilon)
 
   Status Validate() const;
@@ -99,16 +99,16 @@ struct PerceptionPrediction {
 };
 
 struct LooDiagnostics {
-  Eigen::VectorXd mean;  // μ_−i per face
-  Eigen::VectorXd sd;    // σ_−i per face (includes the face's own noise)
-  double rmse = 0.0;     // sqrt(mean((y_i − μ_−i)²))
+  Eigen::VectorXd mean;     // μ_−i per face
+  Eigen::VectorXd sd;       // σ_−i per face (includes the face's own noise)
+  double rmse = 0.0;        // sqrt(mean((y_i − μ_−i)²))
   double coverage90 = 0.0;  // share of faces with |y_i − μ_−i| ≤ 1.6449 σ_−i
 };
 
 struct PerceptionFitSummary {
-  int starts = 0;      // starts tried
-  int iterations = 0;  // L-BFGS-B iterations, all starts
-  int best_start = 0;  // index of the winning start
+  int starts = 0;       // starts tried
+  int iterations = 0;   // L-BFGS-B iterations, all starts
+  int best_start = 0;   // index of the winning start
   std::string message;  // e.g. a start that failed and why; empty when all went well
   double seconds = 0.0;
 };
