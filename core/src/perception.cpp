@@ -91,38 +91,59 @@ Status GpHyperparameters::Validate(int dim) const {
 
 namespace perception_internal {
 
-Result<Factorization> Factorize(const PerceptionData& data, const GpHyperparameters& theta) {
+Status FactorCovariance(const PerceptionData& data, const GpHyperparameters& theta,
+                        Factorization* f) {
   const Eigen::Index n = data.x.rows();
   const Eigen::Index d = data.x.cols();
-  Factorization f;
-  f.z = (data.x.array().rowwise() / theta.length_scales.transpose().array()).matrix().transpose();
+  f->z = (data.x.array().rowwise() / theta.length_scales.transpose().array()).matrix().transpose();
   const double sf2 = theta.signal_sd * theta.signal_sd;
   const double sn2 = theta.noise_sd * theta.noise_sd;
   // K_y, lower triangle (the factorisation reads only that part).
-  f.l.resize(n, n);
+  f->l.resize(n, n);
   for (Eigen::Index j = 0; j < n; ++j) {
-    const double* zj = f.z.col(j).data();
-    f.l(j, j) = sf2 + data.se(j) * data.se(j) + sn2;
+    const double* zj = f->z.col(j).data();
+    f->l(j, j) = sf2 + data.se(j) * data.se(j) + sn2;
     for (Eigen::Index i = j + 1; i < n; ++i) {
-      const double* zi = f.z.col(i).data();
+      const double* zi = f->z.col(i).data();
       double r2 = 0.0;
       for (Eigen::Index c = 0; c < d; ++c) r2 += (zi[c] - zj[c]) * (zi[c] - zj[c]);
-      f.l(i, j) = Matern52(sf2, std::sqrt(r2));
+      f->l(i, j) = Matern52(sf2, std::sqrt(r2));
     }
   }
-  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(f.l);
-  if (llt.info() != Eigen::Success || !f.l.diagonal().allFinite() ||
-      (f.l.diagonal().array() <= 0.0).any()) {
-    return Unexpected(Status::FailedPrecondition(
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(f->l);
+  if (llt.info() != Eigen::Success || !f->l.diagonal().allFinite() ||
+      (f->l.diagonal().array() <= 0.0).any()) {
+    return Status::FailedPrecondition(
         "the perception model's covariance K + diag(se^2 + noise_sd^2) is not positive definite "
-        "at these hyperparameters"));
+        "at these hyperparameters");
   }
-  f.l.triangularView<Eigen::StrictlyUpper>().setZero();
-  const Eigen::VectorXd r = data.y.array() - theta.mean;
-  f.alpha = llt.solve(r);
-  const double log_det_half = f.l.diagonal().array().log().sum();
-  f.log_marginal_likelihood =
-      -0.5 * r.dot(f.alpha) - log_det_half - 0.5 * static_cast<double>(n) * kLog2Pi;
+  f->l.triangularView<Eigen::StrictlyUpper>().setZero();
+  return Status::Ok();
+}
+
+void SetMean(const PerceptionData& data, double mean, Factorization* f) {
+  const Eigen::VectorXd r = data.y.array() - mean;
+  Eigen::VectorXd w = r;
+  f->l.triangularView<Eigen::Lower>().solveInPlace(w);  // L⁻¹ r
+  f->alpha = w;
+  f->l.triangularView<Eigen::Lower>().transpose().solveInPlace(f->alpha);  // L⁻ᵀ L⁻¹ r
+  const double log_det_half = f->l.diagonal().array().log().sum();
+  f->log_marginal_likelihood = -0.5 * w.squaredNorm() - log_det_half -
+                               0.5 * static_cast<double>(r.size()) * kLog2Pi;  // eq. 2.30
+}
+
+double BestMean(const PerceptionData& data, const Factorization& f, double lo, double hi) {
+  Eigen::VectorXd u = Eigen::VectorXd::Ones(data.y.size());
+  Eigen::VectorXd w = data.y;
+  f.l.triangularView<Eigen::Lower>().solveInPlace(u);
+  f.l.triangularView<Eigen::Lower>().solveInPlace(w);
+  return std::clamp(u.dot(w) / u.squaredNorm(), lo, hi);
+}
+
+Result<Factorization> Factorize(const PerceptionData& data, const GpHyperparameters& theta) {
+  Factorization f;
+  if (Status s = FactorCovariance(data, theta, &f); !s.ok()) return Unexpected(s);
+  SetMean(data, theta.mean, &f);
   return f;
 }
 

@@ -30,10 +30,22 @@ struct Factorization {
   double log_marginal_likelihood = 0.0;  // R&W eq. 2.30
 };
 
-// Builds K_y = K + diag(s² + σ_n²) and factors it. `data` and `theta` must be valid
-// (Validate() ok, theta of data's dimension). FailedPrecondition when K_y is not
-// positive definite in floating point.
+// Builds K_y = K + diag(s² + σ_n²) and factors it, then sets the mean (SetMean).
+// `data` and `theta` must be valid (Validate() ok, theta of data's dimension).
+// FailedPrecondition when K_y is not positive definite in floating point.
 Result<Factorization> Factorize(const PerceptionData& data, const GpHyperparameters& theta);
+
+// The first half of Factorize: z and l (which do not depend on μ0); alpha and the
+// likelihood are left unset. Same preconditions and errors.
+Status FactorCovariance(const PerceptionData& data, const GpHyperparameters& theta,
+                        Factorization* f);
+
+// The second half: alpha and the log marginal likelihood for prior mean `mean`.
+void SetMean(const PerceptionData& data, double mean, Factorization* f);
+
+// The μ0 that maximises the likelihood for the other hyperparameters of a factorisation
+// (generalised least squares: 1ᵀK_y⁻¹y / 1ᵀK_y⁻¹1), clamped into [lo, hi].
+double BestMean(const PerceptionData& data, const Factorization& f, double lo, double hi);
 
 // L⁻¹ (lower triangular, n × n) from the Cholesky factor.
 Eigen::MatrixXd InverseOfLower(const Eigen::MatrixXd& l);

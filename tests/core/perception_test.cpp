@@ -256,5 +256,276 @@ TEST_CASE("perception: a singular K_y is FailedPrecondition", "[perception]") {
   CHECK(lml.error().code() == StatusCode::kFailedPrecondition);
 }
 
+// Central differences with one Richardson step (error O(h⁴)) of the log marginal
+// likelihood in the gradient's variables (log ℓ_1..3, log σ_f, log σ_n, μ0).
+Eigen::VectorXd FiniteDifferences(const PerceptionData& data, const GpHyperparameters& theta) {
+  auto at = [&](int j, double step) {
+    GpHyperparameters t = theta;
+    if (j < 3) t.length_scales(j) *= std::exp(step);
+    if (j == 3) t.signal_sd *= std::exp(step);
+    if (j == 4) t.noise_sd *= std::exp(step);
+    if (j == 5) t.mean += step;
+    return *LogMarginalLikelihood(data, t);
+  };
+  Eigen::VectorXd g(6);
+  const double h = 1e-3;
+  for (int j = 0; j < 6; ++j) {
+    const double d1 = (at(j, h) - at(j, -h)) / (2 * h);
+    const double d2 = (at(j, h / 2) - at(j, -h / 2)) / h;
+    g(j) = (4 * d2 - d1) / 3;
+  }
+  return g;
+}
+
+TEST_CASE("perception: the likelihood gradient matches finite differences", "[perception]") {
+  const PerceptionData data = Survey(20, 21);
+  const GpHyperparameters thetas[] = {
+      Theta(0.5, 0.5, 0.5, 0.8, 0.1, 2.4), Theta(0.1, 2.0, 0.3, 1.7, 0.02, 1.0),
+      Theta(3.0, 0.05, 8.0, 0.2, 0.5, 3.5), Theta(0.9, 0.4, 0.6, 5.0, 1e-4, -2.0),
+      Theta(0.03, 0.03, 0.03, 1.0, 0.3, 2.0)};
+  for (const GpHyperparameters& theta : thetas) {
+    Eigen::VectorXd g;
+    REQUIRE(LogMarginalLikelihood(data, theta, &g).has_value());
+    REQUIRE(g.size() == 6);
+    const Eigen::VectorXd fd = FiniteDifferences(data, theta);
+    for (int j = 0; j < 6; ++j) {
+      INFO("theta " << theta.length_scales.transpose() << " " << theta.signal_sd << " "
+                    << theta.noise_sd << " " << theta.mean << ", component " << j << ": " << g(j)
+                    << " vs " << fd(j));
+      // Relative 1e-6, with an absolute floor of 1e-6 for components near 0.
+      CHECK(std::abs(g(j) - fd(j)) <= 1e-6 * std::max(1.0, std::abs(fd(j))));
+    }
+  }
+}
+
+TEST_CASE("perception: the fit is deterministic and reaches a stationary point", "[perception]") {
+  const PerceptionData data = Survey(40, 31);
+  PerceptionFitSummary s1, s2;
+  Result<PerceptionModel> a = PerceptionModel::Fit(data, {}, &s1);
+  Result<PerceptionModel> b = PerceptionModel::Fit(data, {}, &s2);
+  REQUIRE(a.has_value());
+  REQUIRE(b.has_value());
+  INFO(s1.message);
+  const GpHyperparameters& ta = a->hyperparameters();
+  const GpHyperparameters& tb = b->hyperparameters();
+  CHECK(ta.length_scales == tb.length_scales);  // bit-identical
+  CHECK(ta.signal_sd == tb.signal_sd);
+  CHECK(ta.noise_sd == tb.noise_sd);
+  CHECK(ta.mean == tb.mean);
+  CHECK(a->log_marginal_likelihood() == b->log_marginal_likelihood());
+  CHECK(s1.starts == 6);
+  CHECK(s1.evaluations == s2.evaluations);
+  CHECK(s1.best_start == s2.best_start);
+  CHECK(s1.seconds >= 0.0);
+  // The projected gradient is ~0: inside the box the gradient itself; at a bound only a
+  // component pointing out of the box may remain. (This survey's optimum has μ0 at its
+  // lower bound: a long-length-scale, large-σ_f ridge, the function being nearly linear.)
+  Eigen::VectorXd g;
+  REQUIRE(LogMarginalLikelihood(data, ta, &g).has_value());
+  const PerceptionFitOptions o;
+  const double y_lo = data.y.minCoeff() - (data.y.maxCoeff() - data.y.minCoeff()) - 1.0;
+  auto stationary = [](double gj, double v, double lo, double hi) {
+    if (v <= lo * (1 + 1e-9)) return gj <= 1e-4;   // at the lower bound: may point down
+    if (v >= hi * (1 - 1e-9)) return gj >= -1e-4;  // at the upper bound: may point up
+    return std::abs(gj) < 1e-4;
+  };
+  for (int c = 0; c < 3; ++c) {
+    CHECK(stationary(g(c), ta.length_scales(c), o.min_length_scale, o.max_length_scale));
+  }
+  CHECK(stationary(g(3), ta.signal_sd, o.min_signal_sd, o.max_signal_sd));
+  CHECK(stationary(g(4), ta.noise_sd, o.min_noise_sd, o.max_noise_sd));
+  if (ta.mean > y_lo + 1e-12) CHECK(std::abs(g(5)) < 1e-4);
+  if (ta.mean <= y_lo + 1e-12) CHECK(g(5) <= 0.0);
+  CHECK(s1.fit_faces == 104);
+  const double start0 =
+      *LogMarginalLikelihood(data, Theta(0.5, 0.5, 0.5,
+                                         std::sqrt((data.y.array() - data.y.mean()).square().sum() /
+                                                   (static_cast<double>(data.y.size()) - 1)),
+                                         0.1, data.y.mean()));
+  CHECK(a->log_marginal_likelihood() > start0);
+}
+
+TEST_CASE("perception: fixed_mean holds mu0 and one start can be asked for", "[perception]") {
+  const PerceptionData data = Survey(0, 41);
+  PerceptionFitOptions o;
+  o.fixed_mean = 1.25;
+  o.starts = 1;
+  PerceptionFitSummary s;
+  Result<PerceptionModel> m = PerceptionModel::Fit(data, o, &s);
+  REQUIRE(m.has_value());
+  CHECK(m->hyperparameters().mean == 1.25);
+  CHECK(s.starts == 1);
+  CHECK(s.best_start == 0);
+  o.fixed_mean = std::numeric_limits<double>::quiet_NaN();
+  Result<PerceptionModel> bad = PerceptionModel::Fit(data, o);
+  REQUIRE_FALSE(bad.has_value());
+  CHECK(bad.error().field() == "fixed_mean");
+}
+
+TEST_CASE("perception: fit options are validated with field names", "[perception]") {
+  const PerceptionData data = Survey(0, 43);
+  auto field_of = [&](const PerceptionFitOptions& o) {
+    Result<PerceptionModel> m = PerceptionModel::Fit(data, o);
+    REQUIRE_FALSE(m.has_value());
+    CHECK(m.error().code() == StatusCode::kInvalidArgument);
+    return m.error().field();
+  };
+  PerceptionFitOptions o;
+  o.min_length_scale = 0.0;
+  CHECK(field_of(o) == "min_length_scale");
+  o = {};
+  o.max_length_scale = 0.01;
+  CHECK(field_of(o) == "max_length_scale");
+  o = {};
+  o.max_signal_sd = std::numeric_limits<double>::infinity();
+  CHECK(field_of(o) == "max_signal_sd");
+  o = {};
+  o.min_noise_sd = -1.0;
+  CHECK(field_of(o) == "min_noise_sd");
+  o = {};
+  o.starts = 0;
+  CHECK(field_of(o) == "starts");
+  o.starts = 65;
+  CHECK(field_of(o) == "starts");
+  o = {};
+  o.max_iterations = 0;
+  CHECK(field_of(o) == "max_iterations");
+  o = {};
+  o.gradient_tolerance = -1.0;
+  CHECK(field_of(o) == "gradient_tolerance");
+  PerceptionData d = data;
+  d.se(0) = -1.0;
+  Result<PerceptionModel> m = PerceptionModel::Fit(d);
+  REQUIRE_FALSE(m.has_value());
+  CHECK(m.error().field() == "se");
+}
+
+TEST_CASE("perception: the fit recovers a smooth function with calibrated intervals",
+          "[perception]") {
+  // 64 grid faces + 96 random ones, y = Truth + N(0, se²), se known: the model is right,
+  // so σ_n should come out small, the posterior mean close to Truth, and the LOO 90 %
+  // intervals should hold about 90 % of the faces.
+  const PerceptionData data = Survey(96, 51);
+  PerceptionFitSummary s;
+  Result<PerceptionModel> m = PerceptionModel::Fit(data, {}, &s);
+  REQUIRE(m.has_value());
+  INFO(s.message);
+  const LooDiagnostics loo = m->LeaveOneOut();
+  // LOO residuals y_i − μ_−i have sd ≈ sqrt(s_i² + posterior var) ≥ the rms se of
+  // U(0.05, 0.4), which is 0.247: a good fit is close to it, a bad one (e.g. the prior,
+  // sd(y) ≈ 0.6) far above.
+  CHECK(loo.rmse < 0.32);
+  CHECK(loo.rmse > 0.2);
+  // Binomial: n = 160 faces, sd of the covered share sqrt(0.9 · 0.1 / 160) = 0.024; ±0.08
+  // is 3.4 sd (the faces are not independent, hence the margin).
+  CHECK(std::abs(loo.coverage90 - 0.9) <= 0.08);
+  // The latent posterior against the truth at 500 random points of the cube.
+  Rng rng = MakeRng(52);
+  double ss = 0.0;
+  int inside = 0;
+  for (int i = 0; i < 500; ++i) {
+    const double x[3] = {Uniform01(rng), Uniform01(rng), Uniform01(rng)};
+    const PerceptionPrediction p = m->Predict(x);
+    const double e = Truth(x) - p.mean;
+    ss += e * e;
+    if (std::abs(e) <= 1.6448536269514722 * p.sd) ++inside;
+  }
+  CHECK(std::sqrt(ss / 500) < 0.1);
+  CHECK(inside >= 350);  // the points are strongly correlated: a loose floor
+  CHECK(m->hyperparameters().noise_sd < 0.1);
+}
+
+TEST_CASE("perception: closed-form leave-one-out equals refits without the face", "[perception]") {
+  const PerceptionData data = Survey(10, 61);
+  const GpHyperparameters theta = Theta(0.6, 0.8, 0.4, 0.7, 0.05, 2.3);
+  Result<PerceptionModel> model = PerceptionModel::Condition(data, theta);
+  REQUIRE(model.has_value());
+  const LooDiagnostics loo = model->LeaveOneOut();
+  const Eigen::Index n = data.y.size();
+  REQUIRE(loo.mean.size() == n);
+  REQUIRE(loo.sd.size() == n);
+  double ss = 0.0;
+  int inside = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    PerceptionData rest;
+    rest.x.resize(n - 1, 3);
+    rest.y.resize(n - 1);
+    rest.se.resize(n - 1);
+    for (Eigen::Index j = 0, r = 0; j < n; ++j) {
+      if (j == i) continue;
+      rest.x.row(r) = data.x.row(j);
+      rest.y(r) = data.y(j);
+      rest.se(r) = data.se(j);
+      ++r;
+    }
+    Result<PerceptionModel> refit = PerceptionModel::Condition(rest, theta);
+    REQUIRE(refit.has_value());
+    const Eigen::Vector3d xi = data.x.row(i).transpose();
+    const PerceptionPrediction p = refit->Predict(xi.data());
+    const double var = p.sd * p.sd + data.se(i) * data.se(i) + theta.noise_sd * theta.noise_sd;
+    CHECK(loo.mean(i) == Approx(p.mean).epsilon(1e-10));
+    CHECK(loo.sd(i) == Approx(std::sqrt(var)).epsilon(1e-9));
+    const double e = data.y(i) - p.mean;
+    ss += e * e;
+    if (std::abs(e) <= 1.6448536269514722 * std::sqrt(var)) ++inside;
+  }
+  CHECK(loo.rmse == Approx(std::sqrt(ss / static_cast<double>(n))).epsilon(1e-10));
+  CHECK(loo.coverage90 == static_cast<double>(inside) / static_cast<double>(n));
+}
+
+TEST_CASE("perception: level boundaries lie halfway between the bins", "[perception]") {
+  Result<std::vector<double>> b = LevelBoundaries({1.0, 2.0, 3.0}, {1.5, 2.6, 3.9});
+  REQUIRE(b.has_value());
+  CHECK(*b == std::vector<double>{1.75, 2.8});
+  b = LevelBoundaries({1.0}, {3.0});
+  REQUIRE(b.has_value());
+  CHECK(b->empty());
+  b = LevelBoundaries({1.0, 2.0}, {2.0, 3.0});  // touching bins are fine
+  REQUIRE(b.has_value());
+  CHECK(*b == std::vector<double>{2.0});
+  auto field_of = [](const std::vector<double>& lo, const std::vector<double>& hi) {
+    Result<std::vector<double>> r = LevelBoundaries(lo, hi);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code() == StatusCode::kInvalidArgument);
+    return r.error().field();
+  };
+  CHECK(field_of({}, {}) == "bins");
+  CHECK(field_of({1.0, 2.0}, {1.5}) == "bins");
+  CHECK(field_of({1.0, 2.0}, {2.5, 3.0}) == "bins");  // overlap
+  CHECK(field_of({2.0, 1.0}, {2.5, 1.5}) == "bins");  // out of order
+  CHECK(field_of({1.0, 2.0}, {0.5, 3.0}) == "bins");  // min above max
+  CHECK(field_of({1.0, std::nan("")}, {1.5, 3.0}) == "bins");
+  CHECK(field_of({1.0, 1.0, 1.0}, {1.0, 1.0, 1.0}) == "bins");  // coinciding boundaries
+}
+
+TEST_CASE("perception: level confidence", "[perception]") {
+  const std::vector<double> b = {1.75, 2.8};
+  // Hand values (SciPy 1.10 norm.cdf / norm.sf): μ = 2, σ = 0.5.
+  const PerceptionPrediction p{2.0, 0.5};
+  CHECK(LevelConfidence(p, b, 0) == Approx(0.3085375387259869).epsilon(1e-14));
+  CHECK(LevelConfidence(p, b, 1) == Approx(0.6366631695744551).epsilon(1e-14));
+  CHECK(LevelConfidence(p, b, 2) == Approx(0.054799291699557974).epsilon(1e-13));
+  // σ = 0: the indicator of [b_{k−1}, b_k), closed below.
+  CHECK(LevelConfidence({1.75, 0.0}, b, 0) == 0.0);
+  CHECK(LevelConfidence({1.75, 0.0}, b, 1) == 1.0);
+  CHECK(LevelConfidence({2.8, 0.0}, b, 1) == 0.0);
+  CHECK(LevelConfidence({2.8, 0.0}, b, 2) == 1.0);
+  CHECK(LevelConfidence({-50.0, 0.0}, b, 0) == 1.0);
+  // The open ends: the levels sum to 1 anywhere.
+  for (double mu : {-100.0, 0.0, 1.75, 2.2, 2.8, 3.0, 100.0}) {
+    for (double sd : {0.0, 1e-9, 0.01, 0.3, 2.0, 1e6}) {
+      const PerceptionPrediction q{mu, sd};
+      const double sum =
+          LevelConfidence(q, b, 0) + LevelConfidence(q, b, 1) + LevelConfidence(q, b, 2);
+      CHECK(sum == Approx(1.0).epsilon(1e-14));
+    }
+  }
+  // One level: certain. Far tails without cancellation: Φ(9) − Φ(8) = Q(8) − Q(9).
+  CHECK(LevelConfidence({3.0, 1.0}, {}, 0) == 1.0);
+  CHECK(LevelConfidence({0.0, 1.0}, {8.0, 9.0}, 1) == Approx(6.219831985865787e-16).epsilon(1e-12));
+  CHECK(LevelConfidence({0.0, 1.0}, {-9.0, -8.0}, 1) ==
+        Approx(6.219831985865787e-16).epsilon(1e-12));
+}
+
 }  // namespace
 }  // namespace smiled

@@ -15,6 +15,9 @@
 //
 // over the box of FitOptions, with L-BFGS-B (LBFGSpp's LBFGSBSolver) on analytic
 // gradients, in log space for ℓ, σ_f, σ_n, from a fixed list of starts (deterministic).
+// μ0 is profiled out: for given (ℓ, σ_f, σ_n) log p is a concave quadratic in μ0, whose
+// maximiser 1ᵀK_y⁻¹y / 1ᵀK_y⁻¹1 (clamped into its bounds) is used, so L-BFGS-B runs on
+// (log ℓ, log σ_f, log σ_n) only; the optimum is the same (max over μ0 commutes).
 // The posterior of the latent mean at x (R&W eqs. 2.25–2.26), with L = chol(K_y):
 //
 //   μ(x) = μ0 + k(x)ᵀ α,  α = K_y⁻¹ (y − μ0);   σ²(x) = σ_f² − ‖L⁻¹ k(x)‖²    (§11)
@@ -38,6 +41,7 @@
 #define SMILED_PERCEPTION_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -77,11 +81,29 @@ struct PerceptionFitOptions {
   double min_noise_sd = 1e-6;  // σ_n ∈ [min, max]
   double max_noise_sd = 2.0;
   // μ0 is bounded by [min(y) − (max(y) − min(y)) − 1, max(y) + (max(y) − min(y)) + 1].
-  // Starts: a fixed deterministic list of this many (the first is ℓ = 0.5, σ_f = sd(y),
-  // σ_n = 0.1, μ0 = mean(y)); the best log marginal likelihood wins. Range [1, 64].
+  // Starts: a fixed deterministic list of this many; the best log marginal likelihood wins.
+  // Range [1, 64]. Start 0 is ℓ = 0.5, σ_f = sd(y), σ_n = 0.1, μ0 = mean(y); start k ≥ 1
+  // is point k of the Halton sequence (bases 2, 3, 5, …) mapped to ℓ_c ∈ [0.05, 5),
+  // σ_f ∈ [sd(y)/3, 3 sd(y)) and σ_n ∈ [10⁻³ sd(y), sd(y)) log-uniformly, μ0 = mean(y);
+  // each clamped into the box. sd(y) is the sample sd (1 when n = 1 or all y are equal).
+  // A start whose line search fails (LBFGSpp throws) keeps the best point it evaluated,
+  // and the summary's message says so.
   int starts = 6;
   int max_iterations = 200;          // L-BFGS-B iterations per start. Range [1, 10000].
-  double gradient_tolerance = 1e-8;  // projected-gradient stop (LBFGSpp epsilon)
+  double gradient_tolerance = 1e-8;  // projected-gradient stop (LBFGSpp epsilon; the
+                                     // relative test is off); also stops when −log p
+                                     // changes by ≤ 1e-12 relative in one iteration
+  // Cost at many faces: one likelihood evaluation is O(n³) (the Cholesky factor and K_y⁻¹
+  // for the gradient), and a start takes ~50–100 of them. So the optimiser sees at most
+  // `max_fit_faces` faces: when n is larger, θ is fitted on the evenly spaced subset
+  // i = ⌊k n / max_fit_faces⌋ (k = 0..max_fit_faces−1) and the model is then conditioned on
+  // all n faces (its log marginal likelihood is that of all n at the fitted θ). Above 500
+  // faces only the first `starts_many_faces` starts are run. Ranges [8, 100000], [1, 64].
+  int max_fit_faces = 256;
+  int starts_many_faces = 2;
+  // When set, μ0 is held at this value instead of being fitted (the comparison with
+  // scikit-learn, whose prior mean is not a hyperparameter, uses it).
+  std::optional<double> fixed_mean;
 
   Status Validate() const;
 };
@@ -107,7 +129,9 @@ struct LooDiagnostics {
 
 struct PerceptionFitSummary {
   int starts = 0;       // starts tried
-  int iterations = 0;   // L-BFGS-B iterations, all starts
+  int iterations = 0;   // L-BFGS-B iterations of the starts that ended without a throw
+  int evaluations = 0;  // likelihood + gradient evaluations, all starts
+  int fit_faces = 0;    // faces the optimiser used (≤ max_fit_faces)
   int best_start = 0;   // index of the winning start
   std::string message;  // e.g. a start that failed and why; empty when all went well
   double seconds = 0.0;
