@@ -527,5 +527,146 @@ TEST_CASE("perception: level confidence", "[perception]") {
         Approx(6.219831985865787e-16).epsilon(1e-12));
 }
 
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  REQUIRE(in.good());
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+const Json& Golden() {
+  static const Json j =
+      Json::parse(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/perception_golden.json"));
+  return j;
+}
+
+Eigen::MatrixXd MatrixOf(const Json& rows) {
+  Eigen::MatrixXd m(static_cast<Eigen::Index>(rows.size()),
+                    static_cast<Eigen::Index>(rows.at(0).size()));
+  for (Eigen::Index i = 0; i < m.rows(); ++i)
+    for (Eigen::Index j = 0; j < m.cols(); ++j)
+      m(i, j) = rows.at(static_cast<size_t>(i)).at(static_cast<size_t>(j)).get<double>();
+  return m;
+}
+
+Eigen::VectorXd VectorOf(const Json& values) {
+  Eigen::VectorXd v(static_cast<Eigen::Index>(values.size()));
+  for (Eigen::Index i = 0; i < v.size(); ++i) v(i) = values.at(static_cast<size_t>(i));
+  return v;
+}
+
+PerceptionData GoldenData() {
+  const Json& g = Golden();
+  return {MatrixOf(g.at("x")), VectorOf(g.at("y")), VectorOf(g.at("se"))};
+}
+
+GpHyperparameters ThetaOf(const Json& t) {
+  GpHyperparameters theta;
+  theta.length_scales = VectorOf(t.at("length_scales"));
+  theta.signal_sd = t.at("signal_sd");
+  theta.noise_sd = t.at("noise_sd");
+  theta.mean = t.at("mean");
+  return theta;
+}
+
+// Relative 1e-9, with an absolute floor: |a − b| ≤ 1e-9 · max(|b|, 1e-3). The floor only
+// matters for sd values below 1e-3 (none in the golden set; near 0 the relative error of
+// sqrt(σ_f² − ‖v‖²) is dominated by cancellation in either implementation).
+bool Close(double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(std::abs(b), 1e-3); }
+
+TEST_CASE("perception: posterior and likelihood match scikit-learn at fixed theta",
+          "[perception]") {
+  const Json& fixed = Golden().at("fixed");
+  const PerceptionData data = GoldenData();
+  REQUIRE(data.y.size() == 104);
+  Result<PerceptionModel> model = PerceptionModel::Condition(data, ThetaOf(fixed.at("theta")));
+  REQUIRE(model.has_value());
+  CHECK(Close(model->log_marginal_likelihood(), fixed.at("log_marginal_likelihood")));
+  const Eigen::MatrixXd points = MatrixOf(fixed.at("points"));
+  const Eigen::VectorXd want_mean = VectorOf(fixed.at("mean")), want_sd = VectorOf(fixed.at("sd"));
+  REQUIRE(points.rows() == 1000);
+  Eigen::VectorXd mean, sd;
+  model->PredictBatch(points, &mean, &sd);
+  int bad = 0;
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    const Eigen::VectorXd x = points.row(i).transpose();
+    const PerceptionPrediction p = model->Predict(x.data());
+    if (!Close(p.mean, want_mean(i)) || !Close(p.sd, want_sd(i)) || !Close(mean(i), want_mean(i)) ||
+        !Close(sd(i), want_sd(i))) {
+      INFO("point " << i << ": mean " << p.mean << " / " << mean(i) << " vs " << want_mean(i)
+                    << ", sd " << p.sd << " / " << sd(i) << " vs " << want_sd(i));
+      CHECK(false);
+      ++bad;
+    }
+  }
+  CHECK(bad == 0);
+  CHECK(want_sd.minCoeff() > 1e-3);  // the floor of Close() is not what makes this pass
+}
+
+TEST_CASE("perception: the fit reaches scikit-learn's optimum (20 restarts)", "[perception]") {
+  const Json& opt = Golden().at("optimum");
+  const PerceptionData data = GoldenData();
+  const double sklearn_lml = opt.at("log_marginal_likelihood");
+  // The same function: our likelihood at sklearn's θ (σ_n² = its WhiteKernel noise_level,
+  // μ0 = the mean it subtracted) is its value.
+  Result<double> at_sklearn = LogMarginalLikelihood(data, ThetaOf(opt.at("theta")));
+  REQUIRE(at_sklearn.has_value());
+  CHECK(Close(*at_sklearn, sklearn_lml));
+  // Same space (μ0 held where sklearn held it), same box.
+  PerceptionFitOptions o;
+  o.fixed_mean = opt.at("fixed_mean").get<double>();
+  PerceptionFitSummary s;
+  Result<PerceptionModel> held = PerceptionModel::Fit(data, o, &s);
+  REQUIRE(held.has_value());
+  INFO("held mu0: " << held->log_marginal_likelihood() << " vs sklearn " << sklearn_lml << "; "
+                    << s.message);
+  CHECK(held->log_marginal_likelihood() >= sklearn_lml - 1e-6);
+  CHECK(held->hyperparameters().mean == o.fixed_mean);
+  // μ0 fitted as well: a larger space, never worse.
+  Result<PerceptionModel> free = PerceptionModel::Fit(data, {}, &s);
+  REQUIRE(free.has_value());
+  INFO("free mu0: " << free->log_marginal_likelihood() << "; " << s.message);
+  CHECK(free->log_marginal_likelihood() >= sklearn_lml - 1e-6);
+  CHECK(free->log_marginal_likelihood() >= held->log_marginal_likelihood() - 1e-6);
+}
+
+TEST_CASE("perception: many faces are fitted on an evenly spaced subset", "[perception]") {
+  const PerceptionData data = Survey(80, 71, false);
+  PerceptionFitOptions o;
+  o.max_fit_faces = 40;
+  PerceptionFitSummary s;
+  Result<PerceptionModel> m = PerceptionModel::Fit(data, o, &s);
+  REQUIRE(m.has_value());
+  CHECK(s.fit_faces == 40);
+  CHECK(m->size() == 80);  // conditioned on all faces
+  CHECK(s.starts == 6);    // ≤ 500 faces: every start
+  // The θ is the one a fit on the subset finds.
+  PerceptionData sub;
+  sub.x.resize(40, 3);
+  sub.y.resize(40);
+  sub.se.resize(40);
+  for (int k = 0; k < 40; ++k) {
+    sub.x.row(k) = data.x.row(2 * k);
+    sub.y(k) = data.y(2 * k);
+    sub.se(k) = data.se(2 * k);
+  }
+  PerceptionFitOptions same = o;
+  same.fixed_mean.reset();
+  Result<PerceptionModel> on_sub = PerceptionModel::Fit(sub, same);
+  REQUIRE(on_sub.has_value());
+  CHECK(on_sub->hyperparameters().length_scales == m->hyperparameters().length_scales);
+  CHECK(on_sub->hyperparameters().noise_sd == m->hyperparameters().noise_sd);
+  o.max_fit_faces = 7;
+  Result<PerceptionModel> bad = PerceptionModel::Fit(data, o);
+  REQUIRE_FALSE(bad.has_value());
+  CHECK(bad.error().field() == "max_fit_faces");
+  o = {};
+  o.starts_many_faces = 0;
+  bad = PerceptionModel::Fit(data, o);
+  REQUIRE_FALSE(bad.has_value());
+  CHECK(bad.error().field() == "starts_many_faces");
+}
+
 }  // namespace
 }  // namespace smiled
