@@ -33,7 +33,8 @@
 // (the indicator of μ(x) ∈ [b_{k−1}, b_k) when σ(x) = 0).
 //
 // Leave-one-out diagnostics in closed form (R&W §5.4.2, eqs. 5.10–5.12), for the noisy
-// observation y_i: μ_−i = y_i − [K_y⁻¹(y − μ0)]_i / [K_y⁻¹]_ii, σ²_−i = 1 / [K_y⁻¹]_ii.
+// observation y_i: μ_−i = y_i − [K_y⁻¹(y − μ0)]_i / [K_y⁻¹]_ii, σ²_−i = 1 / [K_y⁻¹]_ii
+// (θ, μ0 included, held at the fitted values; [K_y⁻¹]_ii from L⁻¹, O(n³)).
 //
 // Thread-safety: PerceptionModel is immutable after construction; every const method may be
 // called from any number of threads at once.
@@ -142,8 +143,9 @@ class PerceptionModel {
   // Conditions the GP on `data` at fixed θ (no fitting). Errors: Validate errors;
   // FailedPrecondition when K_y is not positive definite.
   static Result<PerceptionModel> Condition(PerceptionData data, const GpHyperparameters& theta);
-  // Fits θ (see the header comment), then conditions. Errors: as Condition; Internal when
-  // every start failed.
+  // Fits θ (see the header comment), then conditions on all faces. Deterministic: the
+  // same data and options give bit-identical θ. Errors: as Condition; InvalidArgument
+  // naming the options field; Internal when every start failed.
   static Result<PerceptionModel> Fit(PerceptionData data, const PerceptionFitOptions& options = {},
                                      PerceptionFitSummary* summary = nullptr);
 
@@ -154,11 +156,15 @@ class PerceptionModel {
   double log_marginal_likelihood() const;
 
   // μ(x) and σ(x) at a point of scaled space (dim() doubles). k(x) is computed once and
-  // shared by the mean and the variance.
+  // shared by the mean and the variance (one O(n) kernel pass + one O(n²) triangular
+  // solve). k(x) lives in a per-thread buffer: after a thread's first call at this n no
+  // call allocates (a test checks it under Eigen's malloc guard).
   PerceptionPrediction Predict(const double* scaled) const;
   // μ(x) alone: O(n), no triangular solve.
   double PredictMean(const double* scaled) const;
-  // Rows of `scaled` are points; writes one mean and sd per row.
+  // Rows of `scaled` are points (dim() columns); writes one mean and sd per row (either
+  // pointer may be null). Points go in blocks of 256 through one matrix triangular solve,
+  // so this is faster per point than Predict; it allocates its n × 256 block.
   void PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean,
                     Eigen::VectorXd* sd) const;
 
@@ -182,12 +188,16 @@ class PerceptionModel {
 // Level intervals from the bins (§11). `bin_min[k]` / `bin_max[k]` are the smallest and
 // largest face mean of bin k, bins in ascending order of their means. Returns the k − 1
 // boundaries b_0 < … < b_{k−2} (empty for k = 1). Errors: InvalidArgument ("bins") for
-// sizes that differ, k = 0, non-finite values, or bins that overlap or are out of order.
+// sizes that differ, k = 0, non-finite values, a bin whose min is above its max, bins that
+// overlap or are out of order (bin_max[k] > bin_min[k+1]; touching bins are fine), or
+// boundaries that coincide (three or more bins of one repeated mean).
 Result<std::vector<double>> LevelBoundaries(const std::vector<double>& bin_min,
                                             const std::vector<double>& bin_max);
 
 // confidence(x, level) from the posterior at x (eq. conf); `boundaries` from
-// LevelBoundaries, level in [0, boundaries.size()].
+// LevelBoundaries, level in [0, boundaries.size()] (0 outside it: a programmer error,
+// asserted in debug builds). The difference of Φ is taken in the tail where it does not
+// cancel, so far-tail confidences keep their relative precision.
 double LevelConfidence(const PerceptionPrediction& p, const std::vector<double>& boundaries,
                        int level);
 
