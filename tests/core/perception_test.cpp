@@ -668,5 +668,39 @@ TEST_CASE("perception: many faces are fitted on an evenly spaced subset", "[perc
   CHECK(bad.error().field() == "starts_many_faces");
 }
 
+TEST_CASE("perception: the fit at one face and on degenerate data", "[perception]") {
+  // One face: no pairs, so ℓ has no gradient; μ0 = y, and σ_f, σ_n shrink to their lower
+  // bounds (log p = −½ log(σ_f² + s² + σ_n²) − ½ log 2π).
+  PerceptionData one;
+  one.x = Eigen::MatrixXd::Constant(1, 3, 0.5);
+  one.y = Eigen::VectorXd::Constant(1, 3.0);
+  one.se = Eigen::VectorXd::Constant(1, 0.2);
+  PerceptionFitSummary s;
+  Result<PerceptionModel> m = PerceptionModel::Fit(one, {}, &s);
+  REQUIRE(m.has_value());
+  CHECK(m->hyperparameters().mean == Approx(3.0).epsilon(1e-12));
+  CHECK(m->hyperparameters().signal_sd == Approx(1e-3).epsilon(1e-6));
+  // σ_n stops once ∂/∂log σ_n = −σ_n²/K_y is below the 1e-8 gradient tolerance (σ_n ~ 2e-5,
+  // not its bound 1e-6), which moves log p by ~σ_n²/(2 K_y) ≈ 5e-9: hence 1e-7 relative.
+  CHECK(m->log_marginal_likelihood() ==
+        Approx(-0.5 * std::log(0.04 + 1e-6 + 1e-12) - 0.5 * std::log(2 * M_PI)).epsilon(1e-7));
+  // Ten copies of one face with no known noise: K_y is nearly singular everywhere except
+  // at a large nugget. The fit either returns a finite model or says every start failed;
+  // it never crashes or hangs.
+  PerceptionData same;
+  same.x = Eigen::MatrixXd::Constant(10, 3, 0.25);
+  same.y = Eigen::VectorXd::LinSpaced(10, 1.0, 2.0);
+  same.se = Eigen::VectorXd::Zero(10);
+  Result<PerceptionModel> d = PerceptionModel::Fit(same, {}, &s);
+  if (d.has_value()) {
+    CHECK(std::isfinite(d->log_marginal_likelihood()));
+    const PerceptionPrediction p = d->Predict(same.x.data());
+    CHECK(std::isfinite(p.mean));
+    CHECK(std::isfinite(p.sd));
+  } else {
+    CHECK(d.error().code() == StatusCode::kInternal);
+  }
+}
+
 }  // namespace
 }  // namespace smiled
