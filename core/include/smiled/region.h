@@ -36,7 +36,7 @@
 namespace smiled {
 
 enum class RegionKind { kPvl, kPerception };
-std::string_view RegionKindName(RegionKind kind);                   // "pvl", "perception"
+std::string_view RegionKindName(RegionKind kind);                     // "pvl", "perception"
 std::optional<RegionKind> RegionKindFromName(std::string_view name);  // nullopt if unknown
 
 struct RegionSpec {
