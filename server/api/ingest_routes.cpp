@@ -2,6 +2,7 @@
 // GET /v1/survey/config, POST /v1/responses (DESIGN §6, proto/openapi.json).
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -24,6 +25,8 @@ namespace {
 using nlohmann::json;
 
 constexpr std::size_t kBodyFace = 16 << 10;
+// The most faces one GET /v1/survey/next?count= hands out (a tablet's offline queue).
+constexpr int kMaxSurveyCount = 50;
 
 bool IsFaceId(std::string_view id) {
   if (id.empty() || id.size() > 64) return false;
@@ -31,8 +34,17 @@ bool IsFaceId(std::string_view id) {
                      [](unsigned char c) { return std::isalnum(c) || c == '_' || c == '-'; });
 }
 
+// The participant id rule, also served by GET /v1/survey/config so that the survey page
+// checks ids exactly as the server does (issue 18). The server does not trim: the page
+// trims what is typed before checking it.
+constexpr std::size_t kParticipantIdMaxLength = 128;
+constexpr const char* kParticipantIdPattern = "^[A-Za-z0-9._:@-]{1,128}$";
+constexpr const char* kParticipantIdMustMatch = "must match ^[A-Za-z0-9._:@-]{1,128}$";
+constexpr const char* kParticipantIdRule =
+    "1 to 128 characters: letters A-Z and a-z, digits, '.', '_', ':', '@' or '-'";
+
 bool IsParticipantId(std::string_view id) {
-  if (id.empty() || id.size() > 128) return false;
+  if (id.empty() || id.size() > kParticipantIdMaxLength) return false;
   return std::all_of(id.begin(), id.end(), [](unsigned char c) {
     return std::isalnum(c) || c == '.' || c == '_' || c == ':' || c == '@' || c == '-';
   });
@@ -150,8 +162,13 @@ class IngestRoutes {
     return JsonReply(200, {{"faces", std::move(list)}});
   }
 
+  // ?participant_id=&count=: the next `count` faces (1..50, default 1) in the store's order;
+  // "face" is the first of "faces". Nothing left: 404 survey-complete, with "faces" (how
+  // many faces the server has: 0 means there is nothing to rate yet).
   HttpResponse SurveyNext(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"participant_id"}); !s.ok()) return ProblemFromStatus(s);
+    if (Status s = CheckQuery(req, {"participant_id", "count"}); !s.ok()) {
+      return ProblemFromStatus(s);
+    }
     auto participant = req.Query("participant_id");
     if (!participant) {
       return ValidationProblem("participant_id is required",
@@ -159,28 +176,61 @@ class IngestRoutes {
     }
     if (!IsParticipantId(*participant)) {
       return ValidationProblem("invalid participant id",
-                               {{"query.participant_id", "must match ^[A-Za-z0-9._:@-]{1,128}$"}});
+                               {{"query.participant_id", kParticipantIdMustMatch}});
     }
-    auto next = c_.store->SurveyNext(*participant);
+    int count = 1;
+    if (auto text = req.Query("count")) {
+      const auto [end, ec] = std::from_chars(text->data(), text->data() + text->size(), count);
+      if (text->empty() || ec != std::errc() || end != text->data() + text->size() || count < 1 ||
+          count > kMaxSurveyCount) {
+        return ValidationProblem(
+            "invalid count",
+            {{"query.count", fmt::format("must be an integer in [1, {}]", kMaxSurveyCount)}});
+      }
+    }
+    auto next = c_.store->SurveyNextFaces(*participant, count);
     if (!next) return ProblemFromStatus(next.error());
-    if (!*next) {
-      return Problem(404, "Survey complete",
-                     "participant " + *participant + " has rated every face", {},
-                     "urn:smiled:problem:survey-complete");
+    if (next->empty()) return SurveyComplete(*participant);
+    json faces = json::array();
+    for (const auto& n : *next) {
+      const auto& f = n.face;
+      faces.push_back({{"id", f.id},
+                       {"features", FeaturesToJson(f.features.data())},
+                       {"svg", "/v1/faces/" + f.id + ".svg"}});
     }
-    const auto& f = (*next)->face;
-    return JsonReply(200, {{"face",
-                            {{"id", f.id},
-                             {"features", FeaturesToJson(f.features.data())},
-                             {"svg", "/v1/faces/" + f.id + ".svg"}}},
-                           {"participant_id", *participant}});
+    json face = faces.front();
+    return JsonReply(
+        200,
+        {{"face", std::move(face)}, {"faces", std::move(faces)}, {"participant_id", *participant}});
+  }
+
+  // The 404 of a participant with nothing left to rate; "faces": 0 on an empty server.
+  HttpResponse SurveyComplete(const std::string& participant) const {
+    auto counts = c_.store->GetCounts();
+    if (!counts) return ProblemFromStatus(counts.error());
+    const bool empty = counts->faces == 0;
+    HttpResponse r = Problem(404, "Survey complete",
+                             empty ? "there are no faces to rate yet"
+                                   : "participant " + participant + " has rated every face",
+                             {}, "urn:smiled:problem:survey-complete");
+    json body = json::parse(r.body, nullptr, /*allow_exceptions=*/false);
+    if (body.is_object()) {
+      body["faces"] = counts->faces;
+      r.body = body.dump();
+    }
+    return r;
   }
 
   HttpResponse SurveyConfig(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     return JsonReply(
         200, {{"quality", {{"min", c_.config->quality_min}, {"max", c_.config->quality_max}}},
-              {"intents", c_.config->intents}});
+              {"intents", c_.config->intents},
+              {"participant_id_pattern", kParticipantIdPattern},
+              {"participant_id",
+               {{"pattern", kParticipantIdPattern},
+                {"max_length", kParticipantIdMaxLength},
+                {"rule", kParticipantIdRule}}}});
   }
 
   HttpResponse PostResponses(const HttpRequest& req) const {
@@ -254,8 +304,7 @@ class IngestRoutes {
     storage::Response r;
     r.id = text("id", rule(IsUuid, "must be a UUID (8-4-4-4-12 hex digits)"));
     r.face_id = text("face_id", rule(IsFaceId, "must match ^[A-Za-z0-9_-]{1,64}$"));
-    r.participant_id =
-        text("participant_id", rule(IsParticipantId, "must match ^[A-Za-z0-9._:@-]{1,128}$"));
+    r.participant_id = text("participant_id", rule(IsParticipantId, kParticipantIdMustMatch));
     r.created_at = text("created_at", [](const json& v) -> std::string {
       if (!v.is_string()) return "must be an RFC 3339 date-time";
       auto t = storage::ParseRfc3339(v.get<std::string>());

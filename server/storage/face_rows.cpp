@@ -176,22 +176,32 @@ Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::stri
   return face;
 }
 
-Result<std::optional<FaceWithAggregate>> LoadSurveyNext(Connection& c,
-                                                        const std::string& participant_id) {
-  std::string id;
+Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
+                                                      const std::string& participant_id,
+                                                      int limit) {
+  std::vector<std::string> ids;
   {
     auto s = c.Prepare(
         "SELECT f.id FROM faces f LEFT JOIN face_aggregates a ON a.face_id = f.id "
         "WHERE NOT EXISTS (SELECT 1 FROM responses r WHERE r.participant_id = ?1 "
-        "AND r.face_id = f.id) ORDER BY COALESCE(a.n, 0), f.id LIMIT 1");
+        "AND r.face_id = f.id) ORDER BY COALESCE(a.n, 0), f.id LIMIT ?2");
     if (!s) return Unexpected(s.error());
     (*s)->Bind(1, participant_id);
-    auto row = (*s)->Step();
-    if (!row) return Unexpected(row.error());
-    if (!*row) return std::optional<FaceWithAggregate>{};
-    id = (*s)->ColumnText(0);
+    (*s)->Bind(2, static_cast<std::int64_t>(limit));
+    for (;;) {
+      auto row = (*s)->Step();
+      if (!row) return Unexpected(row.error());
+      if (!*row) break;
+      ids.push_back((*s)->ColumnText(0));
+    }
   }
-  return LoadFace(c, id);
+  std::vector<FaceWithAggregate> faces;
+  for (const std::string& id : ids) {
+    auto face = LoadFace(c, id);
+    if (!face) return Unexpected(face.error());
+    if (*face) faces.push_back(std::move(**face));
+  }
+  return faces;
 }
 
 Result<std::vector<std::string>> LoadMissingFaces(Connection& c,

@@ -370,8 +370,17 @@ Result<InsertResponsesResult> Store::InsertResponses(std::vector<Response> respo
 }
 
 Result<std::optional<FaceWithAggregate>> Store::SurveyNext(const std::string& participant_id) {
-  return Read<std::optional<FaceWithAggregate>>(
-      [&](Connection& c) { return jobs::LoadSurveyNext(c, participant_id); });
+  auto faces = SurveyNextFaces(participant_id, 1);
+  if (!faces) return Unexpected(faces.error());
+  if (faces->empty()) return std::optional<FaceWithAggregate>{};
+  return std::optional<FaceWithAggregate>(std::move(faces->front()));
+}
+
+Result<std::vector<FaceWithAggregate>> Store::SurveyNextFaces(const std::string& participant_id,
+                                                              int limit) {
+  if (limit < 1) return Unexpected(Status::InvalidArgument("must be at least 1", "limit"));
+  return Read<std::vector<FaceWithAggregate>>(
+      [&](Connection& c) { return jobs::LoadSurveyNext(c, participant_id, limit); });
 }
 
 Result<Counts> Store::GetCounts() {

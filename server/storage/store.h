@@ -158,6 +158,10 @@ class Store {
   // The least-rated face (fewest responses; ties: smallest id) that `participant_id` has
   // not rated yet; nullopt when none is left (or there are no faces).
   Result<std::optional<FaceWithAggregate>> SurveyNext(const std::string& participant_id);
+  // The next `limit` (>= 1) faces in that order, read in one transaction: the first is
+  // SurveyNext's; fewer (or none) when fewer are left.
+  Result<std::vector<FaceWithAggregate>> SurveyNextFaces(const std::string& participant_id,
+                                                         int limit);
 
   Result<Counts> GetCounts();
 

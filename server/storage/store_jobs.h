@@ -32,9 +32,10 @@ Status ExecCached(Connection& c, std::string_view sql);
 Result<std::vector<FaceWithAggregate>> LoadFaces(Connection& c);
 // One face with aggregate and intents; nullopt if absent.
 Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::string& id);
-// The least-rated face `participant_id` has not rated (ties: smallest id); nullopt if none.
-Result<std::optional<FaceWithAggregate>> LoadSurveyNext(Connection& c,
-                                                        const std::string& participant_id);
+// The `limit` least-rated faces `participant_id` has not rated (ties: smallest id), in
+// that order; empty if none.
+Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
+                                                      const std::string& participant_id, int limit);
 // The ids of `ids` that are not faces, in order, each once.
 Result<std::vector<std::string>> LoadMissingFaces(Connection& c,
                                                   const std::vector<std::string>& ids);

@@ -7,6 +7,11 @@
 #   browser.pages      the web routes over HTTP (content types, ETags, render.svg errors)
 #   browser.survey     a rating end to end; a rating made offline delivered later
 #   browser.dashboard  bins, tables, curves, samples and gallery of the demo model
+#   browser.survey_layout   phone and tablet layouts: one screen, the next face in view
+#   browser.survey_offline  survey/next?count=, 10 ratings offline with a reload, delivered
+#   browser.survey_ids      participant ids: URL errors, the server's rule, own messages
+#   browser.survey_empty    an empty server says there is nothing to rate yet
+#   browser.survey_a11y     radio groups, focus, axe-core scans, the page's screenshots
 find_program(SMILED_NODE node)
 find_program(SMILED_NPM npm)
 find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
@@ -14,7 +19,8 @@ if(NOT SMILED_CHROMIUM)
   find_program(SMILED_CHROMIUM chromium)
 endif()
 
-set(_browser_tests pages survey dashboard)
+set(_browser_tests pages survey dashboard survey_layout survey_offline survey_ids survey_empty
+                   survey_a11y)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
                  "they are registered but report SKIPPED")

@@ -237,10 +237,12 @@ function assertStored(sent, want) {
   assert.deepEqual(rows[0], Object.assign({ id: sent.id, shown_ms: sent.shown_ms }, want));
 }
 
+// The race tests ask the server for each face (?prefetch=0): the network path, where a
+// next face can be slow to come; from the prefetched queue it shows at once.
 async function freshParticipant(page, id) {
   await page.goto(server.base + '/survey/');
   await page.evaluate(() => localStorage.clear());
-  await page.goto(server.base + '/survey/?participant_id=' + id);
+  await page.goto(server.base + '/survey/?participant_id=' + id + '&prefetch=0');
 }
 
 test('survey: taps while the next face loads do not carry over to it', async () => {

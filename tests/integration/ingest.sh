@@ -15,6 +15,11 @@ expect_problem 503 "readyz before any data"
 call GET "/v1/smiles?level=High&count=1"
 expect_problem 503 "smiles before a model"
 check "no-model problem type" test "$(jqb .type)" = "urn:smiled:problem:no-model"
+# Issue 18: an empty server tells the survey there is nothing to rate yet (faces: 0).
+call GET "/v1/survey/next?participant_id=it-early&count=5"
+expect_problem 404 "survey next on an empty server"
+check "empty server: survey-complete with faces 0" \
+  jq -e '.type == "urn:smiled:problem:survey-complete" and .faces == 0' <<<"$BODY" >/dev/null
 
 # Faces through PUT /v1/faces/{id}.
 for id in $(jq -r '.faces[].id' "$WORK/sim.json"); do
@@ -199,6 +204,37 @@ expect_status 200 "survey next"
 check "survey next names a face" test "$(jqb .face.id)" != null
 call GET /v1/survey/next
 expect_problem 422 "survey next without participant"
+# Issue 18: ?count=N lists the next N faces (the first is the one count=1 gives), the same
+# for the same data; 1..50, anything else a 422 naming query.count.
+call GET "/v1/survey/next?participant_id=it-new&count=5"
+expect_status 200 "survey next count=5"
+check "count=5: 5 distinct faces" jq -e '(.faces | length) == 5 and ([.faces[].id] | unique | length) == 5' <<<"$BODY" >/dev/null
+check "count=5: face is the first of faces" jq -e '.face == .faces[0]' <<<"$BODY" >/dev/null
+five=$BODY
+call GET "/v1/survey/next?participant_id=it-new&count=5"
+check "count=5 is deterministic" test "$BODY" = "$five"
+call GET "/v1/survey/next?participant_id=it-new"
+check "no count: one face, the first of count=5" \
+  test "$(jqb '[(.faces | length), .face.id] | @csv')" = "1,$(jq -r '.faces[0].id | @json' <<<"$five")"
+call GET "/v1/survey/next?participant_id=it-new&count=50"
+check "count=50: 50 faces" test "$(jqb '.faces | length')" = 50
+for bad in 0 51 -1 x 1.5 ""; do
+  call GET "/v1/survey/next?participant_id=it-new&count=$bad"
+  expect_problem 422 "survey next count=$bad"
+  check "count=$bad names query.count" test "$(jqb '.errors[0].path')" = "query.count"
+done
+call GET "/v1/survey/next?participant_id=it-new&count=1&count=2"
+expect_problem 422 "survey next with count twice"
+# Issue 18: the participant id rule is served once, and is the one applied.
+call GET /v1/survey/config
+expect_status 200 "survey config"
+check "config: participant id pattern" test "$(jqb '.participant_id.pattern')" = '^[A-Za-z0-9._:@-]{1,128}$'
+check "config: participant id max length" test "$(jqb '.participant_id.max_length')" = 128
+check "config: participant id rule in words" jq -e '.participant_id.rule | test("128")' <<<"$BODY" >/dev/null
+call GET "/v1/survey/next?participant_id=a@b:c"
+expect_status 200 "survey next accepts @ and :"
+call GET "/v1/survey/next?participant_id=$(printf 'x%.0s' {1..129})"
+expect_problem 422 "survey next: a 129-character participant id"
 
 for level in None Low Medium High 0 3; do
   call GET "/v1/smiles?level=$level&count=5&seed=42"

@@ -598,6 +598,28 @@ TEST_CASE("storage: survey next is the least-rated face the participant has not 
   CHECK(store->SurveyNext("p2").value()->face.id == "f002");
 }
 
+TEST_CASE("storage: survey next faces lists the next N in the same order (issue 18)", "[storage]") {
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  CHECK(store->SurveyNextFaces("p1", 5).value().empty());  // no faces at all
+  SeedFaces(*store, 4);                                    // f000 f001 f002 f003
+  REQUIRE(store->InsertResponses(
+      {MakeResponse("a", "f000", "p2", 5), MakeResponse("b", "f001", "p2", 5),
+       MakeResponse("c", "f001", "p3", 5), MakeResponse("d", "f003", "p1", 5)}));
+  // n: f000=1, f001=2, f002=0, f003=1 (rated by p1)
+  auto ids = [&](const std::string& p, int limit) {
+    std::vector<std::string> out;
+    for (const auto& f : store->SurveyNextFaces(p, limit).value()) out.push_back(f.face.id);
+    return out;
+  };
+  CHECK(ids("p1", 10) == std::vector<std::string>{"f002", "f000", "f001"});
+  CHECK(ids("p1", 2) == std::vector<std::string>{"f002", "f000"});
+  CHECK(ids("p1", 1) == std::vector<std::string>{store->SurveyNext("p1").value()->face.id});
+  CHECK(ids("p9", 10) == std::vector<std::string>{"f002", "f000", "f003", "f001"});
+  CHECK(store->SurveyNextFaces("p1", 10).value()[1].aggregate.n == 1);
+  CHECK_FALSE(store->SurveyNextFaces("p1", 0));
+}
+
 TEST_CASE("storage: models round trip and survive a reopen", "[storage]") {
   TempDir dir;
   const std::string path = dir.File("smiled.db");
