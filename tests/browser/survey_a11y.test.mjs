@@ -119,7 +119,22 @@ test('survey a11y: axe-core finds no serious or critical violation; screenshots'
       }
     }
     console.log('screenshot ' + size.width + '×' + size.height + ': ' + shot);
+    // The scan looked at what the issue measured: contrast, names, roles of the groups.
+    for (const rule of ['color-contrast', 'aria-allowed-attr', 'aria-valid-attr-value', 'button-name', 'label', 'aria-allowed-role']) {
+      assert.ok(scans.some(([, r]) => r.passed.includes(rule)), size.name + ': axe rule ' + rule + ' ran and passed');
+    }
   }
+  // A control: the same scan flags a low-contrast text (today's 1.44:1 border colour).
+  await page.evaluate(() => {
+    const p = document.createElement('p');
+    p.id = 'axe-control';
+    p.textContent = 'low contrast';
+    p.style.color = '#ddd6cc';
+    document.getElementById('main').appendChild(p);
+  });
+  const control = await runAxe(page);
+  assert.ok(control.violations.some((v) => v.id === 'color-contrast' && v.impact === 'serious'),
+    'axe flags a 1.44:1 text: ' + JSON.stringify(control.violations));
   assert.deepEqual(failures, []);
   assert.deepEqual(problems.pageErrors, []);
   await page.close();

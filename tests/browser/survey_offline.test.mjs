@@ -44,6 +44,13 @@ test('survey next: count=N lists the participant\'s next faces in a stable order
   }
 });
 
+test('survey offline: the service worker is served at the survey\'s scope', { timeout: 20000 }, async () => {
+  const res = await fetch(server.base + '/survey/sw.js');
+  assert.equal(res.status, 200);
+  assert.match(res.headers.get('content-type'), /^text\/javascript/);
+  assert.match(await res.text(), /caches\.open/);
+});
+
 test('survey offline: 10 ratings offline, a reload offline, then online: 10 rows', { timeout: 90000 }, async () => {
   const page = await browser.context.newPage();
   const problems = watchPage(page);
@@ -51,9 +58,16 @@ test('survey offline: 10 ratings offline, a reload offline, then online: 10 rows
   const participant = 'offline-ten';
   await freshParticipant(page, server.base, participant);
   await shownFace(page);
-  // The page is controlled by the service worker and holds its queue of faces with their
-  // drawings before the network goes away.
-  await page.waitForFunction(() => navigator.serviceWorker && navigator.serviceWorker.controller !== null, null, { timeout: 15000 });
+  // The service worker is active with the app shell cached (a reload, even of a page it
+  // does not control yet, goes through it), and the page holds its queue of faces with
+  // their drawings, before the network goes away.
+  await page.waitForFunction(async () => {
+    const r = await navigator.serviceWorker.getRegistration();
+    if (!r || !r.active || r.active.state !== 'activated') return false;
+    const keys = await (await caches.open('smiled-survey-shell-v1')).keys();
+    return ['/survey/', '/survey/survey.js', '/survey/survey.css', '/common/smiled.js', '/common/base.css']
+      .every((p) => keys.some((k) => new URL(k.url).pathname === p));
+  }, null, { timeout: 15000, polling: 200 });
   await page.waitForFunction((p) => {
     const q = JSON.parse(localStorage.getItem('smiled.survey.faces.v1.' + p) || '[]');
     return q.length >= 12 && q.every((f) => typeof f.svg === 'string' && f.svg.startsWith('<'));

@@ -609,7 +609,9 @@ TEST_CASE("storage: survey next faces lists the next N in the same order (issue 
   // n: f000=1, f001=2, f002=0, f003=1 (rated by p1)
   auto ids = [&](const std::string& p, int limit) {
     std::vector<std::string> out;
-    for (const auto& f : store->SurveyNextFaces(p, limit).value()) out.push_back(f.face.id);
+    auto faces = store->SurveyNextFaces(p, limit);
+    REQUIRE(faces);
+    for (const auto& f : *faces) out.push_back(f.face.id);
     return out;
   };
   CHECK(ids("p1", 10) == std::vector<std::string>{"f002", "f000", "f001"});

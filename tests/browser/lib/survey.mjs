@@ -100,6 +100,7 @@ export async function runAxe(page) {
       version: window.axe.version,
       counts,
       passes: r.passes.length,
+      passed: r.passes.map((p) => p.id),
       violations: r.violations.map((v) => ({ id: v.id, impact: v.impact, help: v.help, nodes: v.nodes.length, targets: v.nodes.slice(0, 3).map((n) => n.target.join(' ')) })),
     };
   });

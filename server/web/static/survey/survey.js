@@ -652,6 +652,13 @@
         showFace(face);
         return;
       }
+      // Offline with this face's drawing not fetched yet: rate one that has it meanwhile.
+      if (state.queue.some((f) => f.svg && f.id !== face.id)) {
+        state.queue = state.queue.filter((f) => f.id !== face.id).concat([face]);
+        saveQueue();
+        loadNext();
+        return;
+      }
       waitForFace('Could not load the face image — retrying…');
     };
     img.removeAttribute('src');  // the same URL again must load (and fire onload) again
