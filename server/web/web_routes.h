@@ -4,7 +4,10 @@
 //   GET /survey/*, /dashboard/*, /common/*
 //                                    → the embedded file (server/web/static/<path>) with its
 //                                      content type, a strong ETag (content hash),
-//                                      If-None-Match → 304, Cache-Control: no-cache
+//                                      If-None-Match → 304, Cache-Control: no-cache;
+//                                      /survey/sw.js is the survey's service worker: served
+//                                      from /survey/, its scope is /survey/ (no
+//                                      Service-Worker-Allowed header is needed)
 //   GET /v1/render.svg?lip_corner_angle=&lip_corner_extension=&dental_show=[&size=&title=
 //                     &label=&background=]
 //                                    → image/svg+xml from RenderFaceSvg; 422 problem+json
