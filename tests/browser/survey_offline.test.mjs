@@ -1,7 +1,7 @@
 // The survey offline (issue 18, item 3), on a landscape tablet: with the server gone, a
-// participant rates 10 faces from the page's prefetched queue, the page is reloaded (the
-// service worker serves it), and once the server is back all 10 ratings are stored, once
-// each (checked through the API and in the database).
+// participant rates 10 faces from the page's prefetched queue, with a reload after the 5th
+// and another after the 10th (the service worker serves the page), and once the server is
+// back all 10 ratings are stored, once each (checked through the API and in the database).
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import path from 'node:path';
@@ -89,6 +89,13 @@ test('survey offline: 10 ratings offline, a reload offline, then online: 10 rows
   }
   await shownFace(page, 15000);  // an 11th face is there, still offline
   await page.waitForSelector('#queue-text[data-queued="10"]', { timeout: 15000 });
+  // After the 10 ratings, another reload offline: the page, the queue and the 10 ratings
+  // are all still there.
+  await page.reload();
+  const eleventh = await shownFace(page, 15000);
+  assert.ok(!rated.includes(eleventh), 'after the reload, a face not rated yet: ' + eleventh);
+  await page.waitForSelector('#queue-text[data-queued="10"]', { timeout: 15000 });
+  await page.waitForFunction(() => document.getElementById('status-dot').classList.contains('bad'), null, { timeout: 15000 });
   assert.ok(await page.$eval('#status-dot', (d) => d.classList.contains('bad')), 'the page says it is offline');
   const queued = await page.evaluate(() => JSON.parse(localStorage.getItem('smiled.survey.outbox.v1')));
   assert.deepEqual(queued.map((r) => r.face_id), rated);
