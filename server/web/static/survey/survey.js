@@ -285,6 +285,7 @@
     } catch (e) { /* ignore a damaged cache */ }
     try {
       const res = await S.api('/v1/survey/config', { retries: 1 });
+      if (outbox().length === 0) setOnline(true);
       const c = validConfig(res.body);
       if (c) {
         state.config = c;
@@ -292,6 +293,7 @@
       }
     } catch (e) {
       // No config endpoint (or offline): the defaults of DESIGN §6 / the cached config.
+      if (e.status === 0) setOnline(false, e.message);
     }
   }
 
