@@ -191,6 +191,85 @@ Decision Decide(int w_in, int v_in, int kc, int nc, int n, double t) {
 
 }  // namespace
 
+PvlCellTest::PvlCellTest(const PvlClassifier& classifier)
+    : dim_(classifier.dim()),
+      n_(classifier.params().n),
+      t_(classifier.params().t),
+      r_(classifier.params().r) {
+  const auto d = static_cast<std::size_t>(dim_);
+  const int nv = classifier.num_voters();
+  voters_.reserve(static_cast<std::size_t>(nv) * d);
+  positive_.reserve(static_cast<std::size_t>(nv));
+  for (int j = 0; j < nv; ++j) {
+    voters_.insert(voters_.end(), classifier.voter_point(j), classifier.voter_point(j) + dim_);
+    positive_.push_back(classifier.voter_is_positive(j) ? 1 : 0);
+  }
+  const Eigen::VectorXd& dlo = classifier.data().domain_lower();
+  const Eigen::VectorXd& dhi = classifier.data().domain_upper();
+  // Safety margin of the wholly-in / wholly-out tests: relative to r plus a few ulps of the
+  // coordinates' magnitude, so rounding in the sampled point and in PvlDistance can never
+  // move a point across a sphere a cell was classified against.
+  double scale = 1.0;
+  for (std::size_t k = 0; k < d; ++k) {
+    scale = std::max({scale, std::abs(dlo(static_cast<Eigen::Index>(k))),
+                      std::abs(dhi(static_cast<Eigen::Index>(k)))});
+  }
+  for (double v : voters_) scale = std::max(scale, std::abs(v));
+  const double margin = 1e-9 * r_ + 256.0 * std::numeric_limits<double>::epsilon() * scale;
+  r_in_ = r_ - margin;
+  r_out_ = r_ + margin;
+}
+
+CellState PvlCellTest::Classify(const double* lo, const double* hi, const std::uint32_t* begin,
+                                const std::uint32_t* end, int* w_in, int* v_in,
+                                std::vector<std::uint32_t>* crossing) const {
+  const auto d = static_cast<std::size_t>(dim_);
+  const std::size_t mark = crossing->size();
+  int kc = 0, nc = 0;
+  for (const std::uint32_t* it = begin; it != end; ++it) {
+    const double* p = voters_.data() + *it * d;
+    double dmin2 = 0.0, dmax2 = 0.0;
+    for (std::size_t k = 0; k < d; ++k) {
+      const double a = lo[k] - p[k], b = p[k] - hi[k];
+      const double gap = std::max({a, b, 0.0});
+      const double far = std::max(std::abs(a), std::abs(b));
+      dmin2 += gap * gap;
+      dmax2 += far * far;
+    }
+    if (std::sqrt(dmax2) < r_in_) {
+      ++*w_in;
+      *v_in += positive_[*it];
+    } else if (!(std::sqrt(dmin2) > r_out_)) {
+      crossing->push_back(*it);
+      (positive_[*it] ? kc : nc)++;
+    }
+  }
+  switch (Decide(*w_in, *v_in, kc, nc, n_, t_)) {
+    case Decision::kIn:
+      crossing->resize(mark);
+      return CellState::kIn;
+    case Decision::kOut:
+      crossing->resize(mark);
+      return CellState::kOut;
+    case Decision::kUndecided:
+      break;
+  }
+  return CellState::kBoundary;
+}
+
+bool PvlCellTest::Predict(int w_in, int v_in, const std::uint32_t* begin, const std::uint32_t* end,
+                          const double* x) const {
+  const auto d = static_cast<std::size_t>(dim_);
+  int w = w_in, v = v_in;
+  for (const std::uint32_t* it = begin; it != end; ++it) {
+    if (PvlDistance(x, voters_.data() + *it * d, dim_) < r_) {
+      ++w;
+      v += positive_[*it];
+    }
+  }
+  return PvlDecide(v, w, n_, t_);
+}
+
 Result<PvlCover> PvlCover::Build(const PvlClassifier& classifier, const CoverOptions& options) {
   if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
   const auto t0 = std::chrono::steady_clock::now();
@@ -212,18 +291,7 @@ Result<PvlCover> PvlCover::Build(const PvlClassifier& classifier, const CoverOpt
   const Eigen::VectorXd& dlo = classifier.data().domain_lower();
   const Eigen::VectorXd& dhi = classifier.data().domain_upper();
 
-  // Safety margin of the wholly-in / wholly-out tests: relative to r plus a few ulps of the
-  // coordinates' magnitude, so rounding in the sampled point and in PvlDistance can never
-  // move a point across a sphere a cell was classified against.
-  double scale = 1.0;
-  for (std::size_t k = 0; k < d; ++k) {
-    scale = std::max({scale, std::abs(dlo(static_cast<Eigen::Index>(k))),
-                      std::abs(dhi(static_cast<Eigen::Index>(k)))});
-  }
-  for (double v : im.voters) scale = std::max(scale, std::abs(v));
-  const double margin = 1e-9 * im.r + 256.0 * std::numeric_limits<double>::epsilon() * scale;
-  const double r_in = im.r - margin;
-  const double r_out = im.r + margin;
+  const PvlCellTest cell_test(classifier);
 
   const int max_depth = std::min(options.max_depth, 124 / std::max(dim, 1));  // <= 50
   const std::size_t children = std::size_t{1} << d;
@@ -259,40 +327,19 @@ Result<PvlCover> PvlCover::Build(const PvlClassifier& classifier, const CoverOpt
                       const std::uint32_t* le) {
     cell_box(c, depth);
     const auto begin = static_cast<std::uint32_t>(next.list.size());
-    int kc = 0, nc = 0;
-    for (const std::uint32_t* it = lb; it != le; ++it) {
-      const double* p = im.voters.data() + *it * d;
-      double dmin2 = 0.0, dmax2 = 0.0;
-      for (std::size_t k = 0; k < d; ++k) {
-        const double a = lo[k] - p[k], b = p[k] - hi[k];
-        const double gap = std::max({a, b, 0.0});
-        const double far = std::max(std::abs(a), std::abs(b));
-        dmin2 += gap * gap;
-        dmax2 += far * far;
-      }
-      if (std::sqrt(dmax2) < r_in) {
-        ++w_in;
-        v_in += im.positive[*it];
-      } else if (!(std::sqrt(dmin2) > r_out)) {
-        next.list.push_back(*it);
-        (im.positive[*it] ? kc : nc)++;
-      }
-    }
-    switch (Decide(w_in, v_in, kc, nc, im.n, im.t)) {
-      case Decision::kIn:
-        next.list.resize(begin);
+    switch (cell_test.Classify(lo.data(), hi.data(), lb, le, &w_in, &v_in, &next.list)) {
+      case CellState::kIn:
         emit(depth, -1);
         in_w += cell_weight(depth);
         return;
-      case Decision::kOut:
-        next.list.resize(begin);
+      case CellState::kOut:
         if (options.keep_out_cells) {
           out_box.insert(out_box.end(), lo.begin(), lo.end());
           out_box.insert(out_box.end(), hi.begin(), hi.end());
           out_depth.push_back(depth);
         }
         return;
-      case Decision::kUndecided:
+      case CellState::kBoundary:
         next.coords.insert(next.coords.end(), c, c + d);
         next.w_in.push_back(w_in);
         next.v_in.push_back(v_in);

@@ -14,6 +14,35 @@
 // boundary cells by volume; boundary proposals get the exact point test. The cover only
 // decides the speed; the acceptance target is ≥ 0.5 for both regions.
 //
+// Certified bounds (region_bounds.cpp; each step is proved there). Over a box B with centre
+// c, δ = x − c and r = the ARD length of δ (at most h, B's ARD half-diagonal):
+//   * μ: μ − μ0 = g = Σ α_i k(·, x_i) lies in the kernel's RKHS H with ‖g‖² = αᵀKα, and
+//     k is twice differentiable, so with the exact gradient ∇μ(c) (O(n d)),
+//       μ(x) = μ(c) + ∇μ(c)·δ + ⟨g, k_x − k_c − δ·∇k_c⟩_H,
+//     |remainder| ≤ ‖g‖_H N(r), N(r)² = σ_f² (2 − 2φ(r) + (5/3) r² + 2 r φ'(r)) (≈ 6 r⁴ σ_f²:
+//     second order). Intersected with the first-order |μ(x) − μ(c)| ≤ ‖g‖_H ρ(r),
+//     ρ² = 2(σ_f² − k(r)) ≤ (5/3) σ_f² r².
+//   * σ: σ(x) = ‖e(x)‖, e(x) = (I − P) f(x) the residual of f(x) after the orthogonal
+//     projection P on the observations. e(x) = e(c) + (I − P)∇f(c)·δ + (I − P)R with
+//     ‖R‖ = N(r), so σ(x) lies within N(r) of √(σ²(c) + ∇σ²(c)·δ + δᵀΣ∇δ), Σ∇ the posterior
+//     covariance of ∇f(c), between 0 and the prior's (5/3) σ_f² I (ARD units). σ²(c) and
+//     ∇σ²(c) cost two triangular solves (O(n²)), only for the cells that the μ interval and
+//     the parent's σ interval cannot decide. Also |σ(x) − σ(c)| ≤ ρ(r) (I − P is a
+//     contraction); the tighter of the two is kept.
+//   * confidence over μ ∈ [μlo, μhi], σ ∈ [σlo, σhi]: for fixed σ it is unimodal in μ
+//     (peak at the level's midpoint); for fixed μ it is decreasing in σ when μ is inside the
+//     level and unimodal (rising, then falling) when it is outside. So the minimum is at a
+//     corner of the rectangle, and the maximum at μ* = the point of [μlo, μhi] nearest the
+//     midpoint, at σlo (μ* inside) or at the stationary σ* clamped to [σlo, σhi] (outside).
+//     For c ≥ 0.5 a cell whose μ interval misses the level is therefore out whatever σ is.
+//   * every bound is widened by a rounding margin (standard backward-error bounds of the
+//     sums and of the triangular solve, scaled by the conditioning of K_y), so it holds for
+//     the computed μ, σ and confidence that Contains() compares with c.
+// A cell is in iff PVL is constant true on it (kPvl only; PvlCellTest of smiled/sampler.h)
+// and confidence ≥ c is certain; out iff either is certainly false; else boundary. In a
+// boundary proposal the exact test runs cheapest first: PVL on the cell's crossing spheres,
+// then μ(x) (O(n)) with the cell's σ interval, and σ(x) (O(n²)) only when still undecided.
+//
 // c = 0 with region = pvl is the report's region, but callers that need today's exact
 // points for c = 0 use PvlCover/SampleExact directly (this cover's proposals differ).
 //
@@ -36,8 +65,55 @@
 namespace smiled {
 
 enum class RegionKind { kPvl, kPerception };
-std::string_view RegionKindName(RegionKind kind);                   // "pvl", "perception"
+std::string_view RegionKindName(RegionKind kind);                     // "pvl", "perception"
 std::optional<RegionKind> RegionKindFromName(std::string_view name);  // nullopt if unknown
+
+// ------------------------------------------------------------------ certified bounds
+
+struct Interval {
+  double lo = 0.0;
+  double hi = 0.0;
+};
+
+// Certified bounds of the posterior mean and sd of `model` over axis-aligned boxes of scaled
+// space (see the header comment); every value Predict / PredictMean computes at a point of
+// the box lies in the interval. Immutable after construction (O(n²) then: αᵀKα).
+class PosteriorBoxBounds {
+ public:
+  explicit PosteriorBoxBounds(std::shared_ptr<const PerceptionModel> model);
+
+  // μ over [lo, hi] (dim() doubles each): O(n d).
+  Interval Mean(const double* lo, const double* hi) const;
+  // σ over [lo, hi] given sd_centre = Predict(centre).sd at the box centre, first order
+  // (the Lipschitz bound alone): O(d).
+  Interval SdAround(double sd_centre, const double* lo, const double* hi) const;
+  // σ over [lo, hi], second order: O(n²). *sd_centre (if not null) receives σ at the centre.
+  Interval Sd(const double* lo, const double* hi, double* sd_centre = nullptr) const;
+  // ‖μ − μ0‖ in the kernel's RKHS (with its rounding margin).
+  double mean_rkhs_norm() const { return rkhs_norm_; }
+  const PerceptionModel& model() const { return *model_; }
+
+ private:
+  double HalfDiagonal(const double* lo, const double* hi, double* centre) const;
+  // Σ_k |v_k| (hi_k − lo_k)/2 for a gradient v in scaled units: max of |v·δ| over the box.
+  double LinearSpan(const double* grad, const double* lo, const double* hi) const;
+  std::shared_ptr<const PerceptionModel> model_;
+  int n_ = 0, dim_ = 0;
+  std::vector<double> points_;      // row-major, divided by the length scales
+  std::vector<double> inv_length_;  // 1 / ℓ_k
+  double signal_var_ = 1.0;         // σ_f²
+  double rkhs_norm_ = 0.0;
+  double mean_margin_ = 0.0;  // rounding margin of a computed μ
+  double var_margin_ = 0.0;   // rounding margin of a computed σ²
+  double solve_rel_ = 0.0;    // relative rounding error of a triangular solve
+};
+
+// Certified bounds of confidence(x, level) (eq. conf of perception.h) over every (μ, σ) in
+// mean × sd, widened by 1e-12 for the rounding of Φ; clamped to [0, 1].
+Interval BoundLevelConfidence(Interval mean, Interval sd, const std::vector<double>& boundaries,
+                              int level);
+
+// -------------------------------------------------------------------------- region
 
 struct RegionSpec {
   RegionKind kind = RegionKind::kPvl;
@@ -48,7 +124,9 @@ struct RegionSpec {
   std::vector<double> boundaries;                     // LevelBoundaries()
   int level = 0;                                      // in [0, boundaries.size()]
   double min_confidence = 0.9;                        // c, in [0, 1)
-  // For kPerception (no classifier): the domain in scaled space. Empty = the PVL data's.
+  // The sampling domain in scaled space (both kinds). Empty = the classifier's data's
+  // domain; required when there is no classifier. Without a classifier there is no
+  // Scaling either, so SampleResult::points are then the scaled points.
   Eigen::VectorXd domain_lower;
   Eigen::VectorXd domain_upper;
 

@@ -41,6 +41,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -97,6 +98,39 @@ struct CoverCell {
   Eigen::VectorXd upper;
   CellState state = CellState::kIn;
   int depth = 0;
+};
+
+// The conservative cell test PvlCover is built with (see above), for covers that intersect
+// PVL with other conditions (smiled/region.h). A box is classified against the r-spheres of
+// the voters in its parent's crossing list, with the same safety margin, so "in" / "out"
+// is never wrong for the point test Predict (= PvlClassifier::Predict) uses.
+// Immutable after construction (it copies the voters); const methods are reentrant.
+class PvlCellTest {
+ public:
+  explicit PvlCellTest(const PvlClassifier& classifier);
+
+  int num_voters() const { return static_cast<int>(positive_.size()); }
+  // Classifies the box [lo, hi] (dim doubles each) that lies in a parent box with the
+  // wholly-containing witnesses / votes *w_in / *v_in and crossing voters [begin, end)
+  // (the root: 0, 0 and every voter). Adds the spheres that wholly contain the box to
+  // *w_in / *v_in. kBoundary: appends the box's crossing voters to *crossing. kIn / kOut:
+  // PVL is the same at every point of the box, and *crossing is left unchanged.
+  CellState Classify(const double* lo, const double* hi, const std::uint32_t* begin,
+                     const std::uint32_t* end, int* w_in, int* v_in,
+                     std::vector<std::uint32_t>* crossing) const;
+  // PVL at a point x of a box with the counts and crossing list Classify gave it.
+  bool Predict(int w_in, int v_in, const std::uint32_t* begin, const std::uint32_t* end,
+               const double* x) const;
+
+ private:
+  int dim_ = 0;
+  int n_ = 0;
+  double t_ = 0.0;
+  double r_ = 0.0;
+  double r_in_ = 0.0;           // r minus the safety margin
+  double r_out_ = 0.0;          // r plus the safety margin
+  std::vector<double> voters_;  // row-major
+  std::vector<char> positive_;
 };
 
 class PvlCover {

@@ -1,0 +1,660 @@
+// Exact, fast sampler of a calibrated region (DESIGN §11): a 2^d-tree cover whose cells are
+// classified with certified bounds (region_bounds.cpp) and PvlCellTest, plus rejection
+// sampling from its in ∪ boundary cells. See smiled/region.h.
+#include "smiled/region.h"
+
+#include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+
+namespace smiled {
+
+namespace {
+
+using u64 = std::uint64_t;
+using u128 = pcg_extras::pcg128_t;
+
+std::string Shortest(double v) {
+  char buf[64];
+  const auto res = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, res.ptr);
+}
+
+// Uniform integer in [0, n), n > 0, exactly (as in sampler.cpp).
+u128 UniformIndex128(Rng& rng, u128 n) {
+  if ((n >> 64) == 0) return UniformIndex(rng, static_cast<u64>(n));
+  int bits = 128;
+  while (((n - 1) >> (bits - 1)) == 0) --bits;
+  const u128 mask = bits == 128 ? ~u128{0} : ((u128{1} << bits) - 1);
+  while (true) {
+    const u128 hi = rng();
+    const u128 v = ((hi << 64) | rng()) & mask;
+    if (v < n) return v;
+  }
+}
+
+}  // namespace
+
+std::string_view RegionKindName(RegionKind kind) {
+  return kind == RegionKind::kPerception ? "perception" : "pvl";
+}
+
+std::optional<RegionKind> RegionKindFromName(std::string_view name) {
+  if (name == "pvl") return RegionKind::kPvl;
+  if (name == "perception") return RegionKind::kPerception;
+  return std::nullopt;
+}
+
+Status RegionSpec::Validate() const {
+  if (!perception) return Status::InvalidArgument("a perception model is required", "perception");
+  if (kind == RegionKind::kPvl && !classifier) {
+    return Status::InvalidArgument("region pvl needs the level's PVL classifier", "classifier");
+  }
+  if (classifier && classifier->dim() != perception->dim()) {
+    return Status::InvalidArgument("the classifier and the perception model differ in dimension",
+                                   "perception");
+  }
+  for (std::size_t i = 0; i < boundaries.size(); ++i) {
+    if (!std::isfinite(boundaries[i]) || (i > 0 && !(boundaries[i - 1] < boundaries[i]))) {
+      return Status::InvalidArgument("boundaries must be finite and strictly increasing",
+                                     "boundaries");
+    }
+  }
+  if (level < 0 || static_cast<std::size_t>(level) > boundaries.size()) {
+    return Status::InvalidArgument("level must be in [0, boundaries.size()]", "level");
+  }
+  if (kind == RegionKind::kPvl && classifier->level() != level) {
+    return Status::InvalidArgument("level must be the classifier's level", "level");
+  }
+  if (!(min_confidence >= 0.0 && min_confidence < 1.0)) {
+    return Status::InvalidArgument("min_confidence must be in [0, 1)", "min_confidence");
+  }
+  const bool has_domain = domain_lower.size() > 0 || domain_upper.size() > 0;
+  if (!has_domain && !classifier) {
+    return Status::InvalidArgument("a domain is required without a classifier", "domain_lower");
+  }
+  if (has_domain) {
+    if (domain_lower.size() != perception->dim()) {
+      return Status::InvalidArgument("domain_lower must have one value per feature",
+                                     "domain_lower");
+    }
+    if (domain_upper.size() != perception->dim()) {
+      return Status::InvalidArgument("domain_upper must have one value per feature",
+                                     "domain_upper");
+    }
+    if (!domain_lower.allFinite() || !domain_upper.allFinite() ||
+        (domain_lower.array() > domain_upper.array()).any()) {
+      return Status::InvalidArgument("the domain must be finite with lower <= upper",
+                                     "domain_upper");
+    }
+  }
+  return Status::Ok();
+}
+
+// ----------------------------------------------------------------------------------- Cover
+
+struct RegionCover::Impl {
+  RegionSpec spec;
+  RegionStats stats;
+  int dim = 0;
+  double c = 0.0;
+  std::optional<PvlCellTest> pvl;  // kPvl
+  PosteriorBoxBounds bounds;
+  Eigen::VectorXd lower, upper;  // domain, scaled
+  Interval prior_sd;             // [0, σ_f]: contains every computed σ
+  // Leaf cells in sampling order (in and boundary).
+  std::vector<double> box;  // per cell: lower[dim], upper[dim]
+  std::vector<int> depth;   // per cell
+  std::vector<int> record;  // per cell: -1 for in, else boundary record index
+  struct Boundary {
+    int w_in = 0;
+    int v_in = 0;
+    std::uint32_t begin = 0;  // into `list`
+    std::uint32_t end = 0;
+    bool pvl_in = false;   // PVL true on the whole cell (always for kPerception)
+    bool conf_in = false;  // confidence >= c on the whole cell
+    Interval sd;           // certified σ over the cell
+  };
+  std::vector<Boundary> boundaries;
+  std::vector<std::uint32_t> list;
+  std::vector<u128> cum_end;
+  std::vector<std::uint32_t> guide;
+  u128 total = 0;
+  u128 guide_step = 1;
+
+  explicit Impl(RegionSpec s) : spec(std::move(s)), bounds(spec.perception) {}
+
+  const PerceptionModel& model() const { return *spec.perception; }
+
+  // The confidence part of the exact test at x, given a certified σ interval containing
+  // the σ Predict computes at x: μ first (O(n)), σ only when the interval cannot decide.
+  bool ConfidenceTest(const double* x, Interval sd, double* confidence) const {
+    const double mu = model().PredictMean(x);
+    if (confidence == nullptr) {
+      const Interval b = BoundLevelConfidence({mu, mu}, sd, spec.boundaries, spec.level);
+      if (b.lo >= c) return true;
+      if (b.hi < c) return false;
+    }
+    const double conf = LevelConfidence(PerceptionPrediction{mu, model().Predict(x).sd},
+                                        spec.boundaries, spec.level);
+    if (confidence != nullptr) *confidence = conf;
+    return c <= 0.0 || conf >= c;
+  }
+
+  bool BoundaryTest(const Boundary& b, const double* x, double* confidence) const {
+    if (!b.pvl_in && !pvl->Predict(b.w_in, b.v_in, list.data() + b.begin, list.data() + b.end, x)) {
+      return false;
+    }
+    if (b.conf_in && confidence == nullptr) return true;
+    return ConfidenceTest(x, b.sd, confidence);
+  }
+
+  bool Contains(const double* x, double* confidence) const {
+    if (spec.kind == RegionKind::kPvl && !spec.classifier->Predict(x)) return false;
+    if (c <= 0.0 && confidence == nullptr) return true;
+    return ConfidenceTest(x, prior_sd, confidence);
+  }
+
+  std::size_t Pick(Rng& rng) const {
+    const u128 v = UniformIndex128(rng, total);
+    std::size_t i = guide[static_cast<std::size_t>(v / guide_step)];
+    while (cum_end[i] <= v) ++i;
+    return i;
+  }
+
+  bool Propose(Rng& rng, double* x) const {
+    const std::size_t i = Pick(rng);
+    const auto d = static_cast<std::size_t>(dim);
+    const double* lo = box.data() + 2 * d * i;
+    const double* hi = lo + d;
+    for (std::size_t k = 0; k < d; ++k) {
+      x[k] = std::min(lo[k] + (hi[k] - lo[k]) * Uniform01(rng), hi[k]);
+    }
+    const int r = record[i];
+    return r < 0 || BoundaryTest(boundaries[static_cast<std::size_t>(r)], x, nullptr);
+  }
+};
+
+namespace {
+
+// The breadth-first build of a RegionCover (one object per build, so that no function is
+// long). Cells are dyadic boxes of the domain at integer coordinates.
+class CoverBuilder {
+ public:
+  CoverBuilder(RegionCover::Impl& im, const CoverOptions& options)
+      : im_(im), opt_(options), d_(static_cast<std::size_t>(im.dim)) {
+    max_depth_ = std::min(options.max_depth, 124 / std::max(im.dim, 1));
+    lo_.resize(d_);
+    hi_.resize(d_);
+    x_.resize(d_);
+  }
+
+  void Run();
+
+ private:
+  struct Frontier {
+    std::vector<u64> coords;
+    std::vector<RegionCover::Impl::Boundary> rec;  // begin/end into `list`
+    std::vector<std::uint32_t> list;
+    std::size_t size() const { return rec.size(); }
+    void clear() {
+      coords.clear();
+      rec.clear();
+      list.clear();
+    }
+  };
+
+  u128 Weight(int depth) const {
+    return u128{1} << (d_ * static_cast<std::size_t>(max_depth_ - depth));
+  }
+  void CellBox(const u64* c, int depth);
+  void Classify(const u64* c, int depth, const RegionCover::Impl::Boundary& parent,
+                const std::vector<std::uint32_t>& parent_list);
+  // Confidence state of the box in lo_/hi_: -1 out, 1 in, 0 undecided; narrows *sd.
+  int ClassifyConfidence(Interval* sd, bool pvl_in, const RegionCover::Impl::Boundary& rec,
+                         const std::uint32_t* list);
+  double Probe(std::size_t i);
+  void Finalize(std::size_t i, int depth);
+  void Emit(int depth, int record);
+  void BuildTables();
+  // A cell certainly in: its confidence lower bound is a confidence seen in the region.
+  void NoteInConfidence(bool pvl_in, double lo) {
+    if (pvl_in) im_.stats.best_confidence = std::max(im_.stats.best_confidence, lo);
+  }
+  void BestConfidenceOnGrid();
+
+  RegionCover::Impl& im_;
+  const CoverOptions& opt_;
+  std::size_t d_;
+  int max_depth_ = 0;
+  std::vector<double> lo_, hi_, x_;
+  Frontier cur_, next_;
+  u128 in_w_ = 0;
+  double estimate_ = 0.0;
+  int depth_ = 0;
+};
+
+void CoverBuilder::CellBox(const u64* c, int depth) {
+  for (std::size_t k = 0; k < d_; ++k) {
+    const auto e = static_cast<Eigen::Index>(k);
+    const double w = im_.upper(e) - im_.lower(e);
+    lo_[k] = im_.lower(e) + w * std::ldexp(static_cast<double>(c[k]), -depth);
+    hi_[k] = c[k] + 1 == (u64{1} << depth)
+                 ? im_.upper(e)
+                 : im_.lower(e) + w * std::ldexp(static_cast<double>(c[k] + 1), -depth);
+  }
+}
+
+void CoverBuilder::Emit(int depth, int record) {
+  im_.box.insert(im_.box.end(), lo_.begin(), lo_.end());
+  im_.box.insert(im_.box.end(), hi_.begin(), hi_.end());
+  im_.depth.push_back(depth);
+  im_.record.push_back(record);
+}
+
+int CoverBuilder::ClassifyConfidence(Interval* sd, bool pvl_in,
+                                     const RegionCover::Impl::Boundary& rec,
+                                     const std::uint32_t* list) {
+  const double c = im_.c;
+  const Interval mean = im_.bounds.Mean(lo_.data(), hi_.data());
+  Interval b = BoundLevelConfidence(mean, *sd, im_.spec.boundaries, im_.spec.level);
+  if (b.hi < c) return -1;
+  if (b.lo >= c) {
+    NoteInConfidence(pvl_in, b.lo);
+    return 1;
+  }
+  // σ and its gradient at the centre: the second-order interval, intersected with the
+  // parent's.
+  for (std::size_t k = 0; k < d_; ++k) x_[k] = 0.5 * (lo_[k] + hi_[k]);
+  PerceptionPrediction p{im_.model().PredictMean(x_.data()), 0.0};
+  const Interval around = im_.bounds.Sd(lo_.data(), hi_.data(), &p.sd);
+  sd->lo = std::max(sd->lo, around.lo);
+  sd->hi = std::min(sd->hi, around.hi);
+  if (sd->lo > sd->hi) *sd = around;  // impossible in exact arithmetic
+  if (pvl_in || im_.pvl->Predict(rec.w_in, rec.v_in, list + rec.begin, list + rec.end, x_.data())) {
+    im_.stats.best_confidence = std::max(im_.stats.best_confidence,
+                                         LevelConfidence(p, im_.spec.boundaries, im_.spec.level));
+  }
+  b = BoundLevelConfidence(mean, *sd, im_.spec.boundaries, im_.spec.level);
+  if (b.hi < c) return -1;
+  if (b.lo >= c) {
+    NoteInConfidence(pvl_in, b.lo);
+    return 1;
+  }
+  return 0;
+}
+
+// Classifies the child box at (c, depth) of a frontier cell `parent` (its crossing list in
+// parent_list); emits it when in, drops it when out, else appends it to next_.
+void CoverBuilder::Classify(const u64* c, int depth, const RegionCover::Impl::Boundary& parent,
+                            const std::vector<std::uint32_t>& parent_list) {
+  CellBox(c, depth);
+  RegionCover::Impl::Boundary rec = parent;
+  const std::size_t mark = next_.list.size();
+  rec.begin = static_cast<std::uint32_t>(mark);
+  rec.end = rec.begin;
+  if (!rec.pvl_in) {
+    const CellState s =
+        im_.pvl->Classify(lo_.data(), hi_.data(), parent_list.data() + parent.begin,
+                          parent_list.data() + parent.end, &rec.w_in, &rec.v_in, &next_.list);
+    if (s == CellState::kOut) return;
+    rec.pvl_in = s == CellState::kIn;
+    rec.end = static_cast<std::uint32_t>(next_.list.size());
+  }
+  if (!rec.conf_in) {
+    const int cs = ClassifyConfidence(&rec.sd, rec.pvl_in, rec, next_.list.data());
+    if (cs < 0) {
+      next_.list.resize(mark);
+      return;
+    }
+    rec.conf_in = cs > 0;
+  }
+  if (rec.pvl_in && rec.conf_in) {
+    Emit(depth, -1);
+    in_w_ += Weight(depth);
+    return;
+  }
+  next_.coords.insert(next_.coords.end(), c, c + d_);
+  next_.rec.push_back(rec);
+}
+
+// The share of frontier cell i's 2^d child centres that pass the test, with the cell's
+// certified σ interval and no σ evaluation (undecided counts ½): a midpoint-rule estimate.
+double CoverBuilder::Probe(std::size_t i) {
+  const RegionCover::Impl::Boundary& b = cur_.rec[i];
+  const std::size_t children = std::size_t{1} << d_;
+  double positive = 0.0;
+  for (std::size_t ch = 0; ch < children; ++ch) {
+    for (std::size_t k = 0; k < d_; ++k) {
+      x_[k] = lo_[k] + (hi_[k] - lo_[k]) * (((ch >> k) & 1u) ? 0.75 : 0.25);
+    }
+    if (!b.pvl_in && !im_.pvl->Predict(b.w_in, b.v_in, cur_.list.data() + b.begin,
+                                       cur_.list.data() + b.end, x_.data())) {
+      continue;
+    }
+    if (b.conf_in) {
+      positive += 1.0;
+      continue;
+    }
+    const double mu = im_.model().PredictMean(x_.data());
+    const Interval cb = BoundLevelConfidence({mu, mu}, b.sd, im_.spec.boundaries, im_.spec.level);
+    positive += cb.lo >= im_.c ? 1.0 : cb.hi < im_.c ? 0.0 : 0.5;
+  }
+  return positive / static_cast<double>(children);
+}
+
+void CoverBuilder::Finalize(std::size_t i, int depth) {
+  CellBox(cur_.coords.data() + i * d_, depth);
+  RegionCover::Impl::Boundary b = cur_.rec[i];
+  const auto begin = static_cast<std::uint32_t>(im_.list.size());
+  im_.list.insert(im_.list.end(), cur_.list.begin() + b.begin, cur_.list.begin() + b.end);
+  b.begin = begin;
+  b.end = static_cast<std::uint32_t>(im_.list.size());
+  Emit(depth, static_cast<int>(im_.boundaries.size()));
+  im_.boundaries.push_back(b);
+}
+
+void CoverBuilder::Run() {
+  {  // The root: PVL unknown (all voters crossing), σ ∈ [0, σ_f].
+    RegionCover::Impl::Boundary root;
+    root.pvl_in = im_.spec.kind == RegionKind::kPerception;
+    root.conf_in = im_.c <= 0.0;
+    root.sd = im_.prior_sd;
+    std::vector<std::uint32_t> all;
+    if (!root.pvl_in) {
+      all.resize(static_cast<std::size_t>(im_.pvl->num_voters()));
+      for (std::size_t j = 0; j < all.size(); ++j) all[j] = static_cast<std::uint32_t>(j);
+    }
+    root.end = static_cast<std::uint32_t>(all.size());
+    const std::vector<u64> zero(d_, 0);
+    Classify(zero.data(), 0, root, all);
+  }
+  // Breadth-first refinement, as PvlCover: probe, then stop when the guaranteed bound or
+  // the estimate reaches its target (past min_depth), or at the depth / cell limits; cells
+  // whose probes all pass (past min_depth) become final boundary leaves.
+  const std::size_t children = std::size_t{1} << d_;
+  std::vector<double> probes;
+  std::vector<u64> child(d_);
+  u128 final_w = 0;
+  double final_hit = 0.0;
+  while (true) {
+    std::swap(cur_, next_);
+    next_.clear();
+    if (cur_.size() == 0) break;
+    const u128 w = Weight(depth_);
+    probes.assign(cur_.size(), 0.0);
+    double hit = final_hit;
+    for (std::size_t i = 0; i < cur_.size(); ++i) {
+      CellBox(cur_.coords.data() + i * d_, depth_);
+      probes[i] = Probe(i);
+      hit += static_cast<double>(w) * probes[i];
+    }
+    const double total_w = static_cast<double>(in_w_) + static_cast<double>(final_w) +
+                           static_cast<double>(cur_.size()) * static_cast<double>(w);
+    const double bound = static_cast<double>(in_w_) / total_w;
+    estimate_ = (static_cast<double>(in_w_) + hit) / total_w;
+    std::size_t splits = 0;
+    for (double p : probes) splits += (depth_ < opt_.min_depth || p < 1.0) ? 1 : 0;
+    const std::size_t leaves = im_.record.size() + (cur_.size() - splits);
+    if ((depth_ >= opt_.min_depth &&
+         (bound >= opt_.min_acceptance || estimate_ >= opt_.target_acceptance)) ||
+        depth_ >= max_depth_ || leaves + splits * children > opt_.max_cells) {
+      break;
+    }
+    for (std::size_t i = 0; i < cur_.size(); ++i) {
+      if (depth_ >= opt_.min_depth && probes[i] >= 1.0) {
+        Finalize(i, depth_);
+        final_w += w;
+        final_hit += static_cast<double>(w);
+        continue;
+      }
+      const u64* c = cur_.coords.data() + i * d_;
+      for (std::size_t ch = 0; ch < children; ++ch) {
+        for (std::size_t k = 0; k < d_; ++k) child[k] = 2 * c[k] + ((ch >> k) & 1u);
+        Classify(child.data(), depth_ + 1, cur_.rec[i], cur_.list);
+      }
+    }
+    ++depth_;
+  }
+  for (std::size_t i = 0; i < cur_.size(); ++i) Finalize(i, depth_);
+  if (cur_.size() == 0 && in_w_ + final_w > 0) {
+    estimate_ = (static_cast<double>(in_w_) + final_hit) / static_cast<double>(in_w_ + final_w);
+  }
+  BuildTables();
+  if (im_.stats.cover.empty) BestConfidenceOnGrid();
+}
+
+void CoverBuilder::BuildTables() {
+  const std::size_t cells = im_.record.size();
+  im_.cum_end.reserve(cells);
+  for (std::size_t i = 0; i < cells; ++i) {
+    im_.total += Weight(im_.depth[i]);
+    im_.cum_end.push_back(im_.total);
+  }
+  if (cells > 0) {
+    im_.guide_step = (im_.total + cells - 1) / cells;
+    im_.guide.resize(cells);
+    std::size_t i = 0;
+    for (std::size_t j = 0; j < cells; ++j) {
+      const u128 start = static_cast<u128>(j) * im_.guide_step;
+      while (i + 1 < cells && im_.cum_end[i] <= start) ++i;
+      im_.guide[j] = static_cast<std::uint32_t>(i);
+    }
+  }
+  CoverStats& st = im_.stats.cover;
+  st.boundary_cells = im_.boundaries.size();
+  st.in_cells = cells - st.boundary_cells;
+  st.crossing_entries = im_.list.size();
+  const double domain_w = std::ldexp(1.0, static_cast<int>(d_) * max_depth_);
+  st.in_volume_fraction = static_cast<double>(in_w_) / domain_w;
+  st.boundary_volume_fraction = static_cast<double>(im_.total - in_w_) / domain_w;
+  st.acceptance_lower_bound =
+      im_.total == 0 ? 0.0 : static_cast<double>(in_w_) / static_cast<double>(im_.total);
+  st.empty = cells == 0;
+  st.acceptance_estimate = st.empty ? 0.0 : std::max(estimate_, st.acceptance_lower_bound);
+  st.depth = depth_;
+  st.target_met = !st.empty && (st.acceptance_lower_bound >= opt_.min_acceptance ||
+                                st.acceptance_estimate >= opt_.target_acceptance);
+}
+
+// An empty region's best confidence: also at the nodes of a 5^d grid of the domain (inside
+// PVL for kPvl), so the 422 can say how close the level came.
+void CoverBuilder::BestConfidenceOnGrid() {
+  std::size_t nodes = 1;
+  for (std::size_t k = 0; k < d_; ++k) nodes *= 5;
+  for (std::size_t g = 0; g < nodes; ++g) {
+    std::size_t rest = g;
+    for (std::size_t k = 0; k < d_; ++k) {
+      const auto e = static_cast<Eigen::Index>(k);
+      x_[k] = im_.lower(e) + (im_.upper(e) - im_.lower(e)) * static_cast<double>(rest % 5) / 4.0;
+      rest /= 5;
+    }
+    double conf = 0.0;
+    if (im_.spec.kind == RegionKind::kPvl && !im_.spec.classifier->Predict(x_.data())) continue;
+    (void)im_.ConfidenceTest(x_.data(), {0.0, 0.0}, &conf);
+    im_.stats.best_confidence = std::max(im_.stats.best_confidence, conf);
+  }
+}
+
+}  // namespace
+
+Result<RegionCover> RegionCover::Build(RegionSpec spec, const CoverOptions& options) {
+  if (Status s = spec.Validate(); !s.ok()) return Unexpected(s);
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto impl = std::make_shared<Impl>(std::move(spec));
+  Impl& im = *impl;
+  im.dim = im.spec.perception->dim();
+  im.c = im.spec.min_confidence;
+  im.prior_sd = {0.0, std::sqrt(im.model().KernelOfDistance(0.0)) * (1.0 + 1e-12)};
+  if (im.spec.classifier) im.pvl.emplace(*im.spec.classifier);
+  if (im.spec.domain_lower.size() > 0) {
+    im.lower = im.spec.domain_lower;
+    im.upper = im.spec.domain_upper;
+  } else {
+    im.lower = im.spec.classifier->data().domain_lower();
+    im.upper = im.spec.classifier->data().domain_upper();
+  }
+  CoverBuilder(im, options).Run();
+  im.stats.cover.build_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return RegionCover(std::move(impl));
+}
+
+const RegionSpec& RegionCover::spec() const { return impl_->spec; }
+const RegionStats& RegionCover::stats() const { return impl_->stats; }
+int RegionCover::dim() const { return impl_->dim; }
+
+bool RegionCover::Contains(const double* scaled, double* confidence) const {
+  return impl_->Contains(scaled, confidence);
+}
+
+bool RegionCover::ProposeOne(Rng& rng, double* out) const { return impl_->Propose(rng, out); }
+
+// -------------------------------------------------------------------------------- Sampling
+
+namespace {
+
+std::string RegionText(const RegionCover& cover) {
+  const RegionSpec& s = cover.spec();
+  std::string t = "level " + std::to_string(s.level) +
+                  " with region=" + std::string(RegionKindName(s.kind)) +
+                  ", min_confidence=" + Shortest(s.min_confidence);
+  if (s.kind == RegionKind::kPvl) {
+    const PvlParams& p = s.classifier->params();
+    t += ", m=" + std::to_string(p.m) + ", r=" + Shortest(p.r) + ", n=" + std::to_string(p.n) +
+         ", t=" + Shortest(p.t);
+  }
+  return t;
+}
+
+SampleResult Finish(const RegionCover& cover, std::vector<double>& pts, std::size_t proposals,
+                    SampleTermination termination, std::string message) {
+  const int dim = cover.dim();
+  const std::size_t rows = pts.size() / static_cast<std::size_t>(dim);
+  SampleResult res;
+  res.scaled.resize(static_cast<Eigen::Index>(rows), dim);
+  for (std::size_t i = 0; i < rows; ++i) {
+    for (int k = 0; k < dim; ++k) {
+      res.scaled(static_cast<Eigen::Index>(i), k) =
+          pts[i * static_cast<std::size_t>(dim) + static_cast<std::size_t>(k)];
+    }
+  }
+  const auto& clf = cover.spec().classifier;
+  res.points = clf ? clf->data().scaling().InverseRows(res.scaled) : res.scaled;
+  res.proposals = proposals;
+  res.accepted = rows;
+  res.acceptance_rate =
+      proposals == 0 ? 0.0 : static_cast<double>(rows) / static_cast<double>(proposals);
+  res.termination = termination;
+  res.message = std::move(message);
+  return res;
+}
+
+std::string CapMessage(const RegionCover& cover, std::size_t cap, std::size_t got,
+                       std::size_t want) {
+  return "attempt cap of " + std::to_string(cap) + " proposals reached with " +
+         std::to_string(got) + " of " + std::to_string(want) + " points: the region of " +
+         RegionText(cover) + " is empty or very small";
+}
+
+template <typename Propose>
+Result<SampleResult> SampleLoop(const RegionCover& cover, const SampleOptions& options,
+                                std::size_t cap, Propose propose) {
+  const auto d = static_cast<std::size_t>(cover.dim());
+  std::vector<double> pts(options.count * d);
+  Rng rng = MakeRng(options.seed, options.stream);
+  std::size_t got = 0, proposals = 0;
+  while (got < options.count && proposals < cap) {
+    ++proposals;
+    if (propose(rng, pts.data() + got * d)) ++got;
+  }
+  pts.resize(got * d);
+  if (got < options.count) {
+    return Finish(cover, pts, proposals, SampleTermination::kAttemptCapReached,
+                  CapMessage(cover, cap, got, options.count));
+  }
+  return Finish(cover, pts, proposals, SampleTermination::kCompleted, {});
+}
+
+}  // namespace
+
+Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  if (cover.stats().cover.empty) {
+    std::vector<double> none;
+    if (options.count == 0) return Finish(cover, none, 0, SampleTermination::kCompleted, {});
+    return Finish(cover, none, 0, SampleTermination::kEmptyRegion,
+                  "empty region: no point of the domain has confidence >= " +
+                      Shortest(cover.spec().min_confidence) + " for " + RegionText(cover) +
+                      "; the best confidence found there is " +
+                      Shortest(cover.stats().best_confidence));
+  }
+  const std::size_t cap =
+      options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 1000 * options.count;
+  return SampleLoop(cover, options, cap,
+                    [&](Rng& rng, double* x) { return cover.ProposeOne(rng, x); });
+}
+
+Result<SampleResult> SampleRegionNaive(const RegionCover& cover, const SampleOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  const std::size_t cap =
+      options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 10'000 * options.count;
+  const int dim = cover.dim();
+  Eigen::VectorXd lo(dim), hi(dim);
+  const RegionSpec& s = cover.spec();
+  if (s.domain_lower.size() > 0) {
+    lo = s.domain_lower;
+    hi = s.domain_upper;
+  } else {
+    lo = s.classifier->data().domain_lower();
+    hi = s.classifier->data().domain_upper();
+  }
+  return SampleLoop(cover, options, cap, [&](Rng& rng, double* x) {
+    for (int k = 0; k < dim; ++k) x[k] = std::min(lo(k) + (hi(k) - lo(k)) * Uniform01(rng), hi(k));
+    return cover.Contains(x);
+  });
+}
+
+Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
+                                      std::uint64_t seed) {
+  if (samples < 2 || samples > 10'000'000) {
+    return Unexpected(Status::InvalidArgument("samples must be in [2, 1e7]", "samples"));
+  }
+  SampleOptions so;
+  so.count = samples;
+  so.seed = seed;
+  auto drawn = SampleRegion(cover, so);
+  if (!drawn) return Unexpected(drawn.error());
+  RegionEstimate est;
+  const Eigen::MatrixXd& x = drawn->scaled;
+  est.samples = static_cast<std::size_t>(x.rows());
+  if (est.samples < 2) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    est.precision = est.precision_se = est.variety = nan;
+    est.samples = 0;
+    return est;
+  }
+  const double n = static_cast<double>(est.samples);
+  double sum = 0.0, sum2 = 0.0;
+  Eigen::VectorXd row(cover.dim());
+  for (Eigen::Index i = 0; i < x.rows(); ++i) {
+    row = x.row(i).transpose();
+    double conf = 0.0;
+    (void)cover.Contains(row.data(), &conf);
+    sum += conf;
+    sum2 += conf * conf;
+  }
+  est.precision = sum / n;
+  const double var = std::max(0.0, (sum2 - n * est.precision * est.precision) / (n - 1.0));
+  est.precision_se = std::sqrt(var / n);
+  // §4: mean over features of the unbiased sample variance, scaled space.
+  const Eigen::RowVectorXd mean = x.colwise().mean();
+  est.variety = ((x.rowwise() - mean).array().square().colwise().sum() / (n - 1.0)).mean();
+  return est;
+}
+
+}  // namespace smiled
