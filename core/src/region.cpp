@@ -114,9 +114,15 @@ struct RegionCover::Impl {
     int v_in = 0;
     std::uint32_t begin = 0;  // into `list`
     std::uint32_t end = 0;
-    bool pvl_in = false;   // PVL true on the whole cell (always for kPerception)
-    bool conf_in = false;  // confidence >= c on the whole cell
-    Interval sd;           // certified σ over the cell
+    bool pvl_in = false;                     // PVL true on the whole cell (always for kPerception)
+    bool conf_in = false;                    // confidence >= c on the whole cell
+    bool has_mean = false;                   // `mean` made (for this cell or an ancestor)
+    Interval sd;                             // certified σ over the cell
+    PosteriorBoxBounds::MeanExpansion mean;  // valid over the cell
+    // Final boundary cells: the μ bands of the cell's σ interval, and the remainder of
+    // the expansion plus the rounding slack of evaluating it at a point.
+    MeanBands bands;
+    double reach = 0.0;
   };
   std::vector<Boundary> boundaries;
   std::vector<std::uint32_t> list;
@@ -149,7 +155,21 @@ struct RegionCover::Impl {
       return false;
     }
     if (b.conf_in && confidence == nullptr) return true;
-    return ConfidenceTest(x, b.sd, confidence);
+    if (confidence != nullptr) return ConfidenceTest(x, b.sd, confidence);
+    // The expansion first (O(d)), then μ(x) (O(n)), then σ(x) (O(n²)), each only when the
+    // cheaper one leaves the answer open.
+    double mh = b.mean.mean;
+    for (int k = 0; k < dim; ++k) mh += b.mean.grad[k] * (x[k] - b.mean.centre[k]);
+    const Interval& in = b.bands.in;
+    const Interval& out = b.bands.out;
+    if (mh - b.reach >= in.lo && mh + b.reach <= in.hi) return true;
+    if (mh + b.reach <= out.lo || mh - b.reach >= out.hi) return false;
+    const double mu = model().PredictMean(x);
+    if (mu >= in.lo && mu <= in.hi) return true;
+    if (mu <= out.lo || mu >= out.hi) return false;
+    const double conf = LevelConfidence(PerceptionPrediction{mu, model().Predict(x).sd},
+                                        spec.boundaries, spec.level);
+    return conf >= c;
   }
 
   bool Contains(const double* x, double* confidence) const {
@@ -214,7 +234,7 @@ class CoverBuilder {
   void Classify(const u64* c, int depth, const RegionCover::Impl::Boundary& parent,
                 const std::vector<std::uint32_t>& parent_list);
   // Confidence state of the box in lo_/hi_: -1 out, 1 in, 0 undecided; narrows *sd.
-  int ClassifyConfidence(Interval* sd, bool pvl_in, const RegionCover::Impl::Boundary& rec,
+  int ClassifyConfidence(Interval* sd, bool pvl_in, RegionCover::Impl::Boundary& rec,
                          const std::uint32_t* list);
   double Probe(std::size_t i);
   void Finalize(std::size_t i, int depth);
@@ -255,36 +275,42 @@ void CoverBuilder::Emit(int depth, int record) {
   im_.record.push_back(record);
 }
 
-int CoverBuilder::ClassifyConfidence(Interval* sd, bool pvl_in,
-                                     const RegionCover::Impl::Boundary& rec,
+int CoverBuilder::ClassifyConfidence(Interval* sd, bool pvl_in, RegionCover::Impl::Boundary& rec,
                                      const std::uint32_t* list) {
   const double c = im_.c;
-  const Interval mean = im_.bounds.Mean(lo_.data(), hi_.data());
-  Interval b = BoundLevelConfidence(mean, *sd, im_.spec.boundaries, im_.spec.level);
-  if (b.hi < c) return -1;
-  if (b.lo >= c) {
-    NoteInConfidence(pvl_in, b.lo);
-    return 1;
+  auto decide = [&](const Interval& mean) {
+    const Interval b = BoundLevelConfidence(mean, *sd, im_.spec.boundaries, im_.spec.level);
+    if (b.hi < c) return -1;
+    if (b.lo >= c) {
+      NoteInConfidence(pvl_in, b.lo);
+      return 1;
+    }
+    return 0;
+  };
+  // 1. The ancestor's expansion of μ and σ interval (free).
+  if (rec.has_mean) {
+    if (const int s = decide(im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data())); s != 0) {
+      return s;
+    }
   }
-  // σ and its gradient at the centre: the second-order interval, intersected with the
-  // parent's.
-  for (std::size_t k = 0; k < d_; ++k) x_[k] = 0.5 * (lo_[k] + hi_[k]);
-  PerceptionPrediction p{im_.model().PredictMean(x_.data()), 0.0};
+  // 2. A fresh expansion of μ at this cell's centre (O(n d)).
+  rec.mean = im_.bounds.ExpandMean(lo_.data(), hi_.data());
+  rec.has_mean = true;
+  const Interval mean = im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data());
+  if (const int s = decide(mean); s != 0) return s;
+  // 3. σ and its gradient at the centre (O(n²)): the second-order interval, intersected
+  // with the ancestor's.
+  PerceptionPrediction p{rec.mean.mean, 0.0};
   const Interval around = im_.bounds.Sd(lo_.data(), hi_.data(), &p.sd);
   sd->lo = std::max(sd->lo, around.lo);
   sd->hi = std::min(sd->hi, around.hi);
   if (sd->lo > sd->hi) *sd = around;  // impossible in exact arithmetic
-  if (pvl_in || im_.pvl->Predict(rec.w_in, rec.v_in, list + rec.begin, list + rec.end, x_.data())) {
+  if (pvl_in ||
+      im_.pvl->Predict(rec.w_in, rec.v_in, list + rec.begin, list + rec.end, rec.mean.centre)) {
     im_.stats.best_confidence = std::max(im_.stats.best_confidence,
                                          LevelConfidence(p, im_.spec.boundaries, im_.spec.level));
   }
-  b = BoundLevelConfidence(mean, *sd, im_.spec.boundaries, im_.spec.level);
-  if (b.hi < c) return -1;
-  if (b.lo >= c) {
-    NoteInConfidence(pvl_in, b.lo);
-    return 1;
-  }
-  return 0;
+  return decide(mean);
 }
 
 // Classifies the child box at (c, depth) of a frontier cell `parent` (its crossing list in
@@ -305,7 +331,9 @@ void CoverBuilder::Classify(const u64* c, int depth, const RegionCover::Impl::Bo
     rec.end = static_cast<std::uint32_t>(next_.list.size());
   }
   if (!rec.conf_in) {
-    const int cs = ClassifyConfidence(&rec.sd, rec.pvl_in, rec, next_.list.data());
+    Interval sd = rec.sd;
+    const int cs = ClassifyConfidence(&sd, rec.pvl_in, rec, next_.list.data());
+    rec.sd = sd;
     if (cs < 0) {
       next_.list.resize(mark);
       return;
@@ -339,8 +367,8 @@ double CoverBuilder::Probe(std::size_t i) {
       positive += 1.0;
       continue;
     }
-    const double mu = im_.model().PredictMean(x_.data());
-    const Interval cb = BoundLevelConfidence({mu, mu}, b.sd, im_.spec.boundaries, im_.spec.level);
+    const Interval cb = BoundLevelConfidence(im_.bounds.MeanOver(b.mean, x_.data(), x_.data()),
+                                             b.sd, im_.spec.boundaries, im_.spec.level);
     positive += cb.lo >= im_.c ? 1.0 : cb.hi < im_.c ? 0.0 : 0.5;
   }
   return positive / static_cast<double>(children);
@@ -353,6 +381,17 @@ void CoverBuilder::Finalize(std::size_t i, int depth) {
   im_.list.insert(im_.list.end(), cur_.list.begin() + b.begin, cur_.list.begin() + b.end);
   b.begin = begin;
   b.end = static_cast<std::uint32_t>(im_.list.size());
+  if (!b.conf_in) {
+    b.bands = ConfidenceBands(im_.bounds.MeanOver(b.mean, lo_.data(), hi_.data()), b.sd,
+                              im_.spec.boundaries, im_.spec.level, im_.c);
+    // |computed μ(x) − (mean + grad·δ)| ≤ remainder, plus the rounding of the O(d) sum.
+    double mag = std::abs(b.mean.mean);
+    for (std::size_t k = 0; k < d_; ++k) {
+      mag +=
+          std::abs(b.mean.grad[k]) * std::max(hi_[k] - b.mean.centre[k], b.mean.centre[k] - lo_[k]);
+    }
+    b.reach = b.mean.remainder + 16.0 * std::numeric_limits<double>::epsilon() * mag;
+  }
   Emit(depth, static_cast<int>(im_.boundaries.size()));
   im_.boundaries.push_back(b);
 }

@@ -134,26 +134,28 @@ double PosteriorBoxBounds::LinearSpan(const double* grad, const double* lo,
   return span * (1.0 + kWiden);
 }
 
-Interval PosteriorBoxBounds::Mean(const double* lo, const double* hi) const {
+PosteriorBoxBounds::MeanExpansion PosteriorBoxBounds::ExpandMean(const double* lo,
+                                                                 const double* hi) const {
   const PerceptionModel& m = *model_;
   const auto d = static_cast<std::size_t>(dim_);
-  double centre[8], grad[8] = {0}, grad_abs[8] = {0}, cs[8];
-  const double h = HalfDiagonal(lo, hi, centre);
-  for (std::size_t k = 0; k < d; ++k) cs[k] = centre[k] * inv_length_[k];
+  MeanExpansion e;
+  double grad_abs[8] = {0}, cs[8];
+  const double h = HalfDiagonal(lo, hi, e.centre);
+  for (std::size_t k = 0; k < d; ++k) cs[k] = e.centre[k] * inv_length_[k];
   // μ(c) and the exact gradient ∂μ/∂x_k = Σ α_i σ_f² (φ'(r_i)/r_i) (c̃_k − x̃_ik) / ℓ_k
   // (tildes: ARD units), with the sums of absolute terms for their rounding margins.
   const Eigen::VectorXd& alpha = m.alpha();
-  double mc = m.hyperparameters().mean;
+  e.mean = m.hyperparameters().mean;
   for (int i = 0; i < n_; ++i) {
     const double* p = points_.data() + static_cast<std::size_t>(i) * d;
     double r2 = 0.0;
     for (std::size_t k = 0; k < d; ++k) r2 += Square(cs[k] - p[k]);
     const double r = std::sqrt(r2);
-    mc += alpha(i) * m.KernelOfDistance(r);
+    e.mean += alpha(i) * m.KernelOfDistance(r);
     const double f = alpha(i) * signal_var_ * PhiPrimeOverR(r);
     for (std::size_t k = 0; k < d; ++k) {
       const double t = f * (cs[k] - p[k]) * inv_length_[k];
-      grad[k] += t;
+      e.grad[k] += t;
       grad_abs[k] += std::abs(t);
     }
   }
@@ -162,12 +164,32 @@ Interval PosteriorBoxBounds::Mean(const double* lo, const double* hi) const {
   // components by ≤ (4n + 64) ε Σ|terms|.
   const double n = static_cast<double>(n_);
   const double signal_sd = std::sqrt(signal_var_);
-  double taylor = LinearSpan(grad, lo, hi) + rkhs_norm_ * signal_sd * RemainderNorm(h);
-  taylor += (4.0 * n + 64.0) * kEps * LinearSpan(grad_abs, lo, hi) + 2.0 * mean_margin_;
+  e.remainder = rkhs_norm_ * signal_sd * RemainderNorm(h) +
+                (4.0 * n + 64.0) * kEps * LinearSpan(grad_abs, lo, hi) + 2.0 * mean_margin_;
   // First order: |μ(x) − μ(c)| ≤ ‖g‖_H ρ(r).
-  const double lipschitz = rkhs_norm_ * RhoBound(signal_sd, h) + 2.0 * mean_margin_;
-  const double radius = std::min(taylor, lipschitz);
-  return {mc - radius, mc + radius};
+  e.radius = rkhs_norm_ * RhoBound(signal_sd, h) + 2.0 * mean_margin_;
+  return e;
+}
+
+Interval PosteriorBoxBounds::MeanOver(const MeanExpansion& e, const double* lo,
+                                      const double* hi) const {
+  // The exact range of the linear part over the sub-box, widened for its rounding.
+  double dlo = 0.0, dhi = 0.0, mag = 0.0;
+  for (int k = 0; k < dim_; ++k) {
+    const double a = e.grad[k] * (lo[k] - e.centre[k]), b = e.grad[k] * (hi[k] - e.centre[k]);
+    dlo += std::min(a, b);
+    dhi += std::max(a, b);
+    mag += std::max(std::abs(a), std::abs(b));
+  }
+  const double slack = 8.0 * kEps * (mag + std::abs(e.mean));
+  Interval r{e.mean + dlo - e.remainder - slack, e.mean + dhi + e.remainder + slack};
+  r.lo = std::max(r.lo, e.mean - e.radius);
+  r.hi = std::min(r.hi, e.mean + e.radius);
+  return r;
+}
+
+Interval PosteriorBoxBounds::Mean(const double* lo, const double* hi) const {
+  return MeanOver(ExpandMean(lo, hi), lo, hi);
 }
 
 Interval PosteriorBoxBounds::SdAround(double sd_centre, const double* lo, const double* hi) const {
@@ -294,6 +316,51 @@ Interval BoundLevelConfidence(Interval mean, Interval sd, const std::vector<doub
     }
   }
   return {std::clamp(lo - kConfidenceSlack, 0.0, 1.0), std::clamp(hi + kConfidenceSlack, 0.0, 1.0)};
+}
+
+MeanBands ConfidenceBands(Interval range, Interval sd, const std::vector<double>& boundaries,
+                          int level, double c) {
+  const auto lv = static_cast<std::size_t>(level);
+  const double a = level > 0 ? boundaries[lv - 1] : -kInf;
+  const double b = lv < boundaries.size() ? boundaries[lv] : kInf;
+  const double mid = a == -kInf ? -kInf : b == kInf ? kInf : 0.5 * (a + b);
+  const double centre = std::clamp(mid, range.lo, range.hi);
+  // Certainly in: lower bound ≥ c with room for the rounding of a computed confidence.
+  auto in = [&](double mu) {
+    return BoundLevelConfidence({mu, mu}, sd, boundaries, level).lo >= c + 2.0 * kConfidenceSlack;
+  };
+  auto out = [&](double mu) {
+    return BoundLevelConfidence({mu, mu}, sd, boundaries, level).hi < c;
+  };
+  // Bisection (14 steps) between `from`, where pred holds, and `end`, assuming the set
+  // where it holds is an interval around `from`: {last point where pred holds, first point
+  // where it fails}; both are points where pred was evaluated ({end, NaN} if it holds there).
+  auto reach = [](double from, double end, auto pred) {
+    if (pred(end)) return Interval{end, std::numeric_limits<double>::quiet_NaN()};
+    double good = from, bad = end;
+    for (int i = 0; i < 14; ++i) {
+      const double m = 0.5 * (good + bad);
+      (pred(m) ? good : bad) = m;
+    }
+    return Interval{good, bad};
+  };
+  MeanBands bands;
+  if (in(centre)) {
+    bands.in = {reach(centre, range.lo, in).lo, reach(centre, range.hi, in).lo};
+  } else {
+    bands.in = {1.0, 0.0};  // empty
+  }
+  if (out(centre)) {
+    bands.out = {kInf, -kInf};  // every μ of the range is out
+  } else {
+    // A verified out point on each side: every μ beyond it is out too (the possible set
+    // is an interval around the midpoint).
+    auto not_out = [&](double mu) { return !out(mu); };
+    const double l = reach(centre, range.lo, not_out).hi, r = reach(centre, range.hi, not_out).hi;
+    bands.out.lo = std::isnan(l) ? -kInf : l;
+    bands.out.hi = std::isnan(r) ? kInf : r;
+  }
+  return bands;
 }
 
 }  // namespace smiled

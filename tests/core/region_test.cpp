@@ -145,6 +145,35 @@ TEST_CASE("region: confidence bounds hold against a dense grid", "[region]") {
     }
   }
   CHECK(cases == 1600);
+  // The μ bands: inside `in` every σ of the interval gives confidence ≥ c, beyond `out` none.
+  int decided = 0;
+  for (int t = 0; t < 300; ++t) {
+    const double m0 = UniformReal(rng, 0.0, 4.0), mw = UniformReal(rng, 0.05, 2.0);
+    const double s0 = (t % 5 == 0) ? 0.0 : UniformReal(rng, 0.0, 0.5);
+    const Interval range{m0, m0 + mw}, sd{s0, s0 + UniformReal(rng, 0.0, 0.3)};
+    const double c = t % 2 ? 0.9 : 0.5;
+    for (int level = 0; level <= 3; ++level) {
+      const MeanBands bands = ConfidenceBands(range, sd, bounds, level, c);
+      for (int i = 0; i <= 200; ++i) {
+        const double mu = range.lo + (range.hi - range.lo) * i / 200.0;
+        const bool in = mu >= bands.in.lo && mu <= bands.in.hi;
+        const bool out = mu <= bands.out.lo || mu >= bands.out.hi;
+        int wrong = (in && out) ? 1 : 0;
+        decided += (in || out) ? 1 : 0;
+        for (int j = 0; j <= 40 && (in || out); ++j) {
+          const double s = sd.lo + (sd.hi - sd.lo) * j / 40.0;
+          const double conf = LevelConfidence({mu, s}, bounds, level);
+          wrong += (in && conf < c) || (out && conf >= c) ? 1 : 0;
+        }
+        if (wrong != 0) {
+          INFO("range [" << range.lo << ", " << range.hi << "] sd [" << sd.lo << ", " << sd.hi
+                         << "] level " << level << " c " << c << " mu " << mu);
+          REQUIRE(wrong == 0);
+        }
+      }
+    }
+  }
+  CHECK(decided > 300 * 4 * 201 / 2);  // most of the μ range is decided
   // One level: confidence 1 everywhere.
   const Interval one = BoundLevelConfidence({0, 1}, {0, 1}, {}, 0);
   CHECK(one.lo == 1.0);
@@ -307,8 +336,8 @@ TEST_CASE("region: acceptance >= 0.5 for both kinds at c = 0.9 and 0.5", "[regio
 TEST_CASE("region: same spec and seed give byte-identical points", "[region]") {
   const RegionSurvey& s = Survey64();
   for (RegionKind kind : {RegionKind::kPvl, RegionKind::kPerception}) {
-    const RegionCover a = *RegionCover::Build(Spec(s, kind, 2, 0.9));
-    const RegionCover b = *RegionCover::Build(Spec(s, kind, 2, 0.9));
+    const RegionCover a = *RegionCover::Build(Spec(s, kind, 3, 0.9));
+    const RegionCover b = *RegionCover::Build(Spec(s, kind, 3, 0.9));
     SampleOptions so;
     so.count = 2000;
     so.seed = 42;
@@ -452,7 +481,7 @@ TEST_CASE("region: specs and options are validated", "[region]") {
     auto r = RegionCover::Build(spec);
     return r ? std::string() : r.error().field();
   };
-  RegionSpec spec = Spec(s, RegionKind::kPvl, 1, 0.9);
+  RegionSpec spec = Spec(s, RegionKind::kPvl, 0, 0.5);
   CHECK(field(spec).empty());
   spec.min_confidence = 1.0;
   CHECK(field(spec) == "min_confidence");
@@ -460,12 +489,12 @@ TEST_CASE("region: specs and options are validated", "[region]") {
   CHECK(field(spec) == "min_confidence");
   spec.min_confidence = std::nan("");
   CHECK(field(spec) == "min_confidence");
-  spec = Spec(s, RegionKind::kPvl, 1, 0.9);
+  spec = Spec(s, RegionKind::kPvl, 0, 0.5);
   spec.level = 4;
   CHECK(field(spec) == "level");
   spec.level = 2;  // not the classifier's level
   CHECK(field(spec) == "level");
-  spec = Spec(s, RegionKind::kPvl, 1, 0.9);
+  spec = Spec(s, RegionKind::kPvl, 0, 0.5);
   spec.classifier = nullptr;
   CHECK(field(spec) == "classifier");
   spec.kind = RegionKind::kPerception;
@@ -477,18 +506,18 @@ TEST_CASE("region: specs and options are validated", "[region]") {
   CHECK(field(spec) == "domain_upper");
   spec.domain_upper = -Eigen::VectorXd::Ones(3);
   CHECK(field(spec) == "domain_upper");
-  spec = Spec(s, RegionKind::kPvl, 1, 0.9);
+  spec = Spec(s, RegionKind::kPvl, 0, 0.5);
   spec.perception = nullptr;
   CHECK(field(spec) == "perception");
-  spec = Spec(s, RegionKind::kPvl, 1, 0.9);
+  spec = Spec(s, RegionKind::kPvl, 0, 0.5);
   spec.boundaries = {2.0, 1.0, 3.0};
   CHECK(field(spec) == "boundaries");
   CoverOptions co;
   co.max_depth = 99;
-  CHECK(RegionCover::Build(Spec(s, RegionKind::kPvl, 1, 0.9), co).error().field() == "max_depth");
+  CHECK(RegionCover::Build(Spec(s, RegionKind::kPvl, 0, 0.5), co).error().field() == "max_depth");
   SampleOptions so;
   so.count = 200'000'000;
-  const RegionCover cover = *RegionCover::Build(Spec(s, RegionKind::kPvl, 1, 0.9));
+  const RegionCover cover = *RegionCover::Build(Spec(s, RegionKind::kPvl, 0, 0.5));
   CHECK(SampleRegion(cover, so).error().field() == "count");
   CHECK(SampleRegionNaive(cover, so).error().field() == "count");
   CHECK(RegionKindFromName("pvl") == RegionKind::kPvl);

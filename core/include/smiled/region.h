@@ -82,7 +82,21 @@ class PosteriorBoxBounds {
  public:
   explicit PosteriorBoxBounds(std::shared_ptr<const PerceptionModel> model);
 
-  // μ over [lo, hi] (dim() doubles each): O(n d).
+  // The second-order expansion of μ made over a box: every computed μ(x), x in the box (or
+  // in any sub-box of it), lies within `remainder` of mean + grad·(x − centre), and within
+  // `radius` of mean.
+  struct MeanExpansion {
+    double centre[8] = {0};
+    double mean = 0.0;
+    double grad[8] = {0};
+    double remainder = 0.0;
+    double radius = 0.0;
+  };
+  // The expansion over [lo, hi] (dim() doubles each): O(n d).
+  MeanExpansion ExpandMean(const double* lo, const double* hi) const;
+  // μ over [lo, hi], a sub-box of the expansion's box: O(d).
+  Interval MeanOver(const MeanExpansion& e, const double* lo, const double* hi) const;
+  // μ over [lo, hi]: MeanOver(ExpandMean(lo, hi), lo, hi).
   Interval Mean(const double* lo, const double* hi) const;
   // σ over [lo, hi] given sd_centre = Predict(centre).sd at the box centre, first order
   // (the Lipschitz bound alone): O(d).
@@ -112,6 +126,18 @@ class PosteriorBoxBounds {
 // mean × sd, widened by 1e-12 for the rounding of Φ; clamped to [0, 1].
 Interval BoundLevelConfidence(Interval mean, Interval sd, const std::vector<double>& boundaries,
                               int level);
+
+// For σ in `sd` and μ in `range`: μ in [in.lo, in.hi] certainly has confidence ≥ c (every σ),
+// and μ ≤ out.lo or μ ≥ out.hi certainly has confidence < c (every σ); μ between is
+// undecided. in.lo > in.hi when no μ of the range is certainly in. Found by bisection (the
+// sets are intervals: for each σ, {μ : confidence ≥ c} is an interval around the level's
+// midpoint), with each end verified by BoundLevelConfidence.
+struct MeanBands {
+  Interval in;
+  Interval out;
+};
+MeanBands ConfidenceBands(Interval range, Interval sd, const std::vector<double>& boundaries,
+                          int level, double c);
 
 // -------------------------------------------------------------------------- region
 

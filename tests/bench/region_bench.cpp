@@ -1,0 +1,111 @@
+// Benchmarks of the calibrated region sampler (issue 13; DESIGN §11): accepted samples/s
+// per level and region at 64 and 2,000 faces (goals: ≥ 1 M/s at 64 faces, ≥ 100 k/s at
+// 2,000 faces), and the cover build time.
+//
+// Surveys: tests/core/region_fixture.h. 64 faces = the default sweep with its synthetic
+// rating, se 0.15, ℓ = 0.5; 2,000 faces = uniform stimuli with the same rating plus noise of
+// sd 0.2, se 0.2, ℓ = 0.3. σ_f = 1, σ_n = 0.05, μ0 = mean rating; PVL m = 8, n = 6, t = 0.3,
+// r = auto. The perception model is conditioned at these fixed θ (no fit).
+//
+// Run: region_bench --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
+// Counters: samples_per_s (accepted samples per second, one thread), acceptance, cells,
+// build_ms.
+#include <benchmark/benchmark.h>
+
+#include <map>
+#include <memory>
+#include <tuple>
+
+#include "core/region_fixture.h"
+#include "smiled/region.h"
+
+using namespace smiled;
+using smiled::test::MakeSurvey;
+using smiled::test::RegionSurvey;
+using smiled::test::SurveyOptions;
+
+namespace {
+
+const RegionSurvey& Survey(int faces) {
+  static std::map<int, RegionSurvey> cache;
+  auto it = cache.find(faces);
+  if (it == cache.end()) {
+    SurveyOptions o;
+    o.faces = faces;
+    if (faces != 64) {
+      o.se = 0.2;
+      o.length_scale = 0.3;
+    }
+    it = cache.emplace(faces, MakeSurvey(o)).first;
+  }
+  return it->second;
+}
+
+RegionSpec Spec(int faces, int level, bool perception, double c) {
+  const RegionSurvey& s = Survey(faces);
+  RegionSpec spec;
+  spec.kind = perception ? RegionKind::kPerception : RegionKind::kPvl;
+  spec.classifier =
+      std::make_shared<const PvlClassifier>(*PvlClassifier::Train(*s.data, level, {}));
+  spec.perception = s.gp;
+  spec.boundaries = s.boundaries;
+  spec.level = level;
+  spec.min_confidence = c;
+  return spec;
+}
+
+// Covers are built once per (faces, level, kind, c) and shared by the repetitions.
+const RegionCover& Cover(int faces, int level, bool perception, int c_percent) {
+  static std::map<std::tuple<int, int, bool, int>, std::unique_ptr<RegionCover>> cache;
+  auto key = std::make_tuple(faces, level, perception, c_percent);
+  auto it = cache.find(key);
+  if (it == cache.end()) {
+    auto cover = RegionCover::Build(Spec(faces, level, perception, c_percent / 100.0));
+    it = cache.emplace(key, std::make_unique<RegionCover>(std::move(*cover))).first;
+  }
+  return *it->second;
+}
+
+// args: faces, level, region (0 = pvl, 1 = perception), c × 100
+void BM_SampleRegion(benchmark::State& state) {
+  const RegionCover& cover =
+      Cover(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), state.range(2) != 0,
+            static_cast<int>(state.range(3)));
+  SampleOptions so;
+  so.count = state.range(0) > 100 ? 20'000 : 100'000;
+  std::size_t accepted = 0, proposals = 0;
+  for (auto _ : state) {
+    ++so.seed;
+    auto res = SampleRegion(cover, so);
+    benchmark::DoNotOptimize(res->scaled.data());
+    accepted += res->accepted;
+    proposals += res->proposals;
+  }
+  state.counters["samples_per_s"] =
+      benchmark::Counter(static_cast<double>(accepted), benchmark::Counter::kIsRate);
+  state.counters["acceptance"] =
+      proposals == 0 ? 0.0 : static_cast<double>(accepted) / static_cast<double>(proposals);
+  state.counters["cells"] =
+      static_cast<double>(cover.stats().cover.in_cells + cover.stats().cover.boundary_cells);
+  state.counters["build_ms"] = cover.stats().cover.build_seconds * 1e3;
+}
+BENCHMARK(BM_SampleRegion)
+    ->ArgsProduct({{64, 2000}, {0, 1, 2, 3}, {0, 1}, {90}})
+    ->Unit(benchmark::kMillisecond);
+
+// args: faces, level, region, c × 100: the cover build alone.
+void BM_RegionCoverBuild(benchmark::State& state) {
+  const RegionSpec spec = Spec(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)),
+                               state.range(2) != 0, static_cast<double>(state.range(3)) / 100.0);
+  for (auto _ : state) {
+    auto cover = RegionCover::Build(spec);
+    benchmark::DoNotOptimize(cover->stats().cover.in_cells);
+  }
+}
+BENCHMARK(BM_RegionCoverBuild)
+    ->ArgsProduct({{64}, {0, 1, 2, 3}, {0, 1}, {90, 50}})
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
