@@ -253,6 +253,10 @@ class CoverBuilder {
   std::vector<double> lo_, hi_, x_;
   Frontier cur_, next_;
   u128 in_w_ = 0;
+  double sd_flops_ = 0.0;  // spent on σ expansions
+  // Budget of the σ expansions of one build: ~2.5 k cells at 2,000 faces, unbounded in
+  // practice at 64.
+  static constexpr double kSdFlops = 2e10;
   double estimate_ = 0.0;
   int depth_ = 0;
 };
@@ -299,7 +303,19 @@ int CoverBuilder::ClassifyConfidence(Interval* sd, bool pvl_in, RegionCover::Imp
   const Interval mean = im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data());
   if (const int s = decide(mean); s != 0) return s;
   // 3. σ and its gradient at the centre (O(n²)): the second-order interval, intersected
-  // with the ancestor's.
+  // with the ancestor's. Within a budget of solves (kSdFlops, deterministic), past which
+  // cells keep the ancestor's interval: the cover stays exact, only looser.
+  // With many faces (an expansion over ~1 M flops), only where it can make the cell "in":
+  // μ wholly inside the level (for c ≥ 0.5 a cell whose μ interval leaves the level is
+  // never in). With few faces, everywhere: a σ lower bound also proves cells out.
+  const auto lv = static_cast<std::size_t>(im_.spec.level);
+  const std::vector<double>& bs = im_.spec.boundaries;
+  const bool inside = (lv == 0 || mean.lo > bs[lv - 1]) && (lv == bs.size() || mean.hi < bs[lv]);
+  const double n = static_cast<double>(im_.model().size());
+  if ((c >= 0.5 && !inside && 2.0 * n * n > 1e6) || sd_flops_ + 2.0 * n * n > kSdFlops) {
+    return decide(mean);
+  }
+  sd_flops_ += 2.0 * n * n;
   PerceptionPrediction p{rec.mean.mean, 0.0};
   const Interval around = im_.bounds.Sd(lo_.data(), hi_.data(), &p.sd);
   sd->lo = std::max(sd->lo, around.lo);
