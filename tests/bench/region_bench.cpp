@@ -8,6 +8,7 @@
 // r = auto. The perception model is conditioned at these fixed θ (no fit).
 //
 // Run: region_bench --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
+// (2,000-face covers take ~20 s each to build: filter with --benchmark_filter=.../64/...).
 // Counters: samples_per_s (accepted samples per second, one thread), acceptance, cells,
 // build_ms.
 #include <benchmark/benchmark.h>
@@ -72,7 +73,7 @@ void BM_SampleRegion(benchmark::State& state) {
       Cover(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), state.range(2) != 0,
             static_cast<int>(state.range(3)));
   SampleOptions so;
-  so.count = state.range(0) > 100 ? 20'000 : 100'000;
+  so.count = state.range(0) > 100 ? 2'000 : 100'000;
   std::size_t accepted = 0, proposals = 0;
   for (auto _ : state) {
     ++so.seed;

@@ -38,6 +38,16 @@
 //   * every bound is widened by a rounding margin (standard backward-error bounds of the
 //     sums and of the triangular solve, scaled by the conditioning of K_y), so it holds for
 //     the computed μ, σ and confidence that Contains() compares with c.
+// Cost. The build spends O(n d) per cell on μ expansions and O(n²) per σ expansion, within
+// a deterministic budget (2e10 flops; with 2 n² > 1e6 only cells whose μ interval lies
+// inside the level get one), so it always ends; past the budget cells keep their
+// ancestor's σ interval (still certified, only looser). Each final boundary cell stores
+// its μ expansion and the μ bands of its σ interval (ConfidenceBands below), so most
+// boundary proposals are decided in O(d) without evaluating the GP.
+// Measured (region_bench, one core, CPU time): 64 faces 1.3–2.7 M accepted samples/s,
+// builds 7–870 ms; 2,000 faces with region=perception ~1 k/s (σ(x) needs an O(n²)
+// triangular solve for most boundary proposals) and builds of ~20 s: not yet fast there.
+//
 // A cell is in iff PVL is constant true on it (kPvl only; PvlCellTest of smiled/sampler.h)
 // and confidence ≥ c is certain; out iff either is certainly false; else boundary. In a
 // boundary proposal the exact test runs cheapest first: PVL on the cell's crossing spheres,
