@@ -139,4 +139,33 @@ Result<FeatureVector> ComputeFeatures(const FeaturePoints& points, const Eigen::
   return f;
 }
 
+FeatureError EvaluateSideFeatures(const FeaturePoints& points, MouthSide side,
+                                  const Eigen::Vector3d& up, FeatureVector* features,
+                                  FeatureJacobian* jacobian) noexcept {
+  if (side == MouthSide::kLeft) return EvaluateFeatures(points, up, features, jacobian);
+  // Mirror across the sagittal plane by swapping the pupils: x̂ → −x̂, ŷ and IPD unchanged.
+  FeaturePoints mirrored = points;
+  mirrored.pupil_left = points.pupil_right;
+  mirrored.pupil_right = points.pupil_left;
+  const FeatureError error = EvaluateFeatures(mirrored, up, features, jacobian);
+  if (error != FeatureError::kOk || jacobian == nullptr) return error;
+  // Back to the caller's labels: the mirrored "left pupil" column block is P_r.
+  const Eigen::Matrix<double, kNumFeatures, 3> left =
+      jacobian->block<kNumFeatures, 3>(0, kJacPupilLeft);
+  jacobian->block<kNumFeatures, 3>(0, kJacPupilLeft) =
+      jacobian->block<kNumFeatures, 3>(0, kJacPupilRight);
+  jacobian->block<kNumFeatures, 3>(0, kJacPupilRight) = left;
+  return FeatureError::kOk;
+}
+
+Result<FeatureVector> ComputeSideFeatures(const FeaturePoints& points, MouthSide side,
+                                          const Eigen::Vector3d& up) {
+  FeatureVector f;
+  const FeatureError error = EvaluateSideFeatures(points, side, up, &f, nullptr);
+  if (error != FeatureError::kOk) {
+    return Unexpected(Status::InvalidArgument(std::string(FeatureErrorMessage(error))));
+  }
+  return f;
+}
+
 }  // namespace smiled

@@ -166,6 +166,34 @@ Result<FeatureVector> RigFeatures(const Rig& rig, const Eigen::VectorXd& weights
   return ComputeFeatures(p, RigUpAxis(rig));
 }
 
+bool HasRightCorner(const Rig& rig) { return FindControlPoint(rig, kMouthCornerRight) >= 0; }
+
+Result<FeatureVector> RigRightFeatures(const Rig& rig, const Eigen::VectorXd& weights) {
+  const int right = FindControlPoint(rig, kMouthCornerRight);
+  if (right < 0) {
+    return Unexpected(Status::NotFound("the rig has no right mouth corner",
+                                       "control_points." + std::string(kMouthCornerRight)));
+  }
+  int index[5];
+  for (int i = 0; i < 5; ++i) {
+    index[i] = FindControlPoint(rig, kRequiredPoints[i]);
+    if (index[i] < 0) {
+      return Unexpected(
+          Status::InvalidArgument("the required control point is missing",
+                                  "control_points." + std::string(kRequiredPoints[i])));
+    }
+  }
+  Result<Eigen::Matrix3Xd> x = EvaluateRigPoints(rig, weights);
+  if (!x) return Unexpected(x.error());
+  FeaturePoints p;
+  p.upper_lip = x->col(index[0]);
+  p.lower_lip = x->col(index[1]);
+  p.mouth_corner = x->col(right);
+  p.pupil_left = x->col(index[3]);
+  p.pupil_right = x->col(index[4]);
+  return ComputeSideFeatures(p, MouthSide::kRight, RigUpAxis(rig));
+}
+
 Result<Eigen::VectorXd> WeightsFromNames(const Rig& rig,
                                          std::span<const std::pair<std::string, double>> named) {
   Eigen::VectorXd w = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(rig.blendshapes.size()));

@@ -119,6 +119,14 @@ Status SolverOptions::Validate() const {
       return Status::InvalidArgument("must be finite", "options.rest_weights." + name);
     }
   }
+  for (const auto& [name, value] : rest_costs) {
+    if (!PositiveFinite(value)) {
+      return Status::InvalidArgument("must be finite and > 0", "options.rest_costs." + name);
+    }
+  }
+  if (!std::isfinite(coupling) || coupling < 0.0) {
+    return Status::InvalidArgument("must be finite and >= 0", "options.coupling");
+  }
   return Status::Ok();
 }
 
@@ -133,8 +141,12 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
   const auto num_shapes = static_cast<std::size_t>(solver.num_shapes_);
   for (const Blendshape& b : rig.blendshapes) solver.shape_names_.push_back(b.name);
 
-  int point_index[5];
+  int point_index[6];
   for (int i = 0; i < 5; ++i) point_index[i] = FindControlPoint(rig, kRequiredPoints[i]);
+  point_index[5] = FindControlPoint(rig, kMouthCornerRight);
+  solver.has_right_ = point_index[5] >= 0;
+  solver.num_residuals_ = options.both_corners && solver.has_right_ ? 5 : 3;
+  solver.scale5_ << solver.scale_, solver.scale_.head<2>();
 
   // The active subset.
   std::vector<unsigned char> active(num_shapes, options.blendshapes.empty() ? 1 : 0);
@@ -174,8 +186,42 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
     partner[static_cast<std::size_t>(a)] = b;
     partner[static_cast<std::size_t>(b)] = a;
   }
+  // Softly coupled pairs (rest cost only).
+  std::vector<int> coupled(num_shapes, -1);
+  for (std::size_t i = 0; i < options.coupled.size(); ++i) {
+    const std::string field = "options.coupled[" + std::to_string(i) + "]";
+    const int a = FindBlendshape(rig, options.coupled[i].first);
+    const int b = FindBlendshape(rig, options.coupled[i].second);
+    if (a < 0 || b < 0) {
+      return Unexpected(
+          Status::NotFound("the rig has no blendshape '" +
+                               (a < 0 ? options.coupled[i].first : options.coupled[i].second) + "'",
+                           field));
+    }
+    const auto ua = static_cast<std::size_t>(a), ub = static_cast<std::size_t>(b);
+    if (a == b) return Unexpected(Status::InvalidArgument("couples a shape to itself", field));
+    if (!active[ua] || !active[ub]) {
+      return Unexpected(
+          Status::InvalidArgument("both shapes must be in options.blendshapes", field));
+    }
+    if (partner[ua] >= 0 || partner[ub] >= 0 || coupled[ua] >= 0 || coupled[ub] >= 0) {
+      return Unexpected(
+          Status::InvalidArgument("a shape may be in one symmetric or coupled pair only", field));
+    }
+    coupled[ua] = b;
+    coupled[ub] = a;
+  }
   // Per-shape bounds and rest weights.
-  std::vector<double> lower(num_shapes, 0.0), upper(num_shapes, 1.0), rest(num_shapes, 0.0);
+  std::vector<double> lower(num_shapes, 0.0), upper(num_shapes, 1.0), rest(num_shapes, 0.0),
+      cost(num_shapes, 1.0);
+  for (const auto& [name, value] : options.rest_costs) {
+    const int b = FindBlendshape(rig, name);
+    if (b < 0) {
+      return Unexpected(Status::NotFound("the rig has no blendshape '" + name + "'",
+                                         "options.rest_costs." + name));
+    }
+    cost[static_cast<std::size_t>(b)] = value;
+  }
   for (std::size_t i = 0; i < options.bounds.size(); ++i) {
     const int b = FindBlendshape(rig, options.bounds[i].name);
     if (b < 0) {
@@ -217,24 +263,27 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
     return Unexpected(Status::InvalidArgument("no blendshape to solve for", "options.blendshapes"));
 
   const auto stack = [&](const Eigen::Matrix3Xd& points) {
-    Vector15 out;
-    for (int i = 0; i < 5; ++i) out.segment<3>(3 * i) = points.col(point_index[i]);
+    VectorS out = VectorS::Zero();
+    for (int i = 0; i < 6; ++i) {
+      if (point_index[i] >= 0) out.segment<3>(3 * i) = points.col(point_index[i]);
+    }
     return out;
   };
   solver.x0_ = stack(rig.neutral);
-  solver.d_.setZero(kNumPointCoordinates, k);
+  solver.d_.setZero(kStack, k);
   solver.lower_.resize(k);
   solver.upper_.resize(k);
   solver.z0_.resize(k);
   solver.metric_.resize(k);
   for (Eigen::Index j = 0; j < k; ++j) {
-    double lo = -kInf, hi = kInf, sum_rest = 0.0;
+    double lo = -kInf, hi = kInf, sum_rest = 0.0, sum_cost = 0.0;
     for (int b : members[static_cast<std::size_t>(j)]) {
       const auto bi = static_cast<std::size_t>(b);
       solver.d_.col(j) += stack(rig.blendshapes[bi].deltas);
       lo = std::max(lo, lower[bi]);
       hi = std::min(hi, upper[bi]);
-      sum_rest += rest[bi];
+      sum_rest += cost[bi] * rest[bi];
+      sum_cost += cost[bi];
     }
     if (lo > hi) {
       return Unexpected(Status::InvalidArgument(
@@ -242,11 +291,17 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
               "' do not intersect",
           "options.bounds"));
     }
-    const auto n = static_cast<double>(members[static_cast<std::size_t>(j)].size());
     solver.lower_(j) = lo;
     solver.upper_(j) = hi;
-    solver.z0_(j) = sum_rest / n;  // the minimiser of Σ_b (z − w0_b)² over the tied shapes
-    solver.metric_(j) = n;
+    solver.z0_(j) = sum_rest / sum_cost;  // the minimiser of Σ_b c_b (z − w0_b)², tied shapes
+    solver.metric_(j) = sum_cost;
+  }
+  solver.coupling_ = options.coupling;
+  solver.coupled_variable_.assign(static_cast<std::size_t>(k), -1);
+  for (std::size_t b = 0; b < num_shapes; ++b) {
+    if (coupled[b] < 0 || options.coupling <= 0.0) continue;
+    solver.coupled_variable_[static_cast<std::size_t>(solver.shape_variable_[b])] =
+        solver.shape_variable_[static_cast<std::size_t>(coupled[b])];
   }
   for (const CorrectiveShape& corr : rig.correctives) {
     const int a = solver.shape_variable_[static_cast<std::size_t>(corr.shape_a)];
@@ -257,11 +312,12 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
 
   // Workspace.
   for (Eigen::VectorXd* v : {&solver.z_, &solver.z_best_, &solver.z_trial_, &solver.step_,
-                             &solver.gradient_, &solver.dir_}) {
+                             &solver.gradient_, &solver.dir_, &solver.hinv_g_}) {
     v->setZero(k);
   }
-  solver.jac_.setZero(3, k);
-  solver.jac_trial_.setZero(3, k);
+  solver.jac_.setZero(5, k);
+  solver.jac_trial_.setZero(5, k);
+  solver.w_.setZero(5, k);
   solver.free_.assign(static_cast<std::size_t>(k), 1);
   solver.free_fit_.assign(static_cast<std::size_t>(k), 1);
   solver.rest_shape_.resize(static_cast<Eigen::Index>(num_shapes));
@@ -276,10 +332,24 @@ SolverSummary BlendshapeSolver::MakeSummary() const {
   return summary;
 }
 
-bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const FeatureVector& target,
-                                Eigen::Vector3d* r, Matrix3X* jac, FeatureVector* features) const {
-  // X(w) restricted to the five feature points (§5, eq. rig).
-  Vector15 x = x0_;
+BlendshapeSolver::Vector5 BlendshapeSolver::FitTarget(const FeatureVector& target,
+                                                      const SideTargets& sides) {
+  Vector5 t;
+  t << target, target.head<2>();
+  if (sides.left) t.head<2>() << sides.left->lip_corner_angle, sides.left->lip_corner_extension;
+  if (sides.right) {
+    t.tail<2>() << sides.right->lip_corner_angle, sides.right->lip_corner_extension;
+  }
+  return t;
+}
+
+template <int M>
+bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
+                                Eigen::Matrix<double, M, 1>* r, Matrix5X* jac,
+                                Vector5* features) const {
+  static_assert(M == 3 || M == 5);
+  // X(w) restricted to the feature points (§5, eq. rig).
+  VectorS x = x0_;
   const Eigen::Index k = z.size();
   for (Eigen::Index j = 0; j < k; ++j) {
     if (z(j) != 0.0) x.noalias() += z(j) * d_.col(j);
@@ -291,57 +361,136 @@ bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const FeatureVector& t
   p.mouth_corner = x.segment<3>(kJacMouthCorner);
   p.pupil_left = x.segment<3>(kJacPupilLeft);
   p.pupil_right = x.segment<3>(kJacPupilRight);
-  FeatureJacobian jf;
-  if (EvaluateFeatures(p, up_, features, jac != nullptr ? &jf : nullptr) != FeatureError::kOk) {
+  FeatureVector f;
+  FeatureJacobian jl, jr;
+  if (EvaluateFeatures(p, up_, &f, jac != nullptr ? &jl : nullptr) != FeatureError::kOk) {
     return false;
   }
-  *r = scale_.cwiseProduct(*features - target);
+  features->head<3>() = f;
+  features->tail<2>().setZero();
+  if constexpr (M == 5) {
+    // The right corner, mirrored (issue 20; features.h EvaluateSideFeatures).
+    p.mouth_corner = x.segment<3>(kStackCornerRight);
+    if (EvaluateSideFeatures(p, MouthSide::kRight, up_, &f, jac != nullptr ? &jr : nullptr) !=
+        FeatureError::kOk) {
+      return false;
+    }
+    features->tail<2>() = f.head<2>();
+  }
+  *r = scale5_.head<M>().cwiseProduct(features->head<M>() - target.head<M>());
   if (!r->allFinite()) return false;
   if (jac == nullptr) return true;
   // Chain rule: d r / d z = S · d f / d X · d X / d z, where d X / d z_j = D_j plus, for a
   // corrective of variables (a, b), ΔX_c z_b on column a and ΔX_c z_a on column b.
-  const FeatureJacobian jr = scale_.asDiagonal() * jf;
-  for (Eigen::Index j = 0; j < k; ++j) jac->col(j).noalias() = jr * d_.col(j);
+  Eigen::Matrix<double, M, kStack> js = Eigen::Matrix<double, M, kStack>::Zero();
+  js.template topLeftCorner<3, kNumPointCoordinates>() = jl;
+  if constexpr (M == 5) {
+    // Rows angle_R, ext_R: U, L and the pupils as they are; the corner column is C_r.
+    js.template block<2, 6>(3, kJacUpperLip) = jr.template block<2, 6>(0, kJacUpperLip);
+    js.template block<2, 6>(3, kJacPupilLeft) = jr.template block<2, 6>(0, kJacPupilLeft);
+    js.template block<2, 3>(3, kStackCornerRight) = jr.template block<2, 3>(0, kJacMouthCorner);
+  }
+  js = scale5_.head<M>().asDiagonal() * js;
+  for (Eigen::Index j = 0; j < k; ++j) jac->col(j).template head<M>().noalias() = js * d_.col(j);
   for (const Corrective& c : correctives_) {
-    const Eigen::Vector3d g = jr * c.deltas;
-    jac->col(c.a) += z(c.b) * g;
-    jac->col(c.b) += z(c.a) * g;
+    const Eigen::Matrix<double, M, 1> g = js * c.deltas;
+    jac->col(c.a).template head<M>() += z(c.b) * g;
+    jac->col(c.b).template head<M>() += z(c.a) * g;
   }
   return true;
 }
 
 bool BlendshapeSolver::EvaluateResiduals(const Eigen::VectorXd& z, const FeatureVector& target,
-                                         Eigen::Vector3d* residuals,
-                                         Eigen::MatrixXd* jacobian) const {
+                                         Eigen::VectorXd* residuals, Eigen::MatrixXd* jacobian,
+                                         const SideTargets& sides) const {
   if (z.size() != num_variables()) return false;
-  Matrix3X jac(3, z.size());
-  FeatureVector f;
-  if (!Evaluate(z, target, residuals, jacobian != nullptr ? &jac : nullptr, &f)) return false;
-  if (jacobian != nullptr) *jacobian = jac;
-  return true;
+  Matrix5X jac = Matrix5X::Zero(5, z.size());
+  Vector5 f;
+  const Vector5 t = FitTarget(target, sides);
+  bool ok = false;
+  if (num_residuals_ == 5) {
+    Vector5 r;
+    ok = Evaluate<5>(z, t, &r, jacobian != nullptr ? &jac : nullptr, &f);
+    *residuals = r;
+  } else {
+    Eigen::Vector3d r;
+    ok = Evaluate<3>(z, t, &r, jacobian != nullptr ? &jac : nullptr, &f);
+    *residuals = r;
+  }
+  if (ok && jacobian != nullptr) *jacobian = jac.topRows(num_residuals_);
+  return ok;
 }
 
 void BlendshapeSolver::Clip(Eigen::VectorXd* z) const { *z = z->cwiseMax(lower_).cwiseMin(upper_); }
 
 double BlendshapeSolver::RestDistance2(const Eigen::VectorXd& z) const {
-  return (z - z0_).cwiseAbs2().cwiseProduct(metric_).sum();
+  double q = (z - z0_).cwiseAbs2().cwiseProduct(metric_).sum();
+  if (coupling_ > 0.0) {
+    for (std::size_t j = 0; j < coupled_variable_.size(); ++j) {
+      const int p = coupled_variable_[j];
+      if (p > static_cast<int>(j)) {
+        const double d = z(static_cast<Eigen::Index>(j)) - z(p);
+        q += coupling_ * d * d;
+      }
+    }
+  }
+  return q;
+}
+
+void BlendshapeSolver::RestGradient(const Eigen::VectorXd& z, Eigen::VectorXd* g) const {
+  *g = metric_.cwiseProduct(z - z0_);
+  for (std::size_t j = 0; j < coupled_variable_.size(); ++j) {
+    const int p = coupled_variable_[j];
+    const auto jj = static_cast<Eigen::Index>(j);
+    if (p >= 0) (*g)(jj) += coupling_ * (z(jj) - z(p));
+  }
+}
+
+void BlendshapeSolver::ApplyRestInverse(const Eigen::VectorXd& in, Eigen::VectorXd* out) const {
+  // H = diag(metric) + τ Σ (e_a − e_b)(e_a − e_b)ᵀ: 2×2 blocks for coupled pairs, restricted
+  // to the free variables (a pair with one member held is a 1×1 block).
+  const Eigen::Index k = in.size();
+  for (Eigen::Index j = 0; j < k; ++j) {
+    if (!free_[static_cast<std::size_t>(j)]) {
+      (*out)(j) = 0.0;
+      continue;
+    }
+    const int p = coupled_variable_[static_cast<std::size_t>(j)];
+    if (p < 0) {
+      (*out)(j) = in(j) / metric_(j);
+      continue;
+    }
+    const double hjj = metric_(j) + coupling_;
+    if (!free_[static_cast<std::size_t>(p)]) {
+      (*out)(j) = in(j) / hjj;
+      continue;
+    }
+    const double hpp = metric_(p) + coupling_;
+    (*out)(j) = (hpp * in(j) + coupling_ * in(p)) / (hjj * hpp - coupling_ * coupling_);
+  }
 }
 
 // Phase 1 (§5 "exact first"): bounded Levenberg–Marquardt on ½‖S(f(X(z)) − t)‖².
-// With 3 residuals and k ≥ 3 variables the step is computed in the 3×3 dual form
+// With M residuals (3, or 5 with both corners) and k ≥ M variables the step is computed in
+// the M×M dual form
 //   δ_F = −J_Fᵀ (J_F J_Fᵀ + μI)⁻¹ r  (= −(J_FᵀJ_F + μI)⁻¹ J_Fᵀ r),
 // over the free variables F (those not held at a bound by the gradient), then projected on
 // the box. μ → 0 gives the minimum-norm Gauss–Newton step: quadratic convergence onto the
 // manifold of exact solutions when the target is reachable.
-SolverTermination BlendshapeSolver::FitPhase(const FeatureVector& target, int* iterations) {
+template <int M>
+SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterations) {
+  using VecM = Eigen::Matrix<double, M, 1>;
+  using MatM = Eigen::Matrix<double, M, M>;
   const Eigen::Index k = z_.size();
-  Eigen::Vector3d r, r_trial;
-  FeatureVector f, f_trial;
-  if (!Evaluate(z_, target, &r, &jac_, &f)) return SolverTermination::kDegenerateGeometry;
+  VecM r, r_trial;
+  Vector5 f, f_trial;
+  if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return SolverTermination::kDegenerateGeometry;
   double cost = 0.5 * r.squaredNorm();
-  Eigen::Matrix3d jjt = Eigen::Matrix3d::Zero();
-  for (Eigen::Index j = 0; j < k; ++j) jjt.noalias() += jac_.col(j) * jac_.col(j).transpose();
-  const double scale = std::max(jjt.trace() / 3.0, 1e-300);
+  MatM jjt = MatM::Zero();
+  for (Eigen::Index j = 0; j < k; ++j) {
+    jjt.noalias() += jac_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
+  }
+  const double scale = std::max(jjt.trace() / M, 1e-300);
   double mu = 1e-8 * scale;
   double nu = 2.0;
   for (int it = 0;; ++it) {
@@ -352,28 +501,31 @@ SolverTermination BlendshapeSolver::FitPhase(const FeatureVector& target, int* i
     double projected_gradient = 0.0;
     jjt.setZero();
     for (Eigen::Index j = 0; j < k; ++j) {
-      const double g = jac_.col(j).dot(r);
+      const auto col = jac_.col(j).template head<M>();
+      const double g = col.dot(r);
       gradient_(j) = g;
       const bool held = (z_(j) <= lower_(j) && g > 0.0) || (z_(j) >= upper_(j) && g < 0.0);
       free_[static_cast<std::size_t>(j)] = held ? 0 : 1;
       projected_gradient = std::max(projected_gradient,
                                     std::abs(std::clamp(z_(j) - g, lower_(j), upper_(j)) - z_(j)));
-      if (!held) jjt.noalias() += jac_.col(j) * jac_.col(j).transpose();
+      if (!held) jjt.noalias() += col * col.transpose();
     }
     if (projected_gradient <= options_.gradient_tolerance) {
       return SolverTermination::kGradientTolerance;
     }
-    const Eigen::Vector3d y = (jjt + mu * Eigen::Matrix3d::Identity()).ldlt().solve(r);
+    const VecM y = (jjt + mu * MatM::Identity()).ldlt().solve(r);
     for (Eigen::Index j = 0; j < k; ++j) {
-      step_(j) = free_[static_cast<std::size_t>(j)] ? -jac_.col(j).dot(y) : 0.0;
+      step_(j) = free_[static_cast<std::size_t>(j)] ? -jac_.col(j).template head<M>().dot(y) : 0.0;
     }
     z_trial_ = z_ + step_;
     Clip(&z_trial_);
     step_ = z_trial_ - z_;
-    Eigen::Vector3d r_model = r;
-    for (Eigen::Index j = 0; j < k; ++j) r_model.noalias() += step_(j) * jac_.col(j);
+    VecM r_model = r;
+    for (Eigen::Index j = 0; j < k; ++j) {
+      r_model.noalias() += step_(j) * jac_.col(j).template head<M>();
+    }
     const double predicted = cost - 0.5 * r_model.squaredNorm();
-    const bool ok = Evaluate(z_trial_, target, &r_trial, &jac_trial_, &f_trial);
+    const bool ok = Evaluate<M>(z_trial_, target, &r_trial, &jac_trial_, &f_trial);
     const double trial_cost = ok ? 0.5 * r_trial.squaredNorm() : kInf;
     const double step_norm = step_.norm();
     if (ok && trial_cost < cost) {
@@ -402,53 +554,63 @@ SolverTermination BlendshapeSolver::FitPhase(const FeatureVector& target, int* i
 }
 
 // Gauss–Newton (minimum-norm, bounded) restoration of f(z_trial_) = target.
-bool BlendshapeSolver::RestoreFit(const FeatureVector& target, int* iterations) {
+template <int M>
+bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
+  using VecM = Eigen::Matrix<double, M, 1>;
+  using MatM = Eigen::Matrix<double, M, M>;
   const Eigen::Index k = z_trial_.size();
-  Eigen::Vector3d r;
-  FeatureVector f;
+  VecM r;
+  Vector5 f;
   for (int i = 0; i < 8; ++i) {
-    if (!Evaluate(z_trial_, target, &r, &jac_trial_, &f)) return false;
+    if (!Evaluate<M>(z_trial_, target, &r, &jac_trial_, &f)) return false;
     if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance) return true;
     ++*iterations;
-    Eigen::Matrix3d jjt = Eigen::Matrix3d::Zero();
+    MatM jjt = MatM::Zero();
     for (Eigen::Index j = 0; j < k; ++j) {
-      const double g = jac_trial_.col(j).dot(r);
+      const auto col = jac_trial_.col(j).template head<M>();
+      const double g = col.dot(r);
       const bool held =
           (z_trial_(j) <= lower_(j) && g > 0.0) || (z_trial_(j) >= upper_(j) && g < 0.0);
       free_fit_[static_cast<std::size_t>(j)] = held ? 0 : 1;
-      if (!held) jjt.noalias() += jac_trial_.col(j) * jac_trial_.col(j).transpose();
+      if (!held) jjt.noalias() += col * col.transpose();
     }
     const double eps = 1e-12 * std::max(jjt.trace(), 1e-300);
-    const Eigen::Vector3d y = (jjt + eps * Eigen::Matrix3d::Identity()).ldlt().solve(r);
+    const VecM y = (jjt + eps * MatM::Identity()).ldlt().solve(r);
     for (Eigen::Index j = 0; j < k; ++j) {
-      if (free_fit_[static_cast<std::size_t>(j)]) z_trial_(j) -= jac_trial_.col(j).dot(y);
+      if (free_fit_[static_cast<std::size_t>(j)]) {
+        z_trial_(j) -= jac_trial_.col(j).template head<M>().dot(y);
+      }
     }
     Clip(&z_trial_);
   }
-  return Evaluate(z_trial_, target, &r, nullptr, &f) &&
+  return Evaluate<M>(z_trial_, target, &r, nullptr, &f) &&
          r.cwiseAbs().maxCoeff() <= options_.exact_tolerance;
 }
 
-// Phase 2 (§5 "λ and w0 only choose among the exact solutions"): projected steps toward
-// z0 in the null space of the feature Jacobian, in the metric M = diag(shapes per
-// variable) so that ‖w − w0‖² is what decreases:
-//   δ_F = d_F − M⁻¹J_Fᵀ (J_F M⁻¹ J_Fᵀ)⁻¹ (J_F d_F + r),  d = z0 − z,
-// the smallest M-norm change of d that keeps J δ = −r; variables a bound stops are
-// removed from F. Each trial point is pulled back onto f = t by RestoreFit() and accepted
-// only if the fit holds to exact_tolerance and the distance to z0 decreased (halving the
-// step otherwise).
-void BlendshapeSolver::RestPhase(const FeatureVector& target, int* iterations) {
+// Phase 2 (§5 "λ and w0 only choose among the exact solutions"): projected Newton steps on
+// the rest cost Q (solver.h; Hessian 2H, gradient 2g) in the null space of the feature
+// Jacobian:
+//   δ_F = −H_FF⁻¹ g_F − H_FF⁻¹ J_Fᵀ (J_F H_FF⁻¹ J_Fᵀ)⁻¹ (r − J_F H_FF⁻¹ g_F),
+// the Newton step of Q that keeps J δ = −r (with τ = 0, H = M = diag(shapes per variable)
+// and −H⁻¹g = z0 − z: the smallest M-norm change of the step toward z0); variables a bound
+// stops are removed from F. Each trial point is pulled back onto f = t by RestoreFit() and
+// accepted only if the fit holds to exact_tolerance and Q decreased (halving the step
+// otherwise).
+template <int M>
+void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
+  using VecM = Eigen::Matrix<double, M, 1>;
+  using MatM = Eigen::Matrix<double, M, M>;
   const Eigen::Index k = z_.size();
-  Eigen::Vector3d r;
-  FeatureVector f;
+  VecM r;
+  Vector5 f;
   double distance = RestDistance2(z_);
   for (int it = 0; it < options_.max_iterations; ++it) {
-    if (!Evaluate(z_, target, &r, &jac_, &f)) return;
+    if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
     ++*iterations;
-    dir_ = z0_ - z_;
+    RestGradient(z_, &dir_);
     for (Eigen::Index j = 0; j < k; ++j) {
       const bool held =
-          (z_(j) <= lower_(j) && dir_(j) < 0.0) || (z_(j) >= upper_(j) && dir_(j) > 0.0);
+          (z_(j) <= lower_(j) && dir_(j) > 0.0) || (z_(j) >= upper_(j) && dir_(j) < 0.0);
       free_[static_cast<std::size_t>(j)] = held ? 0 : 1;
     }
     // Active set: solve on the free variables; a variable whose step leaves the box at once
@@ -456,15 +618,21 @@ void BlendshapeSolver::RestPhase(const FeatureVector& target, int* iterations) {
     // first variable reaches its bound (ratio test).
     double alpha_max = 1.0;
     for (Eigen::Index pass = 0; pass <= 2 * k + 1; ++pass) {
-      Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d b = r;
+      ApplyRestInverse(dir_, &hinv_g_);
+      for (int i = 0; i < M; ++i) {
+        gradient_ = jac_.row(i).transpose();
+        ApplyRestInverse(gradient_, &step_);
+        w_.row(i) = step_.transpose();
+      }
+      MatM a = MatM::Zero();
+      VecM b = r;
       for (Eigen::Index j = 0; j < k; ++j) {
         if (!free_[static_cast<std::size_t>(j)]) continue;
-        a.noalias() += (jac_.col(j) / metric_(j)) * jac_.col(j).transpose();
-        b.noalias() += dir_(j) * jac_.col(j);
+        a.noalias() += w_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
+        b.noalias() -= hinv_g_(j) * jac_.col(j).template head<M>();
       }
       const double eps = 1e-12 * std::max(a.trace(), 1e-300);
-      const Eigen::Vector3d y = (a + eps * Eigen::Matrix3d::Identity()).ldlt().solve(b);
+      const VecM y = (a + eps * MatM::Identity()).ldlt().solve(b);
       bool changed = false;
       alpha_max = 1.0;
       for (Eigen::Index j = 0; j < k; ++j) {
@@ -472,7 +640,7 @@ void BlendshapeSolver::RestPhase(const FeatureVector& target, int* iterations) {
           step_(j) = 0.0;
           continue;
         }
-        step_(j) = dir_(j) - jac_.col(j).dot(y) / metric_(j);
+        step_(j) = -hinv_g_(j) - w_.col(j).template head<M>().dot(y);
         const double room = step_(j) < 0.0 ? z_(j) - lower_(j) : upper_(j) - z_(j);
         if (step_(j) != 0.0 && room <= 1e-12 * std::abs(step_(j))) {
           z_(j) = step_(j) < 0.0 ? lower_(j) : upper_(j);  // at its bound: hold it there
@@ -489,7 +657,7 @@ void BlendshapeSolver::RestPhase(const FeatureVector& target, int* iterations) {
     for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
       z_trial_ = z_ + alpha * step_;
       Clip(&z_trial_);
-      if (!RestoreFit(target, iterations)) continue;
+      if (!RestoreFit<M>(target, iterations)) continue;
       const double trial_distance = RestDistance2(z_trial_);
       if (trial_distance < distance - 1e-15 * (1.0 + distance)) {
         z_.swap(z_trial_);
@@ -505,11 +673,12 @@ void BlendshapeSolver::RestPhase(const FeatureVector& target, int* iterations) {
 // often sit on faces of the box): single-variable moves of the best point to its bounds
 // and quarter points, each promising one polished by FitPhase, kept when it lowers the
 // cost. Deterministic; at most three sweeps.
-void BlendshapeSolver::EscapePhase(const FeatureVector& target, double* best_cost,
+template <int M>
+void BlendshapeSolver::EscapePhase(const Vector5& target, double* best_cost,
                                    SolverTermination* best, int* iterations) {
   const Eigen::Index k = z_best_.size();
-  Eigen::Vector3d r;
-  FeatureVector f;
+  Eigen::Matrix<double, M, 1> r;
+  Vector5 f;
   for (int sweep = 0; sweep < 3; ++sweep) {
     bool improved = false;
     for (Eigen::Index j = 0; j < k && *best != SolverTermination::kConverged; ++j) {
@@ -519,11 +688,11 @@ void BlendshapeSolver::EscapePhase(const FeatureVector& target, double* best_cos
         const double value = lower_(j) + fraction * span;
         if (std::abs(value - z_(j)) <= 1e-9 * (1.0 + span)) continue;
         z_(j) = value;
-        if (!Evaluate(z_, target, &r, nullptr, &f)) continue;
+        if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
         if (0.5 * r.squaredNorm() >= *best_cost + 1e-3 * (1.0 + *best_cost)) continue;
-        const SolverTermination termination = FitPhase(target, iterations);
+        const SolverTermination termination = FitPhase<M>(target, iterations);
         if (termination == SolverTermination::kDegenerateGeometry) continue;
-        if (!Evaluate(z_, target, &r, nullptr, &f)) continue;
+        if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
         const double cost = 0.5 * r.squaredNorm();
         if (cost < *best_cost - 1e-12 * (1.0 + *best_cost)) {
           *best_cost = cost;
@@ -539,11 +708,19 @@ void BlendshapeSolver::EscapePhase(const FeatureVector& target, double* best_cos
 }
 
 void BlendshapeSolver::Solve(const FeatureVector& target, SolverSummary* summary) {
+  Solve(target, SideTargets{}, summary);
+}
+
+void BlendshapeSolver::Solve(const FeatureVector& target, const SideTargets& sides,
+                             SolverSummary* summary) {
   summary->target = target;
   summary->iterations = 0;
   summary->starts = 0;
+  summary->both_corners = num_residuals_ == 5;
+  summary->achieved_right.setConstant(std::numeric_limits<double>::quiet_NaN());
   if (summary->weights.size() != num_shapes_) summary->weights.setZero(num_shapes_);
-  if (!target.allFinite()) {
+  const Vector5 t = FitTarget(target, sides);
+  if (!t.allFinite()) {
     summary->weights.setZero();
     summary->achieved.setConstant(std::numeric_limits<double>::quiet_NaN());
     summary->residual = summary->cost = summary->max_scaled_error = kInf;
@@ -553,12 +730,21 @@ void BlendshapeSolver::Solve(const FeatureVector& target, SolverSummary* summary
     summary->message = TerminationMessage(summary->termination, false);
     return;
   }
+  if (num_residuals_ == 5) {
+    SolveWith<5>(t, summary);
+  } else {
+    SolveWith<3>(t, summary);
+  }
+}
+
+template <int M>
+void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary) {
   Rng rng = MakeRng(options_.seed);
   const Eigen::Index k = z_.size();
   double best_cost = kInf;
   SolverTermination best = SolverTermination::kDegenerateGeometry;
-  Eigen::Vector3d r;
-  FeatureVector f;
+  Eigen::Matrix<double, M, 1> r;
+  Vector5 f;
   for (int s = 0; s < options_.max_starts; ++s) {
     if (s == 0) {
       z_ = z0_;
@@ -570,9 +756,9 @@ void BlendshapeSolver::Solve(const FeatureVector& target, SolverSummary* summary
         z_(j) = lower_(j) + (upper_(j) - lower_(j)) * Uniform01(rng);
     }
     ++summary->starts;
-    const SolverTermination termination = FitPhase(target, &summary->iterations);
+    const SolverTermination termination = FitPhase<M>(target, &summary->iterations);
     if (termination == SolverTermination::kDegenerateGeometry) continue;
-    if (!Evaluate(z_, target, &r, nullptr, &f)) continue;
+    if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
     const double cost = 0.5 * r.squaredNorm();
     if (cost < best_cost) {
       best_cost = cost;
@@ -592,17 +778,25 @@ void BlendshapeSolver::Solve(const FeatureVector& target, SolverSummary* summary
     return;
   }
   if (best != SolverTermination::kConverged)
-    EscapePhase(target, &best_cost, &best, &summary->iterations);
+    EscapePhase<M>(target, &best_cost, &best, &summary->iterations);
   z_ = z_best_;
   if (options_.regularization > 0.0) {
     // For an unreachable target keep the closest point's features: every z with those
     // features is equally close, and phase 2 picks the one nearest w0.
-    FeatureVector fit_target = target;
-    if (best != SolverTermination::kConverged && Evaluate(z_, target, &r, nullptr, &f))
-      fit_target = f;
-    RestPhase(fit_target, &summary->iterations);
+    Vector5 fit_target = target;
+    if (best != SolverTermination::kConverged && Evaluate<M>(z_, target, &r, nullptr, &f))
+      fit_target.head<M>() = f.head<M>();
+    RestPhase<M>(fit_target, &summary->iterations);
   }
-  Evaluate(z_, target, &r, nullptr, &f);
+  Evaluate<M>(z_, target, &r, nullptr, &f);
+  if (has_right_) {
+    // The right corner as well, whether or not it was fitted (a report, not a residual).
+    Vector5 both;
+    Vector5 r5;
+    if (Evaluate<5>(z_, target, &r5, nullptr, &both)) {
+      summary->achieved_right << both(3), both(4), both(kDentalShow);
+    }
+  }
   for (int b = 0; b < num_shapes_; ++b) {
     const int v = shape_variable_[static_cast<std::size_t>(b)];
     summary->weights(b) = v >= 0 ? z_(v) : 0.0;
@@ -613,7 +807,7 @@ void BlendshapeSolver::Solve(const FeatureVector& target, SolverSummary* summary
       distance2 += (summary->weights(b) - rest_shape_(b)) * (summary->weights(b) - rest_shape_(b));
     }
   }
-  summary->achieved = f;
+  summary->achieved = f.head<3>();
   summary->residual = r.norm();
   summary->cost = 0.5 * r.squaredNorm();
   summary->max_scaled_error = r.cwiseAbs().maxCoeff();
@@ -654,6 +848,7 @@ Result<std::vector<NamedSolution>> SolveBlendshapes(const Rig& rig,
     NamedSolution s;
     s.weights = solver->NamedWeights(summary);
     s.achieved = summary.achieved;
+    s.achieved_right = summary.achieved_right;
     s.residual = summary.residual;
     s.reachable = summary.reachable;
     s.iterations = summary.iterations;

@@ -1,6 +1,7 @@
 // Tests on the real facecap rig (../shared/rigs, read from $SMILED_RIGS_DIR; CTest reports
 // SKIPPED when it is absent): both loaders, the DESIGN §2 cross-check values, the frame
 // change between them, a plain re-encoding of the GLB, and solve round trips.
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -15,6 +16,7 @@
 #include "smiled/random.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
+#include "smiled/smile_defaults.h"
 #include "smiled/solver.h"
 
 namespace smiled::testing {
@@ -422,6 +424,115 @@ TEST_CASE("facecap: golden problems against SciPy least_squares (trf)", "[faceca
       CHECK(summary.cost <= scipy + 1e-9);
     }
   }
+}
+
+// ---- issue 20: default rig smiles that look like smiles --------------------------------
+
+// The demo model's smiles per level (tests/data/demo_level_points.json, from GET /v1/smiles
+// of `smiled serve --demo`).
+std::vector<std::pair<std::string, std::vector<FeatureVector>>> DemoLevelPoints() {
+  const Json j =
+      Json::parse(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/demo_level_points.json"));
+  std::vector<std::pair<std::string, std::vector<FeatureVector>>> out;
+  for (const char* level : {"None", "Low", "Medium", "High"}) {
+    std::vector<FeatureVector> points;
+    for (const Json& p : j["levels"][level]) {
+      points.emplace_back(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
+    }
+    REQUIRE(!points.empty());
+    out.emplace_back(level, std::move(points));
+  }
+  return out;
+}
+
+// What one level's default smiles measured.
+struct SmileFigures {
+  double max_angle_diff = 0.0;      // max |angle_L − angle_R|, degrees
+  double max_extension_diff = 0.0;  // max |ext_L − ext_R|, IPD
+  double max_excluded = 0.0;        // largest antagonist / upper-face weight
+  int reachable = 0, total = 0;
+  std::array<int, kNumSmileStages> stages{};  // answers per stage index
+};
+
+SmileFigures DefaultSmileFigures(const Rig& rig, const std::vector<FeatureVector>& targets) {
+  SmileSolver solver = *SmileSolver::Create(rig);
+  SolverSummary summary = solver.MakeSummary();
+  SmileFigures f;
+  for (const FeatureVector& t : targets) {
+    f.stages[solver.Solve(t, &summary)]++;
+    ++f.total;
+    f.reachable += summary.reachable ? 1 : 0;
+    const FeatureVector left = *RigFeatures(rig, summary.weights);
+    const FeatureVector right = *RigRightFeatures(rig, summary.weights);
+    f.max_angle_diff = std::max(f.max_angle_diff, std::abs(left(0) - right(0)));
+    f.max_extension_diff = std::max(f.max_extension_diff, std::abs(left(1) - right(1)));
+    for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+      const ShapeRole role = ClassifyShape(rig.blendshapes[b].name);
+      if (role == ShapeRole::kAntagonist || role == ShapeRole::kUpperFace) {
+        f.max_excluded = std::max(f.max_excluded, summary.weights(static_cast<Eigen::Index>(b)));
+      }
+    }
+  }
+  return f;
+}
+
+void CheckDefaultSmiles(const Rig& rig, const char* which) {
+  for (const auto& [level, targets] : DemoLevelPoints()) {
+    const SmileFigures f = DefaultSmileFigures(rig, targets);
+    WARN(which << " " << level << ": reachable " << f.reachable << "/" << f.total
+               << ", max |angle_L - angle_R| " << f.max_angle_diff << " deg, max |ext_L - ext_R| "
+               << f.max_extension_diff << " IPD, max antagonist/upper-face weight "
+               << f.max_excluded << "; stages used " << f.stages[0] << "/" << f.stages[1] << "/"
+               << f.stages[2] << "/" << f.stages[3]);
+    CHECK(f.reachable == f.total);
+    CHECK(f.max_angle_diff <= 1.0);
+    CHECK(f.max_extension_diff <= 0.01);
+    if (level == "High") CHECK(f.max_excluded <= 0.05);
+  }
+}
+
+TEST_CASE("facecap: default smiles at every demo level are symmetric (issue 20)", "[facecap]") {
+  CheckDefaultSmiles(JsonRig(), "compact");
+  CheckDefaultSmiles(GlbRig(), "glb");
+}
+
+// Today's explicit-options solve (before issue 20, the HTTP default of POST …/solve): all
+// shapes, λ = 1e-3, the left corner only.
+SolverOptions AllShapesOptions() {
+  SolverOptions o;
+  o.regularization = 1e-3;
+  return o;
+}
+
+TEST_CASE("facecap: default smiles reach every target the all-shapes solve reached (issue 20)",
+          "[facecap]") {
+  const Rig& rig = JsonRig();
+  BlendshapeSolver before = *BlendshapeSolver::Create(rig, AllShapesOptions());
+  SmileSolver after = *SmileSolver::Create(rig);
+  SolverSummary a = before.MakeSummary(), b = after.MakeSummary();
+  int reached_before = 0, reached_after = 0, lost = 0, total = 0;
+  std::string lost_list;
+  for (double angle = -8.0; angle <= 16.0 + 1e-9; angle += 3.0) {
+    for (double ext = 0.34; ext <= 0.52 + 1e-9; ext += 0.03) {
+      for (double dental = 0.0; dental <= 0.24 + 1e-9; dental += 0.04) {
+        const FeatureVector t(angle, ext, dental);
+        before.Solve(t, &a);
+        after.Solve(t, &b);
+        ++total;
+        reached_before += a.reachable ? 1 : 0;
+        reached_after += b.reachable ? 1 : 0;
+        if (a.reachable && !b.reachable) {
+          ++lost;
+          if (lost <= 20)
+            lost_list += " (" + std::to_string(angle) + "," + std::to_string(ext) + "," +
+                         std::to_string(dental) + ": " + std::to_string(b.max_scaled_error) + ")";
+        }
+      }
+    }
+  }
+  WARN("grid " << total << ": all-shapes reached " << reached_before << ", smile defaults "
+               << reached_after << ", lost " << lost << lost_list);
+  CHECK(lost == 0);
 }
 
 }  // namespace

@@ -86,7 +86,7 @@ TEST_CASE("solver: residual Jacobian equals central finite differences", "[solve
   for (int trial = 0; trial < 50; ++trial) {
     Eigen::VectorXd z(k);
     for (int j = 0; j < k; ++j) z(j) = Uniform01(rng);
-    Eigen::Vector3d r;
+    Eigen::VectorXd r;
     Eigen::MatrixXd jac;
     REQUIRE(solver->EvaluateResiduals(z, target, &r, &jac));
     Eigen::MatrixXd numeric(3, k);
@@ -95,7 +95,7 @@ TEST_CASE("solver: residual Jacobian equals central finite differences", "[solve
       Eigen::VectorXd zp = z, zm = z;
       zp(j) += h;
       zm(j) -= h;
-      Eigen::Vector3d rp, rm;
+      Eigen::VectorXd rp, rm;
       REQUIRE(solver->EvaluateResiduals(zp, target, &rp, nullptr));
       REQUIRE(solver->EvaluateResiduals(zm, target, &rm, nullptr));
       numeric.col(j) = (rp - rm) / (2 * h);
@@ -165,7 +165,7 @@ TEST_CASE("solver: lambda picks the exact solution nearest w0", "[solver]") {
   Eigen::VectorXd z(k);
   for (int j = 0; j < k; ++j)
     z(j) = a.weights(FindBlendshape(rig, toward.variable_names()[static_cast<std::size_t>(j)]));
-  Eigen::Vector3d r;
+  Eigen::VectorXd r;
   Eigen::MatrixXd jac;
   REQUIRE(toward.EvaluateResiduals(z, target, &r, &jac));
   Eigen::VectorXd z0 = Eigen::VectorXd::Zero(k);

@@ -9,6 +9,11 @@
 //   lip_corner_extension = hypot(v·x̂, v·ŷ) / IPD                         (§2, eq. extension)
 //   dental_show          = hypot(d·x̂, d·ŷ) / IPD                         (§2, eq. dental show)
 //
+// The right corner C_r (optional on a rig) is measured mirrored across the sagittal plane
+// (issue 20): the same formulas with the lateral axis flipped, x̂_r = (P_r − P_l)/IPD = −x̂
+// (ŷ and IPD are unchanged by the flip), so a mirror-symmetric face reads the same angle
+// and extension on both sides. Dental show does not depend on the corner.
+//
 // Thread-safety: free functions on values; safe from any thread.
 #ifndef SMILED_FEATURES_H_
 #define SMILED_FEATURES_H_
@@ -76,6 +81,22 @@ FeatureError EvaluateFeatures(const FeaturePoints& points, const Eigen::Vector3d
 // The same as a Result: INVALID_ARGUMENT with the reason for degenerate geometry.
 Result<FeatureVector> ComputeFeatures(const FeaturePoints& points,
                                       const Eigen::Vector3d& up = Eigen::Vector3d::UnitY());
+
+// The corner a per-side evaluation reads.
+enum class MouthSide { kLeft, kRight };
+
+// Per-side evaluation. kLeft is EvaluateFeatures(). kRight reads `points.mouth_corner` as the
+// RIGHT corner C_r and measures it mirrored: angle = atan2(v·ŷ, −v·x̂), extension =
+// hypot(v·x̂, v·ŷ)/IPD with v = C_r − M. The Jacobian keeps the column layout of
+// FeatureJacobian in the caller's labels (kJacMouthCorner = C_r, kJacPupilLeft = P_l,
+// kJacPupilRight = P_r). Same errors and no allocation, as EvaluateFeatures().
+FeatureError EvaluateSideFeatures(const FeaturePoints& points, MouthSide side,
+                                  const Eigen::Vector3d& up, FeatureVector* features,
+                                  FeatureJacobian* jacobian) noexcept;
+
+// The same as a Result (INVALID_ARGUMENT with the reason for degenerate geometry).
+Result<FeatureVector> ComputeSideFeatures(const FeaturePoints& points, MouthSide side,
+                                          const Eigen::Vector3d& up = Eigen::Vector3d::UnitY());
 
 }  // namespace smiled
 

@@ -98,6 +98,14 @@ Result<Eigen::Matrix3Xd> EvaluateRigPoints(const Rig& rig, const Eigen::VectorXd
 // The features of X(w) in the rig's up frame (§2 ∘ §5).
 Result<FeatureVector> RigFeatures(const Rig& rig, const Eigen::VectorXd& weights);
 
+// Whether the rig carries the optional right corner (kMouthCornerRight).
+bool HasRightCorner(const Rig& rig);
+
+// The features of X(w) measured at the right corner, mirrored (EvaluateSideFeatures,
+// MouthSide::kRight). NOT_FOUND (field "control_points.mouth_corner_right") when the rig has
+// no right corner; otherwise the errors of RigFeatures().
+Result<FeatureVector> RigRightFeatures(const Rig& rig, const Eigen::VectorXd& weights);
+
 // A weight vector in Rig::blendshapes order from name → value pairs (missing names are 0).
 // NOT_FOUND with field "weights.NAME" for a name the rig lacks; INVALID_ARGUMENT for a
 // non-finite value.

@@ -15,12 +15,23 @@
 // nearest one to w0; for an unreachable target it selects among the weights achieving the
 // closest point found. The magnitude of λ therefore does not trade fit for closeness.
 //
+// Both corners (issue 20): with `both_corners` and a rig that carries mouth_corner_right,
+// the fit has five residuals, S (angle_L − t_a, ext_L − t_e, dental − t_d, angle_R − t_a,
+// ext_R − t_e), the right corner measured mirrored (features.h), so one facial-space target
+// sets both corners (SideTargets overrides either side). The rest phase minimises
+//
+//   Q(w) = Σ_b c_b (w_b − w0_b)² + τ Σ_{(a,b) coupled} (w_a − w_b)²          (rest cost)
+//
+// (c_b = rest_costs, τ = coupling; c = 1, τ = 0 is the ‖w − w0‖² above). The smile defaults
+// that use all this live in smiled/smile_defaults.h.
+//
 // Thread-safety: a BlendshapeSolver owns its workspace; Solve() mutates it, so use one
 // solver per thread (it is cheap to copy). Solve() does not allocate.
 #ifndef SMILED_SOLVER_H_
 #define SMILED_SOLVER_H_
 
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -57,6 +68,16 @@ struct SolverOptions {
   double regularization = 0.0;
   // w0 by name (also the first start); shapes not named are 0.
   std::vector<std::pair<std::string, double>> rest_weights;
+  // Per-shape rest cost c_b > 0 of the rest cost Q (header comment); shapes not named 1.
+  std::vector<std::pair<std::string, double>> rest_costs;
+  // Pairs softly tied in the rest phase: Q adds coupling · (w_a − w_b)². Both names must be
+  // in the subset; a shape may be in one pair of `symmetric` or `coupled` at most. Unlike
+  // `symmetric`, the fit may still move them apart (an asymmetric rig needs that).
+  std::vector<std::pair<std::string, std::string>> coupled;
+  double coupling = 0.0;  // τ ≥ 0
+  // Fit both corners (five residuals, header comment) when the rig has mouth_corner_right;
+  // a rig without it solves on the left corner alone, as with false.
+  bool both_corners = false;
   // Per-shape box; shapes not named get [0, 1]. A tied pair gets the intersection.
   std::vector<ShapeBounds> bounds;
   // Residual i = feature_weights_i · (f_i − t_i) / feature_scale_i ("scaled units").
@@ -93,12 +114,29 @@ enum class SolverTermination {
 // "degenerate_geometry", "invalid_target".
 std::string_view SolverTerminationName(SolverTermination termination);
 
+// A per-side target: replaces the facial-space target's angle and extension at one corner.
+struct CornerTarget {
+  double lip_corner_angle = 0.0;      // degrees, mirrored for the right corner
+  double lip_corner_extension = 0.0;  // / IPD
+};
+// Optional per-side targets of one solve (the animation work). Only used when the solve fits
+// both corners (SolverOptions::both_corners on a rig with mouth_corner_right), except `left`,
+// which always replaces the left corner's angle and extension.
+struct SideTargets {
+  std::optional<CornerTarget> left;
+  std::optional<CornerTarget> right;
+};
+
 struct SolverSummary {
   Eigen::VectorXd weights;  // one per rig blendshape, in Rig::blendshapes order (inactive 0)
   FeatureVector target = FeatureVector::Zero();
-  FeatureVector achieved = FeatureVector::Zero();
-  double residual = 0.0;          // ‖S (f − t)‖₂ in scaled units
-  double cost = 0.0;              // ½ residual² (SciPy's least_squares cost)
+  FeatureVector achieved = FeatureVector::Zero();  // the facial-space point (left corner, §2)
+  // The right corner's (angle, extension, dental show), mirrored; NaN when the rig has no
+  // mouth_corner_right. Reported whether or not the fit used it.
+  FeatureVector achieved_right = FeatureVector::Zero();
+  bool both_corners = false;  // the fit had five residuals (both corners)
+  double residual = 0.0;      // ‖S (f − t)‖₂ in scaled units, over every residual fitted
+  double cost = 0.0;          // ½ residual² (SciPy's least_squares cost)
   double max_scaled_error = 0.0;  // max_i |S_ii (f_i − t_i)|
   double distance_to_rest = 0.0;  // ‖w − w0‖₂ over the active shapes
   bool reachable = false;
@@ -121,6 +159,11 @@ class BlendshapeSolver {
   // Solves for one target. Does not allocate when `summary` comes from MakeSummary() (or
   // a previous Solve()). Never fails: problems are reported in summary->termination.
   void Solve(const FeatureVector& target, SolverSummary* summary);
+  // The same with per-side targets (SideTargets).
+  void Solve(const FeatureVector& target, const SideTargets& sides, SolverSummary* summary);
+  // Whether this solver fits both corners (five residuals).
+  bool both_corners() const { return num_residuals_ == 5; }
+  int num_residuals() const { return num_residuals_; }
 
   // The solver's variables: one per active shape or tied pair ("a" or "a~b").
   int num_variables() const { return static_cast<int>(variable_names_.size()); }
@@ -129,10 +172,13 @@ class BlendshapeSolver {
   const Eigen::VectorXd& lower_bounds() const { return lower_; }
   const Eigen::VectorXd& upper_bounds() const { return upper_; }
 
-  // The fit residuals S (f(X(w(z))) − t) and their Jacobian d/dz (3 × num_variables), for
-  // variables z; false when the features are undefined there. (Exposed for tests.)
+  // The fit residuals S (f(X(w(z))) − t) (num_residuals(): 3, or 5 with both corners, in
+  // the order of the header comment) and their Jacobian d/dz (num_residuals() ×
+  // num_variables), for variables z; false when the features are undefined there.
+  // (Exposed for tests.)
   bool EvaluateResiduals(const Eigen::VectorXd& z, const FeatureVector& target,
-                         Eigen::Vector3d* residuals, Eigen::MatrixXd* jacobian) const;
+                         Eigen::VectorXd* residuals, Eigen::MatrixXd* jacobian,
+                         const SideTargets& sides = {}) const;
 
   // Active shape name → weight (the shapes of the subset, tied ones listed each).
   std::vector<std::pair<std::string, double>> NamedWeights(const SolverSummary& summary) const;
@@ -140,44 +186,67 @@ class BlendshapeSolver {
  private:
   BlendshapeSolver() = default;
 
-  using Matrix15X = Eigen::Matrix<double, kNumPointCoordinates, Eigen::Dynamic>;
-  using Vector15 = Eigen::Matrix<double, kNumPointCoordinates, 1>;
-  using Matrix3X = Eigen::Matrix<double, 3, Eigen::Dynamic>;
+  // The stacked control points the features read: U, L, C, P_l, P_r, C_r (3 each).
+  static constexpr int kStack = kNumPointCoordinates + 3;
+  static constexpr int kStackCornerRight = kNumPointCoordinates;
+  using MatrixSX = Eigen::Matrix<double, kStack, Eigen::Dynamic>;
+  using VectorS = Eigen::Matrix<double, kStack, 1>;
+  using Vector5 = Eigen::Matrix<double, 5, 1>;
+  using Matrix5X = Eigen::Matrix<double, 5, Eigen::Dynamic>;
   struct Corrective {
     int a = 0, b = 0;  // variable indices
-    Vector15 deltas;
+    VectorS deltas;
   };
 
-  // Residual and Jacobian at `z` into the workspace given; false if undefined.
-  bool Evaluate(const Eigen::VectorXd& z, const FeatureVector& target, Eigen::Vector3d* r,
-                Matrix3X* jac, FeatureVector* features) const;
+  // The five-entry target of a facial-space target and per-side overrides.
+  static Vector5 FitTarget(const FeatureVector& target, const SideTargets& sides);
+  // Features (aL, eL, d, aR, eR) at `z`, the first M residuals and, when `jac` is not null,
+  // their Jacobian into its first M rows; false if undefined. M is 3 or 5.
+  template <int M>
+  bool Evaluate(const Eigen::VectorXd& z, const Vector5& target, Eigen::Matrix<double, M, 1>* r,
+                Matrix5X* jac, Vector5* features) const;
   // Phase 1 from z_ (bounded LM on the fit); returns the termination.
-  SolverTermination FitPhase(const FeatureVector& target, int* iterations);
+  template <int M>
+  SolverTermination FitPhase(const Vector5& target, int* iterations);
   // Single-variable moves of z_best_ to escape a poor closest point.
-  void EscapePhase(const FeatureVector& target, double* best_cost, SolverTermination* best,
+  template <int M>
+  void EscapePhase(const Vector5& target, double* best_cost, SolverTermination* best,
                    int* iterations);
-  // Phase 2: walk toward z0 keeping f(z) = target.
-  void RestPhase(const FeatureVector& target, int* iterations);
+  // Phase 2: walk toward the rest cost's minimum keeping f(z) = target.
+  template <int M>
+  void RestPhase(const Vector5& target, int* iterations);
   // Gauss–Newton restoration of the fit at z_trial_; true when it reaches exact_tolerance.
-  bool RestoreFit(const FeatureVector& target, int* iterations);
+  template <int M>
+  bool RestoreFit(const Vector5& target, int* iterations);
+  template <int M>
+  void SolveWith(const Vector5& target, SolverSummary* summary);
   void Clip(Eigen::VectorXd* z) const;
+  // The rest cost Q(z) over the variables (header comment), and its gradient (halved).
   double RestDistance2(const Eigen::VectorXd& z) const;
+  void RestGradient(const Eigen::VectorXd& z, Eigen::VectorXd* g) const;
+  // out = H_FF⁻¹ in over the free variables (free_), 0 elsewhere; H = ∇²Q / 2.
+  void ApplyRestInverse(const Eigen::VectorXd& in, Eigen::VectorXd* out) const;
 
   SolverOptions options_;
   Eigen::Vector3d up_;
   Eigen::Vector3d scale_;  // S diagonal: weight / scale
-  Vector15 x0_;
-  Matrix15X d_;  // column j: Σ ΔX_b over the shapes of variable j
+  Vector5 scale5_;         // the residual scale of the five-residual fit
+  VectorS x0_;
+  MatrixSX d_;  // column j: Σ ΔX_b over the shapes of variable j
   std::vector<Corrective> correctives_;
-  Eigen::VectorXd lower_, upper_, z0_, metric_;  // metric: number of shapes per variable
-  std::vector<int> shape_variable_;              // per rig shape: variable index or -1
+  // metric: Σ c_b over the shapes of a variable; z0: their c-weighted mean rest weight.
+  Eigen::VectorXd lower_, upper_, z0_, metric_;
+  std::vector<int> coupled_variable_;  // per variable: its coupled variable or -1
+  double coupling_ = 0.0;
+  std::vector<int> shape_variable_;  // per rig shape: variable index or -1
   std::vector<std::string> shape_names_, variable_names_;
   int num_shapes_ = 0;
+  int num_residuals_ = 3;
+  bool has_right_ = false;  // the rig has mouth_corner_right (x0_/d_ carry it)
 
   // Workspace (preallocated in Create).
-  Eigen::VectorXd z_, z_best_, z_trial_, step_, gradient_, dir_;
-  Matrix3X jac_, jac_trial_;
-  Matrix15X d_eff_;
+  Eigen::VectorXd z_, z_best_, z_trial_, step_, gradient_, dir_, hinv_g_;
+  Matrix5X jac_, jac_trial_, w_;
   std::vector<unsigned char> free_, free_fit_;
   Eigen::VectorXd rest_shape_;  // w0 per rig shape
 };
@@ -186,6 +255,7 @@ class BlendshapeSolver {
 struct NamedSolution {
   std::vector<std::pair<std::string, double>> weights;  // active shapes
   FeatureVector achieved = FeatureVector::Zero();
+  FeatureVector achieved_right = FeatureVector::Zero();  // NaN without a right corner
   double residual = 0.0;
   bool reachable = false;
   int iterations = 0;

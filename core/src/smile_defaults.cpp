@@ -1,0 +1,182 @@
+// The default smile solve options (smiled/smile_defaults.h; issue 20, DESIGN §5).
+#include "smiled/smile_defaults.h"
+
+#include <algorithm>
+#include <cctype>
+
+namespace smiled {
+namespace {
+
+std::string Lower(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+bool StartsWith(std::string_view s, std::string_view prefix) {
+  return s.substr(0, prefix.size()) == prefix;
+}
+
+bool EndsWith(std::string_view s, std::string_view suffix) {
+  return s.size() >= suffix.size() && s.substr(s.size() - suffix.size()) == suffix;
+}
+
+bool MovesFeaturePoints(const Rig& rig, const Blendshape& b) {
+  for (std::string_view p : kRequiredPoints) {
+    const int i = FindControlPoint(rig, p);
+    if (i >= 0 && !b.deltas.col(i).isZero(0.0)) return true;
+  }
+  const int r = FindControlPoint(rig, kMouthCornerRight);
+  return r >= 0 && !b.deltas.col(r).isZero(0.0);
+}
+
+}  // namespace
+
+ShapeRole ClassifyShape(std::string_view name) {
+  const std::string n = Lower(name);
+  for (std::string_view s : kSmileShapes) {
+    if (n == Lower(s)) return ShapeRole::kSmile;
+  }
+  for (std::string_view p :
+       {"mouthfrown", "mouthpucker", "mouthfunnel", "mouthpress", "mouthroll", "mouthshrug"}) {
+    if (StartsWith(n, p)) return ShapeRole::kAntagonist;
+  }
+  for (std::string_view p : {"brow", "eye", "nosesneer", "cheekpuff"}) {
+    if (StartsWith(n, p)) return ShapeRole::kUpperFace;
+  }
+  return ShapeRole::kOther;
+}
+
+std::string MirrorShapeName(std::string_view name) {
+  if (EndsWith(name, "Left")) return std::string(name.substr(0, name.size() - 4)) + "Right";
+  if (EndsWith(name, "Right")) return std::string(name.substr(0, name.size() - 5)) + "Left";
+  return {};
+}
+
+std::string_view SmileStageName(SmileStage stage) {
+  switch (stage) {
+    case SmileStage::kSmile:
+      return "smile";
+    case SmileStage::kMouth:
+      return "mouth";
+    case SmileStage::kAntagonists:
+      return "antagonists";
+    case SmileStage::kAll:
+      return "all";
+  }
+  return "unknown";
+}
+
+namespace {
+
+// The smile set of item 2 (with its fallbacks), as a mask over the rig's shapes.
+std::vector<unsigned char> SmileSet(const Rig& rig) {
+  std::vector<unsigned char> in(rig.blendshapes.size(), 0);
+  bool any = false;
+  for (std::size_t b = 0; b < in.size(); ++b) {
+    in[b] = ClassifyShape(rig.blendshapes[b].name) == ShapeRole::kSmile ? 1 : 0;
+    any = any || in[b];
+  }
+  if (any) return in;
+  for (std::size_t b = 0; b < in.size(); ++b) {
+    const Blendshape& s = rig.blendshapes[b];
+    in[b] = ClassifyShape(s.name) == ShapeRole::kOther && MovesFeaturePoints(rig, s) ? 1 : 0;
+    any = any || in[b];
+  }
+  if (!any) std::fill(in.begin(), in.end(), 1);
+  return in;
+}
+
+// The stage that first adds shape b (given the smile-set mask).
+int FirstStage(const Rig& rig, const std::vector<unsigned char>& smile_set, std::size_t b) {
+  if (smile_set[b]) return 0;
+  switch (ClassifyShape(rig.blendshapes[b].name)) {
+    case ShapeRole::kSmile:
+    case ShapeRole::kOther:
+      return 1;
+    case ShapeRole::kAntagonist:
+      return 2;
+    case ShapeRole::kUpperFace:
+      return 3;
+  }
+  return 3;
+}
+
+}  // namespace
+
+std::vector<std::string> SmileShapeNames(const Rig& rig, SmileStage stage) {
+  const std::vector<unsigned char> smile_set = SmileSet(rig);
+  std::vector<std::string> out;
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    if (FirstStage(rig, smile_set, b) <= static_cast<int>(stage)) {
+      out.push_back(rig.blendshapes[b].name);
+    }
+  }
+  return out;
+}
+
+SolverOptions SmileSolverOptions(const Rig& rig, const Eigen::Vector3d& feature_scale,
+                                 SmileStage stage) {
+  SolverOptions o;
+  o.feature_scale = feature_scale;
+  o.both_corners = true;
+  o.regularization = 1e-3;  // > 0: run the rest phase (its size does not trade fit, solver.h)
+  const std::vector<unsigned char> smile_set = SmileSet(rig);
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    const int first = FirstStage(rig, smile_set, b);
+    if (first > static_cast<int>(stage)) continue;
+    const std::string& name = rig.blendshapes[b].name;
+    o.blendshapes.push_back(name);
+    const double cost = (name == "mouthSmileLeft" || name == "mouthSmileRight")
+                            ? kSmileRestCost
+                            : kStageCost[static_cast<std::size_t>(first)];
+    if (cost != 1.0) o.rest_costs.emplace_back(name, cost);
+  }
+  const bool soft = HasRightCorner(rig);
+  o.coupling = soft ? kPairCoupling : 0.0;
+  for (const std::string& name : o.blendshapes) {
+    if (!EndsWith(name, "Left")) continue;
+    const std::string mirror = MirrorShapeName(name);
+    if (std::find(o.blendshapes.begin(), o.blendshapes.end(), mirror) == o.blendshapes.end()) {
+      continue;
+    }
+    (soft ? o.coupled : o.symmetric).emplace_back(name, mirror);
+  }
+  return o;
+}
+
+Result<SmileSolver> SmileSolver::Create(const Rig& rig, const Eigen::Vector3d& feature_scale,
+                                        int max_iterations) {
+  SmileSolver out;
+  std::size_t previous = 0;
+  for (int s = 0; s < kNumSmileStages; ++s) {
+    const auto stage = static_cast<SmileStage>(s);
+    SolverOptions o = SmileSolverOptions(rig, feature_scale, stage);
+    if (!out.stages_.empty() && o.blendshapes.size() == previous) continue;  // nothing added
+    previous = o.blendshapes.size();
+    o.max_iterations = max_iterations;
+    std::vector<std::string> shapes = o.blendshapes;
+    Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, o);
+    if (!solver) return Unexpected(solver.error());
+    out.stages_.push_back(Stage{stage, std::move(*solver), std::move(shapes)});
+  }
+  out.scratch_ = out.MakeSummary();
+  return out;
+}
+
+std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& sides,
+                               SolverSummary* summary) {
+  stages_.front().solver.Solve(target, sides, summary);
+  std::size_t chosen = 0;
+  for (std::size_t s = 1; s < stages_.size() && !summary->reachable; ++s) {
+    if (summary->termination == SolverTermination::kInvalidTarget) break;
+    stages_[s].solver.Solve(target, sides, &scratch_);
+    if (scratch_.reachable || scratch_.residual < summary->residual) {
+      std::swap(*summary, scratch_);
+      chosen = s;
+    }
+  }
+  return chosen;
+}
+
+}  // namespace smiled
