@@ -226,6 +226,7 @@ std::vector<std::string> SplitList(const std::string& text, char sep) {
 
 SolveOptionsInput ParseOptionsJson(const json& o, const std::string& prefix, Errors* errors) {
   SolveOptionsInput in;
+  in.given = true;
   if (!o.is_object()) {
     errors->Add(prefix, "must be an object");
     return in;
@@ -264,6 +265,9 @@ SolveOptionsInput ParseOptionsJson(const json& o, const std::string& prefix, Err
 
 SolveOptionsInput ParseOptionsQuery(const HttpRequest& req, Errors* errors) {
   SolveOptionsInput in;
+  for (const char* name : {"regularization", "max_iterations", "blendshapes", "symmetric"}) {
+    in.given = in.given || req.Query(name).has_value();
+  }
   if (auto v = QueryDouble(req, "regularization", 0.0, kMaxRegularization); !v) {
     errors->Add(v.error());
   } else if (*v) {

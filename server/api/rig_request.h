@@ -108,8 +108,11 @@ struct NamedField {
   std::string field;
 };
 
-// The solve options of a request, before they are checked against a rig.
+// The solve options of a request, before they are checked against a rig. `given` is false
+// when the request has no options at all: then the default smile solve applies
+// (smiled/smile_defaults.h; issue 20) and the other fields are unused.
 struct SolveOptionsInput {
+  bool given = false;
   std::optional<std::vector<NamedField>> blendshapes;
   std::vector<std::array<NamedField, 2>> symmetric;
   double regularization = kDefaultRegularization;
@@ -121,7 +124,8 @@ struct SolveOptionsInput {
 // The "options" object of a solve body (fields prefixed with `prefix`).
 SolveOptionsInput ParseOptionsJson(const nlohmann::json& o, const std::string& prefix,
                                    Errors* errors);
-// regularization, max_iterations, blendshapes, symmetric of GET /v1/rigs/{id}/smiles.
+// regularization, max_iterations, blendshapes, symmetric of GET /v1/rigs/{id}/smiles
+// (`given` when any of them is in the query).
 SolveOptionsInput ParseOptionsQuery(const HttpRequest& req, Errors* errors);
 // The "targets" array of a solve body: 1..1000 feature points in the plausible ranges.
 std::vector<FeatureVector> ParseTargets(const nlohmann::json& body, Errors* errors);

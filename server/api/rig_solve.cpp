@@ -113,6 +113,25 @@ std::vector<NamedField> DefaultSmileShapes(const Rig& rig) {
   return out;
 }
 
+namespace {
+
+SolvedPoint Point(const Rig& rig, const SolverSummary& summary) {
+  SolvedPoint p;
+  p.weights = json::object();
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    p.weights[rig.blendshapes[b].name] = summary.weights(static_cast<Eigen::Index>(b));
+  }
+  p.achieved = summary.achieved;
+  p.achieved_right = summary.achieved_right;
+  p.residual = summary.residual;
+  p.reachable = summary.reachable;
+  p.iterations = summary.iterations;
+  p.termination = SolverTerminationName(summary.termination);
+  return p;
+}
+
+}  // namespace
+
 Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& options,
                                           std::span<const FeatureVector> targets) {
   Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, options);
@@ -126,29 +145,46 @@ Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& o
     return Fail(ProblemFromStatus(s));
   }
   SolverSummary summary = solver->MakeSummary();
+  auto shapes = std::make_shared<std::vector<std::string>>();
+  for (const auto& [name, w] : solver->NamedWeights(summary)) shapes->push_back(name);
   std::vector<SolvedPoint> out;
   out.reserve(targets.size());
   for (const FeatureVector& t : targets) {
     solver->Solve(t, &summary);
-    SolvedPoint p;
-    p.weights = json::object();
-    for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
-      p.weights[rig.blendshapes[b].name] = summary.weights(static_cast<Eigen::Index>(b));
-    }
-    p.achieved = summary.achieved;
-    p.residual = summary.residual;
-    p.reachable = summary.reachable;
-    p.iterations = summary.iterations;
-    p.termination = SolverTerminationName(summary.termination);
-    out.push_back(std::move(p));
+    out.push_back(Point(rig, summary));
+    out.back().shapes = shapes;
+  }
+  return out;
+}
+
+Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
+                                                    std::span<const FeatureVector> targets) {
+  Result<SmileSolver> solver = SmileSolver::Create(rig, scale);
+  if (!solver) return Fail(ProblemFromStatus(solver.error()));
+  std::vector<std::shared_ptr<const std::vector<std::string>>> stage_shapes;
+  for (const SmileSolver::Stage& s : solver->stages()) {
+    stage_shapes.push_back(std::make_shared<const std::vector<std::string>>(s.shapes));
+  }
+  SolverSummary summary = solver->MakeSummary();
+  std::vector<SolvedPoint> out;
+  out.reserve(targets.size());
+  for (const FeatureVector& t : targets) {
+    const std::size_t stage = solver->Solve(t, &summary);
+    out.push_back(Point(rig, summary));
+    out.back().shapes = stage_shapes[stage];
+    out.back().shape_set = SmileStageName(solver->stages()[stage].stage);
   }
   return out;
 }
 
 json SolutionJson(SolvedPoint&& p) {
-  return {{"weights", std::move(p.weights)}, {"achieved", FeaturesToJson(p.achieved.data())},
-          {"residual", p.residual},          {"reachable", p.reachable},
-          {"iterations", p.iterations},      {"termination", std::string(p.termination)}};
+  json out = {{"weights", std::move(p.weights)}, {"achieved", FeaturesToJson(p.achieved.data())},
+              {"residual", p.residual},          {"reachable", p.reachable},
+              {"iterations", p.iterations},      {"termination", std::string(p.termination)}};
+  if (p.achieved_right.allFinite()) out["achieved_right"] = FeaturesToJson(p.achieved_right.data());
+  if (p.shapes) out["shapes"] = *p.shapes;
+  if (!p.shape_set.empty()) out["shape_set"] = std::string(p.shape_set);
+  return out;
 }
 
 }  // namespace smiled::server::rig_api

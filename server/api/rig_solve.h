@@ -8,7 +8,9 @@
 #define SMILED_SERVER_API_RIG_SOLVE_H_
 
 #include <cstddef>
+#include <memory>
 #include <span>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -19,6 +21,7 @@
 #include "server/api/rig_request.h"
 #include "server/model/model.h"
 #include "smiled/rig.h"
+#include "smiled/smile_defaults.h"
 #include "smiled/solver.h"
 
 namespace smiled::server::rig_api {
@@ -39,6 +42,9 @@ std::vector<NamedField> DefaultSmileShapes(const Rig& rig);
 struct SolvedPoint {
   nlohmann::json weights;
   FeatureVector achieved;
+  FeatureVector achieved_right;  // NaN when the rig has no right corner (then not sent)
+  std::shared_ptr<const std::vector<std::string>> shapes;  // the shapes the solve could move
+  std::string_view shape_set;  // the default solve's stage ("smile" …); empty for options
   double residual = 0.0;
   bool reachable = false;
   int iterations = 0;
@@ -49,6 +55,11 @@ struct SolvedPoint {
 // the core error.
 Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& options,
                                           std::span<const FeatureVector> targets);
+// The default smile solve (no `options` in the request; smiled/smile_defaults.h): both
+// corners, the smile's own shapes first, Left/Right pairs tied, the least weighted
+// activation. Each point names its stage (shape_set) and that stage's shapes.
+Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
+                                                    std::span<const FeatureVector> targets);
 nlohmann::json SolutionJson(SolvedPoint&& p);
 
 // POST /v1/rigs/{id}/solve, POST /v1/solve and GET /v1/rigs/{id}/smiles (solve_routes.cpp);

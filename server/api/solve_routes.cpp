@@ -9,6 +9,7 @@
 // restarts.
 #include <algorithm>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,20 @@ void DefaultBlendshapes(const Rig& rig, SolveOptionsInput* input) {
       if (!listed) input->blendshapes->push_back(n);
     }
   }
+}
+
+// No options: the default smile solve (issue 20). Options: exactly the solve of before,
+// with the default set of DefaultBlendshapes() when the options name no shapes (GET smiles)
+// or every shape (POST: ResolveOptions leaves the subset empty).
+Parsed<std::vector<SolvedPoint>> SolveTargets(const Rig& rig, SolveOptionsInput input,
+                                              const Eigen::Vector3d& scale,
+                                              std::span<const FeatureVector> targets,
+                                              Errors* errors, bool smiles_route) {
+  if (!input.given) return SolveDefaultSmiles(rig, scale, targets);
+  if (smiles_route) DefaultBlendshapes(rig, &input);
+  SolverOptions options = ResolveOptions(input, rig, scale, errors);
+  if (!errors->empty()) return Fail(errors->Reply("request"));
+  return SolveAll(rig, options, targets);
 }
 
 class SolveRoutes {
@@ -93,14 +108,13 @@ class SolveRoutes {
     auto generated = GenerateSmiles(req, c_);
     if (!generated) return generated.error();
     const Rig& r = *(*rig)->rig;
-    DefaultBlendshapes(r, &input);
-    SolverOptions options = ResolveOptions(input, r, FeatureScale(generated->model.get()), &errors);
-    if (!errors.empty()) return errors.Reply("query");
     const SmilesResult& s = generated->result;
     std::vector<FeatureVector> targets;
     targets.reserve(s.points.size());
     for (const auto& p : s.points) targets.emplace_back(p[0], p[1], p[2]);
-    auto solved = SolveAll(r, options, targets);
+    auto solved =
+        SolveTargets(r, input, FeatureScale(generated->model.get()), targets, &errors, true);
+    if (!errors.empty()) return errors.Reply("query");
     if (!solved) return solved.error();
     json smiles = json::array();
     for (std::size_t i = 0; i < targets.size(); ++i) {
@@ -126,9 +140,8 @@ class SolveRoutes {
     }
     if (!errors->empty()) return errors->Reply("request");
     const std::shared_ptr<const Model> model = c_.models ? c_.models->Current() : nullptr;
-    SolverOptions options = ResolveOptions(input, rig, FeatureScale(model.get()), errors);
+    auto solved = SolveTargets(rig, input, FeatureScale(model.get()), targets, errors, false);
     if (!errors->empty()) return errors->Reply("request");
-    auto solved = SolveAll(rig, options, targets);
     if (!solved) return solved.error();
     json solutions = json::array();
     for (SolvedPoint& p : *solved) solutions.push_back(SolutionJson(std::move(p)));
