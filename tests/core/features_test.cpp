@@ -148,3 +148,69 @@ TEST_CASE("features: closed lips give zero dental show and a zero subgradient", 
 
 }  // namespace
 }  // namespace smiled
+
+namespace smiled {
+namespace {
+
+// issue 20: the right corner, mirrored across the sagittal plane.
+FeaturePoints RightCornerFace() {
+  FeaturePoints p = SimpleFace();
+  p.mouth_corner = {-2.0, -3.3, 0.0};  // the mirror image of SimpleFace's left corner
+  return p;
+}
+
+TEST_CASE("features: the right corner reads mirrored (issue 20)", "[features]") {
+  const FeatureVector left = *ComputeFeatures(SimpleFace());
+  const FeatureVector right = *ComputeSideFeatures(RightCornerFace(), MouthSide::kRight);
+  CHECK(right(kLipCornerAngle) == Approx(left(kLipCornerAngle)).margin(1e-12));
+  CHECK(right(kLipCornerExtension) == Approx(left(kLipCornerExtension)).margin(1e-12));
+  CHECK(right(kDentalShow) == Approx(left(kDentalShow)).margin(1e-12));
+  // Not the unmirrored reading: measured as a left corner it points the other way.
+  const FeatureVector unmirrored = *ComputeFeatures(RightCornerFace());
+  CHECK(unmirrored(kLipCornerAngle) == Approx(180.0 - left(kLipCornerAngle)).margin(1e-9));
+  // A lowered right corner lowers the right angle only.
+  FeaturePoints low = RightCornerFace();
+  low.mouth_corner.y() -= 0.5;
+  CHECK((*ComputeSideFeatures(low, MouthSide::kRight))(kLipCornerAngle) < left(kLipCornerAngle));
+  CHECK(*ComputeSideFeatures(SimpleFace(), MouthSide::kLeft) == left);
+}
+
+TEST_CASE("features: right-corner Jacobian equals central finite differences (issue 20)",
+          "[features]") {
+  Rng rng = MakeRng(11);
+  int checked = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    Eigen::Matrix<double, 15, 1> x = Stack(RightCornerFace());
+    for (int i = 0; i < 15; ++i) x(i) += UniformReal(rng, -0.8, 0.8);
+    const Eigen::Vector3d up(UniformReal(rng, -0.3, 0.3), 1.0, UniformReal(rng, -0.3, 0.3));
+    FeatureVector f;
+    FeatureJacobian jac;
+    if (EvaluateSideFeatures(Unstack(x), MouthSide::kRight, up, &f, &jac) != FeatureError::kOk) {
+      continue;
+    }
+    ++checked;
+    FeatureJacobian numeric;
+    const double h = 1e-6;
+    for (int i = 0; i < 15; ++i) {
+      Eigen::Matrix<double, 15, 1> xp = x, xm = x;
+      xp(i) += h;
+      xm(i) -= h;
+      FeatureVector fp, fm;
+      REQUIRE(EvaluateSideFeatures(Unstack(xp), MouthSide::kRight, up, &fp, nullptr) ==
+              FeatureError::kOk);
+      REQUIRE(EvaluateSideFeatures(Unstack(xm), MouthSide::kRight, up, &fm, nullptr) ==
+              FeatureError::kOk);
+      numeric.col(i) = (fp - fm) / (2 * h);
+    }
+    for (int row = 0; row < 3; ++row) {
+      const double tol = 1e-6 * (1.0 + numeric.row(row).cwiseAbs().maxCoeff());
+      INFO("trial " << trial << " feature " << row << "\nanalytic " << jac.row(row) << "\nnumeric  "
+                    << numeric.row(row));
+      CHECK((jac.row(row) - numeric.row(row)).cwiseAbs().maxCoeff() < tol);
+    }
+  }
+  CHECK(checked > 150);
+}
+
+}  // namespace
+}  // namespace smiled

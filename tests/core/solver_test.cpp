@@ -22,6 +22,7 @@
 #include "smiled/random.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
+#include "smiled/smile_defaults.h"
 #include "smiled/solver.h"
 
 // Counting global operator new (not under ASan, which owns the allocator): Solve() must not
@@ -379,6 +380,194 @@ TEST_CASE("solver: degenerate rigs report degenerate_geometry", "[solver]") {
   solver.Solve(FeatureVector(1, 0.4, 0.1), &summary);
   CHECK(summary.termination == SolverTermination::kDegenerateGeometry);
   CHECK_FALSE(summary.reachable);
+}
+
+}  // namespace
+}  // namespace smiled
+
+namespace smiled {
+namespace {
+
+// ---- issue 20: both corners, per-side targets, rest costs and coupling ------------------
+
+SolverOptions BothCorners() {
+  SolverOptions o;
+  o.both_corners = true;
+  o.regularization = 1e-3;
+  o.coupled = {{"mouthSmileLeft", "mouthSmileRight"}};
+  o.coupling = 4.0;
+  o.rest_costs = {{"mouthSmileLeft", 0.25}, {"jawOpen", 2.0}};
+  return o;
+}
+
+TEST_CASE("solver: five-residual Jacobian equals central finite differences (issue 20)",
+          "[solver]") {
+  const Rig& rig = SyntheticRig();
+  Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, BothCorners());
+  REQUIRE(solver.has_value());
+  REQUIRE(solver->both_corners());
+  const int k = solver->num_variables();
+  Rng rng = MakeRng(21);
+  const FeatureVector target(4.0, 0.42, 0.1);
+  const SideTargets sides{CornerTarget{5.0, 0.43}, CornerTarget{3.0, 0.41}};
+  for (int trial = 0; trial < 30; ++trial) {
+    Eigen::VectorXd z(k);
+    for (int j = 0; j < k; ++j) z(j) = Uniform01(rng);
+    Eigen::VectorXd r;
+    Eigen::MatrixXd jac;
+    REQUIRE(solver->EvaluateResiduals(z, target, &r, &jac, sides));
+    REQUIRE(r.size() == 5);
+    REQUIRE(jac.rows() == 5);
+    Eigen::MatrixXd numeric(5, k);
+    const double h = 1e-6;
+    for (int j = 0; j < k; ++j) {
+      Eigen::VectorXd zp = z, zm = z, rp, rm;
+      zp(j) += h;
+      zm(j) -= h;
+      REQUIRE(solver->EvaluateResiduals(zp, target, &rp, nullptr, sides));
+      REQUIRE(solver->EvaluateResiduals(zm, target, &rm, nullptr, sides));
+      numeric.col(j) = (rp - rm) / (2 * h);
+    }
+    INFO("analytic\n" << jac << "\nnumeric\n" << numeric);
+    CHECK((jac - numeric).cwiseAbs().maxCoeff() < 1e-6 * (1.0 + numeric.cwiseAbs().maxCoeff()));
+  }
+}
+
+TEST_CASE("solver: both corners meet one target, or per-side targets (issue 20)", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, BothCorners());
+  SolverSummary s = solver.MakeSummary();
+  // Weights that make the corners differ give per-side targets that are reachable.
+  Eigen::VectorXd w = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(rig.blendshapes.size()));
+  w(FindBlendshape(rig, "mouthSmileLeft")) = 0.7;
+  w(FindBlendshape(rig, "mouthSmileRight")) = 0.3;
+  w(FindBlendshape(rig, "jawOpen")) = 0.2;
+  const FeatureVector left = FeaturesOf(rig, w);
+  const FeatureVector right = *RigRightFeatures(rig, w);
+  const SideTargets sides{CornerTarget{left(0), left(1)}, CornerTarget{right(0), right(1)}};
+  solver.Solve(left, sides, &s);
+  CHECK(s.reachable);
+  CHECK(s.both_corners);
+  CHECK(s.achieved(0) == Approx(left(0)).margin(1e-6));
+  CHECK(s.achieved_right(0) == Approx(right(0)).margin(1e-6));
+  CHECK(s.achieved_right(1) == Approx(right(1)).margin(1e-8));
+  // One target: both corners at it.
+  const FeatureVector sym(4.0, 0.40, 0.08);
+  solver.Solve(sym, &s);
+  REQUIRE(s.reachable);
+  CHECK((*RigRightFeatures(rig, s.weights)).head<2>().isApprox(sym.head<2>(), 1e-6));
+  CHECK(FeaturesOf(rig, s.weights).isApprox(sym, 1e-6));
+  // Without both_corners the right corner is reported, not fitted.
+  SolverOptions left_only = BothCorners();
+  left_only.both_corners = false;
+  BlendshapeSolver plain = *BlendshapeSolver::Create(rig, left_only);
+  CHECK_FALSE(plain.both_corners());
+  SolverSummary p = plain.MakeSummary();
+  plain.Solve(sym, &p);
+  CHECK(p.reachable);
+  CHECK_FALSE(p.both_corners);
+  CHECK(std::isfinite(p.achieved_right(0)));
+}
+
+TEST_CASE("solver: a rig without a right corner fits the left one (issue 20)", "[solver]") {
+  Rig rig = SyntheticRig();
+  const int right = FindControlPoint(rig, kMouthCornerRight);
+  REQUIRE(right >= 0);
+  const int last = static_cast<int>(rig.points.size()) - 1;
+  std::swap(rig.points[static_cast<std::size_t>(right)], rig.points.back());
+  rig.neutral.col(right).swap(rig.neutral.col(last));
+  rig.points.pop_back();
+  rig.neutral.conservativeResize(3, last);
+  for (Blendshape& b : rig.blendshapes) {
+    b.deltas.col(right).swap(b.deltas.col(last));
+    b.deltas.conservativeResize(3, last);
+  }
+  for (CorrectiveShape& c : rig.correctives) {
+    c.deltas.col(right).swap(c.deltas.col(last));
+    c.deltas.conservativeResize(3, last);
+  }
+  INFO(ValidateRig(rig).ToString());
+  REQUIRE(ValidateRig(rig).ok());
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, BothCorners());
+  CHECK(solver.num_residuals() == 3);
+  SolverSummary s = solver.MakeSummary();
+  solver.Solve(FeatureVector(4.0, 0.40, 0.08), &s);
+  CHECK(s.reachable);
+  CHECK_FALSE(s.both_corners);
+  CHECK(std::isnan(s.achieved_right(0)));
+}
+
+TEST_CASE("solver: rest costs and coupling choose among exact solutions (issue 20)", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SolverOptions cheap = BothCorners();
+  cheap.coupled.clear();
+  cheap.coupling = 0.0;
+  cheap.rest_costs = {{"mouthSmileLeft", 0.05}, {"mouthSmileRight", 0.05}};
+  SolverOptions dear = cheap;
+  dear.rest_costs = {{"mouthSmileLeft", 20.0}, {"mouthSmileRight", 20.0}};
+  BlendshapeSolver a = *BlendshapeSolver::Create(rig, cheap);
+  BlendshapeSolver b = *BlendshapeSolver::Create(rig, dear);
+  SolverSummary sa = a.MakeSummary(), sb = b.MakeSummary();
+  const FeatureVector t(5.0, 0.41, 0.06);
+  a.Solve(t, &sa);
+  b.Solve(t, &sb);
+  REQUIRE(sa.reachable);
+  REQUIRE(sb.reachable);
+  const int smile = FindBlendshape(rig, "mouthSmileLeft");
+  CHECK(sa.weights(smile) > sb.weights(smile) + 1e-3);  // cheap smile: used more
+  // Validation.
+  SolverOptions bad = BothCorners();
+  bad.coupling = -1.0;
+  CHECK(BlendshapeSolver::Create(rig, bad).error().field() == "options.coupling");
+  bad = BothCorners();
+  bad.rest_costs = {{"jawOpen", 0.0}};
+  CHECK(BlendshapeSolver::Create(rig, bad).error().field() == "options.rest_costs.jawOpen");
+  bad = BothCorners();
+  bad.coupled = {{"mouthSmileLeft", "nope"}};
+  CHECK(BlendshapeSolver::Create(rig, bad).error().code() == StatusCode::kNotFound);
+  bad = BothCorners();
+  bad.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}};
+  CHECK(BlendshapeSolver::Create(rig, bad).error().field() == "options.coupled[0]");
+}
+
+TEST_CASE("solver: the five-residual solve does not allocate (issue 20)", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  BlendshapeSolver solver = *BlendshapeSolver::Create(rig, BothCorners());
+  SolverSummary summary = solver.MakeSummary();
+  const SideTargets sides{CornerTarget{6.0, 0.42}, std::nullopt};
+#ifdef SMILED_COUNT_ALLOCATIONS
+  const long before = g_allocations.load();
+#endif
+  Eigen::internal::set_is_malloc_allowed(false);
+  for (const FeatureVector& t : {FeatureVector(3.0, 0.4, 0.2), FeatureVector(70.0, 1.2, 1.0),
+                                 FeatureVector(-5.0, 0.3, 0.0)}) {
+    solver.Solve(t, &summary);
+    solver.Solve(t, sides, &summary);
+  }
+  Eigen::internal::set_is_malloc_allowed(true);
+#ifdef SMILED_COUNT_ALLOCATIONS
+  CHECK(g_allocations.load() == before);
+#endif
+  CHECK(summary.both_corners);
+}
+
+TEST_CASE("solver: the default smile solve does not allocate (issue 20)", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  SmileSolver solver = *SmileSolver::Create(rig);
+  SolverSummary summary = solver.MakeSummary();
+#ifdef SMILED_COUNT_ALLOCATIONS
+  const long before = g_allocations.load();
+#endif
+  Eigen::internal::set_is_malloc_allowed(false);
+  for (const FeatureVector& t : {FeatureVector(3.0, 0.4, 0.2), FeatureVector(70.0, 1.2, 1.0),
+                                 FeatureVector(-7.0, 0.35, 0.0)}) {
+    solver.Solve(t, &summary);
+  }
+  Eigen::internal::set_is_malloc_allowed(true);
+#ifdef SMILED_COUNT_ALLOCATIONS
+  CHECK(g_allocations.load() == before);
+#endif
+  CHECK_FALSE(summary.reachable);  // the last two are out of reach: every stage was tried
 }
 
 }  // namespace
