@@ -423,53 +423,6 @@ bool BlendshapeSolver::EvaluateResiduals(const Eigen::VectorXd& z, const Feature
 
 void BlendshapeSolver::Clip(Eigen::VectorXd* z) const { *z = z->cwiseMax(lower_).cwiseMin(upper_); }
 
-double BlendshapeSolver::RestDistance2(const Eigen::VectorXd& z) const {
-  double q = (z - z0_).cwiseAbs2().cwiseProduct(metric_).sum();
-  if (coupling_ > 0.0) {
-    for (std::size_t j = 0; j < coupled_variable_.size(); ++j) {
-      const int p = coupled_variable_[j];
-      if (p > static_cast<int>(j)) {
-        const double d = z(static_cast<Eigen::Index>(j)) - z(p);
-        q += coupling_ * d * d;
-      }
-    }
-  }
-  return q;
-}
-
-void BlendshapeSolver::RestGradient(const Eigen::VectorXd& z, Eigen::VectorXd* g) const {
-  *g = metric_.cwiseProduct(z - z0_);
-  for (std::size_t j = 0; j < coupled_variable_.size(); ++j) {
-    const int p = coupled_variable_[j];
-    const auto jj = static_cast<Eigen::Index>(j);
-    if (p >= 0) (*g)(jj) += coupling_ * (z(jj) - z(p));
-  }
-}
-
-void BlendshapeSolver::ApplyRestInverse(const Eigen::VectorXd& in, Eigen::VectorXd* out) const {
-  // H = diag(metric) + τ Σ (e_a − e_b)(e_a − e_b)ᵀ: 2×2 blocks for coupled pairs, restricted
-  // to the free variables (a pair with one member held is a 1×1 block).
-  const Eigen::Index k = in.size();
-  for (Eigen::Index j = 0; j < k; ++j) {
-    if (!free_[static_cast<std::size_t>(j)]) {
-      (*out)(j) = 0.0;
-      continue;
-    }
-    const int p = coupled_variable_[static_cast<std::size_t>(j)];
-    if (p < 0) {
-      (*out)(j) = in(j) / metric_(j);
-      continue;
-    }
-    const double hjj = metric_(j) + coupling_;
-    if (!free_[static_cast<std::size_t>(p)]) {
-      (*out)(j) = in(j) / hjj;
-      continue;
-    }
-    const double hpp = metric_(p) + coupling_;
-    (*out)(j) = (hpp * in(j) + coupling_ * in(p)) / (hjj * hpp - coupling_ * coupling_);
-  }
-}
-
 // Phase 1 (§5 "exact first"): bounded Levenberg–Marquardt on ½‖S(f(X(z)) − t)‖².
 // With M residuals (3, or 5 with both corners) and k ≥ M variables the step is computed in
 // the M×M dual form
@@ -550,122 +503,6 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
         return SolverTermination::kStepTolerance;
       }
     }
-  }
-}
-
-// Gauss–Newton (minimum-norm, bounded) restoration of f(z_trial_) = target.
-template <int M>
-bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
-  using VecM = Eigen::Matrix<double, M, 1>;
-  using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Index k = z_trial_.size();
-  VecM r;
-  Vector5 f;
-  for (int i = 0; i < 8; ++i) {
-    if (!Evaluate<M>(z_trial_, target, &r, &jac_trial_, &f)) return false;
-    if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance) return true;
-    ++*iterations;
-    MatM jjt = MatM::Zero();
-    for (Eigen::Index j = 0; j < k; ++j) {
-      const auto col = jac_trial_.col(j).template head<M>();
-      const double g = col.dot(r);
-      const bool held =
-          (z_trial_(j) <= lower_(j) && g > 0.0) || (z_trial_(j) >= upper_(j) && g < 0.0);
-      free_fit_[static_cast<std::size_t>(j)] = held ? 0 : 1;
-      if (!held) jjt.noalias() += col * col.transpose();
-    }
-    const double eps = 1e-12 * std::max(jjt.trace(), 1e-300);
-    const VecM y = (jjt + eps * MatM::Identity()).ldlt().solve(r);
-    for (Eigen::Index j = 0; j < k; ++j) {
-      if (free_fit_[static_cast<std::size_t>(j)]) {
-        z_trial_(j) -= jac_trial_.col(j).template head<M>().dot(y);
-      }
-    }
-    Clip(&z_trial_);
-  }
-  return Evaluate<M>(z_trial_, target, &r, nullptr, &f) &&
-         r.cwiseAbs().maxCoeff() <= options_.exact_tolerance;
-}
-
-// Phase 2 (§5 "λ and w0 only choose among the exact solutions"): projected Newton steps on
-// the rest cost Q (solver.h; Hessian 2H, gradient 2g) in the null space of the feature
-// Jacobian:
-//   δ_F = −H_FF⁻¹ g_F − H_FF⁻¹ J_Fᵀ (J_F H_FF⁻¹ J_Fᵀ)⁻¹ (r − J_F H_FF⁻¹ g_F),
-// the Newton step of Q that keeps J δ = −r (with τ = 0, H = M = diag(shapes per variable)
-// and −H⁻¹g = z0 − z: the smallest M-norm change of the step toward z0); variables a bound
-// stops are removed from F. Each trial point is pulled back onto f = t by RestoreFit() and
-// accepted only if the fit holds to exact_tolerance and Q decreased (halving the step
-// otherwise).
-template <int M>
-void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
-  using VecM = Eigen::Matrix<double, M, 1>;
-  using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Index k = z_.size();
-  VecM r;
-  Vector5 f;
-  double distance = RestDistance2(z_);
-  for (int it = 0; it < options_.max_iterations; ++it) {
-    if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
-    ++*iterations;
-    RestGradient(z_, &dir_);
-    for (Eigen::Index j = 0; j < k; ++j) {
-      const bool held =
-          (z_(j) <= lower_(j) && dir_(j) > 0.0) || (z_(j) >= upper_(j) && dir_(j) < 0.0);
-      free_[static_cast<std::size_t>(j)] = held ? 0 : 1;
-    }
-    // Active set: solve on the free variables; a variable whose step leaves the box at once
-    // is fixed at its bound and the step recomputed; otherwise the step is cut where the
-    // first variable reaches its bound (ratio test).
-    double alpha_max = 1.0;
-    for (Eigen::Index pass = 0; pass <= 2 * k + 1; ++pass) {
-      ApplyRestInverse(dir_, &hinv_g_);
-      for (int i = 0; i < M; ++i) {
-        gradient_ = jac_.row(i).transpose();
-        ApplyRestInverse(gradient_, &step_);
-        w_.row(i) = step_.transpose();
-      }
-      MatM a = MatM::Zero();
-      VecM b = r;
-      for (Eigen::Index j = 0; j < k; ++j) {
-        if (!free_[static_cast<std::size_t>(j)]) continue;
-        a.noalias() += w_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
-        b.noalias() -= hinv_g_(j) * jac_.col(j).template head<M>();
-      }
-      const double eps = 1e-12 * std::max(a.trace(), 1e-300);
-      const VecM y = (a + eps * MatM::Identity()).ldlt().solve(b);
-      bool changed = false;
-      alpha_max = 1.0;
-      for (Eigen::Index j = 0; j < k; ++j) {
-        if (!free_[static_cast<std::size_t>(j)]) {
-          step_(j) = 0.0;
-          continue;
-        }
-        step_(j) = -hinv_g_(j) - w_.col(j).template head<M>().dot(y);
-        const double room = step_(j) < 0.0 ? z_(j) - lower_(j) : upper_(j) - z_(j);
-        if (step_(j) != 0.0 && room <= 1e-12 * std::abs(step_(j))) {
-          z_(j) = step_(j) < 0.0 ? lower_(j) : upper_(j);  // at its bound: hold it there
-          free_[static_cast<std::size_t>(j)] = 0;
-          changed = true;
-        } else if (step_(j) != 0.0 && room < alpha_max * std::abs(step_(j))) {
-          alpha_max = room / std::abs(step_(j));
-        }
-      }
-      if (!changed) break;
-    }
-    bool accepted = false;
-    double alpha = alpha_max;
-    for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
-      z_trial_ = z_ + alpha * step_;
-      Clip(&z_trial_);
-      if (!RestoreFit<M>(target, iterations)) continue;
-      const double trial_distance = RestDistance2(z_trial_);
-      if (trial_distance < distance - 1e-15 * (1.0 + distance)) {
-        z_.swap(z_trial_);
-        distance = trial_distance;
-        accepted = true;
-      }
-    }
-    if (!accepted) return;
   }
 }
 
@@ -858,5 +695,13 @@ Result<std::vector<NamedSolution>> SolveBlendshapes(const Rig& rig,
   }
   return out;
 }
+
+// Evaluate<M> is also used by the rest phase (solver_rest.cpp).
+template bool BlendshapeSolver::Evaluate<3>(const Eigen::VectorXd&, const Vector5&,
+                                            Eigen::Matrix<double, 3, 1>*, Matrix5X*,
+                                            Vector5*) const;
+template bool BlendshapeSolver::Evaluate<5>(const Eigen::VectorXd&, const Vector5&,
+                                            Eigen::Matrix<double, 5, 1>*, Matrix5X*,
+                                            Vector5*) const;
 
 }  // namespace smiled
