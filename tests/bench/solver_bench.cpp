@@ -1,6 +1,9 @@
 // Benchmarks of the blendshape solve (DESIGN §5) on the shared facecap rig: solves per
 // second with all 52 shapes and with a 12-shape mouth subset, iterations per solve, and
 // the time to load facecap.glb (meshopt + quantised). Skips when the rig is absent.
+// Issue 20: the default smile solve (smiled/smile_defaults.h: both corners, staged shape
+// sets) next to today's all-52 regularised solve, on the same random all-52 targets and on
+// the demo model's smiles at every level (tests/data/demo_level_points.json).
 //
 //   build/solver/tests/bench/solver_bench --benchmark_repetitions=5
 //       --benchmark_report_aggregates_only=true
@@ -11,10 +14,12 @@
 #include <vector>
 
 #include <benchmark/benchmark.h>
+#include <nlohmann/json.hpp>
 
 #include "smiled/random.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
+#include "smiled/smile_defaults.h"
 #include "smiled/solver.h"
 
 namespace smiled {
@@ -89,6 +94,75 @@ void BM_SolveMouth12Regularised(benchmark::State& state) { Solve(state, kMouth, 
 void BM_SolveAll52(benchmark::State& state) { Solve(state, {}, 0.0); }
 void BM_SolveAll52Regularised(benchmark::State& state) { Solve(state, {}, 1e-3); }
 
+// The demo model's smiles, all levels (the runtime call's targets).
+std::vector<FeatureVector> DemoTargets() {
+  // tests/data, found next to this source file (the bench targets have no data-dir define).
+  const std::string here = __FILE__;
+  const std::string text =
+      ReadFile(here.substr(0, here.rfind('/')) + "/../data/demo_level_points.json");
+  std::vector<FeatureVector> out;
+  if (text.empty()) return out;
+  const nlohmann::json j = nlohmann::json::parse(text);
+  for (const auto& [level, points] : j["levels"].items()) {
+    for (const auto& p : points) {
+      out.emplace_back(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
+    }
+  }
+  return out;
+}
+
+// Solves per second of `solve` over `targets` (cycled).
+template <typename Solver>
+void Run(benchmark::State& state, Solver& solver, const std::vector<FeatureVector>& targets) {
+  if (targets.empty()) {
+    state.SkipWithError("no targets");
+    return;
+  }
+  SolverSummary summary = solver.MakeSummary();
+  std::size_t i = 0, reachable = 0;
+  for (auto _ : state) {
+    solver.Solve(targets[i % targets.size()], &summary);
+    benchmark::DoNotOptimize(summary.cost);
+    reachable += summary.reachable ? 1 : 0;
+    ++i;
+  }
+  state.counters["solves_per_s"] =
+      benchmark::Counter(static_cast<double>(i), benchmark::Counter::kIsRate);
+  state.counters["reachable_fraction"] =
+      i == 0 ? 0.0 : static_cast<double>(reachable) / static_cast<double>(i);
+}
+
+void SmileDefaults(benchmark::State& state, const std::vector<FeatureVector>& targets) {
+  const Rig* rig = FacecapRig();
+  if (rig == nullptr) {
+    state.SkipWithError("facecap.rig.json not found (SMILED_RIGS_DIR)");
+    return;
+  }
+  SmileSolver solver = *SmileSolver::Create(*rig);
+  Run(state, solver, targets);
+}
+
+void All52Regularised(benchmark::State& state, const std::vector<FeatureVector>& targets) {
+  const Rig* rig = FacecapRig();
+  if (rig == nullptr) {
+    state.SkipWithError("facecap.rig.json not found (SMILED_RIGS_DIR)");
+    return;
+  }
+  SolverOptions options;
+  options.regularization = 1e-3;
+  BlendshapeSolver solver = *BlendshapeSolver::Create(*rig, options);
+  Run(state, solver, targets);
+}
+
+void BM_SolveSmileDefaults(benchmark::State& state) {
+  const Rig* rig = FacecapRig();
+  SmileDefaults(state, rig != nullptr ? Targets(*rig, {}, 256) : std::vector<FeatureVector>{});
+}
+void BM_SolveSmileDefaultsDemo(benchmark::State& state) { SmileDefaults(state, DemoTargets()); }
+void BM_SolveAll52RegularisedDemo(benchmark::State& state) {
+  All52Regularised(state, DemoTargets());
+}
+
 void BM_LoadFacecapGlb(benchmark::State& state) {
   const std::string bytes = ReadFile(std::string(SMILED_RIGS_DIR) + "/facecap.glb");
   if (bytes.empty()) {
@@ -119,6 +193,9 @@ BENCHMARK(BM_SolveMouth12);
 BENCHMARK(BM_SolveMouth12Regularised);
 BENCHMARK(BM_SolveAll52);
 BENCHMARK(BM_SolveAll52Regularised);
+BENCHMARK(BM_SolveSmileDefaults);
+BENCHMARK(BM_SolveAll52RegularisedDemo);
+BENCHMARK(BM_SolveSmileDefaultsDemo);
 BENCHMARK(BM_LoadFacecapGlb)->Unit(benchmark::kMillisecond);
 
 }  // namespace
