@@ -233,6 +233,47 @@ if [[ -n $GLB ]]; then
   expect_status 200 "GLB rig smiles"
 fi
 
+# ---- issue 20: default smiles look like smiles -------------------------------------------
+# Without options: both corners fitted (achieved_right equals achieved within 1 degree and
+# 0.01 IPD), the shapes used listed, no antagonist / brow / eye shape above 0.05 at High.
+ANTAGONIST='^(mouth(Frown|Pucker|Funnel|Press|Roll|Shrug)|brow|eye|noseSneer|cheekPuff)'
+symmetric_smiles() {  # symmetric_smiles RIG_ID LABEL
+  local rig=$1 label=$2 level
+  for level in $LEVELS; do
+    call GET "/v1/rigs/$rig/smiles?level=$level&count=8&seed=20"
+    expect_status 200 "$label default smiles at $level"
+    check "$label $level: every smile lists its shapes and shape set" \
+      test "$(jqb '[.smiles[] | (.shapes | type == "array" and length > 0) and
+                    (.shape_set | type == "string")] | all')" = true
+    check "$label $level: reachable" test "$(jqb '[.smiles[].reachable] | all')" = true
+    check "$label $level: corners agree within 1 deg / 0.01 IPD" \
+      test "$(jqb '[.smiles[] | ((.achieved.lip_corner_angle - .achieved_right.lip_corner_angle)
+                    | fabs) <= 1 and ((.achieved.lip_corner_extension -
+                    .achieved_right.lip_corner_extension) | fabs) <= 0.01] | all')" = true
+    log "$label $level: max |angle_L - angle_R| $(jqb '[.smiles[] | (.achieved.lip_corner_angle -
+      .achieved_right.lip_corner_angle) | fabs] | max'), shape sets $(jqb -c '[.smiles[].shape_set]')"
+    if [[ $level == High ]]; then
+      check "$label High: no antagonist or upper-face shape above 0.05" \
+        test "$(jqb --arg re "$ANTAGONIST" '[.smiles[].weights | to_entries[] |
+                 select(.key | test($re)) | .value] | max // 0 | . <= 0.05')" = true
+    fi
+  done
+}
+if [[ $HAVE_FACECAP -eq 1 ]]; then
+  symmetric_smiles "$RIG" "facecap"
+  [[ -n $GLB ]] && symmetric_smiles "$GLB" "facecap GLB"
+  call POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' -d "{\"targets\": $TARGETS}"
+  check "default solve: smile shapes first" \
+    test "$(jqb -r '.solutions[1].shape_set')" = smile
+  check "default solve: the smile set has no antagonist" \
+    test "$(jqb --arg re "$ANTAGONIST" '[.solutions[1].shapes[] | select(test($re))] | length')" = 0
+  call POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' \
+    -d "{\"targets\": $TARGETS, \"options\": {}}"
+  expect_status 200 "explicit empty options: the all-shapes solve"
+  check "options {}: every shape, no shape set" \
+    test "$(jqb "[.solutions[] | (.shapes | length) == $SHAPES and (has(\"shape_set\") | not)] | all")" = true
+fi
+
 # ---- errors ---------------------------------------------------------------------------------
 call GET /v1/rigs/rig_0000000000000000
 expect_problem 404 "GET unknown rig"
