@@ -349,18 +349,22 @@ bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
                                 Vector5* features) const {
   static_assert(M == 3 || M == 5);
   // X(w) restricted to the feature points (§5, eq. rig).
-  VectorS x = x0_;
+  // Only the points read: the left-corner fit skips C_r (N = 15 of the 18 coordinates).
+  constexpr int N = M == 5 ? kStack : kNumPointCoordinates;
+  Eigen::Matrix<double, N, 1> x = x0_.template head<N>();
   const Eigen::Index k = z.size();
   for (Eigen::Index j = 0; j < k; ++j) {
-    if (z(j) != 0.0) x.noalias() += z(j) * d_.col(j);
+    if (z(j) != 0.0) x.noalias() += z(j) * d_.col(j).template head<N>();
   }
-  for (const Corrective& c : correctives_) x.noalias() += (z(c.a) * z(c.b)) * c.deltas;
+  for (const Corrective& c : correctives_) {
+    x.noalias() += (z(c.a) * z(c.b)) * c.deltas.template head<N>();
+  }
   FeaturePoints p;
-  p.upper_lip = x.segment<3>(kJacUpperLip);
-  p.lower_lip = x.segment<3>(kJacLowerLip);
-  p.mouth_corner = x.segment<3>(kJacMouthCorner);
-  p.pupil_left = x.segment<3>(kJacPupilLeft);
-  p.pupil_right = x.segment<3>(kJacPupilRight);
+  p.upper_lip = x.template segment<3>(kJacUpperLip);
+  p.lower_lip = x.template segment<3>(kJacLowerLip);
+  p.mouth_corner = x.template segment<3>(kJacMouthCorner);
+  p.pupil_left = x.template segment<3>(kJacPupilLeft);
+  p.pupil_right = x.template segment<3>(kJacPupilRight);
   FeatureVector f;
   FeatureJacobian jl, jr;
   if (EvaluateFeatures(p, up_, &f, jac != nullptr ? &jl : nullptr) != FeatureError::kOk) {
@@ -370,7 +374,7 @@ bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
   features->tail<2>().setZero();
   if constexpr (M == 5) {
     // The right corner, mirrored (issue 20; features.h EvaluateSideFeatures).
-    p.mouth_corner = x.segment<3>(kStackCornerRight);
+    p.mouth_corner = x.template segment<3>(kStackCornerRight);
     if (EvaluateSideFeatures(p, MouthSide::kRight, up_, &f, jac != nullptr ? &jr : nullptr) !=
         FeatureError::kOk) {
       return false;
@@ -382,7 +386,7 @@ bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
   if (jac == nullptr) return true;
   // Chain rule: d r / d z = S · d f / d X · d X / d z, where d X / d z_j = D_j plus, for a
   // corrective of variables (a, b), ΔX_c z_b on column a and ΔX_c z_a on column b.
-  Eigen::Matrix<double, M, kStack> js = Eigen::Matrix<double, M, kStack>::Zero();
+  Eigen::Matrix<double, M, N> js = Eigen::Matrix<double, M, N>::Zero();
   js.template topLeftCorner<3, kNumPointCoordinates>() = jl;
   if constexpr (M == 5) {
     // Rows angle_R, ext_R: U, L and the pupils as they are; the corner column is C_r.
@@ -391,9 +395,11 @@ bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
     js.template block<2, 3>(3, kStackCornerRight) = jr.template block<2, 3>(0, kJacMouthCorner);
   }
   js = scale5_.head<M>().asDiagonal() * js;
-  for (Eigen::Index j = 0; j < k; ++j) jac->col(j).template head<M>().noalias() = js * d_.col(j);
+  for (Eigen::Index j = 0; j < k; ++j) {
+    jac->col(j).template head<M>().noalias() = js * d_.col(j).template head<N>();
+  }
   for (const Corrective& c : correctives_) {
-    const Eigen::Matrix<double, M, 1> g = js * c.deltas;
+    const Eigen::Matrix<double, M, 1> g = js * c.deltas.template head<N>();
     jac->col(c.a).template head<M>() += z(c.b) * g;
     jac->col(c.b).template head<M>() += z(c.a) * g;
   }

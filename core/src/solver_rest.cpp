@@ -39,30 +39,6 @@ void BlendshapeSolver::RestGradient(const Eigen::VectorXd& z, Eigen::VectorXd* g
   }
 }
 
-void BlendshapeSolver::ApplyRestInverse(const Eigen::VectorXd& in, Eigen::VectorXd* out) const {
-  // H = diag(metric) + τ Σ (e_a − e_b)(e_a − e_b)ᵀ: 2×2 blocks for coupled pairs, restricted
-  // to the free variables (a pair with one member held is a 1×1 block).
-  const Eigen::Index k = in.size();
-  for (Eigen::Index j = 0; j < k; ++j) {
-    if (!free_[static_cast<std::size_t>(j)]) {
-      (*out)(j) = 0.0;
-      continue;
-    }
-    const int p = coupled_variable_[static_cast<std::size_t>(j)];
-    if (p < 0) {
-      (*out)(j) = in(j) / metric_(j);
-      continue;
-    }
-    const double hjj = metric_(j) + coupling_;
-    if (!free_[static_cast<std::size_t>(p)]) {
-      (*out)(j) = in(j) / hjj;
-      continue;
-    }
-    const double hpp = metric_(p) + coupling_;
-    (*out)(j) = (hpp * in(j) + coupling_ * in(p)) / (hjj * hpp - coupling_ * coupling_);
-  }
-}
-
 // Gauss–Newton (minimum-norm, bounded) restoration of f(z_trial_) = target.
 template <int M>
 bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
@@ -128,11 +104,23 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
     // first variable reaches its bound (ratio test).
     double alpha_max = 1.0;
     for (Eigen::Index pass = 0; pass <= 2 * k + 1; ++pass) {
-      ApplyRestInverse(dir_, &hinv_g_);
-      for (int i = 0; i < M; ++i) {
-        gradient_ = jac_.row(i).transpose();
-        ApplyRestInverse(gradient_, &step_);
-        w_.row(i) = step_.transpose();
+      // H_FF⁻¹ g and the columns of W = J_F H_FF⁻¹ in one pass. H = diag(metric) +
+      // τ Σ (e_a − e_b)(e_a − e_b)ᵀ: 2×2 blocks for coupled pairs, 1×1 when a member is held.
+      for (Eigen::Index j = 0; j < k; ++j) {
+        if (!free_[static_cast<std::size_t>(j)]) continue;
+        const int p = coupled_variable_[static_cast<std::size_t>(j)];
+        if (p < 0 || !free_[static_cast<std::size_t>(p)]) {
+          const double h = p < 0 ? metric_(j) : metric_(j) + coupling_;
+          hinv_g_(j) = dir_(j) / h;
+          w_.col(j).template head<M>() = jac_.col(j).template head<M>() / h;
+          continue;
+        }
+        const double hjj = metric_(j) + coupling_, hpp = metric_(p) + coupling_;
+        const double det = hjj * hpp - coupling_ * coupling_;
+        hinv_g_(j) = (hpp * dir_(j) + coupling_ * dir_(p)) / det;
+        w_.col(j).template head<M>() =
+            (hpp * jac_.col(j).template head<M>() + coupling_ * jac_.col(p).template head<M>()) /
+            det;
       }
       MatM a = MatM::Zero();
       VecM b = r;

@@ -224,8 +224,6 @@ class BlendshapeSolver {
   // The rest cost Q(z) over the variables (header comment), and its gradient (halved).
   double RestDistance2(const Eigen::VectorXd& z) const;
   void RestGradient(const Eigen::VectorXd& z, Eigen::VectorXd* g) const;
-  // out = H_FF⁻¹ in over the free variables (free_), 0 elsewhere; H = ∇²Q / 2.
-  void ApplyRestInverse(const Eigen::VectorXd& in, Eigen::VectorXd* out) const;
 
   SolverOptions options_;
   Eigen::Vector3d up_;
