@@ -7,6 +7,10 @@
 #   browser.pages      the web routes over HTTP (content types, ETags, render.svg errors)
 #   browser.survey     a rating end to end; a rating made offline delivered later
 #   browser.dashboard  bins, tables, curves, samples and gallery of the demo model
+#   browser.rig_render facecap.glb in three.js (WebGL on SwiftShader): default rig smiles
+#                      per level rendered to artifacts/rig_render.png; both corners rise at
+#                      High, mouths about as mirror-symmetric as the neutral (issue 20).
+#                      Needs the shared rigs (SMILED_RIGS_DIR): SKIPPED (77) without them.
 find_program(SMILED_NODE node)
 find_program(SMILED_NPM npm)
 find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
@@ -14,7 +18,7 @@ if(NOT SMILED_CHROMIUM)
   find_program(SMILED_CHROMIUM chromium)
 endif()
 
-set(_browser_tests pages survey dashboard)
+set(_browser_tests pages survey dashboard rig_render)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
                  "they are registered but report SKIPPED")
@@ -35,14 +39,24 @@ set_tests_properties(browser.setup PROPERTIES LABELS browser FIXTURES_SETUP smil
                      TIMEOUT 300)
 
 foreach(t IN LISTS _browser_tests)
+  set(_run "")
+  set(_timeout 420)
+  if(t STREQUAL "rig_render")
+    # SKIPPED (exit 77) with a visible line when the shared rigs are absent.
+    set(_run sh "${PROJECT_SOURCE_DIR}/tests/run-needing-rigs.sh")
+    set(_timeout 180)
+  endif()
   add_test(NAME browser.${t}
-           COMMAND "${SMILED_NODE}" --test --test-reporter=spec
+           COMMAND ${_run} "${SMILED_NODE}" --test --test-reporter=spec
                    "${CMAKE_CURRENT_SOURCE_DIR}/${t}.test.mjs"
            WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
   set_tests_properties(browser.${t} PROPERTIES
     LABELS browser
     FIXTURES_REQUIRED smiled_browser_npm
     RUN_SERIAL TRUE
-    TIMEOUT 420
-    ENVIRONMENT "SMILED_BIN=$<TARGET_FILE:smiled>;SMILED_BROWSER_NODE_MODULES=${_npm_dir}/node_modules;SMILED_BROWSER_ARTIFACTS=${_artifacts};SMILED_CHROMIUM=${SMILED_CHROMIUM}")
+    TIMEOUT ${_timeout}
+    ENVIRONMENT "SMILED_BIN=$<TARGET_FILE:smiled>;SMILED_BROWSER_NODE_MODULES=${_npm_dir}/node_modules;SMILED_BROWSER_ARTIFACTS=${_artifacts};SMILED_CHROMIUM=${SMILED_CHROMIUM};SMILED_RIGS_DIR=${SMILED_RIGS_DIR}")
+  if(_run)
+    set_tests_properties(browser.${t} PROPERTIES SKIP_RETURN_CODE 77)
+  endif()
 endforeach()

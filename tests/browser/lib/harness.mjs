@@ -22,14 +22,18 @@ const root = path.resolve(here, '..');
 export const ARTIFACTS = process.env.SMILED_BROWSER_ARTIFACTS || path.join(root, 'artifacts');
 fs.mkdirSync(ARTIFACTS, { recursive: true });
 
-export function loadPlaywright() {
+// The node_modules folder that holds `pkg` (SMILED_BROWSER_NODE_MODULES first, then
+// tests/browser/node_modules); throws when neither does.
+export function nodeModulesDir(pkg) {
   const dirs = [process.env.SMILED_BROWSER_NODE_MODULES, path.join(root, 'node_modules')].filter(Boolean);
   for (const dir of dirs) {
-    if (fs.existsSync(path.join(dir, 'playwright-core', 'package.json'))) {
-      return createRequire(path.join(dir, 'noop.js'))('playwright-core');
-    }
+    if (fs.existsSync(path.join(dir, pkg, 'package.json'))) return dir;
   }
-  throw new Error('playwright-core is not installed (run `npm ci` in tests/browser or the browser.setup test); looked in ' + dirs.join(', '));
+  throw new Error(pkg + ' is not installed (run `npm ci` in tests/browser or the browser.setup test); looked in ' + dirs.join(', '));
+}
+
+export function loadPlaywright() {
+  return createRequire(path.join(nodeModulesDir('playwright-core'), 'noop.js'))('playwright-core');
 }
 
 export function smiledBin() {
@@ -138,18 +142,23 @@ export class SmiledServer {
   }
 }
 
+// Chromium flags for WebGL without a GPU: ANGLE on SwiftShader (software), which recent
+// chromium only allows with --enable-unsafe-swiftshader.
+export const WEBGL_SWIFTSHADER_ARGS = ['--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
+
 // Headless Debian chromium with a fresh profile; collects console errors, page errors and
-// failed requests per page.
-export async function launchBrowser(name) {
+// failed requests per page. Options: webgl (true: WebGL on SwiftShader instead of
+// --disable-gpu), viewport.
+export async function launchBrowser(name, { webgl = false, viewport = { width: 1280, height: 900 } } = {}) {
   const { chromium } = loadPlaywright();
   const executablePath = process.env.SMILED_CHROMIUM || '/usr/bin/chromium';
   const userDataDir = tempDir('smiled-chromium-' + name + '-');
   const context = await chromium.launchPersistentContext(userDataDir, {
     executablePath,
     headless: true,
-    viewport: { width: 1280, height: 900 },
-    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-      '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+    viewport,
+    args: ['--headless', '--no-sandbox', ...(webgl ? WEBGL_SWIFTSHADER_ARGS : ['--disable-gpu']), '--disable-quic',
+      '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync'],
   });
   const close = async () => {
     await context.close().catch(() => {});
