@@ -106,7 +106,7 @@ const rise = (m, neutral, side) => m.corners[side][1] - neutral.corners[side][1]
 
 // The grid: one row per level (neutral, then the smiles), then the controls row.
 function gridRows() {
-  const rows = levels.map((level) => ({ title: level, faces: smilesByLevel[level].map((s, k) => ({ level, index: k, name: level + ' #' + (k + 1), weights: s.weights, point: s.point })) }));
+  const rows = levels.map((level) => ({ title: level, faces: smilesByLevel[level].map((s, k) => ({ level, index: k, name: level + ' #' + (k + 1), weights: s.weights, point: s.point, reachable: s.reachable, residual: s.residual })) }));
   rows.push({ title: 'controls', faces: CONTROLS.map((c, k) => ({ level: 'controls', index: k, name: c.name, symmetric: c.symmetric, weights: c.weights })) });
   return rows;
 }
@@ -185,6 +185,10 @@ test('rig render: facecap.glb in three.js, neutral + ' + COUNT + ' default smile
   assert.ok(neutral.mirror < 0.01, 'the frontal neutral is near-symmetric: ' + neutral.mirror);
   assert.deepEqual(problems.pageErrors, []);
   assert.deepEqual(problems.console, []);
+  // No bad responses. (failedRequests is not checked: chromium reports the loader's
+  // streamed fetches of the .glb and the basis transcoder as net::ERR_ABORTED after they
+  // completed, some runs and not others; the rendered faces show they loaded.)
+  assert.deepEqual(problems.badResponses, []);
 });
 
 test('rig render: at High both mouth corners rise (CPU morph of the corner vertices)', () => {
