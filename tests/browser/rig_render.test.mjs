@@ -169,7 +169,8 @@ test('rig render: facecap.glb in three.js, neutral + ' + COUNT + ' default smile
   report(rendered);
   await page.close();
 
-  const { info, neutral, faces } = rendered;
+  const { info, neutral } = rendered;
+  const faces = [...rendered.faces, ...rendered.controls];
   assert.equal(info.morph_names.length, rig.blendshapes.length, 'the GLB mesh has the rig\'s morph targets');
   for (const f of faces) assert.deepEqual(f.measure.unknown, [], 'every weight names a morph target');
   // The frame is right: unmorphed corners are the rig JSON's control points (cm, rig frame).
