@@ -28,7 +28,9 @@ const COUNT = 4;
 // 0.0031). Symmetric faces: both smile shapes at 1: 1.07x the neutral's; + jawOpen 0.6:
 // 1.86x; upper-up + lower-down (both sides) at 1: 2.10x (the upper teeth, which show, are
 // not quite symmetric). One-sided: mouthSmile_L 0.3 alone: 6.0x; smile L 0.5 / R 0.3:
-// 4.3x; today's default smiles (issue 20): 2.9x to 23x, 14x to 23x at High. 3x lies between.
+// 4.3x. Default smiles (seed 20) before issue 20: 2.9x to 23x (14x to 23x at High, where the
+// right corner fell 0.27 to 0.56 cm); with its defaults: 1.05x to 1.86x, High corners up
+// 0.35 to 0.45 cm on both sides. 3x lies between the symmetric and the one-sided faces.
 // mouthSmile_L = 1 raises its corner 0.92 cm; a rise under 0.5 mm is no rise.
 const RISE_MIN_CM = 0.05;
 const MIRROR_RATIO_MAX = 3.0;
@@ -106,7 +108,7 @@ const rise = (m, neutral, side) => m.corners[side][1] - neutral.corners[side][1]
 
 // The grid: one row per level (neutral, then the smiles), then the controls row.
 function gridRows() {
-  const rows = levels.map((level) => ({ title: level, faces: smilesByLevel[level].map((s, k) => ({ level, index: k, name: level + ' #' + (k + 1), weights: s.weights, point: s.point, reachable: s.reachable, residual: s.residual })) }));
+  const rows = levels.map((level) => ({ title: level, faces: smilesByLevel[level].map((s, k) => ({ level, index: k, name: level + ' #' + (k + 1), weights: s.weights, point: s.point, reachable: s.reachable, residual: s.residual, shape_set: s.shape_set })) }));
   rows.push({ title: 'controls', faces: CONTROLS.map((c, k) => ({ level: 'controls', index: k, name: c.name, symmetric: c.symmetric, weights: c.weights })) });
   return rows;
 }
@@ -146,6 +148,7 @@ function report(r) {
     right_rise_cm: +rise(f.measure, r.neutral, 'right').toFixed(3),
     mirror: +f.measure.mirror.toFixed(4),
     mirror_vs_neutral: +(f.measure.mirror / r.neutral.mirror).toFixed(2),
+    shape_set: f.shape_set || '',
     weights: topWeights(f.weights, 4),
   }));
   console.log('rig_render: WebGL ' + r.info.webgl + '; neutral mirror difference ' + r.neutral.mirror.toFixed(4));
