@@ -12,6 +12,10 @@
 #   browser.survey_ids      participant ids: URL errors, the server's rule, own messages
 #   browser.survey_empty    an empty server says there is nothing to rate yet
 #   browser.survey_a11y     radio groups, focus, axe-core scans, the page's screenshots
+#   browser.rig_render facecap.glb in three.js (WebGL on SwiftShader): default rig smiles
+#                      per level rendered to artifacts/rig_render.png; both corners rise at
+#                      High, mouths about as mirror-symmetric as the neutral (issue 20).
+#                      Needs the shared rigs (SMILED_RIGS_DIR): SKIPPED (77) without them.
 find_program(SMILED_NODE node)
 find_program(SMILED_NPM npm)
 find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
@@ -20,7 +24,7 @@ if(NOT SMILED_CHROMIUM)
 endif()
 
 set(_browser_tests pages survey dashboard survey_layout survey_offline survey_ids survey_empty
-                   survey_a11y)
+                   survey_a11y rig_render)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
                  "they are registered but report SKIPPED")
@@ -41,14 +45,24 @@ set_tests_properties(browser.setup PROPERTIES LABELS browser FIXTURES_SETUP smil
                      TIMEOUT 300)
 
 foreach(t IN LISTS _browser_tests)
+  set(_run "")
+  set(_timeout 420)
+  if(t STREQUAL "rig_render")
+    # SKIPPED (exit 77) with a visible line when the shared rigs are absent.
+    set(_run sh "${PROJECT_SOURCE_DIR}/tests/run-needing-rigs.sh")
+    set(_timeout 180)
+  endif()
   add_test(NAME browser.${t}
-           COMMAND "${SMILED_NODE}" --test --test-reporter=spec
+           COMMAND ${_run} "${SMILED_NODE}" --test --test-reporter=spec
                    "${CMAKE_CURRENT_SOURCE_DIR}/${t}.test.mjs"
            WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
   set_tests_properties(browser.${t} PROPERTIES
     LABELS browser
     FIXTURES_REQUIRED smiled_browser_npm
     RUN_SERIAL TRUE
-    TIMEOUT 420
-    ENVIRONMENT "SMILED_BIN=$<TARGET_FILE:smiled>;SMILED_BROWSER_NODE_MODULES=${_npm_dir}/node_modules;SMILED_BROWSER_ARTIFACTS=${_artifacts};SMILED_CHROMIUM=${SMILED_CHROMIUM}")
+    TIMEOUT ${_timeout}
+    ENVIRONMENT "SMILED_BIN=$<TARGET_FILE:smiled>;SMILED_BROWSER_NODE_MODULES=${_npm_dir}/node_modules;SMILED_BROWSER_ARTIFACTS=${_artifacts};SMILED_CHROMIUM=${SMILED_CHROMIUM};SMILED_RIGS_DIR=${SMILED_RIGS_DIR}")
+  if(_run)
+    set_tests_properties(browser.${t} PROPERTIES SKIP_RETURN_CODE 77)
+  endif()
 endforeach()
