@@ -193,6 +193,14 @@ Status RebinOptions::Validate() const {
   if (Status s = PosthocOptions{posthoc, PairSet::kAll, alpha}.Validate(); !s.ok()) {
     return s.WithFieldPrefix("posthoc");
   }
+  if (Status s = selection.test.Validate(); !s.ok()) return s.WithFieldPrefix("selection");
+  if (selection.decision == KDecision::kSelectionAware &&
+      static_cast<double>(selection.test.draws + 1) * alpha < 1.0 - 1e-12) {
+    return Status::InvalidArgument(
+        "(draws + 1) * alpha must be >= 1, or the selection-aware "
+        "test can never reject; raise draws",
+        "selection.draws");
+  }
   for (const auto& [k, names] : labels) {
     const std::string field = "labels[" + std::to_string(k) + "]";
     if (k < 2) return Status::InvalidArgument("k must be >= 2", field);
@@ -216,22 +224,200 @@ std::vector<std::string> RebinOptions::LabelsFor(std::int64_t k) const {
   return out;
 }
 
-Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& options) {
-  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
+std::string_view KDecisionName(KDecision d) {
+  return d == KDecision::kClassic ? "classic" : "selection-aware";
+}
+
+std::string_view NoiseModelName(NoiseModel m) {
+  return m == NoiseModel::kOwnSd ? "own-sd" : "pooled-sd";
+}
+
+namespace {
+
+Status CheckFaces(std::span<const FaceMean> faces) {
   std::unordered_set<std::string_view> seen;
   for (std::size_t i = 0; i < faces.size(); ++i) {
     const std::string field = "faces[" + std::to_string(i) + "]";
-    if (faces[i].id.empty()) {
-      return Unexpected(Status::InvalidArgument("empty id", field + ".id"));
+    const FaceMean& f = faces[i];
+    if (f.id.empty()) return Status::InvalidArgument("empty id", field + ".id");
+    if (!seen.insert(f.id).second) {
+      return Status::InvalidArgument("duplicate id '" + f.id + "'", field + ".id");
     }
-    if (!seen.insert(faces[i].id).second) {
-      return Unexpected(
-          Status::InvalidArgument("duplicate id '" + faces[i].id + "'", field + ".id"));
-    }
-    if (!std::isfinite(faces[i].mean)) {
-      return Unexpected(Status::InvalidArgument("must be finite", field + ".mean"));
+    if (!std::isfinite(f.mean)) return Status::InvalidArgument("must be finite", field + ".mean");
+    if (f.n < 0) return Status::InvalidArgument("must be >= 0", field + ".n");
+    if (!std::isnan(f.sd) && !(std::isfinite(f.sd) && f.sd >= 0.0)) {
+      return Status::InvalidArgument("must be finite and >= 0 (NaN: unknown)", field + ".sd");
     }
   }
+  return Status::Ok();
+}
+
+// se_i for the selection-aware null, in `order`; empty with a note when the faces do not
+// carry what the noise model needs.
+std::vector<double> NullSe(std::span<const FaceMean> faces, std::span<const std::size_t> order,
+                           NoiseModel model, std::string& note) {
+  double ss = 0.0, df = 0.0;
+  for (std::size_t i = 0; i < faces.size(); ++i) {
+    const FaceMean& f = faces[i];
+    if (f.n == 0) {
+      note = "faces[" + std::to_string(i) + "] ('" + f.id +
+             "') has no response count: the classic decision is used";
+      return {};
+    }
+    if (f.n >= 2 && !std::isnan(f.sd)) {
+      ss += static_cast<double>(f.n - 1) * f.sd * f.sd;
+      df += static_cast<double>(f.n - 1);
+    }
+  }
+  const double pooled = df > 0.0 ? std::sqrt(ss / df) : 0.0;
+  if (!(pooled > 0.0)) {
+    note =
+        "no within-face spread of the responses (pooled sd 0 or unknown): the classic "
+        "decision is used";
+    return {};
+  }
+  std::vector<double> se;
+  se.reserve(order.size());
+  for (std::size_t idx : order) {
+    const FaceMean& f = faces[idx];
+    const double root_n = std::sqrt(static_cast<double>(f.n));
+    const bool own = model == NoiseModel::kOwnSd && f.n >= 2 && !std::isnan(f.sd) && f.sd > 0.0;
+    se.push_back((own ? f.sd : pooled) / root_n);
+  }
+  return se;
+}
+
+// The selection-aware state of one Rebin call: the ANOVA's Monte Carlo p of every k from
+// one set of one-mean null draws, computed on first use.
+class SelectionState {
+ public:
+  SelectionState(std::span<const double> sorted, std::vector<double> se,
+                 const std::vector<Partition>& parts, const SelectionOptions& options)
+      : sorted_(sorted), se_(std::move(se)), parts_(parts), options_(options) {}
+
+  Result<MonteCarloP> Anova(std::int64_t k) {
+    if (anova_.empty()) {
+      const auto k_top = static_cast<std::int64_t>(parts_.size());  // min(k_max, distinct)
+      std::vector<double> observed;
+      for (std::int64_t q = 2; q <= k_top; ++q) {
+        auto sep = SeparationOf(sorted_, se_, parts_[static_cast<std::size_t>(q - 1)].begin);
+        if (!sep) return Unexpected(sep.error());
+        observed.push_back(sep->f_se);
+      }
+      auto p = AnovaSelectionTests(se_, observed, k_top, options_.test);
+      if (!p) return Unexpected(p.error());
+      anova_ = std::move(*p);
+    }
+    return anova_[static_cast<std::size_t>(k - 2)];
+  }
+
+  Result<AdjacentSelection> Adjacent(std::int64_t k) const {
+    return AdjacentSelectionTests({sorted_, se_, parts_[static_cast<std::size_t>(k - 1)].begin},
+                                  options_.test);
+  }
+
+ private:
+  std::span<const double> sorted_;
+  std::vector<double> se_;
+  const std::vector<Partition>& parts_;
+  const SelectionOptions& options_;
+  std::vector<MonteCarloP> anova_;
+};
+
+struct KContext {
+  std::int64_t k = 0;
+  const Partition* part = nullptr;
+  std::vector<std::vector<double>> groups;
+  std::vector<std::string> labels;
+  std::string prefix, alpha_text;
+};
+
+// The classic tests of k. Returns the rejection when they are not computable, or when the
+// classic rule decides and rejects; fills anova / adjacent otherwise.
+std::optional<KRejection> ClassicTests(const KContext& c, const RebinOptions& options, bool decides,
+                                       AnovaTable& anova, PosthocTable& adjacent) {
+  KRejection rejection;
+  rejection.k = c.k;
+  auto a = OneWayAnova(c.groups, AnovaOptions{options.anova});
+  if (!a) {
+    rejection.cause = RejectionCause::kTestUndefined;
+    rejection.message = c.prefix + "ANOVA not computable: " + a.error().message();
+    return rejection;
+  }
+  rejection.anova_p = a->p;
+  if (decides && !(a->p < options.alpha)) {
+    rejection.cause = RejectionCause::kAnovaNotSignificant;
+    rejection.message = c.prefix + "ANOVA p=" + Num(a->p) + " >= " + c.alpha_text;
+    return rejection;
+  }
+  auto adj = Posthoc(c.groups, PosthocOptions{options.posthoc, PairSet::kAdjacent, options.alpha});
+  if (!adj) {
+    rejection.cause = RejectionCause::kTestUndefined;
+    rejection.message = c.prefix + "post-hoc not computable: " + adj.error().message();
+    return rejection;
+  }
+  anova = *a;
+  adjacent = std::move(*adj);
+  if (!decides) return std::nullopt;
+  std::string failing;
+  for (const PairwiseComparison& p : adjacent.pairs) {
+    if (p.significant) continue;
+    if (!failing.empty()) failing += "; ";
+    failing += c.labels[static_cast<std::size_t>(p.a)] + " vs " +
+               c.labels[static_cast<std::size_t>(p.b)] + " p_adj=" + Num(p.p_adj) +
+               " >= " + c.alpha_text;
+  }
+  if (failing.empty()) return std::nullopt;
+  rejection.cause = RejectionCause::kAdjacentPairNotSignificant;
+  rejection.message = c.prefix + failing;
+  return rejection;
+}
+
+// The selection-aware tests of k (the classic ones passed as computable). Returns the
+// rejection, or nullopt with `tests` filled when k qualifies.
+Result<std::optional<KRejection>> SelectionTests(const KContext& c, const RebinOptions& options,
+                                                 SelectionState& state, const AnovaTable& anova,
+                                                 const PosthocTable& adjacent,
+                                                 SelectionTestResult& tests) {
+  KRejection rejection;
+  rejection.k = c.k;
+  rejection.anova_p = anova.p;
+  auto a = state.Anova(c.k);
+  if (!a) return Unexpected(a.error());
+  rejection.anova_p_selection = a->p;
+  if (a->p > options.alpha) {
+    rejection.cause = RejectionCause::kSelectionAnovaNotSignificant;
+    rejection.message = c.prefix + "selection-aware ANOVA p=" + Num(a->p) + " > " + c.alpha_text +
+                        " (classic p=" + Num(anova.p) + ")";
+    return std::optional<KRejection>(std::move(rejection));
+  }
+  auto adj = state.Adjacent(c.k);
+  if (!adj) return Unexpected(adj.error());
+  std::string failing;
+  for (std::size_t i = 0; i < adj->pairs.size(); ++i) {
+    rejection.adjacent_p_selection.push_back(adj->pairs[i].p);
+    if (adj->pairs[i].p <= options.alpha) continue;
+    if (!failing.empty()) failing += "; ";
+    failing += c.labels[i] + " vs " + c.labels[i + 1] + " p_selection=" + Num(adj->pairs[i].p) +
+               " > " + c.alpha_text + " (classic p_adj=" + Num(adjacent.pairs[i].p_adj) + ")";
+  }
+  if (!failing.empty()) {
+    rejection.cause = RejectionCause::kSelectionAdjacentNotSignificant;
+    rejection.message = c.prefix + failing;
+    return std::optional<KRejection>(std::move(rejection));
+  }
+  tests.k = c.k;
+  tests.anova = *a;
+  tests.adjacent = std::move(adj->pairs);
+  tests.adjacent_null = std::move(adj->null);
+  return std::optional<KRejection>();
+}
+
+}  // namespace
+
+Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
+  if (Status s = CheckFaces(faces); !s.ok()) return Unexpected(std::move(s));
 
   RebinResult out;
   // Order by (mean, id): deterministic whatever the input order.
@@ -255,82 +441,81 @@ Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& o
     for (std::size_t i = 0; i < order.size(); ++i) sorted[i] = faces[order[i]].mean;
   }
 
+  out.decided_by = options.selection.decision;
+  std::vector<double> se;
+  if (out.decided_by == KDecision::kSelectionAware && distinct >= 2) {
+    se = NullSe(faces, order, options.selection.noise, out.selection_note);
+    if (se.empty()) out.decided_by = KDecision::kClassic;
+  }
+  const bool selection = out.decided_by == KDecision::kSelectionAware;
+  if (selection) {
+    out.draws = options.selection.test.draws;
+    out.seed = options.selection.test.seed;
+  }
+  SelectionState state(sorted, se, partitions, options.selection);
+
   const std::string alpha_text = "alpha=" + Num(options.alpha);
   for (std::int64_t k = options.k_max; k >= 2; --k) {
-    const std::string prefix = "k=" + std::to_string(k) + ": ";
-    KRejection rejection;
-    rejection.k = k;
+    KContext c;
+    c.k = k;
+    c.prefix = "k=" + std::to_string(k) + ": ";
+    c.alpha_text = alpha_text;
     if (static_cast<std::size_t>(k) > distinct) {
+      KRejection rejection;
+      rejection.k = k;
       rejection.cause = RejectionCause::kTooFewDistinctMeans;
-      rejection.message = prefix + "only " + std::to_string(distinct) + " distinct face mean" +
+      rejection.message = c.prefix + "only " + std::to_string(distinct) + " distinct face mean" +
                           (distinct == 1 ? "" : "s") + " among " + std::to_string(faces.size()) +
                           " face" + (faces.size() == 1 ? "" : "s");
       out.rejected.push_back(std::move(rejection));
       continue;
     }
-    const Partition& part = partitions[static_cast<std::size_t>(k - 1)];
-    std::vector<std::vector<double>> groups(static_cast<std::size_t>(k));
-    for (std::size_t c = 0; c < groups.size(); ++c) {
-      groups[c].assign(sorted.begin() + static_cast<std::ptrdiff_t>(part.begin[c]),
-                       sorted.begin() + static_cast<std::ptrdiff_t>(part.begin[c + 1]));
+    c.part = &partitions[static_cast<std::size_t>(k - 1)];
+    c.groups.resize(static_cast<std::size_t>(k));
+    for (std::size_t g = 0; g < c.groups.size(); ++g) {
+      c.groups[g].assign(sorted.begin() + static_cast<std::ptrdiff_t>(c.part->begin[g]),
+                         sorted.begin() + static_cast<std::ptrdiff_t>(c.part->begin[g + 1]));
     }
-    const std::vector<std::string> labels = options.LabelsFor(k);
+    c.labels = options.LabelsFor(k);
 
-    auto anova = OneWayAnova(groups, AnovaOptions{options.anova});
-    if (!anova) {
-      rejection.cause = RejectionCause::kTestUndefined;
-      rejection.message = prefix + "ANOVA not computable: " + anova.error().message();
-      out.rejected.push_back(std::move(rejection));
+    AnovaTable anova;
+    PosthocTable adjacent;
+    if (auto r = ClassicTests(c, options, !selection, anova, adjacent)) {
+      out.rejected.push_back(std::move(*r));
       continue;
     }
-    rejection.anova_p = anova->p;
-    if (!(anova->p < options.alpha)) {
-      rejection.cause = RejectionCause::kAnovaNotSignificant;
-      rejection.message = prefix + "ANOVA p=" + Num(anova->p) + " >= " + alpha_text;
-      out.rejected.push_back(std::move(rejection));
-      continue;
+    SelectionTestResult tests;
+    if (selection) {
+      auto r = SelectionTests(c, options, state, anova, adjacent, tests);
+      if (!r) return Unexpected(r.error());
+      if (*r) {
+        out.rejected.push_back(std::move(**r));
+        continue;
+      }
     }
-    auto adjacent =
-        Posthoc(groups, PosthocOptions{options.posthoc, PairSet::kAdjacent, options.alpha});
-    if (!adjacent) {
-      rejection.cause = RejectionCause::kTestUndefined;
-      rejection.message = prefix + "post-hoc not computable: " + adjacent.error().message();
-      out.rejected.push_back(std::move(rejection));
-      continue;
-    }
-    std::string failing;
-    for (const PairwiseComparison& c : adjacent->pairs) {
-      if (c.significant) continue;
-      if (!failing.empty()) failing += "; ";
-      failing += labels[static_cast<std::size_t>(c.a)] + " vs " +
-                 labels[static_cast<std::size_t>(c.b)] + " p_adj=" + Num(c.p_adj) +
-                 " >= " + alpha_text;
-    }
-    if (!failing.empty()) {
-      rejection.cause = RejectionCause::kAdjacentPairNotSignificant;
-      rejection.message = prefix + failing;
-      out.rejected.push_back(std::move(rejection));
-      continue;
-    }
-
     // k qualifies: the full table and the bins.
-    auto all = Posthoc(groups, PosthocOptions{options.posthoc, PairSet::kAll, options.alpha});
+    auto all = Posthoc(c.groups, PosthocOptions{options.posthoc, PairSet::kAll, options.alpha});
     if (!all) return Unexpected(all.error());  // cannot fail where the adjacent pairs did not
     out.k = k;
-    out.anova = *anova;
-    for (const PairwiseComparison& c : all->pairs) {
-      out.pairs.push_back(
-          {labels[static_cast<std::size_t>(c.a)], labels[static_cast<std::size_t>(c.b)], c});
+    out.anova = anova;
+    for (const PairwiseComparison& p : all->pairs) {
+      BinPair pair{c.labels[static_cast<std::size_t>(p.a)], c.labels[static_cast<std::size_t>(p.b)],
+                   p, std::nullopt};
+      if (selection && p.b == p.a + 1) {
+        pair.p_selection = tests.adjacent[static_cast<std::size_t>(p.a)].p;
+      }
+      out.pairs.push_back(std::move(pair));
     }
     out.posthoc = std::move(*all);
-    for (std::size_t c = 0; c < groups.size(); ++c) {
+    if (selection) out.selection = std::move(tests);
+    for (std::size_t g = 0; g < c.groups.size(); ++g) {
       Bin bin;
-      bin.index = static_cast<std::int64_t>(c);
-      bin.label = labels[c];
-      bin.lower = part.lower[c];
-      bin.upper = part.upper[c];
-      bin.mean = part.mean[c];
-      for (std::size_t i = part.begin[c]; i < part.begin[c + 1]; ++i) {
+      bin.index = static_cast<std::int64_t>(g);
+      bin.label = c.labels[g];
+      bin.lower = c.part->lower[g];
+      bin.upper = c.part->upper[g];
+      bin.mean = c.part->mean[g];
+      for (std::size_t i = c.part->begin[g]; i < c.part->begin[g + 1]; ++i) {
         bin.face_ids.push_back(faces[order[i]].id);
       }
       out.bins.push_back(std::move(bin));

@@ -8,20 +8,28 @@
 //                      Ckmeans.1d.dp >= 4.0, Song & Zhong 2020): O(k_max * d log d) time,
 //                      O(k_max * d) memory for d distinct values.
 //   Rebin              for k = k_max down to 2: partition, one-way ANOVA over the face means
-//                      grouped by bin, post-hoc tests of adjacent bins; the largest k whose
-//                      ANOVA p < alpha and whose adjacent pairs all have p_adj < alpha wins.
+//                      grouped by bin, post-hoc tests of adjacent bins, and their
+//                      selection-aware Monte Carlo versions (smiled/selection_test.h); the
+//                      largest k whose ANOVA and adjacent pairs are all significant wins.
+//                      Which p-values decide is RebinOptions::selection.decision: the
+//                      selection-aware ones by default (issue 19: the classic ones, computed
+//                      on bins cut from the same means, cannot say no), the classic ones for
+//                      the report's exact behaviour. Both are reported.
 //
 // Pure functions; no I/O. Thread-safety: reentrant.
 #ifndef SMILED_BINNING_H_
 #define SMILED_BINNING_H_
 
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "smiled/selection_test.h"
 #include "smiled/stats.h"
 #include "smiled/status.h"
 
@@ -72,6 +80,41 @@ Result<Partition> OptimalPartition(std::span<const double> sorted_values, std::i
 struct FaceMean {
   std::string id;
   double mean = 0.0;  // the face's mean quality score
+  // The responses behind the mean and their sample sd (ddof 1), for the selection-aware
+  // test's noise model (SelectionOptions::noise). n = 0: unknown; sd NaN: unknown (always
+  // so for n = 1: one response has no sd, and the face's se comes from the pooled sd of the
+  // other faces). A caller that gives no n for some face gets the classic decision, said
+  // in RebinResult::selection_note.
+  std::int64_t n = 0;
+  double sd = std::numeric_limits<double>::quiet_NaN();
+};
+
+// Which p-values choose k.
+enum class KDecision {
+  kSelectionAware,  // the Monte Carlo p-values of smiled/selection_test.h (default)
+  kClassic,         // ANOVA p < alpha and Tukey-Kramer p_adj < alpha: the report's rule
+};
+std::string_view KDecisionName(KDecision d);  // "selection-aware", "classic"
+
+// How the selection-aware null gets each face's standard error se_i.
+enum class NoiseModel {
+  // se_i = s_pooled / sqrt(n_i), s_pooled^2 = sum (n_j - 1) sd_j^2 / sum (n_j - 1) over the
+  // faces with n_j >= 2 (default). Under H0 the faces share one response distribution, so
+  // its sd is estimated from every response (hundreds of degrees of freedom), where a face's
+  // own sd from ~10 ratings is off by ~24 % and is 0 for a unanimous face; the statistics
+  // divide by se^2, so such errors would make the test reject too often.
+  kPooledSd,
+  // se_i = sd_i / sqrt(n_i), the face's own; s_pooled / sqrt(n_i) when n_i < 2 or sd_i = 0.
+  kOwnSd,
+};
+std::string_view NoiseModelName(NoiseModel m);  // "pooled-sd", "own-sd"
+
+struct SelectionOptions {
+  KDecision decision = KDecision::kSelectionAware;
+  NoiseModel noise = NoiseModel::kPooledSd;
+  // B and the seed of the simulation. The decision is "p <= alpha" (exact size alpha when
+  // alpha (B + 1) is an integer), so (B + 1) * alpha must be >= 1.
+  SelectionTestOptions test;
 };
 
 struct RebinOptions {
@@ -90,6 +133,8 @@ struct RebinOptions {
       {3, {"None", "Medium", "High"}},
       {4, {"None", "Low", "Medium", "High"}},
   };
+  // The selection-aware test (issue 19) and which p-values decide.
+  SelectionOptions selection;
 
   Status Validate() const;
   // The labels used for k bins (configured or generated).
@@ -107,11 +152,13 @@ struct Bin {
 
 // Why a k was not chosen.
 enum class RejectionCause {
-  kTooFewDistinctMeans,         // fewer distinct face means than k
-  kTestUndefined,               // ANOVA / post-hoc not computable (e.g. zero within variance,
-                                // no within-bin degrees of freedom)
-  kAnovaNotSignificant,         // ANOVA p >= alpha
-  kAdjacentPairNotSignificant,  // some adjacent bins' p_adj >= alpha
+  kTooFewDistinctMeans,              // fewer distinct face means than k
+  kTestUndefined,                    // ANOVA / post-hoc not computable (e.g. zero within variance,
+                                     // no within-bin degrees of freedom)
+  kAnovaNotSignificant,              // ANOVA p >= alpha
+  kAdjacentPairNotSignificant,       // some adjacent bins' p_adj >= alpha
+  kSelectionAnovaNotSignificant,     // selection-aware ANOVA p > alpha
+  kSelectionAdjacentNotSignificant,  // some adjacent pair's selection-aware p > alpha
 };
 
 struct KRejection {
@@ -120,12 +167,18 @@ struct KRejection {
   // e.g. "k=4: Low vs Medium p_adj=0.02 >= alpha=0.001" (every failing pair is listed).
   std::string message;
   std::optional<double> anova_p;  // when the ANOVA was computed
+  // The selection-aware p-values, when computed (ANOVA; adjacent pairs in order).
+  std::optional<double> anova_p_selection;
+  std::vector<double> adjacent_p_selection;
 };
 
 // A post-hoc pair with the bins' labels.
 struct BinPair {
   std::string a, b;  // labels, a below b
   PairwiseComparison comparison;
+  // Adjacent pairs, under the selection-aware decision: the pair's Monte Carlo p-value
+  // (smiled/selection_test.h, "adjacent"). nullopt for other pairs and the classic decision.
+  std::optional<double> p_selection;
 };
 
 struct RebinResult {
@@ -138,13 +191,25 @@ struct RebinResult {
   std::optional<PosthocTable> posthoc;  // every pair of the chosen k
   std::vector<BinPair> pairs;           // posthoc->pairs with labels
   std::vector<KRejection> rejected;     // every k in (k, k_max], from k_max down
+  // Which p-values decided k: options.selection.decision, or kClassic when the faces carry
+  // no noise information (selection_note says why).
+  KDecision decided_by = KDecision::kSelectionAware;
+  std::string selection_note;
+  // The selection-aware tests of the chosen k (selection-aware decision, k > 0).
+  std::optional<SelectionTestResult> selection;
+  std::int64_t draws = 0;  // B used (0: no selection-aware test ran)
+  std::uint64_t seed = 0;  // seed used
 };
 
 // Chooses the bins for `faces` (the used faces: DESIGN §3) as described at the top of this
 // file. The ANOVA and post-hoc tests run over the face means grouped by bin. Faces are
 // ordered by (mean, id), so equal means are broken by id and the result is deterministic.
 // No qualifying k is not an error (k = 0 with a reason; also for 0, 1 or 2 faces).
-// Errors (InvalidArgument): invalid options, an empty or duplicate id, a non-finite mean.
+// Selection-aware decision: se_i as SelectionOptions::noise says; one set of one-mean null
+// draws serves the ANOVA of every k, and the adjacent tests of k run only when k's ANOVA
+// passed (a k rejected by its ANOVA reports no adjacent p_selection).
+// Errors (InvalidArgument): invalid options, an empty or duplicate id, a non-finite mean,
+// n < 0, sd negative or infinite.
 Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& options = {});
 
 }  // namespace smiled

@@ -1,0 +1,449 @@
+// Selection-aware Monte Carlo tests of the rebinning (issue 19); see smiled/selection_test.h.
+#include "smiled/selection_test.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numeric>
+#include <string>
+#include <utility>
+
+#include "smiled/binning.h"
+#include "smiled/random.h"
+
+namespace smiled {
+namespace {
+
+constexpr std::uint64_t kAnovaStream = 1;
+constexpr std::uint64_t kAdjacentStreamBase = 100;
+
+// Standard normal deviates by Marsaglia's polar method (1964), from Uniform01 only (no
+// std:: distribution, whose algorithm is implementation-defined): the same seed gives the
+// same deviates everywhere std::log and std::sqrt are correctly rounded (glibc).
+class NormalSource {
+ public:
+  explicit NormalSource(Rng rng) : rng_(rng) {}
+  double Next() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    double u, v, s;
+    do {
+      u = 2.0 * Uniform01(rng_) - 1.0;
+      v = 2.0 * Uniform01(rng_) - 1.0;
+      s = u * u + v * v;
+    } while (s >= 1.0 || s == 0.0);
+    const double f = std::sqrt(-2.0 * std::log(s) / s);
+    spare_ = v * f;
+    has_spare_ = true;
+    return u * f;
+  }
+
+ private:
+  Rng rng_;
+  bool has_spare_ = false;
+  double spare_ = 0.0;
+};
+
+// The optimal k-partition of one sorted sample, without allocation after the first use
+// (one workspace serves all B draws). Same recurrence and tie rule (smallest start) as
+// OptimalPartitions, but over the raw values (simulated values have no ties) and with the
+// last row reduced to its one needed cell: O((k-2) n log n + n) per sample.
+class PartitionWorkspace {
+ public:
+  // x ascending, n >= k >= 1. Afterwards Within(q), q = 1..k, is the minimum within SS of a
+  // q-partition of x, and (if bounds) Begin() the k-partition's cluster starts.
+  void Run(std::span<const double> x, std::size_t k, bool bounds) {
+    n_ = x.size();
+    k_ = k;
+    const double shift = x[n_ / 2];
+    s1_.resize(n_ + 1);
+    s2_.resize(n_ + 1);
+    s1_[0] = s2_[0] = 0.0;
+    for (std::size_t i = 0; i < n_; ++i) {
+      const double d = x[i] - shift;
+      s1_[i + 1] = s1_[i] + d;
+      s2_[i + 1] = s2_[i] + d * d;
+    }
+    if (inv_.size() < n_ + 1) {
+      inv_.resize(n_ + 1);
+      inv_[0] = 0.0;
+      for (std::size_t m = 1; m <= n_; ++m) inv_[m] = 1.0 / static_cast<double>(m);
+    }
+    const std::size_t full_rows = k >= 2 ? k - 1 : 1;  // rows 0..k-2 in full
+    dp_.resize(full_rows * n_);
+    arg_.resize(full_rows * n_);
+    within_.assign(k, 0.0);
+    for (std::size_t i = 0; i < n_; ++i) dp_[i] = Cost(0, i);
+    for (std::size_t q = 1; q + 1 < k; ++q) Fill(q, q, n_ - 1, q, n_ - 1);
+    for (std::size_t q = 0; q + 1 < k; ++q) within_[q] = dp_[q * n_ + n_ - 1];
+    if (k == 1) {
+      within_[0] = dp_[n_ - 1];
+    } else {  // the last row's one cell: D[k-1][n-1]
+      const std::size_t q = k - 1;
+      double best = std::numeric_limits<double>::infinity();
+      std::size_t best_j = q;
+      for (std::size_t j = q; j < n_; ++j) {
+        const double c = dp_[(q - 1) * n_ + j - 1] + Cost(j, n_ - 1);
+        if (c < best) {
+          best = c;
+          best_j = j;
+        }
+      }
+      within_[q] = best;
+      last_arg_ = best_j;
+    }
+    if (bounds) Backtrack();
+  }
+  double Within(std::size_t q) const { return within_[q - 1]; }
+  std::span<const std::size_t> Begin() const { return begin_; }
+
+ private:
+  double Cost(std::size_t j, std::size_t i) const {
+    const double s = s1_[i + 1] - s1_[j];
+    return std::max(0.0, (s2_[i + 1] - s2_[j]) - s * s * inv_[i + 1 - j]);
+  }
+  // Row q for i in [ilo, ihi], the optimal last start in [jlo, jhi] (monotone in i):
+  // Ckmeans.1d.dp's fill_row_q_log_linear, as binning.cpp's FillRow.
+  void Fill(std::size_t q, std::size_t ilo, std::size_t ihi, std::size_t jlo, std::size_t jhi) {
+    while (ilo <= ihi) {
+      const std::size_t mid = ilo + (ihi - ilo) / 2;
+      double best = std::numeric_limits<double>::infinity();
+      std::size_t best_j = std::max(jlo, q);
+      const std::size_t j_end = std::min(jhi, mid);
+      const double* prev = &dp_[(q - 1) * n_];
+      for (std::size_t j = std::max(jlo, q); j <= j_end; ++j) {
+        const double c = prev[j - 1] + Cost(j, mid);
+        if (c < best) {
+          best = c;
+          best_j = j;
+        }
+      }
+      dp_[q * n_ + mid] = best;
+      arg_[q * n_ + mid] = static_cast<std::uint32_t>(best_j);
+      if (mid > ilo) Fill(q, ilo, mid - 1, jlo, best_j);
+      ilo = mid + 1;  // the right half iteratively
+      jlo = best_j;
+    }
+  }
+  void Backtrack() {
+    begin_.assign(k_ + 1, 0);
+    begin_[k_] = n_;
+    if (k_ == 1) return;
+    std::size_t j = last_arg_;
+    for (std::size_t q = k_ - 1; q >= 1; --q) {
+      begin_[q] = j;
+      if (q == 1) break;
+      j = arg_[(q - 1) * n_ + j - 1];
+    }
+  }
+
+  std::size_t n_ = 0, k_ = 0, last_arg_ = 0;
+  std::vector<double> s1_, s2_, inv_, dp_, within_;
+  std::vector<std::uint32_t> arg_;
+  std::vector<std::size_t> begin_;
+};
+
+Status CheckSe(std::span<const double> se) {
+  for (std::size_t i = 0; i < se.size(); ++i) {
+    if (!(std::isfinite(se[i]) && se[i] > 0.0)) {
+      return Status::InvalidArgument("must be finite and > 0", "se[" + std::to_string(i) + "]");
+    }
+  }
+  return Status::Ok();
+}
+
+double MeanSquare(std::span<const double> se) {
+  double s = 0.0;
+  for (double v : se) s += v * v;
+  return s / static_cast<double>(se.size());
+}
+
+// F_se and the adjacent z^2 of sorted x with variances var (same order) cut at begin.
+// total_ss and within_ss: the sample's total and within sums of squares.
+BinSeparation Separation(std::span<const double> x, std::span<const double> var,
+                         std::span<const std::size_t> begin, double total_ss, double within_ss,
+                         double mean_var) {
+  const std::size_t k = begin.size() - 1;
+  BinSeparation out;
+  out.f_se = (std::max(0.0, total_ss - within_ss) / static_cast<double>(k - 1)) / mean_var;
+  out.adjacent.resize(k - 1);
+  double prev_mean = 0.0, prev_v = 0.0;
+  out.min_adjacent = std::numeric_limits<double>::infinity();
+  for (std::size_t c = 0; c < k; ++c) {
+    double s = 0.0, v = 0.0;
+    for (std::size_t i = begin[c]; i < begin[c + 1]; ++i) {
+      s += x[i];
+      v += var[i];
+    }
+    const double m = static_cast<double>(begin[c + 1] - begin[c]);
+    const double mean = s / m;
+    const double vm = v / (m * m);
+    if (c > 0) {
+      const double d = mean - prev_mean;
+      out.adjacent[c - 1] = d * d / (vm + prev_v);
+      out.min_adjacent = std::min(out.min_adjacent, out.adjacent[c - 1]);
+    }
+    prev_mean = mean;
+    prev_v = vm;
+  }
+  return out;
+}
+
+// Sum of squares about the mean, two-pass.
+double TotalSs(std::span<const double> x) {
+  const double mean = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(x.size());
+  double ss = 0.0;
+  for (double v : x) ss += (v - mean) * (v - mean);
+  return ss;
+}
+
+// Evaluates one simulated sample: sorts (value, variance) pairs, partitions, measures.
+class SampleEvaluator {
+ public:
+  SampleEvaluator(std::span<const double> se, std::size_t k) : k_(k), mean_var_(MeanSquare(se)) {
+    var_.resize(se.size());
+    for (std::size_t i = 0; i < se.size(); ++i) var_[i] = se[i] * se[i];
+    order_.resize(se.size());
+    x_.resize(se.size());
+    v_.resize(se.size());
+  }
+  // F_se of the optimal q-partition for every q in [2, k] (anova side; variances unused).
+  void FAll(std::span<const double> sample, std::vector<double>& f) {
+    x_.assign(sample.begin(), sample.end());
+    std::sort(x_.begin(), x_.end());
+    ws_.Run(x_, k_, false);
+    const double total = ws_.Within(1);
+    f.resize(k_ - 1);
+    for (std::size_t q = 2; q <= k_; ++q) {
+      f[q - 2] = (std::max(0.0, total - ws_.Within(q)) / static_cast<double>(q - 1)) / mean_var_;
+    }
+  }
+  // The separation of the optimal k-partition.
+  BinSeparation Full(std::span<const double> sample) {
+    std::iota(order_.begin(), order_.end(), std::size_t{0});
+    std::sort(order_.begin(), order_.end(), [&](std::size_t a, std::size_t b) {
+      return sample[a] < sample[b] || (sample[a] == sample[b] && a < b);
+    });
+    for (std::size_t i = 0; i < order_.size(); ++i) {
+      x_[i] = sample[order_[i]];
+      v_[i] = var_[order_[i]];
+    }
+    ws_.Run(x_, k_, true);
+    return Separation(x_, v_, ws_.Begin(), ws_.Within(1), ws_.Within(k_), mean_var_);
+  }
+
+ private:
+  std::size_t k_;
+  double mean_var_;
+  std::vector<double> var_, x_, v_;
+  std::vector<std::size_t> order_;
+  PartitionWorkspace ws_;
+};
+
+Status CheckSample(std::span<const double> sample, std::size_t n, std::size_t k,
+                   std::size_t index) {
+  const std::string field = "samples[" + std::to_string(index) + "]";
+  if (sample.size() != n) {
+    return Status::InvalidArgument(
+        "has " + std::to_string(sample.size()) + " values, expected " + std::to_string(n), field);
+  }
+  if (n < k) return Status::InvalidArgument("fewer values than k", field);
+  for (double v : sample) {
+    if (!std::isfinite(v)) return Status::InvalidArgument("must be finite", field);
+  }
+  return Status::Ok();
+}
+
+MonteCarloP Rank(double observed, std::span<const double> simulated) {
+  MonteCarloP p;
+  p.observed = observed;
+  p.draws = static_cast<std::int64_t>(simulated.size());
+  for (double s : simulated) p.exceed += s >= observed ? 1 : 0;
+  p.p = static_cast<double>(1 + p.exceed) / static_cast<double>(1 + p.draws);
+  return p;
+}
+
+Status CheckObserved(const ObservedBins& o) {
+  if (o.se.size() != o.sorted_means.size()) {
+    return Status::InvalidArgument("se and means differ in size", "se");
+  }
+  if (Status s = CheckSe(o.se); !s.ok()) return s;
+  const std::size_t n = o.sorted_means.size();
+  if (o.begin.size() < 3 || o.begin.front() != 0 || o.begin.back() != n) {
+    return Status::InvalidArgument("needs k + 1 >= 3 entries from 0 to n", "begin");
+  }
+  for (std::size_t c = 0; c + 1 < o.begin.size(); ++c) {
+    if (o.begin[c] >= o.begin[c + 1]) {
+      return Status::InvalidArgument("must be strictly increasing", "begin");
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!std::isfinite(o.sorted_means[i]) || (i > 0 && o.sorted_means[i] < o.sorted_means[i - 1])) {
+      return Status::InvalidArgument("must be finite and ascending",
+                                     "sorted_means[" + std::to_string(i) + "]");
+    }
+  }
+  return Status::Ok();
+}
+
+// The observed statistics, from the same formulas as the simulated ones.
+BinSeparation ObservedSeparation(const ObservedBins& o) {
+  std::vector<double> var(o.se.size());
+  for (std::size_t i = 0; i < var.size(); ++i) var[i] = o.se[i] * o.se[i];
+  double within = 0.0;
+  for (std::size_t c = 0; c + 1 < o.begin.size(); ++c) {
+    within += TotalSs(o.sorted_means.subspan(o.begin[c], o.begin[c + 1] - o.begin[c]));
+  }
+  return Separation(o.sorted_means, var, o.begin, TotalSs(o.sorted_means), within,
+                    MeanSquare(o.se));
+}
+
+// Fills `result` from the observed separation and the two simulated statistic vectors.
+void Conclude(const BinSeparation& obs, SelectionTestResult& result) {
+  result.anova = Rank(obs.f_se, result.anova_null);
+  result.adjacent.clear();
+  for (double z2 : obs.adjacent) result.adjacent.push_back(Rank(z2, result.adjacent_null));
+}
+
+// F_se of the optimal q-partition, q = 2..k_max, of B samples of the one-mean null
+// (se_i z_i: F_se is shift-invariant, so the common mean is 0). Element q-2, draw b.
+std::vector<std::vector<double>> AnovaNull(std::span<const double> se, std::size_t k_max,
+                                           const SelectionTestOptions& options) {
+  const auto draws = static_cast<std::size_t>(options.draws);
+  std::vector<std::vector<double>> out(k_max - 1, std::vector<double>(draws));
+  NormalSource normal(MakeRng(options.seed, kAnovaStream));
+  SampleEvaluator eval(se, k_max);
+  std::vector<double> sample(se.size()), f;
+  for (std::size_t b = 0; b < draws; ++b) {
+    for (std::size_t i = 0; i < se.size(); ++i) sample[i] = se[i] * normal.Next();
+    eval.FAll(sample, f);
+    for (std::size_t q = 0; q + 1 < k_max; ++q) out[q][b] = f[q];
+  }
+  return out;
+}
+
+}  // namespace
+
+Status SelectionTestOptions::Validate() const {
+  if (draws < 1 || draws > 100000) {
+    return Status::InvalidArgument("must be in [1, 100000], got " + std::to_string(draws), "draws");
+  }
+  return Status::Ok();
+}
+
+Result<BinSeparation> SeparationOf(std::span<const double> sorted_means, std::span<const double> se,
+                                   std::span<const std::size_t> begin) {
+  const ObservedBins o{sorted_means, se, begin};
+  if (Status s = CheckObserved(o); !s.ok()) return Unexpected(std::move(s));
+  return ObservedSeparation(o);
+}
+
+Result<NullStatistics> NullStatisticsOf(std::span<const std::vector<double>> samples,
+                                        std::span<const double> se, std::int64_t k) {
+  if (k < 2) return Unexpected(Status::InvalidArgument("must be >= 2", "k"));
+  if (Status s = CheckSe(se); !s.ok()) return Unexpected(std::move(s));
+  const auto uk = static_cast<std::size_t>(k);
+  for (std::size_t b = 0; b < samples.size(); ++b) {
+    if (Status s = CheckSample(samples[b], se.size(), uk, b); !s.ok()) {
+      return Unexpected(std::move(s));
+    }
+  }
+  NullStatistics out;
+  SampleEvaluator eval(se, uk);
+  for (const std::vector<double>& sample : samples) {
+    const BinSeparation sep = eval.Full(sample);
+    out.f_se.push_back(sep.f_se);
+    out.min_adjacent.push_back(sep.min_adjacent);
+  }
+  return out;
+}
+
+Result<std::vector<double>> NullCentres(std::span<const double> sorted_means, std::int64_t levels) {
+  auto part = OptimalPartition(sorted_means, levels);
+  if (!part) return Unexpected(part.error());
+  std::vector<double> centres(sorted_means.size());
+  for (std::size_t c = 0; c + 1 < part->begin.size(); ++c) {
+    for (std::size_t i = part->begin[c]; i < part->begin[c + 1]; ++i) centres[i] = part->mean[c];
+  }
+  return centres;
+}
+
+Result<SelectionTestResult> SelectionTestWithSamples(
+    const ObservedBins& observed, std::span<const std::vector<double>> anova_samples,
+    std::span<const std::vector<double>> adjacent_samples) {
+  if (Status s = CheckObserved(observed); !s.ok()) return Unexpected(std::move(s));
+  if (anova_samples.empty() || adjacent_samples.empty()) {
+    return Unexpected(Status::InvalidArgument("no null samples", "samples"));
+  }
+  const auto k = static_cast<std::int64_t>(observed.begin.size() - 1);
+  auto anova = NullStatisticsOf(anova_samples, observed.se, k);
+  if (!anova) return Unexpected(anova.error());
+  auto adjacent = NullStatisticsOf(adjacent_samples, observed.se, k);
+  if (!adjacent) return Unexpected(adjacent.error());
+  SelectionTestResult out;
+  out.k = k;
+  out.anova_null = std::move(anova->f_se);
+  out.adjacent_null = std::move(adjacent->min_adjacent);
+  Conclude(ObservedSeparation(observed), out);
+  return out;
+}
+
+Result<SelectionTestResult> SelectionTest(const ObservedBins& observed,
+                                          const SelectionTestOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
+  if (Status s = CheckObserved(observed); !s.ok()) return Unexpected(std::move(s));
+  const std::size_t k = observed.begin.size() - 1;
+  SelectionTestResult out;
+  out.k = static_cast<std::int64_t>(k);
+  // ANOVA: the same draws as AnovaSelectionTests.
+  out.anova_null = AnovaNull(observed.se, k, options)[k - 2];
+  auto adjacent = AdjacentSelectionTests(observed, options);
+  if (!adjacent) return Unexpected(adjacent.error());
+  out.adjacent_null = std::move(adjacent->null);
+  Conclude(ObservedSeparation(observed), out);
+  return out;
+}
+
+Result<AdjacentSelection> AdjacentSelectionTests(const ObservedBins& observed,
+                                                 const SelectionTestOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
+  if (Status s = CheckObserved(observed); !s.ok()) return Unexpected(std::move(s));
+  const std::size_t n = observed.sorted_means.size();
+  const std::size_t k = observed.begin.size() - 1;
+  auto centres = NullCentres(observed.sorted_means, static_cast<std::int64_t>(k - 1));
+  if (!centres) return Unexpected(centres.error());
+  NormalSource normal(MakeRng(options.seed, kAdjacentStreamBase + k));
+  SampleEvaluator eval(observed.se, k);
+  std::vector<double> sample(n);
+  AdjacentSelection out;
+  out.null.reserve(static_cast<std::size_t>(options.draws));
+  for (std::int64_t b = 0; b < options.draws; ++b) {
+    for (std::size_t i = 0; i < n; ++i) sample[i] = (*centres)[i] + observed.se[i] * normal.Next();
+    out.null.push_back(eval.Full(sample).min_adjacent);
+  }
+  for (double z2 : ObservedSeparation(observed).adjacent) out.pairs.push_back(Rank(z2, out.null));
+  return out;
+}
+
+Result<std::vector<MonteCarloP>> AnovaSelectionTests(std::span<const double> se,
+                                                     std::span<const double> observed_f_se,
+                                                     std::int64_t k_max,
+                                                     const SelectionTestOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(std::move(s));
+  if (k_max < 2) return Unexpected(Status::InvalidArgument("must be >= 2", "k_max"));
+  const auto uk = static_cast<std::size_t>(k_max);
+  if (observed_f_se.size() != uk - 1) {
+    return Unexpected(Status::InvalidArgument("needs k_max - 1 values", "observed_f_se"));
+  }
+  if (se.size() < uk) return Unexpected(Status::InvalidArgument("fewer faces than k_max", "se"));
+  if (Status s = CheckSe(se); !s.ok()) return Unexpected(std::move(s));
+  const std::vector<std::vector<double>> null = AnovaNull(se, uk, options);
+  std::vector<MonteCarloP> out;
+  for (std::size_t q = 2; q <= uk; ++q) out.push_back(Rank(observed_f_se[q - 2], null[q - 2]));
+  return out;
+}
+
+}  // namespace smiled

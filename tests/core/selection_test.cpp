@@ -1,0 +1,286 @@
+// Tests of smiled/selection_test.h and the selection-aware choice of k in Rebin (issue 19):
+// the NumPy oracle on pre-drawn null samples, determinism of the seeded path, and the
+// simulation proof (noise surveys, two-cluster surveys).
+#include "smiled/selection_test.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "smiled/binning.h"
+#include "smiled/random.h"
+
+namespace smiled {
+namespace {
+
+nlohmann::json Golden() {
+  std::ifstream in(std::string(SMILED_TEST_DATA_DIR) + "/selection_golden.json");
+  REQUIRE(in.good());
+  return nlohmann::json::parse(in);
+}
+
+bool Close(double a, double b, double rel = 1e-9) {
+  return std::abs(a - b) <= rel * std::max(std::abs(a), std::abs(b));
+}
+
+// A standard normal for the test's own surveys (Box–Muller; independent of the library's).
+double Normal(Rng& rng) {
+  const double u = 1.0 - Uniform01(rng);
+  const double v = Uniform01(rng);
+  return std::sqrt(-2.0 * std::log(u)) * std::cos(6.283185307179586 * v);
+}
+
+// A survey: face f has true mean truth[f] and 8..12 ratings round(truth + sd z) on 1..7.
+std::vector<FaceMean> Survey(const std::vector<double>& truth, double sd, Rng& rng) {
+  std::vector<FaceMean> faces;
+  for (std::size_t f = 0; f < truth.size(); ++f) {
+    const auto n = static_cast<std::int64_t>(8 + UniformIndex(rng, 5));
+    std::vector<double> r;
+    for (std::int64_t i = 0; i < n; ++i) {
+      r.push_back(std::clamp(std::round(truth[f] + sd * Normal(rng)), 1.0, 7.0));
+    }
+    double mean = 0.0;
+    for (double x : r) mean += x;
+    mean /= static_cast<double>(n);
+    double m2 = 0.0;
+    for (double x : r) m2 += (x - mean) * (x - mean);
+    std::string id = "f";
+    id += std::to_string(f);
+    faces.push_back({id, mean, n, std::sqrt(m2 / static_cast<double>(n - 1))});
+  }
+  return faces;
+}
+
+TEST_CASE("selection: matches the NumPy oracle on its pre-drawn null samples", "[selection]") {
+  const auto golden = Golden();
+  for (const auto& c : golden.at("cases")) {
+    INFO("case " << c.at("name").get<std::string>());
+    const auto means = c.at("sorted_means").get<std::vector<double>>();
+    const auto se = c.at("se").get<std::vector<double>>();
+    const auto begin = c.at("begin").get<std::vector<std::size_t>>();
+    const auto k = c.at("k").get<std::int64_t>();
+    // The observed partition is the library's optimal partition too.
+    auto part = OptimalPartition(means, k);
+    REQUIRE(part);
+    CHECK(part->begin == begin);
+    auto centres = NullCentres(means, k - 1);
+    REQUIRE(centres);
+    const auto want_centres = c.at("null_centres").get<std::vector<double>>();
+    for (std::size_t i = 0; i < means.size(); ++i) CHECK(Close((*centres)[i], want_centres[i]));
+
+    const auto anova_samples = c.at("anova_samples").get<std::vector<std::vector<double>>>();
+    const auto adjacent_samples = c.at("adjacent_samples").get<std::vector<std::vector<double>>>();
+    auto r = SelectionTestWithSamples({means, se, begin}, anova_samples, adjacent_samples);
+    REQUIRE(r);
+    CHECK(r->k == k);
+    CHECK(Close(r->anova.observed, c.at("f_se").get<double>()));
+    const auto anova_null = c.at("anova_null").get<std::vector<double>>();
+    const auto adjacent_null = c.at("adjacent_null").get<std::vector<double>>();
+    REQUIRE(r->anova_null.size() == anova_null.size());
+    REQUIRE(r->adjacent_null.size() == adjacent_null.size());
+    for (std::size_t b = 0; b < anova_null.size(); ++b) {
+      INFO("draw " << b);
+      CHECK(Close(r->anova_null[b], anova_null[b]));
+      CHECK(Close(r->adjacent_null[b], adjacent_null[b]));
+    }
+    CHECK(r->anova.exceed == c.at("anova_exceed").get<std::int64_t>());
+    CHECK(r->anova.p == c.at("anova_p").get<double>());
+    const auto& pairs = c.at("adjacent");
+    REQUIRE(r->adjacent.size() == pairs.size());
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      CHECK(Close(r->adjacent[i].observed, pairs[i].at("z2").get<double>()));
+      CHECK(r->adjacent[i].exceed == pairs[i].at("exceed").get<std::int64_t>());
+      CHECK(r->adjacent[i].p == pairs[i].at("p").get<double>());
+    }
+  }
+}
+
+TEST_CASE("selection: the seeded path is deterministic and seed-dependent", "[selection]") {
+  Rng rng = MakeRng(5);
+  std::vector<double> truth(40, 3.0);
+  for (std::size_t i = 20; i < truth.size(); ++i) truth[i] = 4.2;
+  auto faces = Survey(truth, 1.5, rng);
+  std::vector<double> means, se;
+  for (const auto& f : faces) means.push_back(f.mean);
+  std::sort(means.begin(), means.end());
+  for (std::size_t i = 0; i < means.size(); ++i)
+    se.push_back(0.45 + 0.001 * static_cast<double>(i));
+  auto part = OptimalPartition(means, 3);
+  REQUIRE(part);
+  const ObservedBins obs{means, se, part->begin};
+  SelectionTestOptions o;
+  o.draws = 199;
+  auto a = SelectionTest(obs, o);
+  auto b = SelectionTest(obs, o);
+  REQUIRE(a);
+  REQUIRE(b);
+  CHECK(a->anova_null == b->anova_null);
+  CHECK(a->adjacent_null == b->adjacent_null);
+  CHECK(a->anova.p == b->anova.p);
+  REQUIRE(a->adjacent.size() == 2);
+  CHECK(a->adjacent[1].p == b->adjacent[1].p);
+  // The p-values are what the simulated statistics say.
+  std::int64_t exceed = 0;
+  for (double f : a->anova_null) exceed += f >= a->anova.observed ? 1 : 0;
+  CHECK(a->anova.exceed == exceed);
+  CHECK(a->anova.p == static_cast<double>(1 + exceed) / 200.0);
+  // The ANOVA side equals AnovaSelectionTests' (the same draws), and the adjacent side
+  // AdjacentSelectionTests'.
+  auto sep2 = OptimalPartition(means, 2);
+  auto f2 = SeparationOf(means, se, sep2->begin);
+  auto f3 = SeparationOf(means, se, part->begin);
+  auto all = AnovaSelectionTests(se, std::vector<double>{f2->f_se, f3->f_se}, 3, o);
+  REQUIRE(all);
+  CHECK(all->at(1).exceed == a->anova.exceed);
+  auto adj = AdjacentSelectionTests(obs, o);
+  REQUIRE(adj);
+  CHECK(adj->null == a->adjacent_null);
+  // Another seed draws other samples.
+  o.seed = 20;
+  auto c = SelectionTest(obs, o);
+  REQUIRE(c);
+  CHECK(c->anova_null != a->anova_null);
+  CHECK(c->adjacent_null != a->adjacent_null);
+}
+
+TEST_CASE("selection: errors name the field", "[selection]") {
+  const std::vector<double> means = {1.0, 2.0, 3.0, 4.0};
+  std::vector<double> se = {0.1, 0.1, 0.1, 0.1};
+  const std::vector<std::size_t> begin = {0, 2, 4};
+  SelectionTestOptions o;
+  o.draws = 0;
+  CHECK(SelectionTest({means, se, begin}, o).error().field() == "draws");
+  se[2] = 0.0;
+  CHECK(SelectionTest({means, se, begin}).error().field() == "se[2]");
+  se[2] = 0.1;
+  const std::vector<std::size_t> bad = {0, 4};
+  CHECK(SelectionTest({means, se, bad}).error().field() == "begin");
+  const std::vector<std::vector<double>> short_sample = {{1.0, 2.0}};
+  CHECK(SelectionTestWithSamples({means, se, begin}, short_sample, short_sample).error().field() ==
+        "samples[0]");
+  RebinOptions ro;
+  ro.selection.test.draws = 99;  // (99 + 1) * 0.001 < 1: could never reject
+  CHECK(ro.Validate().field() == "selection.draws");
+  ro.selection.decision = KDecision::kClassic;
+  CHECK(ro.Validate().ok());
+  std::vector<FaceMean> faces = {{"a", 1.0, 3, 0.5}, {"b", 2.0, -1, 0.5}};
+  CHECK(Rebin(faces).error().field() == "faces[1].n");
+  faces[1] = {"b", 2.0, 3, -0.5};
+  CHECK(Rebin(faces).error().field() == "faces[1].sd");
+}
+
+TEST_CASE("selection: what decides k, and both p-values are reported", "[selection]") {
+  Rng rng = MakeRng(7);
+  std::vector<double> truth;
+  for (int c = 0; c < 3; ++c) truth.insert(truth.end(), 16, 2.0 + 2.0 * c);
+  const auto faces = Survey(truth, 1.2, rng);
+  auto r = Rebin(faces);
+  REQUIRE(r);
+  CHECK(r->decided_by == KDecision::kSelectionAware);
+  CHECK(r->k == 3);
+  CHECK(r->draws == 999);
+  CHECK(r->seed == 19);
+  REQUIRE(r->selection);
+  CHECK(r->selection->anova.p == 1.0 / 1000.0);
+  REQUIRE(r->selection->adjacent.size() == 2);
+  int adjacent = 0;
+  for (const BinPair& p : r->pairs) {
+    CHECK(p.p_selection.has_value() == (p.comparison.b == p.comparison.a + 1));
+    if (p.p_selection) ++adjacent;
+  }
+  CHECK(adjacent == 2);
+  // k = 4 was rejected by the selection-aware adjacent test although the classic ANOVA says
+  // p < alpha; both p-values are in the rejection.
+  REQUIRE(r->rejected.size() == 1);
+  const KRejection& four = r->rejected[0];
+  CHECK(four.k == 4);
+  CHECK(four.cause == RejectionCause::kSelectionAdjacentNotSignificant);
+  REQUIRE(four.anova_p);
+  CHECK(*four.anova_p < 1e-10);
+  CHECK(four.anova_p_selection == 1.0 / 1000.0);
+  CHECK(four.adjacent_p_selection.size() == 3);
+  CHECK_THAT(four.message, Catch::Contains("p_selection=") && Catch::Contains("classic p_adj="));
+
+  // The classic decision: the report's rule, no simulation.
+  RebinOptions classic;
+  classic.selection.decision = KDecision::kClassic;
+  auto c = Rebin(faces, classic);
+  REQUIRE(c);
+  CHECK(c->decided_by == KDecision::kClassic);
+  CHECK(c->draws == 0);
+  CHECK_FALSE(c->selection);
+  for (const BinPair& p : c->pairs) CHECK_FALSE(p.p_selection);
+
+  // Faces without response counts: the classic decision, and the note says why.
+  std::vector<FaceMean> bare;
+  for (const auto& f : faces) bare.push_back({f.id, f.mean});
+  auto b = Rebin(bare);
+  REQUIRE(b);
+  CHECK(b->decided_by == KDecision::kClassic);
+  CHECK_THAT(b->selection_note, Catch::Contains("no response count"));
+
+  // A face with one response takes the pooled sd; own-sd noise works too.
+  auto one = faces;
+  one[0].n = 1;
+  one[0].sd = std::nan("");
+  RebinOptions own;
+  own.selection.noise = NoiseModel::kOwnSd;
+  auto o = Rebin(one, own);
+  REQUIRE(o);
+  CHECK(o->decided_by == KDecision::kSelectionAware);
+  CHECK(o->k == 3);
+}
+
+// The proof of issue 19 §1: the rates over seeded surveys.
+TEST_CASE("selection: noise surveys rarely get k > 1, two clusters get k = 2", "[selection]") {
+  const auto start = std::chrono::steady_clock::now();
+  Rng rng = MakeRng(1919);
+  int noise_k = 0, classic_noise_k = 0;
+  const int noise_surveys = 200;
+  RebinOptions classic;
+  classic.selection.decision = KDecision::kClassic;
+  for (int s = 0; s < noise_surveys; ++s) {
+    const auto faces = Survey(std::vector<double>(64, 4.0), 1.5, rng);
+    auto r = Rebin(faces);
+    REQUIRE(r);
+    noise_k += r->k > 1 ? 1 : 0;
+    if (s < 20) {
+      auto c = Rebin(faces, classic);
+      REQUIRE(c);
+      classic_noise_k += c->k > 1 ? 1 : 0;
+    }
+  }
+  int two_k2 = 0;
+  const int two_surveys = 100;
+  std::vector<double> truth(32, 3.0);
+  truth.insert(truth.end(), 32, 5.0);
+  for (int s = 0; s < two_surveys; ++s) {
+    auto r = Rebin(Survey(truth, 1.5, rng));
+    REQUIRE(r);
+    two_k2 += r->k == 2 ? 1 : 0;
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double noise_rate = static_cast<double>(noise_k) / noise_surveys;
+  const double two_rate = static_cast<double>(two_k2) / two_surveys;
+  std::printf(
+      "issue 19 simulation (64 faces, 8-12 ratings, sd 1.5, B = 999, alpha = 0.001):\n"
+      "  noise surveys (true mean 4): k > 1 in %d / %d = %.1f %% (classic rule: %d / 20)\n"
+      "  two-cluster surveys (3 vs 5): k = 2 in %d / %d = %.1f %%\n"
+      "  %.1f s\n",
+      noise_k, noise_surveys, 100.0 * noise_rate, classic_noise_k, two_k2, two_surveys,
+      100.0 * two_rate, seconds);
+  CHECK(noise_rate <= 0.02);
+  CHECK(two_rate >= 0.95);
+  CHECK(classic_noise_k >= 15);  // the defect this fixes: the classic rule says k > 1
+}
+
+}  // namespace
+}  // namespace smiled
