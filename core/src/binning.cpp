@@ -194,13 +194,6 @@ Status RebinOptions::Validate() const {
     return s.WithFieldPrefix("posthoc");
   }
   if (Status s = selection.test.Validate(); !s.ok()) return s.WithFieldPrefix("selection");
-  if (selection.decision == KDecision::kSelectionAware &&
-      static_cast<double>(selection.test.draws + 1) * alpha < 1.0 - 1e-12) {
-    return Status::InvalidArgument(
-        "(draws + 1) * alpha must be >= 1, or the selection-aware "
-        "test can never reject; raise draws",
-        "selection.draws");
-  }
   for (const auto& [k, names] : labels) {
     const std::string field = "labels[" + std::to_string(k) + "]";
     if (k < 2) return Status::InvalidArgument("k must be >= 2", field);
@@ -389,6 +382,11 @@ Result<std::optional<KRejection>> SelectionTests(const KContext& c, const RebinO
     rejection.cause = RejectionCause::kSelectionAnovaNotSignificant;
     rejection.message = c.prefix + "selection-aware ANOVA p=" + Num(a->p) + " > " + c.alpha_text +
                         " (classic p=" + Num(anova.p) + ")";
+    if (static_cast<double>(a->draws + 1) * options.alpha < 1.0) {
+      rejection.message += "; with " + std::to_string(a->draws) + " draws no p is below " +
+                           Num(1.0 / static_cast<double>(a->draws + 1)) +
+                           ": raise selection draws to at least 1/alpha - 1";
+    }
     return std::optional<KRejection>(std::move(rejection));
   }
   auto adj = state.Adjacent(c.k);

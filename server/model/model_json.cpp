@@ -66,6 +66,7 @@ json PosthocJson(const ModelReport& r) {
                      {"p_adj", p.comparison.p_adj},
                      {"significant", p.comparison.significant},
                      {"adjacent", p.comparison.b == p.comparison.a + 1}});
+    if (p.p_selection) pairs.back()["p_selection"] = *p.p_selection;  // issue 19
   }
   return {{"method", std::string(PosthocMethodName(r.rebin.posthoc))},
           {"alpha", r.rebin.alpha},
@@ -153,8 +154,15 @@ json RejectionToJson(const KRejection& r) {
     case RejectionCause::kAdjacentPairNotSignificant:
       j["reason"] = "posthoc_not_significant";
       break;
+    case RejectionCause::kSelectionAnovaNotSignificant:
+      j["reason"] = "selection_anova_not_significant";
+      break;
+    case RejectionCause::kSelectionAdjacentNotSignificant:
+      j["reason"] = "selection_posthoc_not_significant";
+      break;
   }
   if (r.anova_p && std::isfinite(*r.anova_p)) j["p"] = *r.anova_p;
+  if (r.anova_p_selection) j["p_selection"] = *r.anova_p_selection;
   return j;
 }
 
@@ -166,6 +174,14 @@ std::string ModelDocumentToJson(const ModelDocument& doc, const ModelReport& r) 
   }
   json rejected = json::array();
   for (const KRejection& k : r.bins.rejected) rejected.push_back(RejectionToJson(k));
+  // Issue 19: the selection-aware p-values beside the classic ones, and what decided k.
+  json anova = AnovaJson(r.bins.anova);
+  if (anova.is_object() && r.bins.selection) anova["p_selection"] = r.bins.selection->anova.p;
+  json k_decision = {{"by", std::string(KDecisionName(r.bins.decided_by))},
+                     {"noise", std::string(NoiseModelName(r.rebin.selection.noise))},
+                     {"draws", r.bins.draws},
+                     {"seed", r.bins.seed}};
+  if (!r.bins.selection_note.empty()) k_decision["note"] = r.bins.selection_note;
   const json document = {
       {"version", doc.version},
       {"created_at", doc.created_at},
@@ -182,7 +198,8 @@ std::string ModelDocumentToJson(const ModelDocument& doc, const ModelReport& r) 
         {"responses", r.responses}}},
       {"scaling", ScalingToJson(doc.scaling)},
       {"bins", BinsJson(doc, r.bins.bins)},
-      {"anova", AnovaJson(r.bins.anova)},
+      {"anova", anova},
+      {"k_decision", k_decision},
       {"posthoc", PosthocJson(r)},
       {"rejected_k", rejected},
       {"excluded", ExcludedJson(r.suppression)},

@@ -166,10 +166,17 @@ TEST_CASE("selection: errors name the field", "[selection]") {
   CHECK(SelectionTestWithSamples({means, se, begin}, short_sample, short_sample).error().field() ==
         "samples[0]");
   RebinOptions ro;
-  ro.selection.test.draws = 99;  // (99 + 1) * 0.001 < 1: could never reject
+  ro.selection.test.draws = 0;
   CHECK(ro.Validate().field() == "selection.draws");
-  ro.selection.decision = KDecision::kClassic;
-  CHECK(ro.Validate().ok());
+  // (99 + 1) * 0.001 < 1: no p can pass, and the rejection says so.
+  ro.selection.test.draws = 99;
+  Rng rng = MakeRng(3);
+  std::vector<double> truth(20, 2.0);
+  truth.insert(truth.end(), 20, 6.0);
+  auto few = Rebin(Survey(truth, 1.0, rng), ro);
+  REQUIRE(few);
+  CHECK(few->k == 0);
+  CHECK_THAT(few->reason, Catch::Contains("raise selection draws"));
   std::vector<FaceMean> faces = {{"a", 1.0, 3, 0.5}, {"b", 2.0, -1, 0.5}};
   CHECK(Rebin(faces).error().field() == "faces[1].n");
   faces[1] = {"b", 2.0, 3, -0.5};

@@ -113,7 +113,8 @@ struct SelectionOptions {
   KDecision decision = KDecision::kSelectionAware;
   NoiseModel noise = NoiseModel::kPooledSd;
   // B and the seed of the simulation. The decision is "p <= alpha" (exact size alpha when
-  // alpha (B + 1) is an integer), so (B + 1) * alpha must be >= 1.
+  // alpha (B + 1) is an integer). With (B + 1) * alpha < 1 no p can pass: every k is
+  // rejected, and the rejection says to raise B.
   SelectionTestOptions test;
 };
 
