@@ -89,7 +89,8 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
 
   std::vector<FaceMean> means;
   for (const FaceVerdict& v : verdicts->faces) {
-    if (v.status == FaceStatus::kUsed) means.push_back({v.id, v.mean});
+    if (v.status == FaceStatus::kUsed)
+      means.push_back({v.id, v.mean, v.n, v.sd.value_or(std::numeric_limits<double>::quiet_NaN())});
   }
   auto rebin = Rebin(means, options.rebin);
   if (!rebin) return Failed(rebin.error().ToString());
