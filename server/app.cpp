@@ -23,6 +23,7 @@
 #include "server/replica/replica.h"
 #include "server/replica/replica_routes.h"
 #include "server/rigs/rig_cache.h"
+#include "server/simulate/fidelity.h"
 #include "server/simulate/simulate.h"
 #include "server/storage/store.h"
 #include "server/trainer/trainer.h"
@@ -54,6 +55,7 @@ Result<TrainerOptions> TrainerOptionsFrom(const ServeConfig& c) {
   auto scaling = ParseScalingMethod(c.scaling);
   if (!scaling) return Unexpected(scaling.error());
   o.scaling = *scaling;
+  o.min_confidence = c.min_confidence;
   t.debounce.quiet = duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_quiet_s));
   t.debounce.max_staleness =
       duration_cast<Debouncer::Clock::duration>(Seconds(c.retrain_max_staleness_s));
@@ -162,6 +164,7 @@ void RegisterAllRoutes(HttpServer& server, const ApiContext& context) {
   RegisterOpsRoutes(server, context);
   RegisterIngestRoutes(server, context);
   RegisterModelRoutes(server, context);
+  RegisterPredictRoutes(server, context);
   RegisterRigRoutes(server, context);
   RegisterWebRoutes(server);
 }
@@ -258,6 +261,35 @@ int RunMigrate(const std::string& db_path) {
   return 0;
 }
 
+namespace {
+// `smiled simulate --fidelity`: trains as the trainer would (default options, c from the
+// flag) and prints the fidelity table.
+int PrintFidelity(const simulate::SimulatedSurvey& survey, const SimulateConfig& config) {
+  TrainModelOptions options;
+  options.min_confidence = config.min_confidence;
+  if (Status s = options.Validate(); !s.ok()) {
+    std::fprintf(stderr, "smiled simulate: %s\n", s.ToString().c_str());
+    return 2;
+  }
+  auto model = simulate::TrainOnSurvey(survey, options);
+  if (!model) {
+    std::fprintf(stderr, "smiled simulate: %s\n", model.error().ToString().c_str());
+    return 1;
+  }
+  simulate::FidelityOptions fidelity;
+  fidelity.min_confidence = config.min_confidence;
+  fidelity.samples = config.samples;
+  auto report = simulate::MeasureFidelity(**model, fidelity);
+  if (!report) {
+    std::fprintf(stderr, "smiled simulate: %s\n", report.error().ToString().c_str());
+    return report.error().code() == StatusCode::kInvalidArgument ? 2 : 1;
+  }
+  const std::string text = simulate::RenderFidelity(*report);
+  std::fwrite(text.data(), 1, text.size(), stdout);
+  return 0;
+}
+}  // namespace
+
 int RunSimulate(const SimulateConfig& config) {
   simulate::SimulationOptions options;
   options.seed = config.seed;
@@ -268,6 +300,7 @@ int RunSimulate(const SimulateConfig& config) {
     std::fprintf(stderr, "smiled simulate: %s\n", survey.error().ToString().c_str());
     return 2;
   }
+  if (config.fidelity) return PrintFidelity(*survey, config);
   const std::string json = simulate::RenderSurveyJson(*survey, config.seed);
   std::fwrite(json.data(), 1, json.size(), stdout);
   std::fputc('\n', stdout);

@@ -3,6 +3,7 @@
 #ifndef SMILED_SERVER_APP_H_
 #define SMILED_SERVER_APP_H_
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 
@@ -22,8 +23,14 @@ struct SimulateConfig {
   std::uint64_t seed = 17002;
   int participants = 900;
   int responses = 10000;
+  // --fidelity: instead of the survey, train on it and print how often generated smiles
+  // are truly at their level (server/simulate/fidelity.h), at this c, with these samples.
+  bool fidelity = false;
+  double min_confidence = 0.9;
+  std::size_t samples = 2000;
 };
-// `smiled simulate`: prints the simulated demo survey as JSON to stdout.
+// `smiled simulate`: prints the simulated demo survey as JSON to stdout (or, with
+// --fidelity, the fidelity table of a model trained on it).
 int RunSimulate(const SimulateConfig& config);
 
 // `smiled routes`: prints every route the server registers, one "METHOD /path" a line.

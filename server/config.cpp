@@ -107,6 +107,9 @@ Status ServeConfig::Validate() const {
   if (!(retrain_quiet_s >= 0.0) || !(retrain_max_staleness_s >= retrain_quiet_s)) {
     return Status::InvalidArgument("need 0 <= quiet <= max staleness", "--retrain-quiet");
   }
+  if (!(min_confidence >= 0.0 && min_confidence < 1.0)) {
+    return Status::InvalidArgument("must be in [0,1)", "--min-confidence");
+  }
   if (tradeoff_concurrency < 1 || tradeoff_concurrency > 64) {
     return Status::InvalidArgument("must be 1..64", "--tradeoff-concurrency");
   }

@@ -67,6 +67,9 @@ struct ServeConfig {
   std::string scaling = "minmax";         // minmax | zscore | none
   double retrain_quiet_s = 2.0;           // debounce: train this long after the last ingest
   double retrain_max_staleness_s = 30.0;  // ... but never later than this after the first
+  // Default min_confidence c of generation (DESIGN §11), in [0, 1): region = pvl keeps the
+  // points of PVL whose confidence of the requested level is at least c.
+  double min_confidence = 0.9;
   // Trade-off curves not yet cached that are computed at once, over the whole process (each
   // costs up to seconds of CPU); beyond that GET /v1/model/tradeoff and m = auto get 503.
   int tradeoff_concurrency = 1;

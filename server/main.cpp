@@ -94,6 +94,10 @@ void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
   Opt(cmd, "--retrain-max-staleness", c.retrain_max_staleness_s,
       "Retrain at the latest this long after the first pending ingest (s)",
       "SMILED_RETRAIN_MAX_STALENESS");
+  Opt(cmd, "--min-confidence", c.min_confidence,
+      "Generation: default min_confidence in [0,1) (region=pvl keeps PVL points whose level "
+      "confidence is at least this; 0 = the report's region)",
+      "SMILED_MIN_CONFIDENCE");
   Opt(cmd, "--tradeoff-concurrency", c.tradeoff_concurrency,
       "Trade-off curves computed at once (uncached ones cost seconds of CPU; beyond: 503)",
       "SMILED_TRADEOFF_CONCURRENCY");
@@ -133,6 +137,15 @@ int main(int argc, char** argv) {
   simulate->add_option("--participants", sim_config.participants, "Simulated participants")
       ->capture_default_str();
   simulate->add_option("--responses", sim_config.responses, "Simulated responses")
+      ->capture_default_str();
+  simulate->add_flag("--fidelity", sim_config.fidelity,
+                     "Train on the survey and print the true precision of generated smiles per "
+                     "level (the simulator's truth function), instead of the survey");
+  simulate->add_option("--min-confidence", sim_config.min_confidence,
+                       "--fidelity: min_confidence of the pvl and perception settings, in [0,1)")
+      ->capture_default_str();
+  simulate->add_option("--samples", sim_config.samples,
+                       "--fidelity: points drawn per level and setting")
       ->capture_default_str();
 
   auto* routes = app.add_subcommand("routes", "Print the routes the server registers");

@@ -38,6 +38,8 @@ void RegisterOpsRoutes(HttpServer& server, const ApiContext& context);
 void RegisterIngestRoutes(HttpServer& server, const ApiContext& context);
 // GET /v1/model*, POST /v1/model/retrain, GET /v1/smiles.
 void RegisterModelRoutes(HttpServer& server, const ApiContext& context);
+// GET/POST /v1/predict: the perception model at facial-space points (DESIGN §11).
+void RegisterPredictRoutes(HttpServer& server, const ApiContext& context);
 // Rigs, solves and rig smiles.
 void RegisterRigRoutes(HttpServer& server, const ApiContext& context);
 // Every route of the service (the above plus the web pages), as `smiled serve` has them.

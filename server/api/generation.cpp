@@ -1,7 +1,11 @@
 #include "server/api/generation.h"
 
+#include <cmath>
+#include <optional>
+
 #include <fmt/format.h>
 
+#include "server/model/model_json.h"
 #include "server/trainer/trainer_json.h"
 
 namespace smiled::server {
@@ -93,14 +97,105 @@ Parsed<PvlOverrides> OverridesFor(const HttpRequest& request, bool with_m) {
   return o;
 }
 
-json ParamsJson(const PvlParams& p, bool m_auto) {
-  return {{"m", p.m},
-          {"r", p.r},
-          {"n", p.n},
-          {"t", p.t},
-          {"r_rule", p.r_auto ? "auto" : "fixed"},
-          {"m_rule", m_auto ? "auto" : "fixed"}};
+Parsed<Calibration> CalibrationFor(const HttpRequest& request, const ApiContext& c) {
+  Calibration out;
+  out.min_confidence = c.config ? c.config->min_confidence : kDefaultMinConfidence;
+  auto mc = QueryDouble(request, "min_confidence", 0.0, 1.0);
+  if (!mc || (*mc && !(**mc < 1.0))) {
+    return Fail(ValidationProblem("invalid min_confidence",
+                                  {{"query.min_confidence", "must be a number in [0, 1)"}}));
+  }
+  if (*mc) out.min_confidence = **mc;
+  if (auto region = request.Query("region")) {
+    auto kind = RegionKindFromName(*region);
+    if (!kind) {
+      return Fail(ValidationProblem("invalid region",
+                                    {{"query.region", "must be 'pvl' or 'perception'"}}));
+    }
+    out.region = *kind;
+  }
+  return out;
 }
+
+Parsed<AutoMBy> AutoMByFor(const HttpRequest& request) {
+  auto by = request.Query("m_auto_by");
+  if (!by) return AutoMBy::kHoldout;
+  auto parsed = AutoMByFromName(*by);
+  if (!parsed) {
+    return Fail(ValidationProblem("invalid m_auto_by",
+                                  {{"query.m_auto_by", "must be 'holdout' or 'estimated'"}}));
+  }
+  return *parsed;
+}
+
+json ParamsJson(const PvlParams& p, bool m_auto, AutoMBy m_auto_by) {
+  json out = {{"m", p.m},
+              {"r", p.r},
+              {"n", p.n},
+              {"t", p.t},
+              {"r_rule", p.r_auto ? "auto" : "fixed"},
+              {"m_rule", m_auto ? "auto" : "fixed"}};
+  if (m_auto) out["m_auto_by"] = std::string(AutoMByName(m_auto_by));
+  return out;
+}
+
+namespace {
+json Nullable(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+}  // namespace
+
+json CalibrationJson(const SmilesResult& s) {
+  json out = {{"min_confidence", s.calibration.min_confidence},
+              {"region", std::string(RegionKindName(s.calibration.region))}};
+  if (s.estimate) {
+    out["estimated_precision"] = {{"value", Nullable(s.estimate->precision)},
+                                  {"se", Nullable(s.estimate->precision_se)}};
+    out["variety"] = Nullable(s.estimate->variety);
+  } else {
+    out["estimated_precision"] = nullptr;
+    out["variety"] = nullptr;
+  }
+  if (!s.note.empty()) out["note"] = s.note;
+  return out;
+}
+
+json SmilePointJson(const SmilesResult& s, std::size_t i) {
+  json point = FeaturesToJson(s.points[i].data());
+  if (i < s.confidence.size() && i < s.quality.size()) {
+    point["confidence"] = s.confidence[i];
+    point["quality"] = {{"mean", s.quality[i].mean}, {"sd", s.quality[i].sd}};
+  }
+  return point;
+}
+
+namespace {
+
+// 422 urn:smiled:problem:empty-region: the PVL region itself (field query.level, as before
+// issue 13) or the calibrated region (field query.min_confidence, with the level, c and the
+// best confidence of the region's cover).
+HttpResponse EmptyRegionProblem(const Model& model, int level, const PvlOverrides& overrides,
+                                const Calibration& calibration, const Status& s) {
+  auto pvl_empty = model.Params(level, overrides);
+  std::optional<double> best;
+  const bool pvl_region_empty = calibration.region == RegionKind::kPvl &&
+                                model.PvlRegionEmpty(level, overrides).value_or(true);
+  if (model.perception() && !pvl_region_empty &&
+      (calibration.min_confidence > 0 || calibration.region == RegionKind::kPerception)) {
+    if (auto b = model.BestConfidence(level, overrides, calibration)) best = *b;
+  }
+  const char* field = best ? "query.min_confidence" : "query.level";
+  HttpResponse r = Problem(422, "Empty region", s.message(), {{field, s.message()}},
+                           "urn:smiled:problem:empty-region");
+  json members = {{"level", model.labels()[static_cast<std::size_t>(level)]}};
+  if (pvl_empty) members["params"] = ParamsJson(*pvl_empty);
+  if (best) {
+    members["min_confidence"] = calibration.min_confidence;
+    members["region"] = std::string(RegionKindName(calibration.region));
+    members["best_confidence"] = *best;
+  }
+  return WithProblemMembers(std::move(r), members);
+}
+
+}  // namespace
 
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c) {
   auto model = ModelFor(request, c);
@@ -113,9 +208,13 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
   if (!seed) return Fail(ProblemFromStatus(seed.error()));
   auto overrides = OverridesFor(request, /*with_m=*/true);
   if (!overrides) return Fail(overrides.error());
+  auto by = AutoMByFor(request);
+  if (!by) return Fail(by.error());
+  auto calibration = CalibrationFor(request, c);
+  if (!calibration) return Fail(calibration.error());
   const bool m_auto = overrides->m_auto;
   if (m_auto) {
-    auto m = (*model)->AutoM(*level, *overrides, kDefaultPrecisionFloor);
+    auto m = (*model)->AutoM(*level, *overrides, kDefaultPrecisionFloor, *by);
     if (!m) {
       const Status& s = m.error();
       if (s.code() == StatusCode::kFailedPrecondition) {
@@ -130,17 +229,12 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
     return Fail(ProblemFromStatus(Status::Internal("no seed source is wired (ApiContext::seeds)")));
   }
   const std::uint64_t chosen = *seed ? **seed : SeedBits(c.seeds());
-  auto sampled =
-      (*model)->Sample(*level, static_cast<std::size_t>(count->value_or(1)), chosen, *overrides);
+  auto sampled = (*model)->Sample(*level, static_cast<std::size_t>(count->value_or(1)), chosen,
+                                  *overrides, *calibration);
   if (!sampled) {
     const Status& s = sampled.error();
     if (s.code() == StatusCode::kFailedPrecondition) {
-      HttpResponse r = Problem(422, "Empty region", s.message(), {{"query.level", s.message()}},
-                               "urn:smiled:problem:empty-region");
-      if (auto params = (*model)->Params(*level, *overrides)) {
-        r = WithProblemMembers(std::move(r), {{"params", ParamsJson(*params)}});
-      }
-      return Fail(std::move(r));
+      return Fail(EmptyRegionProblem(**model, *level, *overrides, *calibration, s));
     }
     if (s.code() == StatusCode::kInvalidArgument) {
       return Fail(ProblemFromStatus(s.WithFieldPrefix("query")));
@@ -148,7 +242,7 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
     return Fail(ProblemFromStatus(s));
   }
   sampled->m_auto = m_auto;
-  return Generated{*model, std::move(*sampled)};
+  return Generated{*model, std::move(*sampled), *by};
 }
 
 }  // namespace smiled::server

@@ -32,18 +32,34 @@ Parsed<std::shared_ptr<const Model>> ModelFor(const HttpRequest& request,
 Parsed<int> LevelFor(const HttpRequest& request, const Model& model);
 // m (number or "auto"), r (number or "auto"), n, t from the query; `with_m` false ignores m.
 Parsed<PvlOverrides> OverridesFor(const HttpRequest& request, bool with_m);
+// min_confidence (in [0, 1); default the server's --min-confidence) and region (pvl, the
+// default, or perception) from the query (DESIGN §11); 422 naming the field otherwise.
+Parsed<Calibration> CalibrationFor(const HttpRequest& request, const ApiContext& context);
+// m_auto_by (holdout, the default, or estimated) from the query; 422 naming it otherwise.
+Parsed<AutoMBy> AutoMByFor(const HttpRequest& request);
 
 struct Generated {
   std::shared_ptr<const Model> model;
   SmilesResult result;
+  AutoMBy m_auto_by = AutoMBy::kHoldout;  // what m = auto used (when result.m_auto)
 };
-// Parses level, count, seed, m, r, n, t, model_version and samples. An empty positive
-// region is a 422 "empty-region" problem carrying the parameters. Without a `seed`
-// parameter the seed comes from `context.seeds` (a 500 when it is empty).
+// Parses level, count, seed, m, r, n, t, m_auto_by, min_confidence, region, model_version
+// and samples. An empty region is a 422 "empty-region" problem carrying the parameters
+// (and for a calibrated region the level, c and the best confidence there). Without a
+// `seed` parameter the seed comes from `context.seeds` (a 500 when it is empty).
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& context);
 
-// {"m","r","n","t","r_rule","m_rule"} of the parameters used.
-nlohmann::json ParamsJson(const PvlParams& params, bool m_auto = false);
+// {"m","r","n","t","r_rule","m_rule"[,"m_auto_by"]} of the parameters used.
+nlohmann::json ParamsJson(const PvlParams& params, bool m_auto = false,
+                          AutoMBy m_auto_by = AutoMBy::kHoldout);
+
+// The calibration members of a generation answer (DESIGN §11): "min_confidence",
+// "region", "estimated_precision" {value, se} and "variety" of the region sampled (null
+// without a perception model) and "note" when there is one.
+nlohmann::json CalibrationJson(const SmilesResult& result);
+// One point of a generation answer: its features plus "confidence" and "quality"
+// {mean, sd} when the model has a perception model.
+nlohmann::json SmilePointJson(const SmilesResult& result, std::size_t i);
 
 }  // namespace smiled::server
 

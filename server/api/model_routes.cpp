@@ -147,28 +147,42 @@ class ModelRoutes {
     auto result =
         (*model)->Tradeoff(*level, lo, hi, *overrides, floor->value_or(kDefaultPrecisionFloor));
     if (!result) return ProblemFromStatus(result.error());
+    const TradeoffResult& holdout = (*result)->holdout;
+    const std::vector<RegionEstimate>& estimated = (*result)->estimated;
     json points = json::array();
-    for (const TradeoffPoint& p : (*result)->curve) {
-      points.push_back({{"m", p.m},
-                        {"precision", Nullable(p.precision)},
-                        {"variety", Nullable(p.variety)},
-                        {"predicted_positive", p.predicted_positive},
-                        {"true_positive", p.true_positive},
-                        {"empty_folds", p.empty_folds}});
+    for (std::size_t i = 0; i < holdout.curve.size(); ++i) {
+      const TradeoffPoint& p = holdout.curve[i];
+      json point = {{"m", p.m},
+                    {"precision", Nullable(p.precision)},
+                    {"variety", Nullable(p.variety)},
+                    {"predicted_positive", p.predicted_positive},
+                    {"true_positive", p.true_positive},
+                    {"empty_folds", p.empty_folds}};
+      // DESIGN §11: the full-data classifier's region at this m (region = pvl, c = 0).
+      point["estimated"] = i < estimated.size() ? EstimateToJson(estimated[i]) : json(nullptr);
+      points.push_back(std::move(point));
     }
-    const PvlParams& params = (*result)->params;
-    return JsonReply(200, {{"model_version", (*model)->version()},
-                           {"level", (*model)->labels()[static_cast<std::size_t>(*level)]},
-                           {"params", {{"r", params.r}, {"n", params.n}, {"t", params.t}}},
-                           {"precision_floor", floor->value_or(kDefaultPrecisionFloor)},
-                           {"folds", (*result)->folds},
-                           {"points", std::move(points)},
-                           {"auto_m", (*result)->auto_m ? json(*(*result)->auto_m) : json(nullptr)},
-                           {"seconds", (*result)->seconds}});
+    const auto optional_m = [](const std::optional<int>& m) {
+      return m ? json(*m) : json(nullptr);
+    };
+    const PvlParams& params = holdout.params;
+    json body = {{"model_version", (*model)->version()},
+                 {"level", (*model)->labels()[static_cast<std::size_t>(*level)]},
+                 {"params", {{"r", params.r}, {"n", params.n}, {"t", params.t}}},
+                 {"precision_floor", floor->value_or(kDefaultPrecisionFloor)},
+                 {"folds", holdout.folds},
+                 {"points", std::move(points)},
+                 {"auto_m", optional_m(holdout.auto_m)},
+                 {"auto_m_estimated", optional_m((*result)->auto_m_estimated)},
+                 {"estimate_samples", kTradeoffEstimateSamples},
+                 {"seconds", holdout.seconds}};
+    if (!(*result)->estimated_message.empty()) body["estimated_note"] = (*result)->estimated_message;
+    return JsonReply(200, body);
   }
 
   HttpResponse Smiles(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "model_version"});
+    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
+                                    "min_confidence", "region", "model_version"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -176,14 +190,16 @@ class ModelRoutes {
     if (!generated) return generated.error();
     const SmilesResult& s = generated->result;
     json points = json::array();
-    for (const auto& p : s.points) points.push_back(FeaturesToJson(p.data()));
-    return JsonReply(200, {{"model_version", generated->model->version()},
-                           {"level", s.label},
-                           {"level_index", s.level},
-                           {"seed", s.seed},
-                           {"params", ParamsJson(s.params, s.m_auto)},
-                           {"acceptance_rate", s.acceptance_rate},
-                           {"points", std::move(points)}});
+    for (std::size_t i = 0; i < s.points.size(); ++i) points.push_back(SmilePointJson(s, i));
+    json body = {{"model_version", generated->model->version()},
+                 {"level", s.label},
+                 {"level_index", s.level},
+                 {"seed", s.seed},
+                 {"params", ParamsJson(s.params, s.m_auto, generated->m_auto_by)},
+                 {"acceptance_rate", s.acceptance_rate},
+                 {"points", std::move(points)}};
+    body.update(CalibrationJson(s));
+    return JsonReply(200, body);
   }
 
   static void Register(HttpServer& server, const std::shared_ptr<ModelRoutes>& self) {

@@ -57,6 +57,7 @@ Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const
     model->defaults_.push_back(std::make_shared<const LevelRuntime>(
         LevelRuntime{std::move(*classifier), std::move(*cover)}));
   }
+  if (Status s = model->BuildPerception(); !s.ok()) return Unexpected(s);
   if (render) model->doc_.json = render(*model);
   return std::shared_ptr<const Model>(std::move(model));
 }
@@ -130,7 +131,9 @@ Result<std::shared_ptr<const Model::LevelRuntime>> Model::Runtime(int level,
 }
 
 Result<SmilesResult> Model::Sample(int level, std::size_t count, std::uint64_t seed,
-                                   const PvlOverrides& overrides) const {
+                                   const PvlOverrides& overrides,
+                                   const Calibration& calibration) const {
+  if (Status s = calibration.Validate(); !s.ok()) return Unexpected(s);
   auto runtime = Runtime(level, overrides);
   if (!runtime) return Unexpected(runtime.error());
   const PvlCover& cover = (*runtime)->cover;
@@ -139,13 +142,33 @@ Result<SmilesResult> Model::Sample(int level, std::size_t count, std::uint64_t s
   out.label = doc_.labels[static_cast<std::size_t>(level)];
   out.params = (*runtime)->classifier.params();
   out.seed = seed;
-  if (cover.stats().empty) {
+  out.calibration = calibration;
+  if (!perception_) {
+    if (calibration.region == RegionKind::kPerception) {
+      return Unexpected(Status::InvalidArgument(
+          fmt::format("model version {} has no perception model ({}); region=perception needs "
+                      "one",
+                      doc_.version, doc_.perception_note),
+          "region"));
+    }
+    if (calibration.min_confidence > 0) {
+      out.note = fmt::format(
+          "model version {} has no perception model ({}): min_confidence is ignored (c = 0, "
+          "the report's region), and points carry no confidence",
+          doc_.version, doc_.perception_note);
+    }
+    out.calibration.min_confidence = 0.0;
+  }
+  if (cover.stats().empty && calibration.region == RegionKind::kPvl) {
     const PvlParams& p = out.params;
     return Unexpected(Status::FailedPrecondition(fmt::format(
         "the positive region of level {} is empty for m={}, r={}, n={}, t={}: no point of "
         "facial space has n witnesses within r with a vote fraction of at least t; "
         "try a larger m or r, or a smaller n or t",
         out.label, p.m, p.r, p.n, p.t)));
+  }
+  if (out.calibration.min_confidence > 0 || out.calibration.region != RegionKind::kPvl) {
+    return SampleCalibrated(level, count, seed, overrides, std::move(out));
   }
   SampleOptions options;
   options.count = count;
@@ -161,7 +184,16 @@ Result<SmilesResult> Model::Sample(int level, std::size_t count, std::uint64_t s
   }
   out.acceptance_rate = sampled->acceptance_rate;
   out.proposals = sampled->proposals;
+  if (perception_) {
+    if (Status s = FillPerception(overrides, &out); !s.ok()) return Unexpected(s);
+  }
   return out;
+}
+
+Result<bool> Model::PvlRegionEmpty(int level, const PvlOverrides& overrides) const {
+  auto runtime = Runtime(level, overrides);
+  if (!runtime) return Unexpected(runtime.error());
+  return (*runtime)->cover.stats().empty;
 }
 
 Result<PvlParams> Model::Params(int level, const PvlOverrides& overrides) const {
@@ -178,7 +210,7 @@ Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& 
   return (*runtime)->classifier.PredictRaw(x);
 }
 
-Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_min, int m_max,
+Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_min, int m_max,
                                                               const PvlOverrides& overrides,
                                                               double precision_floor) const {
   if (level < 0 || level >= static_cast<int>(defaults_.size())) {
@@ -212,7 +244,16 @@ Result<std::shared_ptr<const TradeoffResult>> Model::Tradeoff(int level, int m_m
   } release{running};
   auto result = ComputeTradeoff(data_, level, t);
   if (!result) return Unexpected(result.error());
-  auto shared = std::make_shared<const TradeoffResult>(std::move(*result));
+  ModelTradeoff curve;
+  curve.holdout = std::move(*result);
+  if (perception_) {
+    curve.estimated = EstimateCurve(level, overrides, curve.holdout);
+    ChooseEstimatedM(precision_floor, &curve);
+  } else {
+    curve.estimated_message = fmt::format("model version {} has no perception model ({})",
+                                          doc_.version, doc_.perception_note);
+  }
+  auto shared = std::make_shared<const ModelTradeoff>(std::move(curve));
   std::lock_guard lock(cache_mu_);
   if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
   tradeoff_cache_.emplace(key, shared);
@@ -229,7 +270,8 @@ void Model::SetMaxConcurrentTradeoffs(int n) {
 
 int Model::MaxConcurrentTradeoffs() { return max_concurrent_tradeoffs.load(); }
 
-Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precision_floor) const {
+Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precision_floor,
+                         AutoMBy by) const {
   if (level < 0 || level >= static_cast<int>(defaults_.size())) {
     return Unexpected(Status::InvalidArgument("level out of range", "level"));
   }
@@ -240,13 +282,20 @@ Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precis
   o.m_auto = false;
   auto curve = Tradeoff(level, 1, std::clamp(positives, 1, kAutoMMax), o, precision_floor);
   if (!curve) return Unexpected(curve.error());
-  if (!(*curve)->auto_m) {
+  const std::optional<int>& m =
+      by == AutoMBy::kHoldout ? (*curve)->holdout.auto_m : (*curve)->auto_m_estimated;
+  if (!m) {
+    if (by == AutoMBy::kEstimated && !perception_) {
+      return Unexpected(Status::FailedPrecondition(fmt::format(
+          "m = auto by estimated precision: {}", (*curve)->estimated_message)));
+    }
     return Unexpected(Status::FailedPrecondition(
-        fmt::format("m = auto: no m in 1..{} reaches hold-one-out precision {} for level {}",
-                    std::clamp(positives, 1, kAutoMMax), precision_floor,
+        fmt::format("m = auto: no m in 1..{} reaches {} precision {} for level {}",
+                    std::clamp(positives, 1, kAutoMMax),
+                    by == AutoMBy::kHoldout ? "hold-one-out" : "estimated", precision_floor,
                     doc_.labels[static_cast<std::size_t>(level)])));
   }
-  return *(*curve)->auto_m;
+  return *m;
 }
 
 }  // namespace smiled::server

@@ -1,6 +1,7 @@
 #include "server/model/model_json.h"
 
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include <fmt/format.h>
@@ -108,6 +109,66 @@ json PvlJson(const ModelDocument& doc, const ModelReport& r) {
           {"levels", levels}};
 }
 
+json Numbers(const std::vector<double>& v) {
+  json out = json::array();
+  for (double x : v) out.push_back(Number(x));
+  return out;
+}
+
+json PerceptionLevelsJson(const ModelDocument& doc, const ModelReport& r) {
+  json levels = json::object();
+  for (std::size_t level = 0; level < doc.labels.size(); ++level) {
+    const auto& b = r.boundaries;
+    json entry = {{"index", level},
+                  {"interval",
+                   {{"lower", level == 0 || level > b.size() ? json(nullptr) : Number(b[level - 1])},
+                    {"upper", level < b.size() ? Number(b[level]) : json(nullptr)}}}};
+    if (level < r.perception_levels.size()) {
+      const PerceptionLevelReport& l = r.perception_levels[level];
+      entry["report"] = EstimateToJson(l.report);
+      entry["pvl"] = EstimateToJson(l.pvl);
+      entry["pvl"]["best_confidence"] = Number(l.best_confidence_pvl);
+      entry["perception"] = EstimateToJson(l.perception);
+      entry["perception"]["best_confidence"] = Number(l.best_confidence_perception);
+    }
+    levels[doc.labels[level]] = std::move(entry);
+  }
+  return levels;
+}
+
+json PerceptionJson(const ModelDocument& doc, const ModelReport& r) {
+  if (!doc.perception) return {{"available", false}, {"note", doc.perception_note}};
+  const PerceptionDocument& p = *doc.perception;
+  json scales = json::array();
+  for (Eigen::Index i = 0; i < p.theta.length_scales.size(); ++i) {
+    scales.push_back(p.theta.length_scales(i));
+  }
+  json names = json::array();
+  for (std::string_view n : kFeatureNames) names.push_back(std::string(n));
+  json out = {{"available", true},
+              {"kernel", std::string(kPerceptionKernel)},
+              {"features", names},
+              {"hyperparameters",
+               {{"length_scales", scales},
+                {"signal_sd", p.theta.signal_sd},
+                {"noise_sd", p.theta.noise_sd},
+                {"mean", p.theta.mean}}},
+              {"log_marginal_likelihood", Number(p.log_marginal_likelihood)},
+              {"loo", {{"rmse", Number(p.loo_rmse)}, {"coverage90", Number(p.loo_coverage90)}}},
+              {"fit",
+               {{"starts", p.fit.starts},
+                {"iterations", p.fit.iterations},
+                {"best_start", p.fit.best_start},
+                {"message", p.fit.message}}},
+              {"pooled_sd", Number(p.pooled_sd)},
+              {"boundaries", Numbers(r.boundaries)},
+              {"min_confidence", p.min_confidence},
+              {"estimate_samples", kEstimateSamples},
+              {"levels", PerceptionLevelsJson(doc, r)}};
+  if (!r.perception_error.empty()) out["note"] = r.perception_error;
+  return out;
+}
+
 json ExcludedJson(const SuppressionResult& s) {
   json excluded = json::array();
   for (const FaceVerdict& v : s.faces) {
@@ -161,8 +222,14 @@ json RejectionToJson(const KRejection& r) {
 std::string ModelDocumentToJson(const ModelDocument& doc, const ModelReport& r) {
   json training_set = json::array();
   for (const ModelFace& f : doc.faces) {
-    training_set.push_back(
-        {{"id", f.id}, {"bin", f.bin}, {"mean", f.mean}, {"features", FeaturesToJson(f.features)}});
+    json face = {
+        {"id", f.id}, {"bin", f.bin}, {"mean", f.mean}, {"features", FeaturesToJson(f.features)}};
+    if (f.n > 0) face["n"] = f.n;
+    if (std::isfinite(f.se)) {
+      face["se"] = f.se;
+      face["se_rule"] = f.se_pooled ? "pooled" : "own";
+    }
+    training_set.push_back(std::move(face));
   }
   json rejected = json::array();
   for (const KRejection& k : r.bins.rejected) rejected.push_back(RejectionToJson(k));
@@ -187,9 +254,16 @@ std::string ModelDocumentToJson(const ModelDocument& doc, const ModelReport& r) 
       {"rejected_k", rejected},
       {"excluded", ExcludedJson(r.suppression)},
       {"pvl", PvlJson(doc, r)},
+      {"perception", PerceptionJson(doc, r)},
       {"training_set", training_set},
   };
   return document.dump();
+}
+
+json EstimateToJson(const RegionEstimate& e) {
+  return {{"estimated_precision", {{"value", Number(e.precision)}, {"se", Number(e.precision_se)}}},
+          {"variety", Number(e.variety)},
+          {"samples", e.samples}};
 }
 
 std::string StableHash(std::string_view text) {
@@ -286,6 +360,43 @@ Result<ModelDocument> ParseModelDocument(std::string text) {
 namespace smiled::server {
 namespace {
 
+// "perception" of a document: nullopt when absent or "available": false (an old document,
+// or a fit that failed); DataLoss when it claims a model but lacks θ.
+Result<std::optional<PerceptionDocument>> ParsePerception(const json& p) {
+  if (!p.is_object() || !p.value("available", false)) return std::nullopt;
+  const json h = p.value("hyperparameters", json());
+  if (!h.is_object() || !h.contains("length_scales") || !h["length_scales"].is_array()) {
+    return Unexpected(Bad("perception.hyperparameters", "missing"));
+  }
+  PerceptionDocument out;
+  const json& scales = h["length_scales"];
+  out.theta.length_scales.resize(static_cast<Eigen::Index>(scales.size()));
+  for (std::size_t i = 0; i < scales.size(); ++i) {
+    out.theta.length_scales(static_cast<Eigen::Index>(i)) = scales[i].get<double>();
+  }
+  out.theta.signal_sd = h.at("signal_sd").get<double>();
+  out.theta.noise_sd = h.at("noise_sd").get<double>();
+  out.theta.mean = h.at("mean").get<double>();
+  if (Status s = out.theta.Validate(3); !s.ok()) {
+    return Unexpected(Bad("perception.hyperparameters." + s.field(), s.message()));
+  }
+  const auto number = [](const json& v) {
+    return v.is_number() ? v.get<double>() : std::numeric_limits<double>::quiet_NaN();
+  };
+  out.log_marginal_likelihood = number(p.value("log_marginal_likelihood", json()));
+  const json loo = p.value("loo", json::object());
+  out.loo_rmse = number(loo.value("rmse", json()));
+  out.loo_coverage90 = number(loo.value("coverage90", json()));
+  const json fit = p.value("fit", json::object());
+  out.fit.starts = fit.value("starts", 0);
+  out.fit.iterations = fit.value("iterations", 0);
+  out.fit.best_start = fit.value("best_start", 0);
+  out.fit.message = fit.value("message", "");
+  out.pooled_sd = number(p.value("pooled_sd", json()));
+  out.min_confidence = p.value("min_confidence", kDefaultMinConfidence);
+  return std::optional<PerceptionDocument>(std::move(out));
+}
+
 Result<ModelDocument> ParseModelDocumentOrThrow(std::string text) {
   json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) return Unexpected(Bad("", "not a JSON object"));
@@ -317,6 +428,9 @@ Result<ModelDocument> ParseModelDocumentOrThrow(std::string text) {
     face.id = f["id"].get<std::string>();
     face.bin = f["bin"].get<int>();
     face.mean = f.value("mean", 0.0);
+    face.n = f.value("n", std::int64_t{0});
+    if (auto se = f.find("se"); se != f.end() && se->is_number()) face.se = se->get<double>();
+    face.se_pooled = f.value("se_rule", "own") == "pooled";
     if (Status s =
             FeaturesFromJson(f.value("features", json()), field + ".features", face.features);
         !s.ok()) {
@@ -341,6 +455,16 @@ Result<ModelDocument> ParseModelDocumentOrThrow(std::string text) {
       return Unexpected(Bad("pvl.defaults.r", "missing"));
     }
     doc.pvl_defaults.r = defaults["r"].get<double>();
+  }
+  if (auto p = ParsePerception(j.value("perception", json())); !p) {
+    return Unexpected(p.error());
+  } else if (p->has_value()) {
+    doc.perception = std::move(**p);
+  } else {
+    const json& section = j.value("perception", json());
+    doc.perception_note = section.is_object() && section.value("note", "") != ""
+                              ? section.value("note", "")
+                              : "the document predates the perception model";
   }
   doc.json = std::move(text);
   return doc;

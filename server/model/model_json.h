@@ -4,8 +4,12 @@
 // and plausible range of a face's features.
 //
 // The document is the DESIGN §6 shape plus what a replica needs to rebuild the model with
-// nothing else (DESIGN §10): "training_set" (the used faces' ids, features, means, bins),
-// "scaling" (method and the numbers of the map) and "pvl.defaults" (m, n, t, r or "auto").
+// nothing else (DESIGN §10): "training_set" (the used faces' ids, features, means, bins, n
+// and se), "scaling" (method and the numbers of the map), "pvl.defaults" (m, n, t, r or
+// "auto") and "perception" (DESIGN §11: kernel, θ, fit diagnostics, level boundaries, and
+// per level the estimated precision and variety of the default settings). A document
+// without "perception" (or with "available": false) still loads: the model then has no
+// perception model.
 #ifndef SMILED_SERVER_MODEL_MODEL_JSON_H_
 #define SMILED_SERVER_MODEL_MODEL_JSON_H_
 
@@ -69,7 +73,18 @@ struct ModelReport {
   RebinResult bins;                    // k > 0
   PvlParams defaults;                  // the default PVL parameters with r resolved
   std::vector<PvlLevelReport> levels;  // one per bin, index order
+  // Per bin, the estimated precision and variety of the default settings (empty when the
+  // model has no perception model, or `perception_error` says why they are missing).
+  std::vector<PerceptionLevelReport> perception_levels;
+  std::vector<double> boundaries;  // the perception model's level boundaries
+  std::string perception_error;
 };
+
+// The kernel name of the perception model in the document ("matern52_ard").
+inline constexpr std::string_view kPerceptionKernel = "matern52_ard";
+
+// {"estimated_precision": {"value", "se"}, "variety", "samples"} (NaN → null).
+nlohmann::json EstimateToJson(const RegionEstimate& estimate);
 
 // The complete document text (DESIGN §6 GET /v1/model plus "training_set", "scaling",
 // "pvl.defaults"); ParseModelDocument(ModelDocumentToJson(doc, report)) gives back doc's

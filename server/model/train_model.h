@@ -1,7 +1,14 @@
 // server/model/train_model.h — one training run as a pure function (DESIGN §1): a snapshot
 // of the stored survey in, a model version (or why there is none) out. Suppression (pending,
 // se outliers) → scaling fitted to every stimulus → rebinning (optimal partition + ANOVA +
-// post-hoc) → PVL per bin → the model document. No store, no clock, no randomness: the
+// post-hoc) → PVL per bin → the perception model (a GP fitted to the used faces' means and
+// se, DESIGN §11) and the estimated precision of the default settings → the model document.
+//
+// Each used face's se is sd/√n of its ratings (DESIGN §3). A face with n < 2 or sd = 0 has
+// no usable sd of its own; it gets the pooled within-face sd of the used faces,
+// sqrt(Σ m2_i / Σ (n_i − 1)) over those with n ≥ 2, divided by √max(n, 1) ("se_rule":
+// "pooled" in the document; the pooled sd is 0 when no face has two ratings). A fit that
+// fails publishes the model without a perception model (the document says why). No store, no clock, no randomness: the
 // caller passes the version number, creation time and fingerprint, and persists and
 // publishes the result (server/trainer/).
 //
@@ -19,6 +26,7 @@
 #include "server/model/model.h"
 #include "server/storage/types.h"
 #include "smiled/binning.h"
+#include "smiled/perception.h"
 #include "smiled/pvl.h"
 #include "smiled/scaling.h"
 #include "smiled/stats.h"
@@ -43,6 +51,8 @@ struct TrainModelOptions {
   RebinOptions rebin;
   PvlOptions pvl;  // defaults of the published model (r unset = auto)
   ScalingMethod scaling = ScalingMethod::kMinMax;
+  PerceptionFitOptions perception;               // the GP fit (DESIGN §11)
+  double min_confidence = kDefaultMinConfidence;  // c of the report's defaults, in [0, 1)
 
   Status Validate() const;
   // A stable text of every field above: equal options <=> equal fingerprints.

@@ -1,5 +1,7 @@
 // ServeConfig::Validate (every flag is checked once at start-up, naming the flag) and the
 // process-wide trade-off concurrency that --tradeoff-concurrency sets.
+#include <cmath>
+
 #include <catch2/catch.hpp>
 
 #include "server/config.h"
@@ -38,4 +40,21 @@ TEST_CASE("config: the trade-off concurrency is set process-wide and clamped", "
   Model::SetMaxConcurrentTradeoffs(500);
   CHECK(Model::MaxConcurrentTradeoffs() == 64);
   Model::SetMaxConcurrentTradeoffs(before);
+}
+
+TEST_CASE("config: --min-confidence must be in [0, 1)", "[config]") {
+  CHECK(ServeConfig{}.min_confidence == 0.9);
+  for (double bad : {-0.1, 1.0, 1.5, std::nan("")}) {
+    ServeConfig c;
+    c.min_confidence = bad;
+    const auto s = c.Validate();
+    INFO(bad);
+    REQUIRE_FALSE(s.ok());
+    CHECK(s.field() == "--min-confidence");
+  }
+  for (double good : {0.0, 0.5, 0.99}) {
+    ServeConfig c;
+    c.min_confidence = good;
+    CHECK(c.Validate().ok());
+  }
 }

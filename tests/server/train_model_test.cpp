@@ -147,3 +147,78 @@ TEST_CASE("train_model: the fingerprint follows data and options", "[train]") {
   t.fingerprint = "other";
   CHECK(ModelFingerprint(s, a) != ModelFingerprint(t, a));
 }
+
+TEST_CASE("train_model: each face's se is sd/sqrt(n), or the pooled sd's (issue 13)", "[train]") {
+  auto snapshot = Survey(4, 5, 1.0, /*sd=*/0.3);
+  // Face f003: every rating equal (sd = 0); face f004: one rating (no sd of its own).
+  snapshot.faces[3].aggregate.m2 = 0.0;
+  snapshot.faces[4].aggregate.n = 1;
+  snapshot.faces[4].aggregate.m2 = 0.0;
+  TrainModelOptions o;
+  o.suppression.min_responses = 1;
+  const ModelVersion v = TrainModel(snapshot, o, Stamp());
+  REQUIRE(v.outcome == TrainOutcome::kPublished);
+  // The pooled within-face sd: sqrt(Σ m2 / Σ (n − 1)) over faces with n >= 2.
+  const double pooled = std::sqrt(18 * 0.09 * 29 / (19.0 * 29));
+  for (const ModelFace& f : v.model->document().faces) {
+    INFO(f.id);
+    if (f.id == "f003") {
+      CHECK(f.se_pooled);
+      CHECK(f.se == Approx(pooled / std::sqrt(30.0)).epsilon(1e-12));
+    } else if (f.id == "f004") {
+      CHECK(f.se_pooled);
+      CHECK(f.n == 1);
+      CHECK(f.se == Approx(pooled).epsilon(1e-12));
+    } else {
+      CHECK_FALSE(f.se_pooled);
+      CHECK(f.n == 30);
+      CHECK(f.se == Approx(0.3 / std::sqrt(30.0)).epsilon(1e-12));
+    }
+  }
+  const auto doc = nlohmann::json::parse(v.model->json());
+  CHECK(doc["training_set"][3]["se_rule"] == "pooled");
+  CHECK(doc["training_set"][0]["se_rule"] == "own");
+}
+
+TEST_CASE("train_model: every publish fits the perception model (issue 13)", "[train]") {
+  const ModelVersion v = TrainModel(Survey(4, 5, 1.0), {}, Stamp());
+  REQUIRE(v.outcome == TrainOutcome::kPublished);
+  REQUIRE(v.model->perception() != nullptr);
+  REQUIRE(v.model->document().perception);
+  const PerceptionDocument& p = *v.model->document().perception;
+  CHECK(p.theta.length_scales.size() == 3);
+  CHECK(std::isfinite(p.log_marginal_likelihood));
+  CHECK(p.log_marginal_likelihood == Approx(v.model->perception()->log_marginal_likelihood()));
+  CHECK(p.min_confidence == 0.9);
+  CHECK(v.model->boundaries().size() == 3);
+  const auto doc = nlohmann::json::parse(v.model->json());
+  const auto& perception = doc["perception"];
+  CHECK(perception["available"] == true);
+  CHECK(perception["kernel"] == "matern52_ard");
+  CHECK(perception["hyperparameters"]["length_scales"].size() == 3);
+  CHECK(perception["loo"]["coverage90"].get<double>() >= 0.0);
+  CHECK(perception["boundaries"].size() == 3);
+  for (const auto& label : v.model->labels()) {
+    INFO(label);
+    const auto& level = perception["levels"][label];
+    for (const char* setting : {"report", "pvl", "perception"}) {
+      INFO(setting);
+      REQUIRE(level.contains(setting));
+      CHECK(level[setting].contains("estimated_precision"));
+      CHECK(level[setting].contains("variety"));
+    }
+  }
+}
+
+TEST_CASE("train_model: min_confidence is validated and part of the fingerprint", "[train]") {
+  TrainModelOptions a, b;
+  b.min_confidence = 0.8;
+  CHECK(a.Fingerprint() != b.Fingerprint());
+  for (double bad : {-0.1, 1.0, std::nan("")}) {
+    TrainModelOptions o;
+    o.min_confidence = bad;
+    const Status s = o.Validate();
+    INFO(bad);
+    CHECK(s.field() == "min_confidence");
+  }
+}
