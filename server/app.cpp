@@ -165,6 +165,7 @@ void RegisterAllRoutes(HttpServer& server, const ApiContext& context) {
   RegisterIngestRoutes(server, context);
   RegisterModelRoutes(server, context);
   RegisterPredictRoutes(server, context);
+  RegisterCalibrationRoutes(server, context);
   RegisterRigRoutes(server, context);
   RegisterWebRoutes(server);
 }

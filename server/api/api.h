@@ -40,6 +40,8 @@ void RegisterIngestRoutes(HttpServer& server, const ApiContext& context);
 void RegisterModelRoutes(HttpServer& server, const ApiContext& context);
 // GET/POST /v1/predict: the perception model at facial-space points (DESIGN §11).
 void RegisterPredictRoutes(HttpServer& server, const ApiContext& context);
+// GET /v1/model/calibration: the perception model's leave-one-out diagnostics per face.
+void RegisterCalibrationRoutes(HttpServer& server, const ApiContext& context);
 // Rigs, solves and rig smiles.
 void RegisterRigRoutes(HttpServer& server, const ApiContext& context);
 // Every route of the service (the above plus the web pages), as `smiled serve` has them.

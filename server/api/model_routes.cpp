@@ -64,7 +64,8 @@ class ModelRoutes {
                       {"fingerprint", it->fingerprint},
                       {"current", current && current->version() == it->version}});
     }
-    return JsonReply(200, {{"versions", std::move(list)}});
+    return JsonReply(200, {{"versions", std::move(list)},
+                           {"training", TrainingStatusToJson(TrainingStatusOf(c_))}});
   }
 
   HttpResponse GetVersion(const HttpRequest& req) const {
@@ -176,7 +177,8 @@ class ModelRoutes {
                  {"auto_m_estimated", optional_m((*result)->auto_m_estimated)},
                  {"estimate_samples", kTradeoffEstimateSamples},
                  {"seconds", holdout.seconds}};
-    if (!(*result)->estimated_message.empty()) body["estimated_note"] = (*result)->estimated_message;
+    if (!(*result)->estimated_message.empty())
+      body["estimated_note"] = (*result)->estimated_message;
     return JsonReply(200, body);
   }
 

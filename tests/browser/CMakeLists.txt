@@ -7,6 +7,8 @@
 #   browser.pages      the web routes over HTTP (content types, ETags, render.svg errors)
 #   browser.survey     a rating end to end; a rating made offline delivered later
 #   browser.dashboard  bins, tables, curves, samples and gallery of the demo model
+#   browser.dashboard_nomodel  no model: the reason at once, calm polling, no console error
+#   browser.dashboard_views    heat map, calibration, floors; chart text, axe-core, screenshots
 find_program(SMILED_NODE node)
 find_program(SMILED_NPM npm)
 find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
@@ -15,6 +17,7 @@ if(NOT SMILED_CHROMIUM)
 endif()
 
 set(_browser_tests pages survey dashboard)
+list(APPEND _browser_tests dashboard_nomodel dashboard_views)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
                  "they are registered but report SKIPPED")

@@ -1,7 +1,11 @@
 // The dashboard: the published model at a glance, refreshed when a new version appears.
 //
 // API used (DESIGN §6 plus the shapes documented in the issue-9 report):
-//   GET /v1/model                          → the model, or 503 problem+json before the first
+//   GET /v1/model/versions                 → {"versions":[...], "training":{...}}: polled; before
+//                                            the first model it says why, without a 503
+//   GET /v1/model                          → the model (fetched when the current version changes)
+//   GET /v1/model/calibration              → LOO diagnostics per face (perception.js)
+//   POST /v1/predict                       → the heat map's grid (perception.js)
 //   GET /v1/faces                          → {"faces":[{id, features, n, mean, sd, se, status, bin}]}
 //   GET /v1/model/tradeoff?level=L         → {"level","points":[{"m","precision","variety"}],"auto_m"}
 //   GET /v1/smiles?level=L&count=&seed=    → {"points":[{features}], "acceptance_rate", ...}
@@ -12,6 +16,7 @@
 (function () {
   const S = window.Smiled;
   const C = window.Charts;
+  const P = window.Perception;
   const $ = (id) => document.getElementById(id);
   const POLL_MS = 4000;
   const SAMPLE_COUNT = 150;
@@ -23,7 +28,15 @@
     { key: 'dental_show', label: 'dental show (IPD)' },
   ];
 
-  const state = { version: undefined, model: null, faces: [], polls: 0, rendering: false };
+  const MAX_BACKOFF_MS = 30000;
+  const state = { version: undefined, model: null, faces: [], polls: 0, rendering: false, failures: 0, levelData: null, heat: null };
+
+  // The drawing width of a chart container (charts are drawn at their pixel size, so text
+  // is the size the CSS says at every viewport width).
+  function widthOf(el, fallback, min) {
+    const w = el && el.clientWidth ? Math.floor(el.clientWidth) : fallback;
+    return Math.max(min || 260, w);
+  }
 
   function setLive(cls, text) {
     $('live-dot').className = 'dot ' + cls;
@@ -90,8 +103,9 @@
     const ys = [];
     for (const f of rated) { ys.push(f.mean - (f.se || 0), f.mean + (f.se || 0)); }
     const yDomain = C.extent(ys, 0.06);
+    const W = widthOf($('faces-chart'), 1180);
     const fr = C.frame({
-      width: 1180, height: 340, xDomain: [-0.8, rated.length - 0.2], yDomain: yDomain, xTicks: 0,
+      width: W, height: W < 600 ? 300 : 340, xDomain: [-0.8, rated.length - 0.2], yDomain: yDomain, xTicks: 0,
       xLabel: 'faces, sorted by mean rating (' + rated.length + ')', yLabel: 'mean smile quality',
       title: 'Mean smile quality of each face with standard errors, coloured by bin',
     });
@@ -104,7 +118,7 @@
     }
     for (let i = 0; i < bins.length; i++) {
       if (!Number.isFinite(bins[i].mean)) continue;
-      fr.plot.appendChild(S.svg('text', { class: 'chart-text', x: fr.width - fr.margin.r - 4, y: fr.y(bins[i].mean) + 4, 'text-anchor': 'end', fill: C.binColour(i) }, [bins[i].label]));
+      fr.plot.appendChild(S.svg('text', { x: fr.width - fr.margin.r - 4, y: fr.y(bins[i].mean) + 4, 'text-anchor': 'end', class: 'chart-text bin-label bin-text-' + (i % 8) }, [bins[i].label]));
     }
     rated.forEach((f, i) => {
       const used = f.status === 'used' && f.bin !== null && f.bin !== undefined && byLabel.has(f.bin);
@@ -114,7 +128,7 @@
       if (Number.isFinite(f.se)) {
         g.appendChild(S.svg('line', { x1: x, x2: x, y1: fr.y(f.mean - f.se), y2: fr.y(f.mean + f.se), stroke: colour, 'stroke-width': 1.5 }));
       }
-      g.appendChild(S.svg('circle', { cx: x, cy: fr.y(f.mean), r: 4, fill: used ? colour : '#ffffff', stroke: colour, 'stroke-width': 1.5 }));
+      g.appendChild(S.svg('circle', { cx: x, cy: fr.y(f.mean), r: W < 600 ? 2.6 : 4, fill: used ? colour : '#ffffff', stroke: colour, 'stroke-width': 1.5 }));
       g.appendChild(S.svg('title', {}, [f.id + ': mean ' + S.fmt(f.mean, 2) + ' ± ' + S.fmt(f.se, 3) + ' (n ' + f.n + ') · ' + (used ? f.bin : f.status)]));
       fr.plot.appendChild(g);
     });
@@ -171,53 +185,126 @@
       }), { class: 'compact' }));
   }
 
-  // ---- Figures 6–7: precision and variety over m ----------------------------------------
-  function tradeoffChart(level, index, body) {
+  // ---- Figures 6–7: precision and variety over m, the floor, estimated precision --------
+  // What a level's curve says about the served default (issue 18 item 8): why there is no
+  // auto m, and whether the default setting is served below the precision floor.
+  function levelVerdict(level, body, model) {
+    const pts = (body && Array.isArray(body.points) ? body.points : []);
+    const floor = Number.isFinite(body && body.precision_floor) ? body.precision_floor : 0.9;
+    const lv = (model.pvl && model.pvl.levels && model.pvl.levels[level]) || {};
+    const m = Object.assign({}, (model.pvl && model.pvl.defaults) || {}, lv.params || {}).m;
+    const at = pts.find((p) => p.m === m);
+    const best = pts.filter((p) => Number.isFinite(p.precision)).sort((a, b) => b.precision - a.precision || a.m - b.m)[0];
+    const perc = model.perception && model.perception.available && model.perception.levels ? model.perception.levels[level] : null;
+    const served = perc && perc.pvl && perc.pvl.estimated_precision ? perc.pvl.estimated_precision : null;
+    return {
+      floor: floor, m: m, holdout: at && Number.isFinite(at.precision) ? at.precision : null, best: best || null,
+      served: served, c: model.perception && model.perception.min_confidence,
+      below: !!(at && Number.isFinite(at.precision) && at.precision < floor),
+      servedBelow: !!(served && Number.isFinite(served.value) && served.value < floor),
+    };
+  }
+
+  function noAutoReason(v) {
+    if (!v.best) return 'no auto m: no m gives a hold-one-out precision (no positive predicted).';
+    return 'no auto m: hold-one-out precision stays below the ' + S.fmt(v.floor, 2) + ' floor at every m (best ' +
+      S.fmt(v.best.precision, 2) + ' at m = ' + v.best.m + ').';
+  }
+
+  function tradeoffChart(fig, level, index, body, model) {
     const pts = (body && Array.isArray(body.points) ? body.points : []).filter((p) => Number.isFinite(p.m)).sort((a, b) => a.m - b.m);
-    const fig = S.el('figure', { class: 'tradeoff', 'data-level': level });
-    fig.appendChild(S.el('figcaption', {}, [level + (body && body.auto_m !== undefined && body.auto_m !== null ? ' · auto m = ' + body.auto_m : '')]));
-    if (pts.length === 0) { fig.appendChild(empty('No trade-off points.')); return fig; }
+    const v = levelVerdict(level, body, model);
+    const autoText = Number.isFinite(body.auto_m) ? 'auto m = ' + body.auto_m : 'no auto m';
+    const estText = Number.isFinite(body.auto_m_estimated) ? ' · by estimated precision: ' + body.auto_m_estimated : '';
+    fig.replaceChildren(S.el('figcaption', {}, [level + ' · ' + autoText + estText]));
+    if (pts.length === 0) { fig.appendChild(empty('No trade-off points.')); return; }
+    const est = (p) => (p.estimated && p.estimated.estimated_precision ? p.estimated.estimated_precision.value : NaN);
     const vmax = Math.max(1e-9, ...pts.map((p) => (Number.isFinite(p.variety) ? p.variety : 0))) * 1.1;
+    const W = widthOf(fig, 360, 260);
     const fr = C.frame({
-      width: 360, height: 240, margin: { l: 44, r: 48, t: 10, b: 38 },
+      width: W, height: Math.round(W * 0.66), margin: { l: 44, r: 50, t: 10, b: 40 },
       xDomain: [Math.min(...pts.map((p) => p.m)) - 0.5, Math.max(...pts.map((p) => p.m)) + 0.5], yDomain: [0, 1],
-      xLabel: 'm (positives kept)', yLabel: 'precision', title: 'Precision and variety over m for ' + level,
+      xLabel: 'm (positives kept)', yLabel: 'precision', title: 'Precision and variety over m for ' + level, xTicks: W < 340 ? 4 : 6,
     });
-    const vy = (v) => fr.y(v / vmax);
-    // Right axis: variety.
+    const vy = (x) => fr.y(x / vmax);
     const axis = S.svg('g', { class: 'axis' });
     const vs = C.linear([0, vmax], [0, 1]);
     const vdigits = Math.max(0, Math.ceil(-Math.log10(vs.step(4)) - 1e-9));
     for (const t of vs.ticks(4)) {
       axis.appendChild(S.svg('text', { x: fr.width - fr.margin.r + 6, y: vy(t) + 4, 'text-anchor': 'start' }, [t.toFixed(vdigits)]));
     }
-    axis.appendChild(S.svg('text', { x: fr.width - 8, y: (fr.margin.t + fr.height - fr.margin.b) / 2, 'text-anchor': 'middle', transform: 'rotate(90 ' + (fr.width - 8) + ' ' + (fr.margin.t + fr.height - fr.margin.b) / 2 + ')' }, ['variety']));
+    const midY = (fr.margin.t + fr.height - fr.margin.b) / 2;
+    axis.appendChild(S.svg('text', { x: fr.width - 8, y: midY, 'text-anchor': 'middle', transform: 'rotate(90 ' + (fr.width - 8) + ' ' + midY + ')' }, ['variety']));
     fr.svg.appendChild(axis);
+    // The precision floor of m = auto.
+    fr.plot.appendChild(S.svg('line', { x1: fr.margin.l, x2: fr.width - fr.margin.r, y1: fr.y(v.floor), y2: fr.y(v.floor), stroke: '#c53030', 'stroke-width': 1.2, 'stroke-dasharray': '2 3', class: 'precision-floor' }));
+    fr.plot.appendChild(S.svg('text', { class: 'chart-text floor-label', x: fr.margin.l + 4, y: fr.y(v.floor) - 4 }, ['floor ' + S.fmt(v.floor, 2)]));
     const colour = C.binColour(index);
-    const line = (key, map, attrs) => {
+    const line = (get, map, attrs) => {
       let d = '';
       for (const p of pts) {
-        if (!Number.isFinite(p[key])) continue;
-        d += (d ? 'L' : 'M') + fr.x(p.m).toFixed(2) + ' ' + map(p[key]).toFixed(2);
+        const y = get(p);
+        if (!Number.isFinite(y)) continue;
+        d += (d ? 'L' : 'M') + fr.x(p.m).toFixed(2) + ' ' + map(y).toFixed(2);
       }
       if (d) fr.plot.appendChild(S.svg('path', Object.assign({ d: d, fill: 'none' }, attrs)));
     };
-    line('precision', fr.y, { stroke: colour, 'stroke-width': 2.2, class: 'precision-line' });
-    line('variety', vy, { stroke: '#5d574f', 'stroke-width': 1.8, 'stroke-dasharray': '5 3', class: 'variety-line' });
+    line((p) => p.precision, fr.y, { stroke: colour, 'stroke-width': 2.2, class: 'precision-line' });
+    line(est, fr.y, { stroke: colour, 'stroke-width': 2, 'stroke-dasharray': '1 3', 'stroke-linecap': 'round', class: 'estimated-line' });
+    line((p) => p.variety, vy, { stroke: '#5d574f', 'stroke-width': 1.8, 'stroke-dasharray': '5 3', class: 'variety-line' });
     for (const p of pts) {
-      if (Number.isFinite(p.precision)) fr.plot.appendChild(S.svg('circle', { cx: fr.x(p.m), cy: fr.y(p.precision), r: 3, fill: colour }, [S.svg('title', {}, ['m ' + p.m + ': precision ' + S.fmt(p.precision, 3) + ', variety ' + S.fmt(p.variety, 4)])]));
+      const tip = 'm ' + p.m + ': hold-one-out precision ' + S.fmt(p.precision, 3) + ', estimated ' + S.fmt(est(p), 3) + ', variety ' + S.fmt(p.variety, 4);
+      if (Number.isFinite(p.precision)) fr.plot.appendChild(S.svg('circle', { cx: fr.x(p.m), cy: fr.y(p.precision), r: 3, fill: colour }, [S.svg('title', {}, [tip])]));
       if (Number.isFinite(p.variety)) fr.plot.appendChild(S.svg('rect', { x: fr.x(p.m) - 2.5, y: vy(p.variety) - 2.5, width: 5, height: 5, fill: '#5d574f' }));
     }
     if (Number.isFinite(body.auto_m)) {
       fr.plot.appendChild(S.svg('line', { x1: fr.x(body.auto_m), x2: fr.x(body.auto_m), y1: fr.margin.t, y2: fr.height - fr.margin.b, stroke: '#23201c', 'stroke-dasharray': '3 3', class: 'auto-m' }));
     }
     fig.appendChild(fr.svg);
-    return fig;
+    if (!Number.isFinite(body.auto_m)) fig.appendChild(S.el('p', { class: 'no-auto-m' }, [noAutoReason(v)]));
+    if (v.below) {
+      const est2 = v.served ? ' The default call (region pvl, c = ' + S.fmt(v.c, 2) + ') has an estimated precision of ' +
+        S.fmt(v.served.value, 2) + ' ± ' + S.fmt(v.served.se, 2) + (v.servedBelow ? ', also below the floor.' : '.') : '';
+      fig.appendChild(S.el('p', { class: 'flag below-floor', role: 'note' }, ['Served below the floor: the default m = ' + v.m +
+        ' has a hold-one-out precision of ' + S.fmt(v.holdout, 2) + ' < ' + S.fmt(v.floor, 2) + '.' + est2]));
+    } else if (v.servedBelow) {
+      fig.appendChild(S.el('p', { class: 'flag below-floor', role: 'note' }, ['Served below the floor: the default call has an estimated precision of ' +
+        S.fmt(v.served.value, 2) + ' ± ' + S.fmt(v.served.se, 2) + ' < ' + S.fmt(v.floor, 2) + '.']));
+    }
+  }
+
+  // Estimated precision per level (the model document's perception section), beside the
+  // trade-off curves: the report's setting (c = 0), the default call and region=perception.
+  function renderPrecisionTable(model, data) {
+    const p = model.perception;
+    const root = $('precision-table');
+    if (!p || !p.available || !p.levels) {
+      root.replaceChildren(empty('No perception model in this version' + (p && p.note ? ': ' + p.note : '') + '.'));
+      return;
+    }
+    const c = S.fmt(p.min_confidence, 2);
+    const est = (e) => (e && e.estimated_precision && Number.isFinite(e.estimated_precision.value)
+      ? S.el('span', { class: 'nowrap' }, [S.fmt(e.estimated_precision.value, 3) + ' ± ' + S.fmt(e.estimated_precision.se, 3)]) : '–');
+    const rows = levelsOf(model).map((l, i) => {
+      const lv = p.levels[l.label] || {};
+      const t = data && data.tradeoffs[i] && data.tradeoffs[i].body;
+      const v = t ? levelVerdict(l.label, t, model) : null;
+      const flag = v && (v.below || v.servedBelow) ? S.el('span', { class: 'sig-no' }, ['below floor']) : (v ? S.el('span', { class: 'sig-yes' }, ['ok']) : '–');
+      return [S.el('span', { class: 'nowrap' }, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), ' ' + l.label]),
+        v && v.holdout !== null ? S.fmt(v.holdout, 3) : '–', est(lv.report), est(lv.pvl), est(lv.perception),
+        lv.pvl ? S.fmt(lv.pvl.variety, 4) : '–', flag];
+    });
+    root.replaceChildren(S.el('div', { class: 'scroll' }, [table(
+      [{ label: 'level' }, { label: 'hold-one-out at default m', num: true }, { label: 'report (c = 0)', num: true },
+        { label: 'default call (pvl, c = ' + c + ')', num: true }, { label: 'perception (c = ' + c + ')', num: true },
+        { label: 'variety (default)', num: true }, { label: 'served' }], rows, { class: 'compact precision' })]));
   }
 
   // ---- samples: scatter in facial space and the gallery ---------------------------------
-  function scatterCharts(levels, samples, faces) {
-    const out = [];
+  function scatterCharts(root, samples, faces) {
+    const figs = [0, 1, 2].map(() => S.el('figure', { class: 'scatter' }));
+    root.replaceChildren(...figs);
+    let n = 0;
     const pairs = [[0, 1], [0, 2], [1, 2]];
     const all = (k) => {
       const v = faces.map((f) => f.features && f.features[k]);
@@ -227,8 +314,10 @@
     for (const [a, b] of pairs) {
       const fa = FEATURES[a];
       const fb = FEATURES[b];
+      const fig = figs[n++];
+      const W = widthOf(fig, 380, 260);
       const fr = C.frame({
-        width: 380, height: 300, margin: { l: 50, r: 12, t: 10, b: 40 },
+        width: W, height: Math.round(W * 0.78), margin: { l: 50, r: 12, t: 10, b: 40 },
         xDomain: C.extent(all(fa.key), 0.06), yDomain: C.extent(all(fb.key), 0.06),
         xLabel: fa.label, yLabel: fb.label, title: fb.label + ' against ' + fa.label,
       });
@@ -243,9 +332,8 @@
         for (const p of s.points) g.appendChild(S.svg('circle', { cx: fr.x(p[fa.key]).toFixed(2), cy: fr.y(p[fb.key]).toFixed(2), r: 2.6 }));
         fr.plot.appendChild(g);
       });
-      out.push(S.el('figure', { class: 'scatter' }, [S.el('figcaption', {}, [fa.label.split(' (')[0] + ' × ' + fb.label.split(' (')[0]]), fr.svg]));
+      fig.replaceChildren(S.el('figcaption', {}, [fa.label.split(' (')[0] + ' × ' + fb.label.split(' (')[0]]), fr.svg);
     }
-    return out;
   }
 
   function galleryRow(level, index, result) {
@@ -267,46 +355,79 @@
   async function loadLevelData(model) {
     const levels = levelsOf(model);
     const q = (l) => encodeURIComponent(l.label);
-    const smiles = levels.map((l) => S.api('/v1/smiles?level=' + q(l) + '&count=' + SAMPLE_COUNT + '&seed=' + SAMPLE_SEED)
+    const smiles = levels.map((l) => S.api('/v1/smiles?level=' + q(l) + '&count=' + SAMPLE_COUNT + '&seed=' + SAMPLE_SEED + '&model_version=' + model.version)
       .then((r) => ({ points: Array.isArray(r.body && r.body.points) ? r.body.points : [], acceptance: r.body && r.body.acceptance_rate }))
       .catch((e) => ({ points: [], error: e.message })));
     // One curve after the other: the server computes one uncached curve at a time (a
     // parallel request would get 503 and wait for its Retry-After anyway).
     const tradeoffs = [];
     for (const l of levels) {
-      tradeoffs.push(await S.api('/v1/model/tradeoff?level=' + q(l))
+      tradeoffs.push(await S.api('/v1/model/tradeoff?level=' + q(l) + '&model_version=' + model.version)
         .then((r) => ({ body: r.body })).catch((e) => ({ error: e.message })));
     }
     return { levels: levels, tradeoffs: tradeoffs, smiles: await Promise.all(smiles) };
   }
 
-  function renderLevelData(data, faces) {
+  // Draws the width-dependent charts of the level data (again on a resize).
+  function drawLevelCharts(data, faces) {
     const { levels, tradeoffs, smiles } = data;
-    $('tradeoff-charts').replaceChildren(...levels.map((l, i) => {
+    const figs = levels.map((l) => S.el('figure', { class: 'tradeoff', 'data-level': l.label }));
+    $('tradeoff-charts').replaceChildren(...figs);
+    levels.forEach((l, i) => {
       if (tradeoffs[i].error) {
-        return S.el('figure', { class: 'tradeoff', 'data-level': l.label }, [S.el('figcaption', {}, [l.label]), empty('Unavailable: ' + tradeoffs[i].error)]);
+        figs[i].replaceChildren(S.el('figcaption', {}, [l.label]), empty('Unavailable: ' + tradeoffs[i].error));
+      } else {
+        tradeoffChart(figs[i], l.label, l.index, tradeoffs[i].body, state.model);
       }
-      return tradeoffChart(l.label, l.index, tradeoffs[i].body);
-    }));
+    });
     const samples = levels.map((l, i) => ({ level: l.label, index: l.index, points: smiles[i].points }));
+    scatterCharts($('samples-charts'), samples, faces);
+  }
+
+  function renderLevelData(data, faces) {
+    const { levels, smiles } = data;
+    state.levelData = data;
+    drawLevelCharts(data, faces);
+    renderPrecisionTable(state.model, data);
     $('samples-legend').replaceChildren(...levels.map((l, i) => S.el('span', {}, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), l.label + ' (' + smiles[i].points.length + ')'])),
       S.el('span', { class: 'muted' }, ['+ stimulus faces']));
-    $('samples-charts').replaceChildren(...scatterCharts(levels, samples, faces));
     $('gallery').replaceChildren(...levels.map((l, i) => galleryRow(l.label, l.index, smiles[i])));
   }
 
+  // ---- perception views (perception.js) ------------------------------------------------
+  async function renderPerception(model) {
+    const p = model.perception;
+    if (!p || !p.available) {
+      const why = 'No perception model in this version' + (p && p.note ? ': ' + p.note : '') + '.';
+      $('heatmap').replaceChildren(empty(why));
+      $('calibration-chart').replaceChildren(empty(why));
+      state.heat = null;
+      return;
+    }
+    state.heat = new P.HeatMap($('heatmap'), model, state.faces);
+    const heat = state.heat.update();
+    const cal = S.api('/v1/model/calibration?model_version=' + model.version)
+      .then((r) => P.calibrationChart($('calibration-chart'), r.body, model))
+      .catch((e) => $('calibration-chart').replaceChildren(empty('Unavailable: ' + e.message)));
+    await Promise.all([heat, cal]);
+    state.calibration = null;
+  }
+
   function clearModelViews(message) {
-    for (const id of ['anova-table', 'bins-table', 'posthoc-table', 'tradeoff-charts', 'samples-charts', 'gallery', 'pvl-table']) {
+    for (const id of ['anova-table', 'bins-table', 'posthoc-table', 'tradeoff-charts', 'samples-charts', 'gallery', 'pvl-table',
+      'precision-table', 'heatmap', 'calibration-chart']) {
       $(id).replaceChildren(empty(message));
     }
     $('excluded').textContent = '';
     $('samples-legend').replaceChildren();
+    state.levelData = null;
+    state.heat = null;
   }
 
   // ---- refresh loop ---------------------------------------------------------------------
   async function loadFaces() {
     try {
-      const r = await S.api('/v1/faces');
+      const r = await S.api('/v1/faces', { retries: 0 });
       state.faces = Array.isArray(r.body && r.body.faces) ? r.body.faces : [];
     } catch (e) {
       // Keep the last list; the banner reports connectivity.
@@ -324,7 +445,8 @@
         $('model-meta').textContent = 'model version ' + model.version + (model.created_at ? ' · published ' + model.created_at : '') +
           (model.fingerprint ? ' · data ' + String(model.fingerprint).slice(0, 12) : '');
         renderTables(model);
-        renderLevelData(await loadLevelData(model), state.faces);
+        renderPrecisionTable(model, null);
+        await Promise.all([renderPerception(model), loadLevelData(model).then((d) => renderLevelData(d, state.faces))]);
         document.body.dataset.modelVersion = String(model.version);
       } else {
         $('model-meta').textContent = 'no model published yet';
@@ -336,42 +458,113 @@
     }
   }
 
-  async function poll() {
-    let model = null;
-    let noModel = null;
-    try {
-      model = (await S.api('/v1/model')).body;
-    } catch (e) {
-      if (e.status === 503 || e.status === 404) {
-        noModel = (e.problem && (e.problem.detail || e.problem.title)) || 'the model is not trained yet';
-      } else {
-        setLive('bad', e.status === 0 ? 'server unreachable' : 'error ' + e.status);
-        banner('bad', 'Cannot load the model: ' + e.message + '. Retrying every few seconds.');
-        return;
-      }
+  // Why there is no model, from the trainer's status (GET /v1/model/versions' "training"
+  // or a no-model problem's): one sentence, never the server's prefix twice.
+  function noModelReason(training, problem) {
+    const a = training && training.last_attempt;
+    let why = a && a.reason ? String(a.reason) : '';
+    if (!why && problem && problem.detail) why = String(problem.detail);
+    why = why.replace(/^no model (has been )?published( yet)?[:.]?\s*/i, '').trim().replace(/\.$/, '');
+    if (training && (training.state === 'running' || training.state === 'scheduled')) {
+      why = (why ? why + '; ' : '') + 'training is ' + training.state;
     }
-    const version = model ? model.version : null;
+    return why || 'the trainer has not published one';
+  }
+
+  function showNoModel(reason) {
+    setLive('warn', 'no model · checked ' + new Date().toLocaleTimeString());
+    banner('warn', 'No model published yet: ' + reason + '. The page updates by itself when one is.');
+    $('model-meta').textContent = 'no model published yet';
+  }
+
+  // One poll; returns the delay before the next one (Retry-After when the server sends one,
+  // a growing back-off when it cannot be reached).
+  async function poll() {
+    let current = null;
+    let training = null;
+    try {
+      const r = await S.api('/v1/model/versions', { retries: 0 });
+      const list = Array.isArray(r.body && r.body.versions) ? r.body.versions : [];
+      const cur = list.find((v) => v.current);
+      current = cur ? cur.version : null;
+      training = r.body && r.body.training;
+    } catch (e) {
+      if (e.status === 404 || e.status === 405) current = undefined;  // no list here: ask the model
+      else return failed(e);
+    }
+    state.failures = 0;
+    if (current === null) {
+      showNoModel(noModelReason(training, null));
+      return changed(null, null);
+    }
+    if (current !== undefined && current === state.version) return steady();
+    let model;
+    try {
+      model = (await S.api('/v1/model', { retries: 0 })).body;
+    } catch (e) {
+      if (e.status === 503 && e.problem && /no-model/.test(e.problem.type || '')) {
+        showNoModel(noModelReason(e.problem.training, e.problem));
+        await changed(null, null);
+        return Math.max(POLL_MS, (e.retryAfter || 0) * 1000);
+      }
+      return failed(e);
+    }
     setLive('ok', 'live · checked ' + new Date().toLocaleTimeString());
-    if (noModel) banner('warn', 'No model published yet: ' + noModel + '. The page updates by itself when one is.');
-    else banner(null, '');
-    state.polls++;
+    banner(null, '');
+    return changed(model.version, model);
+  }
+
+  async function changed(version, model) {
     if (version !== state.version) {
       state.version = version;
       state.model = model;
-      if (model) clearModelViews('Loading…'); else clearModelViews('No model yet.');
+      if (model) { banner(null, ''); setLive('ok', 'live · checked ' + new Date().toLocaleTimeString()); }
+      clearModelViews(model ? 'Loading…' : 'No model yet.');
       await renderAll();
-    } else if (state.polls % 5 === 0) {
+    } else {
+      await steady();
+    }
+    return POLL_MS;
+  }
+
+  async function steady() {
+    if (state.model) setLive('ok', 'live · checked ' + new Date().toLocaleTimeString());
+    if (++state.polls % 5 === 0) {
       // New ratings move the means between model versions: refresh the faces now and then.
       await loadFaces();
       renderCounts(state.model, state.faces);
       renderFaces(state.model, state.faces);
     }
+    return POLL_MS;
+  }
+
+  function failed(e) {
+    state.failures++;
+    setLive('bad', e.status === 0 ? 'server unreachable' : 'error ' + e.status);
+    const delay = Math.min(MAX_BACKOFF_MS, Math.max(POLL_MS * Math.pow(2, state.failures - 1), (e.retryAfter || 0) * 1000));
+    banner('bad', 'Cannot load the model: ' + e.message + '. Trying again in ' + Math.round(delay / 1000) + ' s.');
+    return delay;
   }
 
   async function loop() {
-    try { await poll(); } catch (e) { setLive('bad', 'error'); banner('bad', String(e && e.message ? e.message : e)); }
-    setTimeout(loop, POLL_MS);
+    let delay = POLL_MS;
+    try { delay = await poll(); } catch (e) { setLive('bad', 'error'); banner('bad', String(e && e.message ? e.message : e)); }
+    setTimeout(loop, delay);
   }
+
+  // Charts are drawn at their pixel width: draw them again when it changes.
+  let lastWidth = window.innerWidth;
+  let resizeTimer = null;
+  window.addEventListener('resize', () => {
+    clearTimeout(resizeTimer);
+    resizeTimer = setTimeout(() => {
+      if (window.innerWidth === lastWidth || state.rendering) return;
+      lastWidth = window.innerWidth;
+      renderFaces(state.model, state.faces);
+      if (state.levelData) drawLevelCharts(state.levelData, state.faces);
+      if (state.heat) state.heat.draw();
+    }, 200);
+  });
 
   loop();
 })();
