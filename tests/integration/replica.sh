@@ -79,6 +79,16 @@ call GET "$Q2"
 P2=$BODY
 on_replica GET "$Q2"
 check "identical with PVL overrides" test "$BODY" = "$P2"
+# The perception model is part of the snapshot (issue 13): rebuilt from θ, not refitted.
+for q in "/v1/predict?lip_corner_angle=8&lip_corner_extension=0.46&dental_show=0.08" \
+         "/v1/smiles?level=Medium&count=10&seed=5&region=perception&min_confidence=0.8"; do
+  call GET "$q"
+  expect_status 200 "primary $q"
+  P4=$BODY
+  on_replica GET "$q"
+  expect_status 200 "replica $q"
+  check "identical on the replica: $q" test "$BODY" = "$P4"
+done
 call GET "/v1/model/tradeoff?level=High&m_min=2&m_max=6"
 P3=$(jq -c 'del(.seconds)' <<<"$BODY")
 on_replica GET "/v1/model/tradeoff?level=High&m_min=2&m_max=6"

@@ -136,3 +136,46 @@ TEST_CASE("model_json: a face's features are bounded, naming the field", "[model
           "x", f)
           .ok());
 }
+
+TEST_CASE("model_json: the perception model's θ and each face's se round trip (issue 13)",
+          "[model_json]") {
+  const ModelVersion v = TrainModel(Snapshot(), {}, {5, "2026-12-18T12:00:00Z", "fp"});
+  REQUIRE(v.model);
+  REQUIRE(v.model->document().perception);
+  auto doc = ParseModelDocument(v.model->json());
+  REQUIRE(doc);
+  REQUIRE(doc->perception);
+  const PerceptionDocument& a = *v.model->document().perception;
+  const PerceptionDocument& b = *doc->perception;
+  CHECK(a.theta.length_scales == b.theta.length_scales);  // bit for bit
+  CHECK(a.theta.signal_sd == b.theta.signal_sd);
+  CHECK(a.theta.noise_sd == b.theta.noise_sd);
+  CHECK(a.theta.mean == b.theta.mean);
+  CHECK(a.log_marginal_likelihood == b.log_marginal_likelihood);
+  CHECK(a.min_confidence == b.min_confidence);
+  REQUIRE(doc->faces.size() == v.model->document().faces.size());
+  for (std::size_t i = 0; i < doc->faces.size(); ++i) {
+    CHECK(doc->faces[i].se == v.model->document().faces[i].se);
+    CHECK(doc->faces[i].n == 25);
+  }
+}
+
+TEST_CASE("model_json: a document without perception or se still loads (issue 13)",
+          "[model_json]") {
+  const ModelVersion v = TrainModel(Snapshot(), {}, {5, "2026-12-18T12:00:00Z", "fp"});
+  REQUIRE(v.model);
+  json old = json::parse(v.model->json());
+  old.erase("perception");
+  for (auto& f : old["training_set"]) f.erase("se");
+  auto doc = ParseModelDocument(old.dump());
+  REQUIRE(doc);
+  CHECK_FALSE(doc->perception);
+  CHECK_THAT(doc->perception_note, Catch::Contains("predates"));
+  // A document that claims a perception model must carry its θ.
+  json broken = json::parse(v.model->json());
+  broken["perception"].erase("hyperparameters");
+  auto bad = ParseModelDocument(broken.dump());
+  REQUIRE_FALSE(bad);
+  CHECK(bad.error().code() == StatusCode::kDataLoss);
+  CHECK(bad.error().field() == "perception.hyperparameters");
+}

@@ -106,6 +106,8 @@ TEST_CASE("replica: which routes a replica serves", "[replica]") {
   CHECK(ServedByReplica("GET", "/v1/smiles"));
   CHECK(ServedByReplica("POST", "/v1/solve"));
   CHECK(ServedByReplica("GET", "/v1/model/versions/{v}"));
+  CHECK(ServedByReplica("GET", "/v1/predict"));  // issue 13: the perception model's snapshot
+  CHECK(ServedByReplica("POST", "/v1/predict"));
   CHECK_FALSE(ServedByReplica("POST", "/v1/responses"));
   CHECK_FALSE(ServedByReplica("GET", "/v1/model/versions"));
   CHECK_FALSE(ServedByReplica("GET", "/v1/rigs/{id}/smiles"));
