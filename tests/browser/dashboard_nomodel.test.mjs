@@ -28,13 +28,13 @@ test('dashboard without a model: the reason within 2 s, calm polling, no console
   const problems = watchPage(page);
   const api = [];
   page.on('request', (r) => { if (new URL(r.url()).pathname.startsWith('/v1/')) api.push({ t: Date.now(), path: new URL(r.url()).pathname }); });
-  const t0 = Date.now();
-  await page.goto(server.base + '/dashboard/');
-  await page.waitForFunction(() => {
+  // Time from the start of the navigation (performance.now() in the page), as a user sees it.
+  await page.goto(server.base + '/dashboard/', { waitUntil: 'commit' });
+  const shown = await page.waitForFunction(() => {
     const b = document.getElementById('banner');
-    return b && !b.classList.contains('hidden') && /No model published yet/.test(b.textContent);
-  }, null, { timeout: 2000 });
-  const shownAfter = Date.now() - t0;
+    return b && !b.classList.contains('hidden') && /No model published yet/.test(b.textContent) && performance.now();
+  }, null, { timeout: 5000, polling: 'raf' });
+  const shownAfter = Math.round(await shown.jsonValue());
   const text = await page.$eval('#banner', (b) => b.textContent);
   console.log('no-model banner after ' + shownAfter + ' ms: ' + JSON.stringify(text));
   assert.ok(shownAfter <= 2000, 'reason shown after ' + shownAfter + ' ms');

@@ -294,7 +294,7 @@
         v && v.holdout !== null ? S.fmt(v.holdout, 3) : '–', est(lv.report), est(lv.pvl), est(lv.perception),
         lv.pvl ? S.fmt(lv.pvl.variety, 4) : '–', flag];
     });
-    root.replaceChildren(S.el('div', { class: 'scroll' }, [table(
+    root.replaceChildren(S.el('div', { class: 'scroll', tabindex: '0', role: 'region', 'aria-label': 'Estimated precision per level' }, [table(
       [{ label: 'level' }, { label: 'hold-one-out at default m', num: true }, { label: 'report (c = 0)', num: true },
         { label: 'default call (pvl, c = ' + c + ')', num: true }, { label: 'perception (c = ' + c + ')', num: true },
         { label: 'variety (default)', num: true }, { label: 'served' }], rows, { class: 'compact precision' })]));
