@@ -110,7 +110,7 @@ test('dashboard views: floors, no-auto-m reasons, below-floor flags, estimated p
   }
   const rows = await page.$$eval('#precision-table tbody tr', (rs) => rs.map((r) => [...r.cells].map((c) => c.textContent)));
   assert.equal(rows.length, labels.length);
-  for (const r of rows) assert.match(r[3], /^0\.\d{3} ± 0\.\d{3}$|^1\.000 ± 0\.\d{3}$/, 'default-call estimate ' + r.join(' | '));
+  for (const r of rows) assert.match(r[3], /^[01]\.\d{3} ± 0\.\d+$/, 'default-call estimate ' + r.join(' | '));
   assert.deepEqual(problems.console, []);
   await page.close();
 });

@@ -205,6 +205,11 @@
     };
   }
 
+  // A standard error as text: three decimals, or two significant digits when smaller.
+  function fmtSe(se) {
+    return Number.isFinite(se) && se > 0 && se < 0.001 ? se.toPrecision(2) : S.fmt(se, 3);
+  }
+
   function noAutoReason(v) {
     if (!v.best) return 'no auto m: no m gives a hold-one-out precision (no positive predicted).';
     return 'no auto m: hold-one-out precision stays below the ' + S.fmt(v.floor, 2) + ' floor at every m (best ' +
@@ -264,12 +269,12 @@
     if (!Number.isFinite(body.auto_m)) fig.appendChild(S.el('p', { class: 'no-auto-m' }, [noAutoReason(v)]));
     if (v.below) {
       const est2 = v.served ? ' The default call (region pvl, c = ' + S.fmt(v.c, 2) + ') has an estimated precision of ' +
-        S.fmt(v.served.value, 2) + ' ± ' + S.fmt(v.served.se, 2) + (v.servedBelow ? ', also below the floor.' : '.') : '';
+        S.fmt(v.served.value, 2) + ' ± ' + fmtSe(v.served.se) + (v.servedBelow ? ', also below the floor.' : '.') : '';
       fig.appendChild(S.el('p', { class: 'flag below-floor', role: 'note' }, ['Served below the floor: the default m = ' + v.m +
         ' has a hold-one-out precision of ' + S.fmt(v.holdout, 2) + ' < ' + S.fmt(v.floor, 2) + '.' + est2]));
     } else if (v.servedBelow) {
       fig.appendChild(S.el('p', { class: 'flag below-floor', role: 'note' }, ['Served below the floor: the default call has an estimated precision of ' +
-        S.fmt(v.served.value, 2) + ' ± ' + S.fmt(v.served.se, 2) + ' < ' + S.fmt(v.floor, 2) + '.']));
+        S.fmt(v.served.value, 2) + ' ± ' + fmtSe(v.served.se) + ' < ' + S.fmt(v.floor, 2) + '.']));
     }
   }
 
@@ -284,12 +289,13 @@
     }
     const c = S.fmt(p.min_confidence, 2);
     const est = (e) => (e && e.estimated_precision && Number.isFinite(e.estimated_precision.value)
-      ? S.el('span', { class: 'nowrap' }, [S.fmt(e.estimated_precision.value, 3) + ' ± ' + S.fmt(e.estimated_precision.se, 3)]) : '–');
+      ? S.el('span', { class: 'nowrap' }, [S.fmt(e.estimated_precision.value, 3) + ' ± ' + fmtSe(e.estimated_precision.se)]) : '–');
     const rows = levelsOf(model).map((l, i) => {
       const lv = p.levels[l.label] || {};
       const t = data && data.tradeoffs[i] && data.tradeoffs[i].body;
       const v = t ? levelVerdict(l.label, t, model) : null;
-      const flag = v && (v.below || v.servedBelow) ? S.el('span', { class: 'sig-no' }, ['below floor']) : (v ? S.el('span', { class: 'sig-yes' }, ['ok']) : '–');
+      const flag = v && v.servedBelow ? S.el('span', { class: 'sig-no' }, ['below floor'])
+        : v && v.below ? S.el('span', { class: 'sig-no' }, ['hold-one-out below floor']) : (v ? S.el('span', { class: 'sig-yes' }, ['ok']) : '–');
       return [S.el('span', { class: 'nowrap' }, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), ' ' + l.label]),
         v && v.holdout !== null ? S.fmt(v.holdout, 3) : '–', est(lv.report), est(lv.pvl), est(lv.perception),
         lv.pvl ? S.fmt(lv.pvl.variety, 4) : '–', flag];
