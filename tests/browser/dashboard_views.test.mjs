@@ -126,6 +126,8 @@ test('dashboard views: text ≥ 11 px, no wrapped number, bin colours, round dot
     console.log(size + ': smallest chart text ' + small.px.toFixed(1) + ' px (' + small.where + ')');
     assert.ok(small.px >= 11, size + ': chart text ' + small.px.toFixed(1) + ' px: ' + small.where);
     assert.deepEqual(await wrappedNumbers(page), [], size + ': wrapped numbers');
+    const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+    assert.ok(overflow <= 0, size + ': the page is ' + overflow + ' px wider than the viewport');
     const dot = await page.$eval('#live-dot', (d) => { const r = d.getBoundingClientRect(); return [r.width, r.height]; });
     assert.equal(dot[0], dot[1], size + ': status dot ' + dot.join('×'));
     const binColours = await page.$$eval('#faces-chart .bin-label', (ts) => ts.map((t) => getComputedStyle(t).fill));
