@@ -141,11 +141,13 @@ int main(int argc, char** argv) {
   simulate->add_flag("--fidelity", sim_config.fidelity,
                      "Train on the survey and print the true precision of generated smiles per "
                      "level (the simulator's truth function), instead of the survey");
-  simulate->add_option("--min-confidence", sim_config.min_confidence,
-                       "--fidelity: min_confidence of the pvl and perception settings, in [0,1)")
+  simulate
+      ->add_option("--min-confidence", sim_config.min_confidence,
+                   "--fidelity: min_confidence of the pvl and perception settings, in [0,1)")
       ->capture_default_str();
-  simulate->add_option("--samples", sim_config.samples,
-                       "--fidelity: points drawn per level and setting")
+  simulate
+      ->add_option("--samples", sim_config.samples,
+                   "--fidelity: points drawn per level and setting")
       ->capture_default_str();
 
   auto* routes = app.add_subcommand("routes", "Print the routes the server registers");

@@ -109,8 +109,8 @@ Parsed<Calibration> CalibrationFor(const HttpRequest& request, const ApiContext&
   if (auto region = request.Query("region")) {
     auto kind = RegionKindFromName(*region);
     if (!kind) {
-      return Fail(ValidationProblem("invalid region",
-                                    {{"query.region", "must be 'pvl' or 'perception'"}}));
+      return Fail(
+          ValidationProblem("invalid region", {{"query.region", "must be 'pvl' or 'perception'"}}));
     }
     out.region = *kind;
   }

@@ -176,7 +176,8 @@ class ModelRoutes {
                  {"auto_m_estimated", optional_m((*result)->auto_m_estimated)},
                  {"estimate_samples", kTradeoffEstimateSamples},
                  {"seconds", holdout.seconds}};
-    if (!(*result)->estimated_message.empty()) body["estimated_note"] = (*result)->estimated_message;
+    if (!(*result)->estimated_message.empty())
+      body["estimated_note"] = (*result)->estimated_message;
     return JsonReply(200, body);
   }
 

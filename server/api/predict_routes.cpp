@@ -49,8 +49,8 @@ class PredictRoutes {
   explicit PredictRoutes(const ApiContext& c) : c_(c) {}
 
   HttpResponse Get(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"lip_corner_angle", "lip_corner_extension", "dental_show",
-                                    "model_version"});
+    if (Status s = CheckQuery(
+            req, {"lip_corner_angle", "lip_corner_extension", "dental_show", "model_version"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -111,8 +111,8 @@ class PredictRoutes {
       if (!p) return ProblemFromStatus(p.error());
       predictions.push_back(PredictionJson(**model, point.data(), *p));
     }
-    return JsonReply(200,
-                     {{"model_version", (*model)->version()}, {"predictions", std::move(predictions)}});
+    return JsonReply(
+        200, {{"model_version", (*model)->version()}, {"predictions", std::move(predictions)}});
   }
 
   static void Register(HttpServer& server, const std::shared_ptr<PredictRoutes>& self) {

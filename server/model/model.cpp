@@ -211,8 +211,8 @@ Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& 
 }
 
 Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_min, int m_max,
-                                                              const PvlOverrides& overrides,
-                                                              double precision_floor) const {
+                                                             const PvlOverrides& overrides,
+                                                             double precision_floor) const {
   if (level < 0 || level >= static_cast<int>(defaults_.size())) {
     return Unexpected(Status::InvalidArgument("level out of range", "level"));
   }
@@ -286,14 +286,13 @@ Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precis
       by == AutoMBy::kHoldout ? (*curve)->holdout.auto_m : (*curve)->auto_m_estimated;
   if (!m) {
     if (by == AutoMBy::kEstimated && !perception_) {
-      return Unexpected(Status::FailedPrecondition(fmt::format(
-          "m = auto by estimated precision: {}", (*curve)->estimated_message)));
+      return Unexpected(Status::FailedPrecondition(
+          fmt::format("m = auto by estimated precision: {}", (*curve)->estimated_message)));
     }
-    return Unexpected(Status::FailedPrecondition(
-        fmt::format("m = auto: no m in 1..{} reaches {} precision {} for level {}",
-                    std::clamp(positives, 1, kAutoMMax),
-                    by == AutoMBy::kHoldout ? "hold-one-out" : "estimated", precision_floor,
-                    doc_.labels[static_cast<std::size_t>(level)])));
+    return Unexpected(Status::FailedPrecondition(fmt::format(
+        "m = auto: no m in 1..{} reaches {} precision {} for level {}",
+        std::clamp(positives, 1, kAutoMMax), by == AutoMBy::kHoldout ? "hold-one-out" : "estimated",
+        precision_floor, doc_.labels[static_cast<std::size_t>(level)])));
   }
   return *m;
 }

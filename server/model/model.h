@@ -129,7 +129,7 @@ struct Calibration {
 
 // The perception model's answer at one point.
 struct PointPerception {
-  PerceptionPrediction quality;   // posterior mean and sd of the latent mean rating
+  PerceptionPrediction quality;    // posterior mean and sd of the latent mean rating
   std::vector<double> confidence;  // per level, index order
 };
 
@@ -155,7 +155,7 @@ struct SmilesResult {
 
 // The estimated precision and variety of one setting over the trade-off's m (DESIGN §11).
 enum class AutoMBy { kHoldout, kEstimated };
-std::string_view AutoMByName(AutoMBy by);                   // "holdout", "estimated"
+std::string_view AutoMByName(AutoMBy by);                       // "holdout", "estimated"
 std::optional<AutoMBy> AutoMByFromName(std::string_view name);  // nullopt if unknown
 
 // The trade-off curve (hold-one-out, smiled/tradeoff.h) with, per m, the estimated
@@ -172,10 +172,10 @@ struct ModelTradeoff {
 
 // What GET /v1/model reports per level for the default setting (DESIGN §11).
 struct PerceptionLevelReport {
-  RegionEstimate report;      // region = pvl at c = 0: the report's setting
-  RegionEstimate pvl;         // region = pvl at the default c
-  RegionEstimate perception;  // region = perception at the default c
-  double best_confidence_pvl = 0.0;         // RegionStats::best_confidence of the c covers
+  RegionEstimate report;             // region = pvl at c = 0: the report's setting
+  RegionEstimate pvl;                // region = pvl at the default c
+  RegionEstimate perception;         // region = perception at the default c
+  double best_confidence_pvl = 0.0;  // RegionStats::best_confidence of the c covers
   double best_confidence_perception = 0.0;
 };
 
@@ -260,8 +260,8 @@ class Model {
   static int MaxConcurrentTradeoffs();
   static constexpr int kAutoMMax = 100;  // m = auto searches 1..min(positives, this)
   Result<std::shared_ptr<const ModelTradeoff>> Tradeoff(int level, int m_min, int m_max,
-                                                         const PvlOverrides& overrides,
-                                                         double precision_floor) const;
+                                                        const PvlOverrides& overrides,
+                                                        double precision_floor) const;
   // m = auto (DESIGN §4): the largest-variety m in 1..min(positives, 100) whose hold-one-out
   // (by = kHoldout) or estimated (kEstimated, DESIGN §11) precision is at least
   // `precision_floor`, from the (cached) trade-off curve. Errors: as Tradeoff;
@@ -281,15 +281,13 @@ class Model {
   // The calibrated region cover of (level, PVL parameters, c, region), cached.
   Result<std::shared_ptr<const RegionCover>> Region(int level, const PvlOverrides& o,
                                                     const Calibration& calibration) const;
-  Result<std::shared_ptr<const RegionCover>> BuildRegion(const PvlClassifier& classifier,
-                                                         int level,
+  Result<std::shared_ptr<const RegionCover>> BuildRegion(const PvlClassifier& classifier, int level,
                                                          const Calibration& calibration,
                                                          const CoverOptions& options) const;
   // Per point confidence and quality, and the estimate of the region sampled.
   Status FillPerception(const PvlOverrides& overrides, SmilesResult* out) const;
   Result<SmilesResult> SampleCalibrated(int level, std::size_t count, std::uint64_t seed,
-                                        const PvlOverrides& overrides,
-                                        SmilesResult out) const;
+                                        const PvlOverrides& overrides, SmilesResult out) const;
   RegionEstimate EstimateAtM(int level, const PvlOverrides& overrides) const;
   std::vector<RegionEstimate> EstimateCurve(int level, const PvlOverrides& overrides,
                                             const TradeoffResult& curve) const;
@@ -310,7 +308,7 @@ class Model {
   mutable std::list<std::pair<std::string, std::shared_ptr<const LevelRuntime>>>
       runtime_cache_;  // GUARDED_BY(cache_mu_)
   mutable std::list<std::pair<std::string, std::shared_ptr<const RegionCover>>>
-      region_cache_;  // GUARDED_BY(cache_mu_)
+      region_cache_;                                              // GUARDED_BY(cache_mu_)
   mutable std::map<std::string, RegionEstimate> estimate_cache_;  // GUARDED_BY(cache_mu_)
   mutable std::map<std::string, std::shared_ptr<const ModelTradeoff>>
       tradeoff_cache_;  // GUARDED_BY(cache_mu_)

@@ -119,10 +119,11 @@ json PerceptionLevelsJson(const ModelDocument& doc, const ModelReport& r) {
   json levels = json::object();
   for (std::size_t level = 0; level < doc.labels.size(); ++level) {
     const auto& b = r.boundaries;
-    json entry = {{"index", level},
-                  {"interval",
-                   {{"lower", level == 0 || level > b.size() ? json(nullptr) : Number(b[level - 1])},
-                    {"upper", level < b.size() ? Number(b[level]) : json(nullptr)}}}};
+    json entry = {
+        {"index", level},
+        {"interval",
+         {{"lower", level == 0 || level > b.size() ? json(nullptr) : Number(b[level - 1])},
+          {"upper", level < b.size() ? Number(b[level]) : json(nullptr)}}}};
     if (level < r.perception_levels.size()) {
       const PerceptionLevelReport& l = r.perception_levels[level];
       entry["report"] = EstimateToJson(l.report);

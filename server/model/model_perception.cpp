@@ -101,19 +101,19 @@ Status Model::BuildPerception() {
   if (!boundaries) return boundaries.error().WithFieldPrefix("perception");
   auto model = PerceptionModel::Condition(std::move(data), doc_.perception->theta);
   if (!model) {
-    return Status(StatusCode::kDataLoss,
-                  "model document: the perception model does not rebuild: " +
-                      model.error().message(),
-                  "perception.hyperparameters");
+    return Status(
+        StatusCode::kDataLoss,
+        "model document: the perception model does not rebuild: " + model.error().message(),
+        "perception.hyperparameters");
   }
   boundaries_ = std::move(*boundaries);
   perception_ = std::make_shared<const PerceptionModel>(std::move(*model));
   // The default settings' covers, so that no request waits for them.
   const double c = doc_.perception->min_confidence;
   for (int level = 0; level < static_cast<int>(defaults_.size()); ++level) {
-    for (const Calibration& cal : {Calibration{0.0, RegionKind::kPvl},
-                                   Calibration{c, RegionKind::kPvl},
-                                   Calibration{c, RegionKind::kPerception}}) {
+    for (const Calibration& cal :
+         {Calibration{0.0, RegionKind::kPvl}, Calibration{c, RegionKind::kPvl},
+          Calibration{c, RegionKind::kPerception}}) {
       auto cover =
           BuildRegion(defaults_[static_cast<std::size_t>(level)]->classifier, level, cal, {});
       if (!cover) return cover.error();
@@ -331,10 +331,9 @@ void Model::ChooseEstimatedM(double precision_floor, ModelTradeoff* curve) {
     }
   }
   if (!curve->auto_m_estimated) {
-    curve->estimated_message =
-        fmt::format("no m in {}..{} reaches estimated precision {}",
-                    points.empty() ? 0 : points.front().m, points.empty() ? 0 : points.back().m,
-                    precision_floor);
+    curve->estimated_message = fmt::format("no m in {}..{} reaches estimated precision {}",
+                                           points.empty() ? 0 : points.front().m,
+                                           points.empty() ? 0 : points.back().m, precision_floor);
   }
 }
 

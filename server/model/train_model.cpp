@@ -188,7 +188,8 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
   report.suppression = std::move(*verdicts);
   report.bins = std::move(*rebin);
   // Model::Create trains the classifiers once; the document is written from them.
-  auto model = Model::Create(std::move(doc), [&report](const Model& m) { return Render(m, report); });
+  auto model =
+      Model::Create(std::move(doc), [&report](const Model& m) { return Render(m, report); });
   ModelVersion out;
   out.rejected_k = report.bins.rejected;
   if (!model) {

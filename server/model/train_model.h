@@ -8,9 +8,9 @@
 // no usable sd of its own; it gets the pooled within-face sd of the used faces,
 // sqrt(Σ m2_i / Σ (n_i − 1)) over those with n ≥ 2, divided by √max(n, 1) ("se_rule":
 // "pooled" in the document; the pooled sd is 0 when no face has two ratings). A fit that
-// fails publishes the model without a perception model (the document says why). No store, no clock, no randomness: the
-// caller passes the version number, creation time and fingerprint, and persists and
-// publishes the result (server/trainer/).
+// fails publishes the model without a perception model (the document says why). No store, no clock,
+// no randomness: the caller passes the version number, creation time and fingerprint, and persists
+// and publishes the result (server/trainer/).
 //
 // Thread-safety: a free function on values; safe from any thread.
 #ifndef SMILED_SERVER_MODEL_TRAIN_MODEL_H_
@@ -51,7 +51,7 @@ struct TrainModelOptions {
   RebinOptions rebin;
   PvlOptions pvl;  // defaults of the published model (r unset = auto)
   ScalingMethod scaling = ScalingMethod::kMinMax;
-  PerceptionFitOptions perception;               // the GP fit (DESIGN §11)
+  PerceptionFitOptions perception;                // the GP fit (DESIGN §11)
   double min_confidence = kDefaultMinConfidence;  // c of the report's defaults, in [0, 1)
 
   Status Validate() const;

@@ -39,16 +39,21 @@ SettingFidelity Measure(const Model& model, int level, double lower, double uppe
     return out;
   }
   std::size_t inside = 0;
+  std::size_t inside_h = 0;
   double confidence = 0.0;
   for (std::size_t i = 0; i < sampled->points.size(); ++i) {
     const auto& p = sampled->points[i];
-    const double h = PerceivedHappiness(FeatureVector(p[0], p[1], p[2]));
-    inside += (h >= lower && h < upper) ? 1 : 0;
+    const FeatureVector x(p[0], p[1], p[2]);
+    const double rating = ExpectedRating(x);
+    const double h = PerceivedHappiness(x);
+    inside += (rating >= lower && rating < upper) ? 1 : 0;
+    inside_h += (h >= lower && h < upper) ? 1 : 0;
     if (i < sampled->confidence.size()) confidence += sampled->confidence[i];
   }
   const double n = static_cast<double>(sampled->points.size());
   out.samples = sampled->points.size();
   out.true_precision = static_cast<double>(inside) / n;
+  out.true_precision_h = static_cast<double>(inside_h) / n;
   out.mean_confidence = confidence / n;
   out.variety = Variety(model, sampled->points);
   out.acceptance_rate = sampled->acceptance_rate;
@@ -88,9 +93,8 @@ Result<std::shared_ptr<const Model>> TrainOnSurvey(const SimulatedSurvey& survey
   const ModelVersion v =
       TrainModel(snapshot, options, ModelStamp{1, "2026-03-02T09:00:00Z", "simulated"});
   if (v.outcome != TrainOutcome::kPublished) {
-    return Unexpected(Status::Internal(
-        fmt::format("training on the simulated survey: {}: {}", TrainOutcomeName(v.outcome),
-                    v.reason)));
+    return Unexpected(Status::Internal(fmt::format("training on the simulated survey: {}: {}",
+                                                   TrainOutcomeName(v.outcome), v.reason)));
   }
   return v.model;
 }
@@ -98,8 +102,8 @@ Result<std::shared_ptr<const Model>> TrainOnSurvey(const SimulatedSurvey& survey
 Result<FidelityReport> MeasureFidelity(const Model& model, const FidelityOptions& o) {
   if (Status s = o.Validate(); !s.ok()) return Unexpected(s);
   if (!model.perception()) {
-    return Unexpected(Status::FailedPrecondition(
-        "model version has no perception model: " + model.document().perception_note));
+    return Unexpected(Status::FailedPrecondition("model version has no perception model: " +
+                                                 model.document().perception_note));
   }
   FidelityReport report;
   report.model_version = model.version();
@@ -129,22 +133,23 @@ std::string RenderFidelity(const FidelityReport& r) {
       "SIMULATED survey: fidelity of generated smiles against the simulator's truth function\n"
       "model version {}, {} samples per level and setting; report = region=pvl at c=0, "
       "pvl/perception at c={}\n"
-      "{:<8} {:<11} {:>7} {:>9} {:>9} {:>12} {:>8} {:>8} {:>9}\n",
-      r.model_version, r.samples, r.min_confidence, "level", "setting", "c", "true_prec",
+      "true_prec: the expected rating (true_h: PerceivedHappiness) is inside the level\n"
+      "{:<8} {:<11} {:>6} {:>9} {:>7} {:>9} {:>8} {:>7} {:>8} {:>8}\n",
+      r.model_version, r.samples, r.min_confidence, "level", "setting", "c", "true_prec", "true_h",
       "mean_conf", "est_prec", "est_se", "variety", "var/rep");
   for (const LevelFidelity& l : r.levels) {
     const double report_variety = l.settings.empty() ? 0.0 : l.settings.front().variety;
     for (const SettingFidelity& s : l.settings) {
       if (s.samples == 0) {
-        out += fmt::format("{:<8} {:<11} {:>7.3f} empty: {}\n", l.label, s.setting,
+        out += fmt::format("{:<8} {:<11} {:>6.3f} empty: {}\n", l.label, s.setting,
                            s.calibration.min_confidence, s.message);
         continue;
       }
-      out += fmt::format("{:<8} {:<11} {:>7.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>12.4f} {:>8.4f} "
-                         "{:>8.2f}x\n",
-                         l.label, s.setting, s.calibration.min_confidence, s.true_precision,
-                         s.mean_confidence, s.estimate.precision, s.estimate.precision_se,
-                         s.variety, s.variety / report_variety);
+      out += fmt::format(
+          "{:<8} {:<11} {:>6.3f} {:>9.3f} {:>7.3f} {:>9.3f} {:>8.3f} {:>7.4f} {:>8.4f} {:>7.2f}x\n",
+          l.label, s.setting, s.calibration.min_confidence, s.true_precision, s.true_precision_h,
+          s.mean_confidence, s.estimate.precision, s.estimate.precision_se, s.variety,
+          s.variety / report_variety);
     }
   }
   return out;

@@ -3,10 +3,13 @@
 // SIMULATED: the truth is PerceivedHappiness of server/simulate/simulate.h, which no real
 // survey has.
 //
-// A generated point x of level k is "true" when h(x) = PerceivedHappiness(x) lies in the
-// level's interval [b_{k−1}, b_k) on the rating scale (the model's level boundaries, half
-// way between neighbouring bins; open-ended at both ends). For each level and each of three
-// settings, `samples` points are drawn with Model::Sample (the same sampler the API uses):
+// A generated point x of level k is "true" when its true rating, ExpectedRating(x) (the mean
+// rating the simulated raters give a face at x: the truth on the rating scale that face
+// means estimate), lies in the level's interval [b_{k−1}, b_k) (the model's level
+// boundaries, half way between neighbouring bins; open-ended at both ends). The share with
+// h(x) = PerceivedHappiness(x) itself in the interval is reported too (true_precision_h). For each
+// level and each of three settings, `samples` points are drawn with Model::Sample (the same sampler
+// the API uses):
 //   report      region = pvl at c = 0 (the report's setting, exactly today's points),
 //   pvl         region = pvl at c = min_confidence,
 //   perception  region = perception at c = min_confidence,
@@ -42,13 +45,14 @@ struct FidelityOptions {
 struct SettingFidelity {
   std::string setting;  // "report", "pvl", "perception"
   Calibration calibration;
-  bool empty = false;       // the region is empty (then only `message` is meaningful)
-  std::string message;      // why empty / the sampling error; else empty
-  std::size_t samples = 0;  // points drawn
-  double true_precision = 0.0;
+  bool empty = false;             // the region is empty (then only `message` is meaningful)
+  std::string message;            // why empty / the sampling error; else empty
+  std::size_t samples = 0;        // points drawn
+  double true_precision = 0.0;    // ExpectedRating in the level's interval
+  double true_precision_h = 0.0;  // PerceivedHappiness in the level's interval
   double mean_confidence = 0.0;
-  double variety = 0.0;       // of the drawn points
-  RegionEstimate estimate;    // Model::Estimate of the same setting
+  double variety = 0.0;     // of the drawn points
+  RegionEstimate estimate;  // Model::Estimate of the same setting
   double acceptance_rate = 0.0;
 };
 

@@ -152,6 +152,25 @@ double PerceivedHappiness(const FeatureVector& f) {
   return std::clamp(h, 1.0, 7.0);
 }
 
+double ExpectedRating(const FeatureVector& features, const SimulationOptions& o) {
+  const double h = PerceivedHappiness(features);
+  const auto phi = [](double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); };
+  constexpr int kNodes = 64;
+  double total = 0.0;
+  for (int i = 0; i < kNodes; ++i) {
+    const double scale = 0.7 + 0.6 * (i + 0.5) / kNodes;  // s ~ U(0.7, 1.3)
+    const double sd = std::hypot(o.rater_bias_sd, scale * o.noise_sd);
+    // E[clamp(round(p), 1, 7)] = 1 + Σ_{k=1..6} P(p ≥ k + 0.5) (round half away from zero;
+    // ties have probability 0).
+    double e = 1.0;
+    for (int k = 1; k <= 6; ++k) {
+      e += sd > 0 ? 1.0 - phi((k + 0.5 - h) / sd) : (h >= k + 0.5 ? 1.0 : 0.0);
+    }
+    total += e;
+  }
+  return total / kNodes;
+}
+
 Result<SimulatedSurvey> Simulate(const SimulationOptions& o) {
   if (Status st = o.Validate(); !st.ok()) return Unexpected(st);
   SimulatedSurvey out;

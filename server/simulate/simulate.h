@@ -74,6 +74,14 @@ std::vector<storage::Face> DefaultStimulusSweep();
 // The perception model h(face) on the 1..7 scale (see the top of this file).
 double PerceivedHappiness(const FeatureVector& features);
 
+// The expected quality rating of a (non-polarizing) face under `options`: the mean over
+// raters and answers of round(h + b + s·ε) clamped to 1..7, with h = PerceivedHappiness,
+// b ~ N(0, rater_bias_sd²), s ~ U(0.7, 1.3), ε ~ N(0, noise_sd²). This is what a face's
+// mean rating estimates, so it is the truth on the rating scale (rounding and the clamp at
+// 1 and 7 move it away from h near the ends). Computed in closed form for each s (normal
+// cdfs at the rounding points) and by 64-point midpoint quadrature over s.
+double ExpectedRating(const FeatureVector& features, const SimulationOptions& options = {});
+
 // Runs the simulated survey. Errors: options.Validate().
 Result<SimulatedSurvey> Simulate(const SimulationOptions& options = {});
 

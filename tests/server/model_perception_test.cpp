@@ -10,6 +10,7 @@
 
 #include "server/model/model.h"
 #include "server/model/model_json.h"
+#include "server/model/train_model.h"
 #include "server/simulate/fidelity.h"
 #include "server/simulate/simulate.h"
 #include "smiled/sampler.h"
@@ -109,17 +110,37 @@ TEST_CASE("model_perception: calibrated regions keep only confident points", "[p
 
 TEST_CASE("model_perception: an empty region names the level, c and the best confidence",
           "[perception]") {
-  const auto model = DemoModel();
-  const Calibration c{0.999999999, RegionKind::kPvl};
-  auto got = model->Sample(2, 1, 1, {}, c);
-  REQUIRE_FALSE(got);
-  CHECK(got.error().code() == StatusCode::kFailedPrecondition);
-  CHECK_THAT(got.error().message(), Catch::Contains(model->labels()[2]) &&
-                                        Catch::Contains("0.999999999") &&
-                                        Catch::Contains("best confidence"));
-  auto best = model->BestConfidence(2, {}, c);
-  REQUIRE(best);
-  CHECK(*best < 0.999999999);
+  // Noisy ratings (se ≈ 0.37 against levels 1 wide): no point of a middle level is 99.9 %
+  // sure, so that region is empty, and says how sure the best point is.
+  storage::TrainingSnapshot s;
+  for (int i = 0; i < 24; ++i) {
+    storage::FaceWithAggregate f;
+    f.face.id = "f" + std::to_string(100 + i);
+    f.face.features = {-8.0 + 8.0 * (i % 4), 0.34 + 0.06 * ((i / 4) % 4), 0.08 * (i % 3)};
+    f.aggregate.n = 30;
+    f.aggregate.mean = 1.0 + (i / 6) + 0.01 * (i % 6);
+    f.aggregate.m2 = 4.0 * 29;  // sd = 2
+    s.faces.push_back(f);
+    s.responses += 30;
+  }
+  s.fingerprint = "noisy";
+  const ModelVersion v = TrainModel(s, {}, {1, "2026-12-18T12:00:00Z", "noisy"});
+  REQUIRE(v.outcome == TrainOutcome::kPublished);
+  REQUIRE(v.model->labels().size() >= 3);
+  REQUIRE(v.model->perception() != nullptr);
+  for (RegionKind kind : {RegionKind::kPvl, RegionKind::kPerception}) {
+    const Calibration c{0.999, kind};
+    auto got = v.model->Sample(1, 1, 1, {}, c);
+    REQUIRE_FALSE(got);
+    CHECK(got.error().code() == StatusCode::kFailedPrecondition);
+    CHECK_THAT(got.error().message(), Catch::Contains(v.model->labels()[1]) &&
+                                          Catch::Contains("0.999") &&
+                                          Catch::Contains("best confidence"));
+    auto best = v.model->BestConfidence(1, {}, c);
+    REQUIRE(best);
+    CHECK(*best < 0.999);
+    CHECK(*best > 0.0);
+  }
 }
 
 TEST_CASE("model_perception: a bad min_confidence names the field", "[perception]") {

@@ -1,6 +1,7 @@
 // Tests of server/simulate: the deterministic simulated survey (issue 6 demo data).
 #include <stdlib.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -299,4 +300,41 @@ TEST_CASE("simulate: seeding the stimulus sweep alone is idempotent and keeps ow
   auto added = (*store)->GetFace("f000");
   REQUIRE(added);
   CHECK(added->face.label == "sweep 1-1-1");
+}
+
+TEST_CASE("simulate: ExpectedRating is the mean rating of the simulated raters (issue 13)",
+          "[simulate]") {
+  // Mid-scale, rounding is unbiased on average: the expected rating is about h.
+  const smiled::FeatureVector mid(0.0, 0.40, 0.0);
+  const double h = simulate::PerceivedHappiness(mid);
+  REQUIRE(h > 3.0);
+  REQUIRE(h < 5.5);
+  CHECK(simulate::ExpectedRating(mid) == Approx(h).margin(0.03));
+  // At the bottom the clamp at 1 lifts it above h.
+  const smiled::FeatureVector low(-60.0, 0.0, 1.0);
+  REQUIRE(simulate::PerceivedHappiness(low) == 1.0);
+  CHECK(simulate::ExpectedRating(low) > 1.05);
+  // Without noise it is round(h).
+  simulate::SimulationOptions exact;
+  exact.rater_bias_sd = 0.0;
+  exact.noise_sd = 0.0;
+  CHECK(simulate::ExpectedRating(mid, exact) == std::round(h));
+  // Against the simulated survey: each non-polarizing face's mean rating.
+  auto survey = simulate::Simulate();
+  REQUIRE(survey);
+  std::map<std::string, std::pair<double, int>> sums;
+  for (const auto& r : survey->responses) {
+    sums[r.face_id].first += static_cast<double>(r.quality);
+    sums[r.face_id].second += 1;
+  }
+  for (const auto& f : survey->faces) {
+    if (std::find(survey->polarizing.begin(), survey->polarizing.end(), f.id) !=
+        survey->polarizing.end()) {
+      continue;
+    }
+    const auto& [sum, n] = sums[f.id];
+    INFO(f.id);
+    // ~156 answers per face, sd about 0.9: 5 standard errors.
+    CHECK(sum / n == Approx(simulate::ExpectedRating(f.features)).margin(5 * 0.95 / std::sqrt(n)));
+  }
 }
