@@ -295,15 +295,15 @@
       const t = data && data.tradeoffs[i] && data.tradeoffs[i].body;
       const v = t ? levelVerdict(l.label, t, model) : null;
       const flag = v && v.servedBelow ? S.el('span', { class: 'sig-no' }, ['below floor'])
-        : v && v.below ? S.el('span', { class: 'sig-no' }, ['hold-one-out below floor']) : (v ? S.el('span', { class: 'sig-yes' }, ['ok']) : '–');
+        : v && v.below ? S.el('span', { class: 'sig-no nowrap' }, ['LOO below floor']) : (v ? S.el('span', { class: 'sig-yes' }, ['ok']) : '–');
       return [S.el('span', { class: 'nowrap' }, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), ' ' + l.label]),
         v && v.holdout !== null ? S.fmt(v.holdout, 3) : '–', est(lv.report), est(lv.pvl), est(lv.perception),
         lv.pvl ? S.fmt(lv.pvl.variety, 4) : '–', flag];
     });
     root.replaceChildren(S.el('div', { class: 'scroll', tabindex: '0', role: 'region', 'aria-label': 'Estimated precision per level' }, [table(
-      [{ label: 'level' }, { label: 'hold-one-out at default m', num: true }, { label: 'report (c = 0)', num: true },
-        { label: 'default call (pvl, c = ' + c + ')', num: true }, { label: 'perception (c = ' + c + ')', num: true },
-        { label: 'variety (default)', num: true }, { label: 'served' }], rows, { class: 'compact precision' })]));
+      [{ label: 'level' }, { label: 'hold-one-out, m ' + S.fmt(model.pvl && model.pvl.defaults ? model.pvl.defaults.m : null, 0), num: true },
+        { label: 'report, c 0', num: true }, { label: 'default, c ' + c, num: true }, { label: 'perception, c ' + c, num: true },
+        { label: 'variety', num: true }, { label: 'served' }], rows, { class: 'compact precision' })]));
   }
 
   // ---- samples: scatter in facial space and the gallery ---------------------------------
