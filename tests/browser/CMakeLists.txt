@@ -16,6 +16,8 @@
 #                      per level rendered to artifacts/rig_render.png; both corners rise at
 #                      High, mouths about as mirror-symmetric as the neutral (issue 20).
 #                      Needs the shared rigs (SMILED_RIGS_DIR): SKIPPED (77) without them.
+#   browser.dashboard_nomodel  no model: the reason at once, calm polling, no console error
+#   browser.dashboard_views    heat map, calibration, floors; chart text, axe-core, screenshots
 find_program(SMILED_NODE node)
 find_program(SMILED_NPM npm)
 find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
@@ -25,6 +27,7 @@ endif()
 
 set(_browser_tests pages survey dashboard survey_layout survey_offline survey_ids survey_empty
                    survey_a11y rig_render)
+list(APPEND _browser_tests dashboard_nomodel dashboard_views)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
                  "they are registered but report SKIPPED")
