@@ -150,28 +150,24 @@ TEST_CASE("train_model: the fingerprint follows data and options", "[train]") {
 
 TEST_CASE("train_model: each face's se is sd/sqrt(n), or the pooled sd's (issue 13)", "[train]") {
   auto snapshot = Survey(4, 5, 1.0, /*sd=*/0.3);
-  // Face f003: every rating equal (sd = 0); face f004: one rating (no sd of its own).
+  // Face f003: every rating equal (sd = 0, no usable sd of its own). (n < 2 cannot happen:
+  // min_responses >= 2.)
   snapshot.faces[3].aggregate.m2 = 0.0;
-  snapshot.faces[4].aggregate.n = 1;
-  snapshot.faces[4].aggregate.m2 = 0.0;
-  TrainModelOptions o;
-  o.suppression.min_responses = 1;
-  const ModelVersion v = TrainModel(snapshot, o, Stamp());
+  const ModelVersion v = TrainModel(snapshot, {}, Stamp());
+  INFO(v.reason);
   REQUIRE(v.outcome == TrainOutcome::kPublished);
-  // The pooled within-face sd: sqrt(Σ m2 / Σ (n − 1)) over faces with n >= 2.
-  const double pooled = std::sqrt(18 * 0.09 * 29 / (19.0 * 29));
+  // The pooled within-face sd: sqrt(Σ m2 / Σ (n − 1)) over the used faces with n >= 2.
+  const double pooled = std::sqrt(19 * 0.09 * 29 / (20.0 * 29));
+  REQUIRE(v.model->document().perception);
+  CHECK(v.model->document().perception->pooled_sd == Approx(pooled).epsilon(1e-12));
   for (const ModelFace& f : v.model->document().faces) {
     INFO(f.id);
+    CHECK(f.n == 30);
     if (f.id == "f003") {
       CHECK(f.se_pooled);
       CHECK(f.se == Approx(pooled / std::sqrt(30.0)).epsilon(1e-12));
-    } else if (f.id == "f004") {
-      CHECK(f.se_pooled);
-      CHECK(f.n == 1);
-      CHECK(f.se == Approx(pooled).epsilon(1e-12));
     } else {
       CHECK_FALSE(f.se_pooled);
-      CHECK(f.n == 30);
       CHECK(f.se == Approx(0.3 / std::sqrt(30.0)).epsilon(1e-12));
     }
   }
