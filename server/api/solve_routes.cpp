@@ -94,9 +94,9 @@ class SolveRoutes {
   }
 
   HttpResponse Smiles(const HttpRequest& req) const {
-    if (Status s =
-            CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "model_version",
-                             "regularization", "max_iterations", "blendshapes", "symmetric"});
+    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
+                                    "min_confidence", "region", "model_version", "regularization",
+                                    "max_iterations", "blendshapes", "symmetric"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -120,15 +120,21 @@ class SolveRoutes {
     for (std::size_t i = 0; i < targets.size(); ++i) {
       json one = SolutionJson(std::move((*solved)[i]));
       one["point"] = FeaturesToJson(targets[i].data());
+      if (i < s.confidence.size() && i < s.quality.size()) {  // DESIGN §11
+        one["confidence"] = s.confidence[i];
+        one["quality"] = {{"mean", s.quality[i].mean}, {"sd", s.quality[i].sd}};
+      }
       smiles.push_back(std::move(one));
     }
-    return JsonReply(200, {{"model_version", generated->model->version()},
-                           {"level", s.label},
-                           {"seed", s.seed},
-                           {"rig", (*rig)->id},
-                           {"params", ParamsJson(s.params, s.m_auto)},
-                           {"acceptance_rate", s.acceptance_rate},
-                           {"smiles", std::move(smiles)}});
+    json body = {{"model_version", generated->model->version()},
+                 {"level", s.label},
+                 {"seed", s.seed},
+                 {"rig", (*rig)->id},
+                 {"params", ParamsJson(s.params, s.m_auto, generated->m_auto_by)},
+                 {"acceptance_rate", s.acceptance_rate},
+                 {"smiles", std::move(smiles)}};
+    body.update(CalibrationJson(s));
+    return JsonReply(200, body);
   }
 
  private:
