@@ -303,8 +303,51 @@ SolveOptionsInput ParseOptionsQuery(const HttpRequest& req, Errors* errors) {
   return in;
 }
 
-std::vector<FeatureVector> ParseTargets(const json& body, Errors* errors) {
+namespace {
+
+// The `left` / `right` override of one target (`side` "left" or "right"), its members not
+// given taken from the target `f`; nullopt (errors added) when invalid.
+std::optional<CornerTarget> ParseCornerTarget(const json& v, const std::string& field,
+                                              const double f[3], Errors* errors) {
+  if (!v.is_object()) {
+    errors->Add(field, "must be an object {lip_corner_angle, lip_corner_extension}");
+    return std::nullopt;
+  }
+  bool ok = true;
+  for (auto it = v.begin(); it != v.end(); ++it) {
+    if (it.key() == kFeatureNames[kDentalShow]) {
+      errors->Add(Join(field, it.key()),
+                  "is shared by both corners: set it on the target, not on one side");
+      ok = false;
+    } else if (it.key() != kFeatureNames[kLipCornerAngle] &&
+               it.key() != kFeatureNames[kLipCornerExtension]) {
+      errors->Add(Join(field, it.key()),
+                  "is not a per-side feature (lip_corner_angle, lip_corner_extension)");
+      ok = false;
+    }
+  }
+  CornerTarget c{f[kLipCornerAngle], f[kLipCornerExtension]};
+  if (auto it = v.find(kFeatureNames[kLipCornerAngle]); it != v.end()) {
+    auto a = NumberIn(*it, Join(field, kFeatureNames[kLipCornerAngle]), -180.0, 180.0, errors);
+    ok = ok && a.has_value();
+    if (a) c.lip_corner_angle = *a;
+  }
+  if (auto it = v.find(kFeatureNames[kLipCornerExtension]); it != v.end()) {
+    auto e = NumberIn(*it, Join(field, kFeatureNames[kLipCornerExtension]), 0.0,
+                      std::numeric_limits<double>::max(), errors);
+    ok = ok && e.has_value();
+    if (e) c.lip_corner_extension = *e;
+  }
+  if (!ok) return std::nullopt;
+  return c;
+}
+
+}  // namespace
+
+std::vector<FeatureVector> ParseTargets(const json& body, Errors* errors,
+                                        std::vector<SideTargets>* sides) {
   std::vector<FeatureVector> targets;
+  sides->clear();
   auto it = body.find("targets");
   if (it == body.end()) {
     errors->Add("targets", "is required");
@@ -315,10 +358,18 @@ std::vector<FeatureVector> ParseTargets(const json& body, Errors* errors) {
     return targets;
   }
   targets.reserve(it->size());
+  sides->reserve(it->size());
   for (std::size_t i = 0; i < it->size(); ++i) {
     const std::string field = Index("targets", i);
+    const json& target = (*it)[i];
+    // The point itself: the target without its per-side members.
+    json point = target;
+    if (point.is_object()) {
+      point.erase("left");
+      point.erase("right");
+    }
     double f[3] = {0, 0, 0};
-    if (Status s = FeaturesFromJson((*it)[i], field, f); !s.ok()) {
+    if (Status s = FeaturesFromJson(point, field, f); !s.ok()) {
       errors->Add(s);
       continue;
     }
@@ -333,7 +384,19 @@ std::vector<FeatureVector> ParseTargets(const json& body, Errors* errors) {
         ok = false;
       }
     }
-    if (ok) targets.emplace_back(f[0], f[1], f[2]);
+    SideTargets side;
+    if (auto l = target.find("left"); l != target.end()) {
+      side.left = ParseCornerTarget(*l, Join(field, "left"), f, errors);
+      ok = ok && side.left.has_value();
+    }
+    if (auto r = target.find("right"); r != target.end()) {
+      side.right = ParseCornerTarget(*r, Join(field, "right"), f, errors);
+      ok = ok && side.right.has_value();
+    }
+    if (ok) {
+      targets.emplace_back(f[0], f[1], f[2]);
+      sides->push_back(side);
+    }
   }
   return targets;
 }

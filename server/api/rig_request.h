@@ -25,6 +25,7 @@
 #include "smiled/features.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
+#include "smiled/solver.h"
 #include "smiled/status.h"
 
 namespace smiled::server::rig_api {
@@ -127,8 +128,14 @@ SolveOptionsInput ParseOptionsJson(const nlohmann::json& o, const std::string& p
 // regularization, max_iterations, blendshapes, symmetric of GET /v1/rigs/{id}/smiles
 // (`given` when any of them is in the query).
 SolveOptionsInput ParseOptionsQuery(const HttpRequest& req, Errors* errors);
-// The "targets" array of a solve body: 1..1000 feature points in the plausible ranges.
-std::vector<FeatureVector> ParseTargets(const nlohmann::json& body, Errors* errors);
+// The "targets" array of a solve body: 1..1000 feature points in the plausible ranges, each
+// with optional per-side overrides `left` / `right` ({lip_corner_angle,
+// lip_corner_extension}, the same bounds; a member not given takes the target's value;
+// dental_show is shared by both corners, so it is refused there). `sides` gets one entry
+// per target (empty SideTargets without overrides); whether the rig and options can honour
+// a `right` override is checked later (CheckSideTargets, rig_solve.h).
+std::vector<FeatureVector> ParseTargets(const nlohmann::json& body, Errors* errors,
+                                        std::vector<SideTargets>* sides);
 
 }  // namespace smiled::server::rig_api
 

@@ -132,8 +132,27 @@ SolvedPoint Point(const Rig& rig, const SolverSummary& summary) {
 
 }  // namespace
 
+void CheckSideTargets(const Rig& rig, bool options_given, std::span<const SideTargets> sides,
+                      Errors* errors) {
+  const bool has_right = FindControlPoint(rig, kMouthCornerRight) >= 0;
+  for (std::size_t i = 0; i < sides.size(); ++i) {
+    if (!sides[i].right) continue;
+    const std::string field = Index("targets", i) + ".right";
+    if (!has_right) {
+      errors->Add(field,
+                  "this rig has no mouth_corner_right control point, so it has no right corner "
+                  "to target");
+    } else if (options_given) {
+      errors->Add(field,
+                  "explicit options fit the left corner only; a right-corner target needs the "
+                  "default smile solve (no options)");
+    }
+  }
+}
+
 Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& options,
-                                          std::span<const FeatureVector> targets) {
+                                          std::span<const FeatureVector> targets,
+                                          std::span<const SideTargets> sides) {
   Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, options);
   if (!solver) {
     // The names were checked already; what is left is an option core refuses.
@@ -149,8 +168,8 @@ Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& o
   for (const auto& [name, w] : solver->NamedWeights(summary)) shapes->push_back(name);
   std::vector<SolvedPoint> out;
   out.reserve(targets.size());
-  for (const FeatureVector& t : targets) {
-    solver->Solve(t, &summary);
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    solver->Solve(targets[i], i < sides.size() ? sides[i] : SideTargets{}, &summary);
     out.push_back(Point(rig, summary));
     out.back().shapes = shapes;
   }
@@ -158,7 +177,8 @@ Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& o
 }
 
 Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
-                                                    std::span<const FeatureVector> targets) {
+                                                    std::span<const FeatureVector> targets,
+                                                    std::span<const SideTargets> sides) {
   Result<SmileSolver> solver = SmileSolver::Create(rig, scale);
   if (!solver) return Fail(ProblemFromStatus(solver.error()));
   std::vector<std::shared_ptr<const std::vector<std::string>>> stage_shapes;
@@ -168,8 +188,9 @@ Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen:
   SolverSummary summary = solver->MakeSummary();
   std::vector<SolvedPoint> out;
   out.reserve(targets.size());
-  for (const FeatureVector& t : targets) {
-    const std::size_t stage = solver->Solve(t, &summary);
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    const std::size_t stage =
+        solver->Solve(targets[i], i < sides.size() ? sides[i] : SideTargets{}, &summary);
     out.push_back(Point(rig, summary));
     out.back().shapes = stage_shapes[stage];
     out.back().shape_set = SmileStageName(solver->stages()[stage].stage);

@@ -51,15 +51,24 @@ struct SolvedPoint {
   std::string_view termination;
 };
 
+// Per-side targets (ParseTargets) the solve can honour: a `right` override needs a rig with
+// mouth_corner_right and a solve that fits both corners (the default smile solve;
+// `options_given` explicit options fit the left corner only, SolverOptions::both_corners
+// unset). Each one that cannot is an error naming targets[i].right.
+void CheckSideTargets(const Rig& rig, bool options_given, std::span<const SideTargets> sides,
+                      Errors* errors);
+
 // Solves every target with one solver: 422 for options core refuses, else the problem of
-// the core error.
+// the core error. `sides`: empty, or one per target (SideTargets overrides).
 Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& options,
-                                          std::span<const FeatureVector> targets);
+                                          std::span<const FeatureVector> targets,
+                                          std::span<const SideTargets> sides = {});
 // The default smile solve (no `options` in the request; smiled/smile_defaults.h): both
 // corners, the smile's own shapes first, Left/Right pairs tied, the least weighted
 // activation. Each point names its stage (shape_set) and that stage's shapes.
 Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
-                                                    std::span<const FeatureVector> targets);
+                                                    std::span<const FeatureVector> targets,
+                                                    std::span<const SideTargets> sides = {});
 nlohmann::json SolutionJson(SolvedPoint&& p);
 
 // POST /v1/rigs/{id}/solve, POST /v1/solve and GET /v1/rigs/{id}/smiles (solve_routes.cpp);

@@ -47,12 +47,17 @@ void DefaultBlendshapes(const Rig& rig, SolveOptionsInput* input) {
 Parsed<std::vector<SolvedPoint>> SolveTargets(const Rig& rig, SolveOptionsInput input,
                                               const Eigen::Vector3d& scale,
                                               std::span<const FeatureVector> targets,
-                                              Errors* errors, bool smiles_route) {
-  if (!input.given) return SolveDefaultSmiles(rig, scale, targets);
+                                              Errors* errors, bool smiles_route,
+                                              std::span<const SideTargets> sides = {}) {
+  CheckSideTargets(rig, input.given, sides, errors);
+  if (!input.given) {
+    if (!errors->empty()) return Fail(errors->Reply("request"));
+    return SolveDefaultSmiles(rig, scale, targets, sides);
+  }
   if (smiles_route) DefaultBlendshapes(rig, &input);
   SolverOptions options = ResolveOptions(input, rig, scale, errors);
   if (!errors->empty()) return Fail(errors->Reply("request"));
-  return SolveAll(rig, options, targets);
+  return SolveAll(rig, options, targets, sides);
 }
 
 class SolveRoutes {
@@ -133,14 +138,16 @@ class SolveRoutes {
 
  private:
   HttpResponse SolveBody(const Rig& rig, const json& body, Errors* errors) const {
-    std::vector<FeatureVector> targets = ParseTargets(body, errors);
+    std::vector<SideTargets> sides;
+    std::vector<FeatureVector> targets = ParseTargets(body, errors, &sides);
     SolveOptionsInput input;
     if (auto it = body.find("options"); it != body.end()) {
       input = ParseOptionsJson(*it, "options", errors);
     }
     if (!errors->empty()) return errors->Reply("request");
     const std::shared_ptr<const Model> model = c_.models ? c_.models->Current() : nullptr;
-    auto solved = SolveTargets(rig, input, FeatureScale(model.get()), targets, errors, false);
+    auto solved =
+        SolveTargets(rig, input, FeatureScale(model.get()), targets, errors, false, sides);
     if (!errors->empty()) return errors->Reply("request");
     if (!solved) return solved.error();
     json solutions = json::array();

@@ -274,6 +274,63 @@ if [[ $HAVE_FACECAP -eq 1 ]]; then
     test "$(jqb "[.solutions[] | (.shapes | length) == $SHAPES and (has(\"shape_set\") | not)] | all")" = true
 fi
 
+# ---- per-side targets (left / right overrides of a target) ----------------------------------
+# The right corner asked 4 degrees above the left: met to 1e-6 scaled, the left as asked.
+if [[ $HAVE_FACECAP -eq 1 ]]; then
+  SIDE_T='{"lip_corner_angle": 8.0, "lip_corner_extension": 0.46, "dental_show": 0.08}'
+  call POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' \
+    -d "{\"targets\": [$(jq -c '. + {right: {lip_corner_angle: 12.0}}' <<<"$SIDE_T")]}"
+  expect_status 200 "facecap: right corner 4 degrees above the left"
+  check "side override: reachable" test "$(jqb '.solutions[0].reachable')" = true
+  check "side override: left as asked" close_features "$(jqb -c '.solutions[0].achieved')" \
+    "$SIDE_T" 1e-6
+  check "side override: right angle = left + 4 (1e-6 scaled)" \
+    near "$(jqb '.solutions[0].achieved_right.lip_corner_angle')" 12.0 "$(jq -n '24 * 1e-6')"
+  check "side override: right extension as the target" \
+    near "$(jqb '.solutions[0].achieved_right.lip_corner_extension')" 0.46 "$(jq -n '0.18 * 1e-6')"
+  log "side override: achieved $(jqb -c '.solutions[0].achieved'), right $(jqb -c '.solutions[0].achieved_right')"
+fi
+# Overrides equal to the target's own values change nothing: byte-identical answers.
+call POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' -d "{\"targets\": $TARGETS}"
+PLAIN=$BODY
+call POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' \
+  -d "{\"targets\": $(jq -c 'map(. + {left: {lip_corner_angle: .lip_corner_angle},
+                                       right: {lip_corner_extension: .lip_corner_extension}})' \
+                         <<<"$TARGETS")}"
+expect_status 200 "overrides equal to the target"
+check "overrides equal to the target: byte-identical answer" test "$BODY" = "$PLAIN"
+side_problem() {  # side_problem URL BODY PATH LABEL
+  call POST "$1" -H 'Content-Type: application/json' -d "$2"
+  expect_problem 422 "$4"
+  check "$4 names $3" test "$(jqb -r '.errors[0].path')" = "$3"
+}
+ONE='{"lip_corner_angle": 8.0, "lip_corner_extension": 0.46, "dental_show": 0.08'
+side_problem "/v1/rigs/$RIG/solve" "{\"targets\": [$ONE, \"right\": {\"dental_show\": 0.1}}]}" \
+  'targets[0].right.dental_show' "dental_show on one side"
+side_problem "/v1/rigs/$RIG/solve" "{\"targets\": [$ONE}, $ONE, \"left\": {\"colour\": 1}}]}" \
+  'targets[1].left.colour' "unknown member of a side"
+side_problem "/v1/rigs/$RIG/solve" "{\"targets\": [$ONE, \"left\": {\"lip_corner_angle\": 181}}]}" \
+  'targets[0].left.lip_corner_angle' "side angle out of range"
+side_problem "/v1/rigs/$RIG/solve" "{\"targets\": [$ONE, \"right\": {\"lip_corner_extension\": -1}}]}" \
+  'targets[0].right.lip_corner_extension' "negative side extension"
+side_problem "/v1/rigs/$RIG/solve" "{\"targets\": [$ONE, \"right\": 3}]}" \
+  'targets[0].right' "side that is not an object"
+side_problem "/v1/rigs/$RIG/solve" \
+  "{\"targets\": [$ONE, \"right\": {\"lip_corner_angle\": 12}}], \"options\": {}}" \
+  'targets[0].right' "right override with explicit (left-corner) options"
+check "explicit options: says they fit the left corner only" \
+  grep -q 'left corner only' <<<"$(jqb -r '.errors[0].message')"
+LEFT_ONLY=$(jq -c 'del(.control_points.mouth_corner_right) | .name = "left-only" |
+  .blendshapes |= map(del(.deltas.mouth_corner_right)) |
+  .blendshapes |= map(select(.deltas | length > 0))' "$WORK/small.rig.json")
+side_problem /v1/solve \
+  "{\"rig\": $LEFT_ONLY, \"targets\": [$ONE}, $ONE, \"right\": {\"lip_corner_angle\": 12}}]}" \
+  'targets[1].right' "right override on a rig without mouth_corner_right"
+check "no right corner: a plain reason" grep -q 'no mouth_corner_right' <<<"$(jqb -r '.errors[0].message')"
+call POST /v1/solve -H 'Content-Type: application/json' \
+  -d "{\"rig\": $LEFT_ONLY, \"targets\": [$ONE, \"left\": {\"lip_corner_angle\": 3}}]}"
+expect_status 200 "left override on a rig without mouth_corner_right"
+
 # ---- errors ---------------------------------------------------------------------------------
 call GET /v1/rigs/rig_0000000000000000
 expect_problem 404 "GET unknown rig"
