@@ -12,6 +12,8 @@
 #include <nlohmann/json.hpp>
 
 #include "server/api/api_util.h"
+#include "server/api/rig_request.h"
+#include "server/api/rig_solve.h"
 #include "server/rigs/rig_cache.h"
 #include "smiled/rig.h"
 #include "smiled/rig_io.h"
@@ -603,3 +605,94 @@ TEST_CASE("rig smiles without a seed take it from the injected source (issue 14)
   const server::SeedSource real = server::RandomSeedSource();
   for (int i = 0; i < 100; ++i) CHECK(real() < (std::uint64_t{1} << 53));
 }
+
+namespace {
+
+TEST_CASE("solve targets: per-side overrides parsed and checked, each error naming its field",
+          "[rig_routes]") {
+  const json base = {
+      {"lip_corner_angle", 8.0}, {"lip_corner_extension", 0.46}, {"dental_show", 0.08}};
+  auto parse = [](const json& targets, rig_api::Errors* errors) {
+    std::vector<SideTargets> sides;
+    auto points = rig_api::ParseTargets(json{{"targets", targets}}, errors, &sides);
+    REQUIRE(points.size() == sides.size());
+    return sides;
+  };
+  {
+    rig_api::Errors errors;
+    json a = base, b = base;
+    b["right"] = {{"lip_corner_angle", 12.0}};
+    b["left"] = {{"lip_corner_extension", 0.5}};
+    const auto sides = parse(json::array({a, b}), &errors);
+    REQUIRE(errors.empty());
+    REQUIRE(sides.size() == 2);
+    CHECK(!sides[0].left);
+    CHECK(!sides[0].right);
+    REQUIRE(sides[1].right);
+    CHECK(sides[1].right->lip_corner_angle == 12.0);
+    CHECK(sides[1].right->lip_corner_extension == 0.46);  // taken from the target
+    REQUIRE(sides[1].left);
+    CHECK(sides[1].left->lip_corner_angle == 8.0);
+    CHECK(sides[1].left->lip_corner_extension == 0.5);
+  }
+  auto first_path = [&](const json& target) {
+    rig_api::Errors errors;
+    parse(json::array({base, target}), &errors);
+    REQUIRE(!errors.empty());
+    const HttpResponse reply = errors.Reply("request");
+    CHECK(reply.status == 422);
+    return json::parse(reply.body)["errors"][0]["path"].get<std::string>();
+  };
+  json t = base;
+  t["right"] = {{"dental_show", 0.1}};
+  CHECK(first_path(t) == "targets[1].right.dental_show");
+  t["right"] = {{"colour", 1}};
+  CHECK(first_path(t) == "targets[1].right.colour");
+  t["right"] = {{"lip_corner_angle", 181}};
+  CHECK(first_path(t) == "targets[1].right.lip_corner_angle");
+  t["right"] = {{"lip_corner_extension", -0.1}};
+  CHECK(first_path(t) == "targets[1].right.lip_corner_extension");
+  t["right"] = "up";
+  CHECK(first_path(t) == "targets[1].right");
+  t = base;
+  t["left"] = {{"lip_corner_angle", "8"}};
+  CHECK(first_path(t) == "targets[1].left.lip_corner_angle");
+  t = base;
+  t["middle"] = {{"lip_corner_angle", 8}};
+  CHECK(first_path(t) == "targets[1].middle");  // unknown members as before
+
+  // A right override needs a right corner and the default (both-corner) solve.
+  auto rig = CompactRigFromJson(SyntheticRig("sides"));
+  REQUIRE(rig);
+  std::vector<SideTargets> sides(3);
+  sides[1].right = CornerTarget{12.0, 0.46};
+  sides[2].left = CornerTarget{3.0, 0.4};
+  {
+    rig_api::Errors errors;
+    rig_api::CheckSideTargets(*rig, false, sides, &errors);
+    CHECK(errors.empty());
+    rig_api::CheckSideTargets(*rig, true, sides, &errors);
+    const json body = json::parse(errors.Reply("request").body);
+    REQUIRE(body["errors"].size() == 1);
+    CHECK(body["errors"][0]["path"] == "targets[1].right");
+  }
+  json left_only = SyntheticRig("sides-left");
+  left_only["control_points"].erase("mouth_corner_right");
+  json kept = json::array();
+  for (json b : left_only["blendshapes"]) {
+    b["deltas"].erase("mouth_corner_right");
+    if (!b["deltas"].empty()) kept.push_back(b);
+  }
+  left_only["blendshapes"] = kept;
+  auto left_rig = CompactRigFromJson(left_only);
+  REQUIRE(left_rig);
+  rig_api::Errors errors;
+  rig_api::CheckSideTargets(*left_rig, false, sides, &errors);
+  const json body = json::parse(errors.Reply("request").body);
+  REQUIRE(body["errors"].size() == 1);
+  CHECK(body["errors"][0]["path"] == "targets[1].right");
+  CHECK(body["errors"][0]["message"].get<std::string>().find("no mouth_corner_right") !=
+        std::string::npos);
+}
+
+}  // namespace
