@@ -682,6 +682,7 @@ Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samp
   SampleOptions so;
   so.count = samples;
   so.seed = seed;
+  so.max_attempts = kEstimateMaxProposalsPerSample * samples;
   auto drawn = SampleRegion(cover, so);
   if (!drawn) return Unexpected(drawn.error());
   RegionEstimate est;

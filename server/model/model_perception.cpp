@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string_view>
 #include <utility>
 
 #include <fmt/format.h>
@@ -15,6 +16,16 @@ namespace {
 
 constexpr std::size_t kRegionCacheCapacity = 32;
 constexpr std::size_t kEstimateCacheCapacity = 512;
+
+// The cover of a served region. A cover only decides the speed, never the distribution
+// (smiled/region.h), so its size is bounded for the publish and first-request cost: at most
+// 2^15 leaf cells (the PVL covers' default is 2^18). Where that stops refinement early, the
+// acceptance is lower but the samples stay exact.
+CoverOptions ServedRegionCover() {
+  CoverOptions options;
+  options.max_cells = std::size_t{1} << 15;
+  return options;
+}
 
 // A cache key that distinguishes every region bit for bit. region = perception ignores the
 // PVL parameters (no classifier), so they are left out of its key.
@@ -114,8 +125,8 @@ Status Model::BuildPerception() {
     for (const Calibration& cal :
          {Calibration{0.0, RegionKind::kPvl}, Calibration{c, RegionKind::kPvl},
           Calibration{c, RegionKind::kPerception}}) {
-      auto cover =
-          BuildRegion(defaults_[static_cast<std::size_t>(level)]->classifier, level, cal, {});
+      auto cover = BuildRegion(defaults_[static_cast<std::size_t>(level)]->classifier, level, cal,
+                               ServedRegionCover());
       if (!cover) return cover.error();
       region_defaults_.emplace(RegionKey(level, doc_.pvl_defaults, cal), std::move(*cover));
     }
@@ -180,7 +191,7 @@ Result<std::shared_ptr<const RegionCover>> Model::Region(int level, const PvlOve
     }
   }
   // Built outside the lock: two threads may build the same entry; both are identical.
-  auto cover = BuildRegion((*runtime)->classifier, level, calibration, {});
+  auto cover = BuildRegion((*runtime)->classifier, level, calibration, ServedRegionCover());
   if (!cover) return Unexpected(cover.error());
   std::lock_guard lock(cache_mu_);
   region_cache_.emplace_front(key, *cover);
@@ -259,27 +270,33 @@ Result<SmilesResult> Model::SampleCalibrated(int level, std::size_t count, std::
                                              SmilesResult out) const {
   auto cover = Region(level, overrides, out.calibration);
   if (!cover) return Unexpected(cover.error());
-  const auto empty = [&] {
+  // `what` is "empty" when the cover proves it, or "too small to sample" when the sampler's
+  // attempt cap is reached first: both are properties of the data and c, not outages, so
+  // both are the 422 empty-region (never a 503 that invites a retry of a deterministic
+  // failure). The best confidence is printed in full, so that it visibly differs from c.
+  const auto empty = [&](std::string_view what) {
     const PvlParams& p = out.params;
     return Status::FailedPrecondition(fmt::format(
-        "the region={} of level {} is empty at min_confidence={}: the best confidence there "
-        "is {:.4g}{}; try a smaller min_confidence{}",
-        RegionKindName(out.calibration.region), out.label, out.calibration.min_confidence,
+        "the region={} of level {} is {} at min_confidence={}: the best confidence there "
+        "is {}{}; try a smaller min_confidence{}",
+        RegionKindName(out.calibration.region), out.label, what, out.calibration.min_confidence,
         (*cover)->stats().best_confidence,
         out.calibration.region == RegionKind::kPvl
             ? fmt::format(" (PVL m={}, r={}, n={}, t={})", p.m, p.r, p.n, p.t)
             : "",
         out.calibration.region == RegionKind::kPvl ? " or region=perception" : ""));
   };
-  if ((*cover)->stats().cover.empty) return Unexpected(empty());
+  if ((*cover)->stats().cover.empty) return Unexpected(empty("empty"));
   SampleOptions options;
   options.count = count;
   options.seed = seed;
   auto sampled = SampleRegion(**cover, options);
   if (!sampled) return Unexpected(sampled.error());
-  if (sampled->termination == SampleTermination::kEmptyRegion) return Unexpected(empty());
+  if (sampled->termination == SampleTermination::kEmptyRegion) {
+    return Unexpected(empty("empty"));
+  }
   if (sampled->termination != SampleTermination::kCompleted) {
-    return Unexpected(Status::Unavailable(sampled->message));
+    return Unexpected(empty("too small to sample"));
   }
   out.points.reserve(static_cast<std::size_t>(sampled->points.rows()));
   for (Eigen::Index i = 0; i < sampled->points.rows(); ++i) {

@@ -118,10 +118,19 @@ HttpResponse Snapshot(const ReplicaRoutesContext& c, const HttpRequest& req) {
 
 bool ServedByReplica(const std::string& method, const std::string& path_template) {
   static const std::set<std::pair<std::string, std::string>> kServed = {
-      {"GET", "/healthz"},           {"GET", "/readyz"},     {"GET", "/metrics"},
-      {"GET", "/v1/openapi.json"},   {"GET", "/v1/model"},   {"GET", "/v1/model/versions/{v}"},
-      {"GET", "/v1/model/tradeoff"}, {"GET", "/v1/smiles"},  {"POST", "/v1/solve"},
-      {"GET", "/v1/render.svg"},     {"GET", "/v1/predict"}, {"POST", "/v1/predict"},
+      {"GET", "/healthz"},
+      {"GET", "/readyz"},
+      {"GET", "/metrics"},
+      {"GET", "/v1/openapi.json"},
+      {"GET", "/v1/model"},
+      {"GET", "/v1/model/versions/{v}"},
+      {"GET", "/v1/model/tradeoff"},
+      {"GET", "/v1/smiles"},
+      {"POST", "/v1/solve"},
+      {"GET", "/v1/render.svg"},
+      {"GET", "/v1/predict"},
+      {"POST", "/v1/predict"},
+      {"GET", "/v1/model/calibration"},
   };
   return kServed.count({method, path_template}) > 0;
 }

@@ -113,7 +113,8 @@ expect_problem 404 "unknown version on the replica"
 # Inline-rig solves need no database (the synthetic rig of the solver tests).
 RIG_FILE="${SMILED_SOURCE_DIR:-$(dirname "$0")/../..}/tests/data/solver_synthetic_rig.json"
 jq -c . "$RIG_FILE" >"$WORK/rig.json"
-TARGETS=$(jq -c '[.points[0], .points[1]]' <<<"$P_SMILES")
+# Points of /v1/smiles carry confidence and quality (issue 13); a solve target is the features.
+TARGETS=$(jq -c '[.points[0], .points[1]] | map({lip_corner_angle, lip_corner_extension, dental_show})' <<<"$P_SMILES")
 SOLVE="{\"rig\": $(jq -c . "$WORK/rig.json"), \"targets\": $TARGETS}"
 call POST /v1/solve -H 'Content-Type: application/json' -d "$SOLVE"
 expect_status 200 "primary inline solve"

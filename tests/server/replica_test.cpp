@@ -108,6 +108,8 @@ TEST_CASE("replica: which routes a replica serves", "[replica]") {
   CHECK(ServedByReplica("GET", "/v1/model/versions/{v}"));
   CHECK(ServedByReplica("GET", "/v1/predict"));  // issue 13: the perception model's snapshot
   CHECK(ServedByReplica("POST", "/v1/predict"));
+  // The LOO calibration reads only the model registry (a probe found it refused with 421).
+  CHECK(ServedByReplica("GET", "/v1/model/calibration"));
   CHECK_FALSE(ServedByReplica("POST", "/v1/responses"));
   CHECK_FALSE(ServedByReplica("GET", "/v1/model/versions"));
   CHECK_FALSE(ServedByReplica("GET", "/v1/rigs/{id}/smiles"));

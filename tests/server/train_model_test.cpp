@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
@@ -217,4 +218,27 @@ TEST_CASE("train_model: min_confidence is validated and part of the fingerprint"
     INFO(bad);
     CHECK(s.field() == "min_confidence");
   }
+}
+
+// Found by probing (issue 13): a calibrated region that its cover cannot prove empty but that
+// is too small to sample (on this survey, level 0 at c = 0.9 accepts about 1 proposal in a
+// million) was a 503 "attempt cap reached" with Retry-After. It is the 422 empty-region
+// (FailedPrecondition), and its message prints the best confidence in full.
+TEST_CASE("train_model: a region too small to sample is empty, never unavailable", "[train]") {
+  const ModelVersion v = TrainModel(Survey(4, 5, 1.0), {}, Stamp());
+  REQUIRE(v.model);
+  REQUIRE(v.model->perception() != nullptr);
+  int refused = 0;
+  for (RegionKind kind : {RegionKind::kPvl, RegionKind::kPerception}) {
+    const Calibration c{0.9, kind};
+    auto got = v.model->Sample(0, 50, 1, {}, c);
+    if (got) continue;
+    ++refused;
+    CHECK(got.error().code() == StatusCode::kFailedPrecondition);
+    CHECK_THAT(got.error().message(), Catch::Contains("too small to sample"));
+    auto best = v.model->BestConfidence(0, {}, c);
+    REQUIRE(best);
+    CHECK_THAT(got.error().message(), Catch::Contains(fmt::format("{}", *best)));
+  }
+  CHECK(refused > 0);  // the survey does reach the cap; otherwise this test tests nothing
 }

@@ -210,11 +210,16 @@ Result<SampleResult> SampleRegionNaive(const RegionCover& cover, const SampleOpt
 // Estimated precision of a region (§11): the mean confidence over `samples` points drawn
 // with SampleRegion(seed), and its standard error (sd / √samples). Also the variety of the
 // same points (§4: mean over features of the unbiased sample variance, scaled space).
+// Proposals are capped at kEstimateMaxProposalsPerSample × samples: a cover whose real
+// acceptance is far below its estimate (a region of tiny slivers between its probe points)
+// then gives fewer points, and `samples` says how many (< the request), instead of costing
+// seconds of CPU.
+inline constexpr std::size_t kEstimateMaxProposalsPerSample = 100;
 struct RegionEstimate {
   double precision = 0.0;
   double precision_se = 0.0;
   double variety = 0.0;
-  std::size_t samples = 0;  // 0 when the region is empty (then all values are NaN)
+  std::size_t samples = 0;  // points used; 0 when fewer than 2 (then all values are NaN)
 };
 Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
                                       std::uint64_t seed);
