@@ -4,11 +4,12 @@
 #include "smiled/region.h"
 
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <string>
+
+#include "format.h"
 
 namespace smiled {
 
@@ -16,25 +17,6 @@ namespace {
 
 using u64 = std::uint64_t;
 using u128 = pcg_extras::pcg128_t;
-
-std::string Shortest(double v) {
-  char buf[64];
-  const auto res = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, res.ptr);
-}
-
-// Uniform integer in [0, n), n > 0, exactly (as in sampler.cpp).
-u128 UniformIndex128(Rng& rng, u128 n) {
-  if ((n >> 64) == 0) return UniformIndex(rng, static_cast<u64>(n));
-  int bits = 128;
-  while (((n - 1) >> (bits - 1)) == 0) --bits;
-  const u128 mask = bits == 128 ? ~u128{0} : ((u128{1} << bits) - 1);
-  while (true) {
-    const u128 hi = rng();
-    const u128 v = ((hi << 64) | rng()) & mask;
-    if (v < n) return v;
-  }
-}
 
 }  // namespace
 
@@ -577,11 +559,11 @@ std::string RegionText(const RegionCover& cover) {
   const RegionSpec& s = cover.spec();
   std::string t = "level " + std::to_string(s.level) +
                   " with region=" + std::string(RegionKindName(s.kind)) +
-                  ", min_confidence=" + Shortest(s.min_confidence);
+                  ", min_confidence=" + FormatRoundTrip(s.min_confidence);
   if (s.kind == RegionKind::kPvl) {
     const PvlParams& p = s.classifier->params();
-    t += ", m=" + std::to_string(p.m) + ", r=" + Shortest(p.r) + ", n=" + std::to_string(p.n) +
-         ", t=" + Shortest(p.t);
+    t += ", m=" + std::to_string(p.m) + ", r=" + FormatRoundTrip(p.r) +
+         ", n=" + std::to_string(p.n) + ", t=" + FormatRoundTrip(p.t);
   }
   return t;
 }
@@ -644,9 +626,9 @@ Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions&
     if (options.count == 0) return Finish(cover, none, 0, SampleTermination::kCompleted, {});
     return Finish(cover, none, 0, SampleTermination::kEmptyRegion,
                   "empty region: no point of the domain has confidence >= " +
-                      Shortest(cover.spec().min_confidence) + " for " + RegionText(cover) +
+                      FormatRoundTrip(cover.spec().min_confidence) + " for " + RegionText(cover) +
                       "; the best confidence found there is " +
-                      Shortest(cover.stats().best_confidence));
+                      FormatRoundTrip(cover.stats().best_confidence));
   }
   const std::size_t cap =
       options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 1000 * options.count;

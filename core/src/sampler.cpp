@@ -3,12 +3,13 @@
 #include "smiled/sampler.h"
 
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <vector>
+
+#include "format.h"
 
 namespace smiled {
 
@@ -17,32 +18,11 @@ namespace {
 using u64 = std::uint64_t;
 using u128 = pcg_extras::pcg128_t;
 
-// Shortest round-trip text of a double ("0.1", not "0.10000000000000001").
-std::string Shortest(double v) {
-  char buf[64];
-  const auto res = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, res.ptr);
-}
-
 std::string ParamsText(const PvlClassifier& c) {
   const PvlParams& p = c.params();
   return "level " + std::to_string(c.level()) + " with m=" + std::to_string(p.m) +
-         ", r=" + Shortest(p.r) + (p.r_auto ? " (auto)" : "") + ", n=" + std::to_string(p.n) +
-         ", t=" + Shortest(p.t);
-}
-
-// Uniform integer in [0, n), n > 0, exactly: Lemire's method when n fits 64 bits, else
-// masked rejection (fewer than 2 draws of 128 bits expected).
-u128 UniformIndex128(Rng& rng, u128 n) {
-  if ((n >> 64) == 0) return UniformIndex(rng, static_cast<u64>(n));
-  int bits = 128;
-  while (((n - 1) >> (bits - 1)) == 0) --bits;
-  const u128 mask = bits == 128 ? ~u128{0} : ((u128{1} << bits) - 1);
-  while (true) {
-    const u128 hi = rng();
-    const u128 v = ((hi << 64) | rng()) & mask;
-    if (v < n) return v;
-  }
+         ", r=" + FormatRoundTrip(p.r) + (p.r_auto ? " (auto)" : "") +
+         ", n=" + std::to_string(p.n) + ", t=" + FormatRoundTrip(p.t);
 }
 
 }  // namespace

@@ -49,6 +49,21 @@ inline std::uint64_t UniformIndex(Rng& rng, std::uint64_t n) {
   return static_cast<std::uint64_t>(m >> 64);
 }
 
+// Uniform integer in [0, n), n > 0, exactly: Lemire's method when n fits 64 bits, else
+// masked rejection (fewer than 2 draws of 128 bits expected). The samplers' cell picks.
+inline pcg_extras::pcg128_t UniformIndex128(Rng& rng, pcg_extras::pcg128_t n) {
+  using u128 = pcg_extras::pcg128_t;
+  if ((n >> 64) == 0) return UniformIndex(rng, static_cast<std::uint64_t>(n));
+  int bits = 128;
+  while (((n - 1) >> (bits - 1)) == 0) --bits;
+  const u128 mask = bits == 128 ? ~u128{0} : ((u128{1} << bits) - 1);
+  while (true) {
+    const u128 hi = rng();
+    const u128 v = ((hi << 64) | rng()) & mask;
+    if (v < n) return v;
+  }
+}
+
 }  // namespace smiled
 
 #endif  // SMILED_RANDOM_H_
