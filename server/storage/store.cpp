@@ -272,6 +272,12 @@ Result<std::unique_ptr<Store>> Store::Open(StoreOptions options) {
                            "'{}'), ('created_by', 'smiled {}')",
                            store->Now(), SMILED_VERSION));
   }
+  auto lineage = (*writer_conn)->QueryText("SELECT value FROM meta WHERE key = 'lineage'");
+  if (!lineage) return Unexpected(lineage.error());
+  if (!*lineage || (*lineage)->empty()) {
+    return Unexpected(Status::DataLoss("the database has no lineage id (meta 'lineage')"));
+  }
+  store->lineage_ = std::move(**lineage);
   store->writer_ = std::make_unique<GroupCommitWriter>(
       std::move(*writer_conn), GroupCommitOptions{store->options_.max_queued_jobs,
                                                   store->options_.max_jobs_per_transaction});

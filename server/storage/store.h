@@ -122,6 +122,9 @@ class Store {
   void Close();
 
   const OpenReport& open_report() const { return open_report_; }
+  // The database's lineage id (meta 'lineage', migrations/0003_lineage.sql): 32 hex digits
+  // made when the database was created, the same for its whole life. Replicas compare it.
+  const std::string& lineage() const { return lineage_; }
   const StoreOptions& options() const { return options_; }
 
   // ---- faces ------------------------------------------------------------------------
@@ -226,6 +229,7 @@ class Store {
 
   StoreOptions options_;
   OpenReport open_report_;
+  std::string lineage_;                        // set once by Open()
   std::unique_ptr<GroupCommitWriter> writer_;  // thread-safe itself
   std::unique_ptr<ReaderPool> readers_;        // thread-safe itself
   std::mutex close_mu_;
