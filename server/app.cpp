@@ -75,6 +75,12 @@ HttpServerOptions HttpOptionsFrom(const ServeConfig& c) {
   return o;
 }
 
+RigCacheOptions RigCacheOptionsFrom(const ServeConfig& c) {
+  RigCacheOptions o;
+  o.max_bytes = static_cast<std::size_t>(c.rig_cache_mb * 1024 * 1024);
+  return o;
+}
+
 Result<std::shared_ptr<const TokenStore>> TokensFrom(const ServeConfig& c) {
   auto tokens = std::make_shared<TokenStore>();
   for (const std::string& spec : c.tokens) {
@@ -133,13 +139,16 @@ int RunReplica(const ServeConfig& config, const std::shared_ptr<const TokenStore
   if (Status s = options.Validate(); !s.ok()) return Fail("invalid configuration", s);
 
   auto metrics = std::make_shared<Metrics>();
-  // Versions this replica does not hold come from the primary (requests start after
-  // `replica` is built, so the loader never sees it null).
+  // Versions and rigs this replica does not hold come from the primary (requests start
+  // after `replica` is built, so the loaders never see it null).
   std::unique_ptr<Replica> replica;
   ModelRegistry models(
       ModelRegistryOptions{}, [&replica](std::int64_t v) { return replica->FetchVersion(v); },
       metrics);
-  replica = std::make_unique<Replica>(options, std::move(*client), models, metrics, SystemClock());
+  RigCache rigs([&replica](const std::string& id) { return replica->FetchRig(id); }, metrics,
+                RigCacheOptionsFrom(config));
+  replica =
+      std::make_unique<Replica>(options, std::move(*client), models, metrics, SystemClock(), &rigs);
   spdlog::info("replica of {} (no database; checks every {:.1f} s)", replica->primary(),
                config.replica_poll_s);
 
@@ -149,7 +158,7 @@ int RunReplica(const ServeConfig& config, const std::shared_ptr<const TokenStore
                         PrimaryRoutes());
   // The shared groups after the replica's own routes, which shadow every handler that
   // would need the (absent) store or rig cache.
-  ApiContext context{&config, nullptr, &models, nullptr, nullptr, metrics, RandomSeedSource()};
+  ApiContext context{&config, nullptr, &models, nullptr, &rigs, metrics, RandomSeedSource()};
   RegisterAllRoutes(server, context);
   replica->Start();
   const int code = ListenUntilSignalled(server, config);
@@ -235,7 +244,7 @@ int RunServe(const ServeConfig& config) {
     trainer.NotifyIngest();  // catch up with data stored after the last training, if any
   }
 
-  RigCache rigs(db, metrics);
+  RigCache rigs(db, metrics, RigCacheOptionsFrom(config));
   ApiContext context{&config, &db, &models, &trainer, &rigs, metrics, RandomSeedSource()};
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(*tokens);

@@ -60,6 +60,9 @@ Status ServeConfig::Validate() const {
   if (max_body_bytes < 1024) {
     return Status::InvalidArgument("must be at least 1024", "--max-body-bytes");
   }
+  if (!(rig_cache_mb >= 0 && rig_cache_mb <= 1048576)) {
+    return Status::InvalidArgument("must be 0..1048576 MiB", "--rig-cache-mb");
+  }
   if (replica()) {
     if (replica_of.rfind("http://", 0) != 0 && replica_of.rfind("https://", 0) != 0) {
       return Status::InvalidArgument("must be an http:// or https:// URL", "--replica-of");

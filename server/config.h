@@ -38,6 +38,7 @@ struct ServeConfig {
   bool demo = false;                 // seed an empty database with the simulated survey
   std::uint64_t demo_seed = 17002;   // the report's number, TR 17-002
   bool seed_sweep = false;  // add the built-in 4×4×4 sweep faces that are missing (no responses)
+  double rig_cache_mb = 256;  // bound of the parsed rigs held in memory (primary and replica)
 
   // --- replica (DESIGN §10): serve generation from the primary's published snapshots
   std::string replica_of;       // primary base URL (http://host:port); empty = primary mode

@@ -48,6 +48,10 @@ void AddStorageFlags(CLI::App& cmd, ServeConfig& c) {
                "Add the built-in 4x4x4 stimulus sweep faces the database lacks (no responses)")
       ->envname("SMILED_SEED_SWEEP");
   Opt(cmd, "--demo-seed", c.demo_seed, "Seed of the simulated demo survey", "SMILED_DEMO_SEED");
+  Opt(cmd, "--rig-cache-mb", c.rig_cache_mb,
+      "MiB of parsed rigs kept in memory (least recently used go first; a replica fetches "
+      "the others from its primary again)",
+      "SMILED_RIG_CACHE_MB");
   Opt(cmd, "--synchronous", c.synchronous,
       "SQLite synchronous: FULL survives power loss, NORMAL only process crashes, "
       "EXTRA is FULL plus directory syncs",

@@ -10,6 +10,7 @@
 #include "server/api/api.h"
 #include "server/api/api_util.h"
 #include "server/api/generation.h"
+#include "server/api/replication.h"
 #include "server/model/model_json.h"
 #include "server/trainer/trainer_json.h"
 
@@ -40,7 +41,7 @@ class ModelRoutes {
     if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
     auto model = c_.models->Current();
     if (!model) return NoModelProblem(c_);
-    std::string body = WithTraining(model->json(), TrainingStatusOf(c_));
+    std::string body = WithReplication(WithTraining(model->json(), TrainingStatusOf(c_)), c_);
     // The body changes with the training status too, so the ETag is of the body itself.
     const std::string etag = fmt::format("\"m{}-{}\"", model->version(), StableHash(body));
     HttpResponse r = HttpResponse::Json(200, std::move(body));
@@ -80,17 +81,19 @@ class ModelRoutes {
     // A row that no longer parses (a damaged database) is never served as a 200 cached for
     // ever: a 500 problem, as a pinned ?model_version= of it gets.
     if (auto doc = ParseModelDocument(record->json); !doc) return ProblemFromStatus(doc.error());
-    // Versions are immutable: a strong ETag from version + fingerprint, cacheable for ever
-    // (DESIGN §10: replicas fetch snapshots through ordinary HTTP caching).
+    // Versions are immutable: a strong ETag from version + fingerprint + lineage, cacheable for
+    // ever (DESIGN §10: replicas fetch snapshots through ordinary HTTP caching).
     const std::string etag =
-        fmt::format("\"v{}-{}\"", record->version, StableHash(record->fingerprint));
+        SnapshotEtag(record->version, record->fingerprint, c_.store->lineage());
     if (auto inm = req.Header("if-none-match"); inm && *inm == etag) {
       HttpResponse r = HttpResponse::Text(304, "application/json", "");
       r.headers.emplace_back("ETag", etag);
+      r.headers.emplace_back(kLineageHeader, c_.store->lineage());
       return r;
     }
     HttpResponse r = HttpResponse::Json(200, record->json);
     r.headers.emplace_back("ETag", etag);
+    r.headers.emplace_back(kLineageHeader, c_.store->lineage());
     r.headers.emplace_back("Cache-Control", "public, max-age=31536000, immutable");
     return r;
   }

@@ -71,6 +71,10 @@ Parsed<std::shared_ptr<const RegisteredRig>> LookupRig(RigCache& rigs, const Htt
   auto rig = rigs.Get(id);
   if (!rig) {
     if (rig.error().code() == StatusCode::kNotFound) return Fail(RigNotFound(id));
+    // A replica refused what its primary sent (content that does not hash to the id).
+    if (rigs.remote() && rig.error().code() == StatusCode::kDataLoss) {
+      return Fail(Problem(502, "Bad Gateway", rig.error().message()));
+    }
     return Fail(ProblemFromStatus(rig.error()));
   }
   return *rig;

@@ -72,10 +72,45 @@ class RigRoutes {
   }
 
   HttpResponse Get(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {}); !s.ok()) return ProblemFromStatus(s);
+    if (Status s = CheckQuery(req, {"include"}); !s.ok()) return ProblemFromStatus(s);
+    if (const auto include = req.Query("include")) {
+      if (*include != "content") {
+        return ValidationProblem("invalid include", {{"query.include", "must be 'content'"}});
+      }
+      return GetContent(req);
+    }
     auto rig = LookupRig(*c_.rigs, req);
     if (!rig) return rig.error();
     return JsonReply(200, RigJson(**rig));
+  }
+
+  // ?include=content (DESIGN §14): the Rig plus "content", the stored compact JSON exactly
+  // as its id was hashed from, for replicas to fetch and check. The content is the rig
+  // owner's asset: an admin token only (replicas use one).
+  HttpResponse GetContent(const HttpRequest& req) const {
+    if (req.role != Role::kAdmin) {
+      return Problem(403, "Forbidden", "include=content needs an admin token (the replicas')",
+                     {{"query.include", "needs an admin token"}});
+    }
+    if (c_.store == nullptr) {
+      return Problem(421, "Misdirected Request",
+                     "a replica holds no stored rigs: ask the primary for include=content", {},
+                     "urn:smiled:problem:replica-read-only");
+    }
+    const std::string& id = req.path_params.at(0);
+    if (!ValidRigId(id)) return RigNotFound(id);
+    auto record = c_.store->GetRig(id);
+    if (!record) {
+      if (record.error().code() == StatusCode::kNotFound) return RigNotFound(id);
+      return ProblemFromStatus(record.error());
+    }
+    auto rig = LookupRig(*c_.rigs, req);
+    if (!rig) return rig.error();
+    json body = RigJson(**rig);
+    body["content"] = record->data;
+    HttpResponse r = JsonReply(200, body);
+    r.headers.emplace_back("Cache-Control", "private, no-store");
+    return r;
   }
 
   HttpResponse Delete(const HttpRequest& req) const {

@@ -32,6 +32,18 @@ bool ModelRegistry::Publish(std::shared_ptr<const Model> model) {
   return true;
 }
 
+void ModelRegistry::ReplaceAll(std::shared_ptr<const Model> model) {
+  if (!model) return;
+  std::lock_guard lock(mu_);
+  ++generation_;
+  pinned_.clear();
+  last_published_at_ = model->created_at();
+  const std::int64_t version = model->version();
+  pinned_[version] = model;
+  current_.store(std::move(model));
+  if (version_gauge_) version_gauge_->Set(static_cast<double>(version));
+}
+
 std::shared_ptr<const Model> ModelRegistry::Current() const { return current_.load(); }
 
 std::int64_t ModelRegistry::CurrentVersion() const {
@@ -61,9 +73,11 @@ Result<std::shared_ptr<const Model>> ModelRegistry::Version(std::int64_t version
   if (const auto current = current_.load(); current && current->version() == version) {
     return current;
   }
+  std::uint64_t generation = 0;
   {
     std::lock_guard lock(mu_);
     if (auto it = pinned_.find(version); it != pinned_.end()) return it->second;
+    generation = generation_;
   }
   if (!loader_) return Unexpected(Status::NotFound(fmt::format("no model version {}", version)));
   auto text = loader_(version);  // outside the lock: may read a disk or the network
@@ -76,6 +90,10 @@ Result<std::shared_ptr<const Model>> ModelRegistry::Version(std::int64_t version
         fmt::format("model version {} does not rebuild: {}", version, model.error().ToString())));
   }
   std::lock_guard lock(mu_);
+  if (generation != generation_) {
+    return Unexpected(Status::Unavailable(
+        fmt::format("the versions held were replaced while version {} loaded", version)));
+  }
   auto [it, inserted] = pinned_.emplace(version, *model);
   if (inserted) TrimLocked(version);
   return it->second;

@@ -49,6 +49,11 @@ class ModelRegistry {
   // served, is ignored. Returns whether it became current.
   bool Publish(std::shared_ptr<const Model> model);
 
+  // Drops every version held (current and pinned) and serves `model` alone from now on,
+  // even under a version number already held: a replica whose primary's database changed
+  // (replica.h). A load by Version() that started before is not kept. Null is ignored.
+  void ReplaceAll(std::shared_ptr<const Model> model);
+
   // The served model, or null before the first publish.
   std::shared_ptr<const Model> Current() const;
   // 0 before the first publish.
@@ -73,6 +78,7 @@ class ModelRegistry {
   mutable std::mutex mu_;
   std::map<std::int64_t, std::shared_ptr<const Model>> pinned_;  // GUARDED_BY(mu_)
   std::string last_published_at_;                                // GUARDED_BY(mu_)
+  std::uint64_t generation_ = 0;  // GUARDED_BY(mu_): bumped by ReplaceAll()
 };
 
 }  // namespace smiled::server

@@ -7,6 +7,8 @@
 #include <fmt/format.h>
 #include <httplib.h>
 
+#include "server/api/replication.h"
+
 namespace smiled::server {
 
 PrimaryClient::PrimaryClient(PrimaryClientOptions options, std::string origin, std::string prefix)
@@ -50,6 +52,7 @@ Result<FetchedResponse> PrimaryClient::Get(const std::string& path,
   out.status = res->status;
   out.body = std::move(res->body);
   out.etag = res->get_header_value("ETag");
+  out.lineage = res->get_header_value(kLineageHeader);
   return out;
 }
 

@@ -27,7 +27,8 @@ struct PrimaryClientOptions {
 struct FetchedResponse {
   int status = 0;
   std::string body;
-  std::string etag;  // the ETag header, empty when absent
+  std::string etag;     // the ETag header, empty when absent
+  std::string lineage;  // the X-Smiled-Lineage header (a snapshot's database), or empty
 };
 
 class PrimaryClient {

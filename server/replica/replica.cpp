@@ -25,10 +25,12 @@ Status ReplicaOptions::Validate() const {
 }
 
 Replica::Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client,
-                 ModelRegistry& models, std::shared_ptr<Metrics> metrics, WallClock clock)
+                 ModelRegistry& models, std::shared_ptr<Metrics> metrics, WallClock clock,
+                 RigCache* rigs)
     : options_(std::move(options)),
       client_(std::move(client)),
       models_(models),
+      rigs_(rigs),
       clock_(std::move(clock)),
       metrics_(std::move(metrics)) {
   status_.primary = client_->base_url();
@@ -39,6 +41,9 @@ Replica::Replica(ReplicaOptions options, std::unique_ptr<PrimaryClient> client,
     failures_ = &metrics_->GetCounter("smiled_replica_sync_failures_total",
                                       "Checks of the primary that failed (down, no model, bad "
                                       "snapshot)");
+    resyncs_ = &metrics_->GetCounter("smiled_replica_resyncs_total",
+                                     "Times a replica dropped everything it held because its "
+                                     "primary's database changed (lineage or fingerprint)");
     primary_up_ = &metrics_->GetGauge("smiled_replica_primary_up",
                                       "1 when the last check of the primary succeeded");
   }
@@ -59,7 +64,7 @@ void Replica::Stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-Result<std::int64_t> Replica::PrimaryVersion() const {
+Result<Replica::PrimaryState> Replica::Poll() const {
   auto res = client_->Get("/v1/model");
   if (!res) return Unexpected(res.error());
   if (res->status == 503) {
@@ -73,7 +78,18 @@ Result<std::int64_t> Replica::PrimaryVersion() const {
   if (it == doc.end() || !it->is_number_integer() || it->get<std::int64_t>() < 1) {
     return Unexpected(Status::Unavailable("GET /v1/model answered no positive \"version\""));
   }
-  return it->get<std::int64_t>();
+  PrimaryState out;
+  out.version = it->get<std::int64_t>();
+  auto text = [](const nlohmann::json& j, const char* key) {
+    const auto m = j.is_object() ? j.find(key) : j.end();
+    return m != j.end() && m->is_string() ? m->get<std::string>() : std::string();
+  };
+  out.fingerprint = text(doc, "fingerprint");
+  if (const auto r = doc.find("replication"); r != doc.end()) {
+    out.lineage = text(*r, "lineage");
+    out.rig_set = text(*r, "rig_set");
+  }
+  return out;
 }
 
 Result<std::string> Replica::FetchVersion(std::int64_t v) const {
@@ -86,10 +102,57 @@ Result<std::string> Replica::FetchVersion(std::int64_t v) const {
     return Unexpected(
         Status::Unavailable(fmt::format("GET /v1/model/versions/{} answered {}", v, res->status)));
   }
+  const std::string held = lineage();
+  if (!held.empty() && res->lineage != held) {
+    // Another database answers now: nothing of it is pinned before the poll resyncs.
+    return Unexpected(Status::Unavailable(fmt::format(
+        "version {} on the primary is of lineage '{}', not '{}' (the primary's database "
+        "changed: resyncing)",
+        v, res->lineage, held)));
+  }
   return std::move(res->body);
 }
 
-Status Replica::Fetch(std::int64_t v) {
+Result<storage::Rig> Replica::FetchRig(const std::string& id) const {
+  auto res = client_->Get(fmt::format("/v1/rigs/{}?include=content", id));
+  if (!res) return Unexpected(res.error());
+  if (res->status == 404) return Unexpected(Status::NotFound(fmt::format("no rig '{}'", id)));
+  if (res->status != 200) {
+    return Unexpected(Status::Unavailable(fmt::format(
+        "GET /v1/rigs/{}?include=content answered {}{}", id, res->status,
+        res->status == 401 || res->status == 403 ? " (the replica's token must be an admin's)"
+                                                 : "")));
+  }
+  const nlohmann::json doc = nlohmann::json::parse(res->body, nullptr, /*allow_exceptions=*/false);
+  storage::Rig out;
+  for (auto [key, field] :
+       {std::pair{"id", &out.id}, std::pair{"name", &out.name}, std::pair{"format", &out.format},
+        std::pair{"content", &out.data}, std::pair{"created_at", &out.created_at}}) {
+    const auto m = doc.is_object() ? doc.find(key) : doc.end();
+    if (m == doc.end() || !m->is_string()) {
+      return Unexpected(Status::Unavailable(
+          fmt::format("GET /v1/rigs/{}?include=content answered no string \"{}\"", id, key)));
+    }
+    *field = m->get<std::string>();
+  }
+  return out;
+}
+
+std::string Replica::ResyncReason(const PrimaryState& p) const {
+  const std::string held = lineage();
+  if (!held.empty() && !p.lineage.empty() && p.lineage != held) {
+    return fmt::format("lineage changed ({} -> {}); resynced", held, p.lineage);
+  }
+  const auto current = models_.Current();
+  if (current && current->version() == p.version && !p.fingerprint.empty() &&
+      current->fingerprint() != p.fingerprint) {
+    return fmt::format("the fingerprint of version {} changed ({} -> {}); resynced", p.version,
+                       current->fingerprint(), p.fingerprint);
+  }
+  return {};
+}
+
+Status Replica::Fetch(std::int64_t v, const std::string& lineage, bool replace_all) {
   std::string if_none_match;
   std::string rejected_reason;
   {
@@ -109,6 +172,12 @@ Status Replica::Fetch(std::int64_t v) {
     return Status::Unavailable(
         fmt::format("GET /v1/model/versions/{} answered {}", v, res->status));
   }
+  if (res->lineage != lineage) {
+    return Status::Unavailable(
+        fmt::format("snapshot {} is of lineage '{}', the primary's model of '{}' (it changed "
+                    "between two requests)",
+                    v, res->lineage, lineage));
+  }
   const std::size_t bytes = res->body.size();
   auto reject = [&](const Status& why) {
     std::lock_guard lock(mu_);
@@ -124,25 +193,69 @@ Status Replica::Fetch(std::int64_t v) {
   }
   auto model = Model::Create(std::move(*doc));
   if (!model) return reject(model.error());
-  models_.Publish(*model);
+  if (replace_all) {
+    models_.ReplaceAll(*model);
+    if (rigs_ != nullptr) rigs_->Clear();
+  } else {
+    models_.Publish(*model);
+  }
+  {
+    std::lock_guard lock(mu_);
+    status_.lineage = lineage;
+  }
   if (snapshots_) snapshots_->Inc();
   spdlog::info("replica: serving model version {} from {} ({} bytes, ETag {})", v,
                client_->base_url(), bytes, res->etag.empty() ? "none" : res->etag);
   return Status::Ok();
 }
 
+void Replica::FollowRigSet(const std::string& rig_set) {
+  std::string held;
+  {
+    std::lock_guard lock(mu_);
+    held = status_.rig_set;
+    status_.rig_set = rig_set;
+  }
+  if (rigs_ == nullptr || held == rig_set || held.empty()) return;
+  const std::size_t dropped = rigs_->size();
+  rigs_->Clear();
+  spdlog::info("replica: the primary's rig set changed ({} -> {}): {} cached rig(s) dropped", held,
+               rig_set, dropped);
+}
+
 Status Replica::SyncOnce() {
   Status result = Status::Ok();
-  auto v = PrimaryVersion();
-  if (!v) {
-    result = v.error();
+  auto p = Poll();
+  if (!p) {
+    result = p.error();
   } else {
     {
       std::lock_guard lock(mu_);
-      status_.primary_version = *v;
+      status_.primary_version = p->version;
     }
+    const std::string reason = ResyncReason(*p);
     const auto current = models_.Current();
-    if (!current || current->version() != *v) result = Fetch(*v);
+    if (!reason.empty()) {
+      result = Fetch(p->version, p->lineage, /*replace_all=*/true);
+      if (result.ok()) {
+        spdlog::warn(
+            "replica: {} is another database now: {}; every version and rig held "
+            "before was dropped, serving version {}",
+            client_->base_url(), reason, p->version);
+        std::lock_guard lock(mu_);
+        ++status_.resyncs;
+        status_.last_resync_at = storage::FormatRfc3339(clock_());
+        status_.last_resync_reason = reason;
+        status_.rig_set = p->rig_set;
+        if (resyncs_) resyncs_->Inc();
+      }
+    } else if (!current || current->version() != p->version) {
+      result = Fetch(p->version, p->lineage, /*replace_all=*/false);
+    } else if (lineage().empty()) {
+      std::lock_guard lock(mu_);
+      status_.lineage = p->lineage;
+    }
+    if (result.ok()) FollowRigSet(p->rig_set);
   }
   const auto serving = models_.Current();
   std::lock_guard lock(mu_);
@@ -195,6 +308,11 @@ void Replica::Loop() {
 ReplicaStatus Replica::status() const {
   std::lock_guard lock(mu_);
   return status_;
+}
+
+std::string Replica::lineage() const {
+  std::lock_guard lock(mu_);
+  return status_.lineage;
 }
 
 }  // namespace smiled::server

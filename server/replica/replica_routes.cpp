@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "server/api/api_util.h"
+#include "server/api/replication.h"
 #include "server/model/model_json.h"
 
 namespace smiled::server {
@@ -25,7 +26,13 @@ json StatusJson(const ReplicaStatus& s) {
           {"primary_version", s.primary_version},
           {"last_sync_at", s.last_sync_at.empty() ? json(nullptr) : json(s.last_sync_at)},
           {"last_error", s.last_error.empty() ? json(nullptr) : json(s.last_error)},
-          {"consecutive_failures", s.consecutive_failures}};
+          {"consecutive_failures", s.consecutive_failures},
+          {"lineage", s.lineage.empty() ? json(nullptr) : json(s.lineage)},
+          {"rig_set", s.rig_set.empty() ? json(nullptr) : json(s.rig_set)},
+          {"resyncs", s.resyncs},
+          {"last_resync", s.last_resync_at.empty()
+                              ? json(nullptr)
+                              : json{{"at", s.last_resync_at}, {"reason", s.last_resync_reason}}}};
 }
 
 // `r` (a problem) with extra members merged into its body.
@@ -69,6 +76,11 @@ HttpResponse Ready(const ReplicaRoutesContext& c) {
   } else {
     checks["primary"] = st.last_sync_at.empty() ? "not checked yet" : "in sync";
   }
+  if (st.resyncs > 0) {
+    checks["lineage"] = fmt::format("{} at {}", st.last_resync_reason, st.last_resync_at);
+  } else {
+    checks["lineage"] = st.lineage.empty() ? "not known yet" : "following " + st.lineage;
+  }
   const auto model = c.models->Current();
   if (model) {
     checks["model"] = fmt::format("serving version {}{}", model->version(),
@@ -101,13 +113,15 @@ HttpResponse Snapshot(const ReplicaRoutesContext& c, const HttpRequest& req) {
     return ProblemFromStatus(Status::Unavailable(
         fmt::format("version {} is not held here and the primary cannot be reached", v)));
   }
-  // The primary's ETag (version + fingerprint): one resource, whichever instance answers.
-  const std::string etag =
-      fmt::format("\"v{}-{}\"", (*model)->version(), StableHash((*model)->fingerprint()));
+  // The primary's ETag (version + fingerprint + lineage): one resource, whichever instance
+  // answers (a resync drops every version of another lineage, so they all are of this one).
+  const std::string lineage = c.replica->lineage();
+  const std::string etag = SnapshotEtag((*model)->version(), (*model)->fingerprint(), lineage);
   HttpResponse r = req.Header("if-none-match") == etag
                        ? HttpResponse::Text(304, "application/json", "")
                        : HttpResponse::Json(200, (*model)->json());
   r.headers.emplace_back("ETag", etag);
+  r.headers.emplace_back(kLineageHeader, lineage);
   if (r.status == 200) {
     r.headers.emplace_back("Cache-Control", "public, max-age=31536000, immutable");
   }
@@ -131,6 +145,10 @@ bool ServedByReplica(const std::string& method, const std::string& path_template
       {"GET", "/v1/predict"},
       {"POST", "/v1/predict"},
       {"GET", "/v1/model/calibration"},
+      // Rig reads and generation (DESIGN §14): the rig is fetched from the primary once.
+      {"GET", "/v1/rigs/{id}"},
+      {"GET", "/v1/rigs/{id}/smiles"},
+      {"POST", "/v1/rigs/{id}/solve"},
   };
   return kServed.count({method, path_template}) > 0;
 }

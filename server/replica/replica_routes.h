@@ -4,11 +4,13 @@
 //    reachable (a stale replica stays ready: it keeps serving its last good model);
 //  - GET /v1/model/versions/{v}: the snapshot from memory (or fetched from the primary),
 //    with the primary's ETag, so caches and other replicas see one resource;
-//  - every route of the primary that needs its database (ingest, faces, survey, rigs
-//    registry and rig-based calls, retrain, the version list) answers 421 Misdirected
-//    Request, type urn:smiled:problem:replica-read-only, naming the primary. The
-//    generation routes (GET /v1/smiles, POST /v1/solve, GET /v1/model, /v1/model/tradeoff)
-//    stay with the shared handlers, which read the model registry only.
+//  - every route of the primary that needs its database (ingest, faces, survey, the rig
+//    list and rig writes, retrain, the version list) answers 421 Misdirected Request, type
+//    urn:smiled:problem:replica-read-only, naming the primary. The generation routes
+//    (GET /v1/smiles, POST /v1/solve, GET /v1/model, /v1/model/tradeoff) and the rig reads
+//    (GET /v1/rigs/{id}, /v1/rigs/{id}/smiles, POST /v1/rigs/{id}/solve: DESIGN §14) stay
+//    with the shared handlers, which read the model registry and the replica's rig cache
+//    (rigs fetched from the primary on a miss) only.
 #ifndef SMILED_SERVER_REPLICA_REPLICA_ROUTES_H_
 #define SMILED_SERVER_REPLICA_REPLICA_ROUTES_H_
 

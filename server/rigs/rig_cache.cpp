@@ -1,6 +1,7 @@
 #include "server/rigs/rig_cache.h"
 
 #include <array>
+#include <random>
 #include <utility>
 
 #include <fmt/format.h>
@@ -21,13 +22,43 @@ std::size_t EstimateBytes(const Rig& rig) {
   return rig.points.size() * columns * 3 * sizeof(double) + names + 256;
 }
 
+Status NoStore() {
+  return Status::FailedPrecondition("a replica's rig cache has no store: the primary owns rigs");
+}
+
+// 16 random hex digits: distinguishes one process's rig-set versions from another's.
+std::string RandomBootId() {
+  std::random_device device;
+  const std::uint64_t hi = device();
+  const std::uint64_t lo = device();
+  return fmt::format("{:016x}", (hi << 32) ^ lo);
+}
+
 }  // namespace
 
 RigCache::RigCache(storage::Store& store, std::shared_ptr<Metrics> metrics, RigCacheOptions options)
-    : store_(store), options_(options), cached_(std::make_shared<std::atomic<std::size_t>>(0)) {
-  if (metrics) {
-    metrics->SetGaugeCallback("smiled_rigs_cached", "Rigs parsed and held in the rig cache", {},
-                              [cached = cached_] { return static_cast<double>(cached->load()); });
+    : RigCache(&store, RigFetcher(), std::move(metrics), options) {}
+
+RigCache::RigCache(RigFetcher fetch, std::shared_ptr<Metrics> metrics, RigCacheOptions options)
+    : RigCache(nullptr, std::move(fetch), std::move(metrics), options) {}
+
+RigCache::RigCache(storage::Store* store, RigFetcher fetch, std::shared_ptr<Metrics> metrics,
+                   RigCacheOptions options)
+    : store_(store),
+      fetch_(std::move(fetch)),
+      options_(options),
+      boot_id_(RandomBootId()),
+      metrics_(std::move(metrics)),
+      cached_(std::make_shared<std::atomic<std::size_t>>(0)) {
+  if (!metrics_) return;
+  metrics_->SetGaugeCallback("smiled_rigs_cached", "Rigs parsed and held in the rig cache", {},
+                             [cached = cached_] { return static_cast<double>(cached->load()); });
+  if (fetch_) {
+    fetches_ = &metrics_->GetCounter("smiled_replica_rig_fetches_total",
+                                     "Rigs a replica fetched from its primary on a cache miss");
+    refused_ = &metrics_->GetCounter(
+        "smiled_replica_rig_fetches_refused_total",
+        "Rigs fetched from the primary whose content did not hash to the id asked for");
   }
 }
 
@@ -68,6 +99,20 @@ Result<std::string> RigCache::RigId(std::string_view format, std::string_view co
 
 std::string RigCache::LegacyRigId(std::string_view format, std::string_view compact_json) {
   return "rig_" + StableHash(IdInput(format, compact_json));
+}
+
+Status RigCache::CheckContentId(const storage::Rig& record) {
+  std::string expected;
+  if (record.id.size() == 4 + kRigIdHexDigits) {
+    Result<std::string> id = RigId(record.format, record.data);
+    if (!id) return id.error();
+    expected = std::move(*id);
+  } else {
+    expected = LegacyRigId(record.format, record.data);
+  }
+  if (expected == record.id) return Status::Ok();
+  return Status::DataLoss(fmt::format("the content received for rig '{}' hashes to '{}': refused",
+                                      record.id, expected));
 }
 
 Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig& record) {
@@ -125,13 +170,39 @@ void RigCache::Insert(const std::shared_ptr<const RegisteredRig>& rig, std::uint
 
 Result<std::shared_ptr<const RegisteredRig>> RigCache::Get(const std::string& id) {
   if (auto hit = Lookup(id)) return hit;
-  std::uint64_t epoch = 0;
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    epoch = epoch_;
+  std::promise<Loaded> promise;
+  std::unique_lock<std::mutex> lock(mu_);
+  if (auto it = slots_.find(id); it != slots_.end()) return it->second.rig;
+  if (auto flight = flights_.find(id); flight != flights_.end()) {
+    const std::shared_future<Loaded> pending = flight->second;
+    lock.unlock();  // a load of this id is under way: wait for its result
+    return pending.get();
   }
-  Result<storage::Rig> record = store_.GetRig(id);
+  flights_.emplace(id, promise.get_future().share());
+  const std::uint64_t epoch = epoch_;
+  lock.unlock();
+  Loaded result = Load(id, epoch);
+  lock.lock();
+  flights_.erase(id);
+  lock.unlock();
+  promise.set_value(result);
+  return result;
+}
+
+RigCache::Loaded RigCache::Load(const std::string& id, std::uint64_t epoch) {
+  Result<storage::Rig> record = store_ != nullptr ? store_->GetRig(id) : fetch_(id);
   if (!record) return Unexpected(record.error());
+  if (store_ == nullptr) {
+    if (fetches_) fetches_->Inc();
+    Status checked = record->id == id
+                         ? CheckContentId(*record)
+                         : Status::DataLoss(fmt::format(
+                               "asked for rig '{}', received '{}': refused", id, record->id));
+    if (!checked.ok()) {
+      if (refused_) refused_->Inc();
+      return Unexpected(checked);
+    }
+  }
   auto built = Build(*record);
   if (!built) {
     if (built.error().code() == StatusCode::kDataLoss) return Unexpected(built.error());
@@ -163,6 +234,7 @@ Result<std::optional<RigCache::Registered>> RigCache::FindExisting(std::string_v
 }
 
 Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view format) {
+  if (store_ == nullptr) return Unexpected(NoStore());
   if (Status s = ValidateRig(rig); !s.ok()) return Unexpected(s);
   std::string text = WriteCompactRig(rig);
   const Result<std::string> hashed = RigId(format, text);
@@ -187,7 +259,7 @@ Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view
   }
   // Insert-or-find and read back in one store transaction: a DELETE racing this upload
   // runs wholly before (the rig is created again) or after (it is found), never between.
-  auto stored = store_.FindOrPutRig(std::move(record));
+  auto stored = store_->FindOrPutRig(std::move(record));
   if (!stored) return Unexpected(stored.error());
   // Serve what the store holds (with its created_at), exactly as a later reload will.
   auto built = Build(stored->rig);
@@ -197,7 +269,8 @@ Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view
 }
 
 Result<std::vector<std::shared_ptr<const RegisteredRig>>> RigCache::List() {
-  auto infos = store_.ListRigs();
+  if (store_ == nullptr) return Unexpected(NoStore());
+  auto infos = store_->ListRigs();
   if (!infos) return Unexpected(infos.error());
   std::vector<std::shared_ptr<const RegisteredRig>> out;
   out.reserve(infos->size());
@@ -213,7 +286,9 @@ Result<std::vector<std::shared_ptr<const RegisteredRig>>> RigCache::List() {
 }
 
 Status RigCache::Delete(const std::string& id) {
-  Status s = store_.DeleteRig(id);
+  if (store_ == nullptr) return NoStore();
+  Status s = store_->DeleteRig(id);
+  if (s.ok()) deletes_.fetch_add(1);
   std::lock_guard<std::mutex> lock(mu_);
   ++epoch_;
   if (auto it = slots_.find(id); it != slots_.end()) {
@@ -223,6 +298,24 @@ Status RigCache::Delete(const std::string& id) {
     cached_->store(slots_.size());
   }
   return s;
+}
+
+void RigCache::Clear() {
+  std::lock_guard<std::mutex> lock(mu_);
+  ++epoch_;
+  slots_.clear();
+  lru_.clear();
+  bytes_ = 0;
+  cached_->store(0);
+}
+
+std::string RigCache::set_version() const {
+  return fmt::format("{}-{}", boot_id_, deletes_.load());
+}
+
+std::size_t RigCache::bytes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return bytes_;
 }
 
 std::size_t RigCache::size() const {

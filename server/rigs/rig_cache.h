@@ -16,16 +16,27 @@
 // releases keep their ids ("rig_" + 16 hex digits of FNV-1a 64): they are served, solved
 // and deleted by those ids, and an upload of their content finds them.
 //
+// On a replica (DESIGN §14) the cache has no store: a miss fetches the rig's stored record
+// from the primary (a RigFetcher: GET /v1/rigs/{id}?include=content) and keeps it only when
+// its content hashes to the id asked for (RigCache::CheckContentId), so a primary, proxy
+// or cache answering the wrong bytes is refused, never served under that id. Registering,
+// listing and deleting stay with the primary (FailedPrecondition here). The primary's
+// set_version() changes on every delete; a replica that sees it change calls Clear().
+//
 // Thread-safety: every member function may be called concurrently from any thread. The
-// cache map and LRU list are guarded by mu_; loads from the store and parsing run outside
-// the lock. A Delete() that races a concurrent miss never lets the deleted rig back in
-// (an epoch counter, bumped on every delete, invalidates loads that started before it).
+// cache map and LRU list are guarded by mu_; loads from the store (or the primary) and
+// parsing run outside the lock. Concurrent misses of one id make one load (single flight:
+// the first caller loads, the others wait for its result). A Delete() or Clear() that
+// races a concurrent miss never lets the rig back in (an epoch counter, bumped on every
+// delete and clear, invalidates loads that started before it).
 #ifndef SMILED_SERVER_RIGS_RIG_CACHE_H_
 #define SMILED_SERVER_RIGS_RIG_CACHE_H_
 
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
+#include <future>
 #include <list>
 #include <memory>
 #include <mutex>
@@ -43,6 +54,7 @@
 
 namespace smiled::server {
 
+class Counter;
 class Metrics;
 
 // The 64 lower-case hex digits of the SHA-256 of `bytes` (OpenSSL EVP). Errors: Internal
@@ -68,7 +80,14 @@ struct RigCacheOptions {
 
 class RigCache {
  public:
+  // The stored record of rig `id` from elsewhere (a replica's primary). Errors: NotFound
+  // when it has no such rig; Unavailable (or another code) when it cannot answer now.
+  using RigFetcher = std::function<Result<storage::Rig>(const std::string& id)>;
+
+  // A primary's cache, over its store.
   RigCache(storage::Store& store, std::shared_ptr<Metrics> metrics, RigCacheOptions options = {});
+  // A replica's cache: misses go to `fetch`; nothing is stored.
+  RigCache(RigFetcher fetch, std::shared_ptr<Metrics> metrics, RigCacheOptions options = {});
   RigCache(const RigCache&) = delete;
   RigCache& operator=(const RigCache&) = delete;
 
@@ -79,6 +98,9 @@ class RigCache {
   static Result<std::string> RigId(std::string_view format, std::string_view compact_json);
   // The id earlier releases gave it ("rig_" + 16 hex digits of FNV-1a 64); read only.
   static std::string LegacyRigId(std::string_view format, std::string_view compact_json);
+  // Whether `record.data` (with its format) hashes to `record.id`, by the id's own scheme
+  // (SHA-256, or FNV-1a 64 for a legacy id). Errors: DataLoss naming both ids.
+  static Status CheckContentId(const storage::Rig& record);
 
   struct Registered {
     std::shared_ptr<const RegisteredRig> rig;
@@ -99,8 +121,18 @@ class RigCache {
   // Removes the rig from the store and the cache. Errors: NotFound; storage faults.
   Status Delete(const std::string& id);
 
-  // Rigs currently cached.
+  // Whether rigs come from a primary (a replica's cache), not a store.
+  bool remote() const { return store_ == nullptr; }
+
+  // Drops every cached rig (they are loaded again on demand).
+  void Clear();
+
+  // Changes whenever a rig is deleted (and with every process start): "<boot id>-<deletes>".
+  std::string set_version() const;
+
+  // Rigs currently cached, and the estimated bytes they take (bounded by the options).
   std::size_t size() const;
+  std::size_t bytes() const;
 
  private:
   struct Slot {
@@ -109,23 +141,35 @@ class RigCache {
     std::list<std::string>::iterator lru;  // position in lru_
   };
 
+  RigCache(storage::Store* store, RigFetcher fetch, std::shared_ptr<Metrics> metrics,
+           RigCacheOptions options);
   // The rig of this content already registered (under `id` or its legacy id), if any.
   Result<std::optional<Registered>> FindExisting(std::string_view format, const std::string& text,
                                                  const std::string& id);
   // Parses a stored record into a RegisteredRig.
   static Result<std::shared_ptr<const RegisteredRig>> Build(const storage::Rig& record);
+  using Loaded = Result<std::shared_ptr<const RegisteredRig>>;
+  // Loads, checks, builds and inserts one rig (the leader of a single flight).
+  Loaded Load(const std::string& id, std::uint64_t epoch);
   // Inserts unless a delete happened since `epoch`; evicts down to the bounds.
   void Insert(const std::shared_ptr<const RegisteredRig>& rig, std::uint64_t epoch);
   std::shared_ptr<const RegisteredRig> Lookup(const std::string& id);
 
-  storage::Store& store_;
+  storage::Store* const store_;  // null on a replica
+  const RigFetcher fetch_;       // empty on a primary
   const RigCacheOptions options_;
+  const std::string boot_id_;  // random, per process: part of set_version()
+  std::atomic<std::uint64_t> deletes_{0};
+  Counter* fetches_ = nullptr;        // a replica's loads from its primary
+  Counter* refused_ = nullptr;        // ... whose content did not hash to the id
+  std::shared_ptr<Metrics> metrics_;  // keeps the counters alive
 
   mutable std::mutex mu_;
   std::unordered_map<std::string, Slot> slots_;  // GUARDED_BY(mu_)
   std::list<std::string> lru_;                   // GUARDED_BY(mu_), most recent first
   std::size_t bytes_ = 0;                        // GUARDED_BY(mu_)
-  std::uint64_t epoch_ = 0;                      // GUARDED_BY(mu_), bumped by Delete()
+  std::uint64_t epoch_ = 0;                      // GUARDED_BY(mu_), bumped by Delete/Clear
+  std::unordered_map<std::string, std::shared_future<Loaded>> flights_;  // GUARDED_BY(mu_)
   // slots_.size(), shared with the metrics gauge callback (which may outlive the cache).
   std::shared_ptr<std::atomic<std::size_t>> cached_;
 };

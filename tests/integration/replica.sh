@@ -3,7 +3,10 @@
 # until the primary's first snapshot arrived, then answers generation byte-identically to
 # the primary, follows new versions within its poll interval, keeps serving the last good
 # model when the primary dies (kill -9), and answers 421 (problem+json naming the primary)
-# on every route that needs the primary's database.
+# on every route that needs the primary's database. Rigs registered on the primary are
+# served by the replica (fetched once, byte-identical answers; a deletion reaches it within
+# a poll), and a primary that comes back with another database is followed: the replica
+# drops every version it held (issue 17).
 source "$(dirname "$0")/lib.sh"
 
 REPLICA_PID=""
@@ -125,6 +128,54 @@ check "replica solve equals the primary's" test "$BODY" = "$P_SOLVE"
 on_replica GET "/v1/render.svg?lip_corner_angle=8&lip_corner_extension=0.46&dental_show=0.08"
 expect_status 200 "replica renders a face"
 
+# ---- rigs on the replica (DESIGN §14): fetched from the primary once, same answers --------
+call POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$WORK/rig.json"
+expect_status 201 "rig registered on the primary"
+RIG=$(jqb .id)
+RQ="/v1/rigs/$RIG/smiles?level=High&count=10&seed=42"
+call GET "$RQ"
+expect_status 200 "primary rig smiles"
+P_RIG=$BODY
+for i in 1 2 3; do
+  on_replica GET "$RQ"
+  expect_status 200 "replica rig smiles ($i)"
+  check "replica rig smiles are byte-identical to the primary's ($i)" test "$BODY" = "$P_RIG"
+done
+RSOLVE="{\"targets\": $TARGETS}"
+call POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' -d "$RSOLVE"
+expect_status 200 "primary rig solve"
+P_RSOLVE=$BODY
+on_replica POST "/v1/rigs/$RIG/solve" -H 'Content-Type: application/json' -d "$RSOLVE"
+expect_status 200 "replica rig solve"
+check "replica rig solve equals the primary's" test "$BODY" = "$P_RSOLVE"
+call GET "/v1/rigs/$RIG"
+P_RIGDOC=$BODY
+on_replica GET "/v1/rigs/$RIG"
+check "replica GET /v1/rigs/{id} equals the primary's" test "$BODY" = "$P_RIGDOC"
+on_replica GET /metrics
+check "the replica fetched the rig once" grep -q '^smiled_replica_rig_fetches_total 1$' <<<"$BODY"
+on_replica GET "/v1/rigs/rig_0123456789abcdef/smiles?level=High"
+expect_problem 404 "a rig the primary does not have is 404 on the replica"
+call GET "/v1/rigs/$RIG?include=content"
+expect_status 200 "the primary's full-content route (open mode: admin)"
+check "its content hashes to the id" test \
+  "rig_$( (printf 'json\n'; jq -j .content <<<"$BODY") | sha256sum | cut -c1-60)" = "$RIG"
+on_replica GET "/v1/rigs/$RIG?include=content"
+expect_problem 421 "include=content on a replica"
+# Deleted on the primary: not served by the replica after its next poll (1 s).
+call POST /v1/rigs -H 'Content-Type: application/json' \
+  --data-binary "$(jq -c '.name = "to-delete"' "$WORK/rig.json")"
+expect_status 201 "a second rig on the primary"
+DRIG=$(jqb .id)
+on_replica GET "/v1/rigs/$DRIG/smiles?level=High&seed=1"
+expect_status 200 "the replica serves the second rig"
+call DELETE "/v1/rigs/$DRIG"
+expect_status 204 "rig deleted on the primary"
+rig_gone() { on_replica GET "/v1/rigs/$DRIG/smiles?level=High&seed=1"; [[ $STATUS == 404 ]]; }
+check "the deleted rig is 404 on the replica within 3 s (poll 1 s)" wait_for 3 rig_gone
+on_replica GET "$RQ"
+check "the other rig is still served after the deletion" test "$BODY" = "$P_RIG"
+
 # ---- what a replica refuses: 421, naming the primary ------------------------------------
 expect_replica_refusal() {  # expect_replica_refusal "description"
   expect_problem 421 "$1"
@@ -141,10 +192,10 @@ on_replica POST /v1/model/retrain
 expect_replica_refusal "retrain on a replica"
 on_replica POST /v1/rigs -H 'Content-Type: application/json' --data-binary "@$WORK/rig.json"
 expect_replica_refusal "POST /v1/rigs on a replica"
-on_replica GET "/v1/rigs/rig_0123456789abcdef/smiles?level=High"
-expect_replica_refusal "rig smiles on a replica"
 on_replica DELETE /v1/rigs/rig_0123456789abcdef
 expect_replica_refusal "DELETE rig on a replica"
+on_replica GET /v1/rigs
+expect_replica_refusal "GET /v1/rigs (the list) on a replica"
 for path in /v1/faces /v1/faces/f000 "/v1/survey/next?participant_id=p1" /v1/model/versions /survey/; do
   on_replica GET "$path"
   expect_replica_refusal "GET $path on a replica"
@@ -203,6 +254,46 @@ check "the replica logs that it serves the last good model" \
   grep -q 'still serving version' "$WORK/replica.log"
 on_replica GET /metrics
 check "metrics report the primary down" grep -q '^smiled_replica_primary_up 0' <<<"$BODY"
+check "no crash" kill -0 "$REPLICA_PID"
+
+# ---- another database on the same address (issue 17): the replica resyncs ---------------
+# The primary comes back with a fresh database: its version 1 is not the one the replica
+# held, and it has no version $V2. The replica must drop what it held.
+DB="$WORK/other.db" start_server --demo
+call GET /v1/model
+expect_status 200 "the new primary's model"
+NEW_V=$(jqb .version)
+NEW_LINEAGE=$(jqb .replication.lineage)
+check "the new database has its own lineage" test "${#NEW_LINEAGE}" = 32
+replica_resynced() { on_replica GET /readyz; [[ $(jqb .replica.lineage) == "$NEW_LINEAGE" ]]; }
+# Within the backoff the failed checks built up while the primary was down (at most 8 polls).
+check "the replica follows the new lineage within 20 s" wait_for 20 replica_resynced
+check "readyz says it resynced" grep -q 'lineage changed.*resynced' <<<"$(jqb .checks.lineage)"
+check "readyz counts the resync" test "$(jqb .replica.resyncs)" = 1
+check "readyz serves the new primary's version" test "$(jqb .model_version)" = "$NEW_V"
+check "the replica warned" grep -q 'another database now' "$WORK/replica.log"
+call GET "/v1/model/versions/$NEW_V"
+P_NEW_DOC=$BODY
+P_NEW_ETAG=$(grep -i '^etag:' <<<"$HEADERS" | cut -d' ' -f2- | tr -d '\r')
+on_replica GET "/v1/model/versions/$NEW_V"
+check "the replica's version $NEW_V is the new primary's" test "$BODY" = "$P_NEW_DOC"
+check "with the new primary's ETag" test \
+  "$(grep -i '^etag:' <<<"$HEADERS" | cut -d' ' -f2- | tr -d '\r')" = "$P_NEW_ETAG"
+check "an ETag of another database differs" test "$P_NEW_ETAG" != "$P_ETAG"
+for v in 2 3 "$V2"; do
+  [[ $v == "$NEW_V" ]] && continue
+  call GET "/v1/smiles?level=High&count=1&seed=1&model_version=$v"
+  PS=$STATUS
+  on_replica GET "/v1/smiles?level=High&count=1&seed=1&model_version=$v"
+  check "model_version=$v: the replica answers as the new primary ($PS)" test "$STATUS" = "$PS"
+done
+call GET "$Q"
+P_SMILES3=$BODY
+on_replica GET "$Q"
+check "smiles identical to the new primary's" test "$BODY" = "$P_SMILES3"
+on_replica GET "$RQ"
+expect_problem 404 "a rig of the old database is gone on the replica"
+stop_server
 check "no crash" kill -0 "$REPLICA_PID"
 stop_replica
 check "replica log has no error lines" bash -c "! grep -Eq '\\[(error|critical)\\]' '$WORK/replica.log'"
