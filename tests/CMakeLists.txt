@@ -104,3 +104,5 @@ if(SMILED_PYTHON3)
   add_test(NAME docker.lint COMMAND ${SMILED_PYTHON3} "${CMAKE_CURRENT_SOURCE_DIR}/docker/lint.py")
   set_tests_properties(docker.lint PROPERTIES LABELS format)
 endif()
+# Offline schema check of the Kubernetes manifests in docker/k8s (tests/k8s).
+add_subdirectory(k8s)
