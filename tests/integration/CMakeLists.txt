@@ -22,6 +22,15 @@ foreach(script IN LISTS scripts)
     ENVIRONMENT "SMILED_BIN=$<TARGET_FILE:smiled>;SMILED_CAPTURE=${SMILED_CAPTURE_DIR};SMILED_RIGS_DIR=${SMILED_RIGS_DIR};SMILED_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
   list(APPEND integration_tests integration.${name})
 endforeach()
+# nginx.sh: a real nginx in front of a primary and two replicas (about 40 s; its kill -9
+# figures and the two-poll propagation are timed, so alone). crash_soak.sh: 100 kill -9s
+# of the primary under ingest (about 3 minutes; CRASH_SOAK_KILLS for more).
+if(TEST integration.nginx)
+  set_tests_properties(integration.nginx PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
+endif()
+if(TEST integration.crash_soak)
+  set_tests_properties(integration.crash_soak PROPERTIES TIMEOUT 360)
+endif()
 
 if(SMILED_PYTHON3_IT)
   set(checker "${CMAKE_SOURCE_DIR}/tests/openapi/check_openapi.py")
