@@ -11,9 +11,8 @@
 #     within two polls;
 #   - X-Request-Id passes end to end (the client's, else nginx's own);
 #   - every error nginx answers itself (413, 429, 502, 503, 504) is problem+json;
-#   - rig runtime calls through nginx answer (a replica's 421 hands them to the primary),
-#     and are spread over both replicas once the replica build serves them (SKIP line
-#     otherwise, for that check only).
+#   - rig runtime calls through nginx are served by both replicas (the replicas fetch the
+#     rig from the primary once) and equal the primary's answers.
 # Bounded: about 40 s; nginx runs as a foreground process of this script in a temp dir.
 source "$(dirname "$0")/lib.sh"
 # Responses through nginx are the ones the other scripts already capture directly; the
@@ -216,21 +215,16 @@ SOLVE_BODY=$BODY
 direct 0 POST "/v1/rigs/$RIG/solve" "${A_CLIENT[@]}" "${JSON[@]}" -d "$TARGET"
 check "the solve through nginx equals the primary's" test "$BODY" = "$SOLVE_BODY"
 direct 1 GET "$RIG_SMILES" "${A_CLIENT[@]}"
-if [[ $STATUS == 421 ]]; then
-  log "SKIP: rig calls spread across replicas: this replica build answers 421 for" \
-    "/v1/rigs/{id}/smiles (not yet supported); nginx hands them to the primary"
-else
-  expect_status 200 "a replica serves rig smiles"
-  RR='/v1/rigs/{id}/smiles'
-  b1=$(requests 1 "$RR"); b2=$(requests 2 "$RR")
-  for i in $(seq 1 20); do
-    edge GET "/v1/rigs/$RIG/smiles?level=High&count=2&seed=$i" "${A_CLIENT[@]}"
-    [[ $STATUS == 200 ]] || expect_status 200 "rig smiles $i through nginx"
-  done
-  d1=$(($(requests 1 "$RR") - b1)); d2=$(($(requests 2 "$RR") - b2))
-  log "GET $RR x20 through nginx: replica1 $d1, replica2 $d2"
-  check "rig smiles spread over both replicas ($d1, $d2)" test "$d1" -ge 5 -a "$d2" -ge 5
-fi
+expect_status 200 "a replica serves rig smiles"
+RR='/v1/rigs/{id}/smiles'
+b1=$(requests 1 "$RR"); b2=$(requests 2 "$RR")
+for i in $(seq 1 20); do
+  edge GET "/v1/rigs/$RIG/smiles?level=High&count=2&seed=$i" "${A_CLIENT[@]}"
+  [[ $STATUS == 200 ]] || expect_status 200 "rig smiles $i through nginx"
+done
+d1=$(($(requests 1 "$RR") - b1)); d2=$(($(requests 2 "$RR") - b2))
+log "GET $RR x20 through nginx: replica1 $d1, replica2 $d2"
+check "rig smiles spread over both replicas ($d1, $d2)" test "$d1" -ge 5 -a "$d2" -ge 5
 
 # ---- kill -9 of a replica under a paced loop of GETs ----------------------------------------
 # One client address (127.0.0.3) at 40 requests/s, under the 50 r/s limit of the location.
