@@ -2,11 +2,14 @@
 
 #include <cmath>
 #include <optional>
+#include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 
 #include "server/model/model_json.h"
 #include "server/trainer/trainer_json.h"
+#include "smiled/spread.h"
 
 namespace smiled::server {
 
@@ -195,7 +198,53 @@ HttpResponse EmptyRegionProblem(const Model& model, int level, const PvlOverride
   return WithProblemMembers(std::move(r), members);
 }
 
+// spread= as a boolean: absent or "false" → false, "true" → true, else the 422.
+Parsed<bool> SpreadFor(const HttpRequest& request, std::int64_t count) {
+  auto spread = request.Query("spread");
+  if (!spread || *spread == "false") return false;
+  if (*spread != "true") {
+    return Fail(ValidationProblem("invalid spread", {{"query.spread", "must be true or false"}}));
+  }
+  if (count > kMaxSpreadCount) {
+    return Fail(ValidationProblem(
+        "spread set too large",
+        {{"query.count", fmt::format("must be at most {} with spread=true (its candidate pool "
+                                     "is {} draws per point)",
+                                     kMaxSpreadCount, kSpreadPoolFactor)}}));
+  }
+  return true;
+}
+
+// Keeps the spread set of `pool` (sampled with kSpreadPoolFactor × count points) in
+// selection order; returns its min_distance.
+Result<double> KeepSpreadSet(const Model& model, std::size_t count, SmilesResult* pool) {
+  const std::size_t n = pool->points.size();
+  Eigen::MatrixXd scaled(static_cast<Eigen::Index>(n), 3);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d raw(pool->points[i][0], pool->points[i][1], pool->points[i][2]);
+    scaled.row(static_cast<Eigen::Index>(i)) = model.scaling().Forward(raw).transpose();
+  }
+  auto chosen = SelectSpread(scaled, count);
+  if (!chosen) return tl::unexpected(chosen.error());
+  auto pick = [&](auto& v) {
+    if (v.size() != n) return;
+    std::remove_reference_t<decltype(v)> kept;
+    for (std::size_t i : chosen->indices) kept.push_back(std::move(v[i]));
+    v = std::move(kept);
+  };
+  pick(pool->points);
+  pick(pool->confidence);
+  pick(pool->quality);
+  return chosen->min_distance;
+}
+
 }  // namespace
+
+json SpreadJson(const Generated& g) {
+  if (!g.spread) return json::object();
+  return {{"spread", true},
+          {"min_distance", std::isfinite(g.min_distance) ? json(g.min_distance) : json(nullptr)}};
+}
 
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c) {
   auto model = ModelFor(request, c);
@@ -206,6 +255,8 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
   if (!count) return Fail(ProblemFromStatus(count.error()));
   auto seed = QueryUint64(request, "seed");
   if (!seed) return Fail(ProblemFromStatus(seed.error()));
+  auto spread = SpreadFor(request, count->value_or(1));
+  if (!spread) return Fail(spread.error());
   auto overrides = OverridesFor(request, /*with_m=*/true);
   if (!overrides) return Fail(overrides.error());
   auto by = AutoMByFor(request);
@@ -229,7 +280,8 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
     return Fail(ProblemFromStatus(Status::Internal("no seed source is wired (ApiContext::seeds)")));
   }
   const std::uint64_t chosen = *seed ? **seed : SeedBits(c.seeds());
-  auto sampled = (*model)->Sample(*level, static_cast<std::size_t>(count->value_or(1)), chosen,
+  const auto wanted = static_cast<std::size_t>(count->value_or(1));
+  auto sampled = (*model)->Sample(*level, *spread ? wanted * kSpreadPoolFactor : wanted, chosen,
                                   *overrides, *calibration);
   if (!sampled) {
     const Status& s = sampled.error();
@@ -242,7 +294,14 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
     return Fail(ProblemFromStatus(s));
   }
   sampled->m_auto = m_auto;
-  return Generated{*model, std::move(*sampled), *by};
+  Generated out{*model, std::move(*sampled), *by};
+  if (*spread) {
+    auto d = KeepSpreadSet(**model, wanted, &out.result);
+    if (!d) return Fail(ProblemFromStatus(d.error()));
+    out.spread = true;
+    out.min_distance = *d;
+  }
+  return out;
 }
 
 }  // namespace smiled::server

@@ -42,8 +42,20 @@ struct Generated {
   std::shared_ptr<const Model> model;
   SmilesResult result;
   AutoMBy m_auto_by = AutoMBy::kHoldout;  // what m = auto used (when result.m_auto)
+  bool spread = false;        // spread=true: result.points is a spread set (DESIGN §13)
+  double min_distance = 0.0;  // spread: its smallest pairwise distance in scaled space
 };
-// Parses level, count, seed, m, r, n, t, m_auto_by, min_confidence, region, model_version
+
+// Largest `count` of a spread set (its candidate pool is kSpreadPoolFactor × count).
+inline constexpr std::int64_t kMaxSpreadCount = 200;
+// spread=true picks the `count` points of an exact-uniform pool of kSpreadPoolFactor ×
+// count draws (the sampler, same seed) that greedy farthest-point selection in scaled space
+// keeps (smiled/spread.h): the answer's points, confidence and quality in selection order.
+// Absent or false: the iid draws. 422 naming query.spread for another value, query.count
+// above kMaxSpreadCount.
+// {"spread": true, "min_distance": d} of a spread set (null for one point), else {}.
+nlohmann::json SpreadJson(const Generated& generated);
+// Parses level, count, seed, spread, m, r, n, t, m_auto_by, min_confidence, region, model_version
 // and samples. An empty region is a 422 "empty-region" problem carrying the parameters
 // (and for a calibrated region the level, c and the best confidence there). Without a
 // `seed` parameter the seed comes from `context.seeds` (a 500 when it is empty).

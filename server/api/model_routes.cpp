@@ -184,7 +184,7 @@ class ModelRoutes {
 
   HttpResponse Smiles(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
-                                    "min_confidence", "region", "model_version"});
+                                    "min_confidence", "region", "model_version", "spread"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -201,6 +201,7 @@ class ModelRoutes {
                  {"acceptance_rate", s.acceptance_rate},
                  {"points", std::move(points)}};
     body.update(CalibrationJson(s));
+    body.update(SpreadJson(*generated));
     return JsonReply(200, body);
   }
 

@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "server/api/animation_routes.h"
 #include "server/api/api.h"
 #include "server/api/api_util.h"
 #include "server/api/rig_request.h"
@@ -162,6 +163,7 @@ void RegisterRigRoutes(HttpServer& server, const ApiContext& context) {
   route("GET", "/v1/rigs/([^/]+)", "/v1/rigs/{id}", Role::kClient, 0, &RigRoutes::Get);
   route("DELETE", "/v1/rigs/([^/]+)", "/v1/rigs/{id}", Role::kAdmin, 0, &RigRoutes::Delete);
   rig_api::RegisterSolveRoutes(server, context, upload);
+  RegisterAnimationRoutes(server, context);
 }
 
 }  // namespace smiled::server

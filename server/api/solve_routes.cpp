@@ -101,7 +101,7 @@ class SolveRoutes {
   HttpResponse Smiles(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
                                     "min_confidence", "region", "model_version", "regularization",
-                                    "max_iterations", "blendshapes", "symmetric"});
+                                    "max_iterations", "blendshapes", "symmetric", "spread"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -139,6 +139,7 @@ class SolveRoutes {
                  {"acceptance_rate", s.acceptance_rate},
                  {"smiles", std::move(smiles)}};
     body.update(CalibrationJson(s));
+    body.update(SpreadJson(*generated));
     return JsonReply(200, body);
   }
 

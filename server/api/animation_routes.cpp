@@ -1,0 +1,176 @@
+// GET /v1/rigs/{id}/animations (animation_routes.h; DESIGN §13): the rig smiles of GET
+// /v1/rigs/{id}/smiles (the same sampling and the same default smile solve), each played as
+// a clip neutral → apex → hold → release on core's time profile (smiled/animation.h), with
+// one side delayed by a random amount below asymmetry_ms.
+//
+// Everything is checked before any work: the timing (422 naming the field), then the size
+// of the answer (count × frames × the rig's blendshapes bounded by kMaxAnimationValues),
+// then sampling and solving. The delays come from the request's seed on their own stream,
+// so the same rig, model version and seed give byte-identical answers.
+#include "server/api/animation_routes.h"
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "server/api/api_util.h"
+#include "server/api/generation.h"
+#include "server/api/rig_request.h"
+#include "server/api/rig_solve.h"
+#include "server/model/model_json.h"
+#include "server/rigs/rig_cache.h"
+#include "smiled/animation.h"
+#include "smiled/random.h"
+
+namespace smiled::server {
+namespace {
+
+using nlohmann::json;
+
+struct AnimationQuery {
+  ClipTiming timing;
+  double asymmetry_ms = kDefaultAsymmetryMs;
+};
+
+// A millisecond parameter: its value, or `fallback` when absent; the error names it.
+Result<double> QueryMs(const HttpRequest& req, const char* name, double fallback, bool zero_ok,
+                       double max) {
+  auto v = QueryDouble(req, name, 0.0, max, /*min_exclusive=*/!zero_ok);
+  if (!v) return tl::unexpected(v.error());
+  return v->value_or(fallback);
+}
+
+Parsed<AnimationQuery> ParseAnimationQuery(const HttpRequest& req) {
+  AnimationQuery q;
+  auto fps = QueryDouble(req, "fps", 0.0, 240.0, /*min_exclusive=*/true);
+  if (!fps) return Fail(ProblemFromStatus(fps.error()));
+  q.timing.fps = fps->value_or(kDefaultFps);
+  auto onset = QueryMs(req, "onset_ms", kDefaultOnsetMs, false, 10000.0);
+  auto hold = QueryMs(req, "hold_ms", kDefaultHoldMs, true, 10000.0);
+  auto offset = QueryMs(req, "offset_ms", kDefaultOffsetMs, false, 10000.0);
+  auto asymmetry = QueryMs(req, "asymmetry_ms", kDefaultAsymmetryMs, true, kMaxAsymmetryMs);
+  for (const auto* r : {&onset, &hold, &offset, &asymmetry}) {
+    if (!*r) return Fail(ProblemFromStatus(r->error()));
+  }
+  q.timing.onset_s = *onset / 1000.0;
+  q.timing.hold_s = *hold / 1000.0;
+  q.timing.offset_s = *offset / 1000.0;
+  q.asymmetry_ms = *asymmetry;
+  if (*hold < *asymmetry) {
+    const std::string why = fmt::format(
+        "must be at least asymmetry_ms ({} ms), so that both sides hold the apex together",
+        *asymmetry);
+    return Fail(ValidationProblem("invalid hold_ms", {{"query.hold_ms", why}}));
+  }
+  if (Status s = q.timing.Validate(); !s.ok()) {
+    return Fail(ProblemFromStatus(s.WithFieldPrefix("query")));
+  }
+  return q;
+}
+
+// 422 when the answer would hold more than kMaxAnimationValues weights.
+std::optional<HttpResponse> CheckAnswerSize(const HttpRequest& req, const AnimationQuery& q,
+                                            const Rig& rig) {
+  auto count = QueryInt(req, "count", 1, kMaxCount);
+  if (!count) return ProblemFromStatus(count.error());
+  const std::uint64_t frames = ClipFrameCount(q.timing, q.asymmetry_ms / 1000.0);
+  const std::uint64_t values =
+      static_cast<std::uint64_t>(count->value_or(1)) * frames * rig.blendshapes.size();
+  if (values <= kMaxAnimationValues) return std::nullopt;
+  const std::string why = fmt::format(
+      "count × frames × blendshapes = {} × {} × {} = {} exceeds {}: lower count, fps or the "
+      "durations",
+      count->value_or(1), frames, rig.blendshapes.size(), values, kMaxAnimationValues);
+  return ValidationProblem("animation too large", {{"query.count", why}});
+}
+
+class AnimationRoutes {
+ public:
+  explicit AnimationRoutes(const ApiContext& c) : c_(c) {}
+
+  HttpResponse Animations(const HttpRequest& req) const {
+    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
+                                    "min_confidence", "region", "model_version", "fps", "onset_ms",
+                                    "hold_ms", "offset_ms", "asymmetry_ms", "spread"});
+        !s.ok()) {
+      return ProblemFromStatus(s);
+    }
+    auto rig = rig_api::LookupRig(*c_.rigs, req);
+    if (!rig) return rig.error();
+    const Rig& r = *(*rig)->rig;
+    auto q = ParseAnimationQuery(req);
+    if (!q) return q.error();
+    if (auto too_large = CheckAnswerSize(req, *q, r)) return *too_large;
+    auto generated = GenerateSmiles(req, c_);
+    if (!generated) return generated.error();
+    const SmilesResult& s = generated->result;
+    std::vector<FeatureVector> targets;
+    targets.reserve(s.points.size());
+    for (const auto& p : s.points) targets.emplace_back(p[0], p[1], p[2]);
+    auto solved =
+        rig_api::SolveDefaultSmiles(r, rig_api::FeatureScale(generated->model.get()), targets);
+    if (!solved) return solved.error();
+    Rng delays = MakeRng(s.seed, kAnimationDelayStream);
+    json clips = json::array();
+    for (std::size_t i = 0; i < targets.size(); ++i) {
+      const rig_api::SolvedPoint& p = (*solved)[i];
+      const std::vector<std::string>& shapes = *p.shapes;
+      std::vector<double> apex;
+      json apex_json = json::object();
+      for (const std::string& name : shapes) {
+        apex.push_back(p.weights.at(name).get<double>());
+        apex_json[name] = apex.back();
+      }
+      const ClipDelay delay = SampleClipDelay(q->asymmetry_ms / 1000.0, delays);
+      auto clip = MakeClip(shapes, apex, q->timing, delay);
+      if (!clip) return ProblemFromStatus(clip.error());
+      json one = {{"point", FeaturesToJson(targets[i].data())},
+                  {"confidence", i < s.confidence.size() ? json(s.confidence[i]) : json(nullptr)},
+                  {"residual", p.residual},
+                  {"reachable", p.reachable},
+                  {"apex", std::move(apex_json)}};
+      one.update(ClipJson(*clip, delay));
+      clips.push_back(std::move(one));
+    }
+    json body = {{"model_version", generated->model->version()},
+                 {"level", s.label},
+                 {"seed", s.seed},
+                 {"rig", (*rig)->id},
+                 {"fps", q->timing.fps},
+                 {"onset_ms", q->timing.onset_s * 1e3},
+                 {"hold_ms", q->timing.hold_s * 1e3},
+                 {"offset_ms", q->timing.offset_s * 1e3},
+                 {"asymmetry_ms", q->asymmetry_ms},
+                 {"params", ParamsJson(s.params, s.m_auto, generated->m_auto_by)},
+                 {"acceptance_rate", s.acceptance_rate},
+                 {"clips", std::move(clips)}};
+    body.update(CalibrationJson(s));
+    body.update(SpreadJson(*generated));
+    return JsonReply(200, body);
+  }
+
+ private:
+  ApiContext c_;
+};
+
+}  // namespace
+
+nlohmann::json ClipJson(const Clip& clip, const ClipDelay& delay) {
+  json weights = json::object();
+  for (std::size_t s = 0; s < clip.shapes.size(); ++s) weights[clip.shapes[s]] = clip.curves[s];
+  return {{"delay", {{"side", std::string(FaceSideName(delay.side))}, {"ms", delay.seconds * 1e3}}},
+          {"times", clip.times},
+          {"weights", std::move(weights)}};
+}
+
+void RegisterAnimationRoutes(HttpServer& server, const ApiContext& context) {
+  auto self = std::make_shared<AnimationRoutes>(context);
+  server.Route("GET", "/v1/rigs/([^/]+)/animations",
+               RouteOptions{Role::kClient, 0, "/v1/rigs/{id}/animations"},
+               [self](const HttpRequest& r) { return self->Animations(r); });
+}
+
+}  // namespace smiled::server
