@@ -11,9 +11,10 @@
 // pool of 50 × count uniform points of the unit cube, against the first `count` points of
 // the pool (iid); counters: median min_distance over 20 seeds of each, and their ratio.
 //
-//   build/dev/tests/bench/animation_bench --benchmark_repetitions=3
+//   SMILED_SOURCE_DIR=$PWD build/dev/tests/bench/animation_bench --benchmark_repetitions=3
 //       --benchmark_report_aggregates_only=true
 #include <algorithm>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -39,13 +40,18 @@ std::string ReadText(const std::string& path) {
   return s.str();
 }
 
+// tests/data/demo_level_points.json, beside this file or under $SMILED_SOURCE_DIR (a ccache
+// base directory makes __FILE__ relative to the build directory).
 std::vector<FeatureVector> DemoHighPoints() {
   const std::string here = __FILE__;
-  const std::string text =
-      ReadText(here.substr(0, here.rfind('/')) + "/../data/demo_level_points.json");
+  std::string text = ReadText(here.substr(0, here.rfind('/')) + "/../data/demo_level_points.json");
+  if (const char* src = std::getenv("SMILED_SOURCE_DIR"); text.empty() && src != nullptr) {
+    text = ReadText(std::string(src) + "/tests/data/demo_level_points.json");
+  }
   std::vector<FeatureVector> out;
   if (text.empty()) return out;
-  for (const auto& p : nlohmann::json::parse(text)["levels"]["High"]) {
+  const nlohmann::json doc = nlohmann::json::parse(text);
+  for (const auto& p : doc["levels"]["High"]) {
     out.emplace_back(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
   }
   return out;
@@ -55,8 +61,12 @@ void BM_Animations10At30Fps(benchmark::State& state) {
   const Result<Rig> rig =
       ParseCompactRig(ReadText(std::string(SMILED_RIGS_DIR) + "/facecap.rig.json"));
   const std::vector<FeatureVector> points = DemoHighPoints();
-  if (!rig || points.empty()) {
-    state.SkipWithError("facecap.rig.json or demo_level_points.json not found");
+  if (!rig) {
+    state.SkipWithError(("facecap.rig.json: " + rig.error().message()).c_str());
+    return;
+  }
+  if (points.empty()) {
+    state.SkipWithError("demo_level_points.json not found (set SMILED_SOURCE_DIR)");
     return;
   }
   Result<SmileSolver> solver = SmileSolver::Create(*rig);
