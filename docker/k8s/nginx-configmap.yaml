@@ -16,7 +16,7 @@ data:
     # Routing: generation and model reads (GET /v1/smiles, POST /v1/solve, /v1/predict,
     # GET /v1/model, /v1/model/versions/{v}, /v1/model/tradeoff, /v1/model/calibration,
     # /v1/render.svg) are balanced over the replicas, with the primary as the backup; the rig
-    # runtime calls (GET /v1/rigs/{id}/smiles, POST /v1/rigs/{id}/solve) too, handed to the
+    # runtime calls (GET /v1/rigs/{id}/smiles and /animations, POST /v1/rigs/{id}/solve) too, handed to the
     # primary when a replica answers 421 (a replica build that does not serve them yet);
     # everything else (ingest, faces, survey, rig registration and listing, retrain, the
     # version list, web pages) goes to the primary, which owns SQLite. A replica answers 421
@@ -174,7 +174,7 @@ data:
         }
         # The runtime calls of a game. A replica that does not serve rigs answers 421: the
         # call goes to the primary (smiled's own 503, e.g. no model yet, passes through).
-        location ~ ^/v1/rigs/[^/]+/(smiles|solve)$ {
+        location ~ ^/v1/rigs/[^/]+/(smiles|animations|solve)$ {
           limit_req zone=smiled_generation burst=100 nodelay;
           proxy_next_upstream error timeout http_502 http_503 non_idempotent;
           proxy_intercept_errors on;

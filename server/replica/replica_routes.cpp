@@ -148,6 +148,7 @@ bool ServedByReplica(const std::string& method, const std::string& path_template
       // Rig reads and generation (DESIGN §14): the rig is fetched from the primary once.
       {"GET", "/v1/rigs/{id}"},
       {"GET", "/v1/rigs/{id}/smiles"},
+      {"GET", "/v1/rigs/{id}/animations"},
       {"POST", "/v1/rigs/{id}/solve"},
   };
   return kServed.count({method, path_template}) > 0;

@@ -132,6 +132,7 @@ TEST_CASE("replica: which routes a replica serves", "[replica]") {
   CHECK_FALSE(ServedByReplica("GET", "/v1/model/versions"));
   // Rig reads and generation (DESIGN §14); the rig list and writes stay on the primary.
   CHECK(ServedByReplica("GET", "/v1/rigs/{id}/smiles"));
+  CHECK(ServedByReplica("GET", "/v1/rigs/{id}/animations"));
   CHECK(ServedByReplica("POST", "/v1/rigs/{id}/solve"));
   CHECK(ServedByReplica("GET", "/v1/rigs/{id}"));
   CHECK_FALSE(ServedByReplica("GET", "/v1/rigs"));
@@ -488,6 +489,13 @@ TEST_CASE("replica: serves rig smiles fetched once from the primary; deletion pr
     CHECK(from_replica.body == from_primary.body);  // same seed, same bytes
   }
   CHECK(r.Get("/v1/rigs/" + id).body == GetFrom(p.http.url(), "/v1/rigs/" + id, admin).body);
+  // Animations are a runtime call too: served from the same fetched rig.
+  const std::string clips = "/v1/rigs/" + id + "/animations?level=High&count=2&seed=3&fps=24";
+  const FetchedResponse clips_primary = GetFrom(p.http.url(), clips, "client-0123456789");
+  REQUIRE(clips_primary.status == 200);
+  const FetchedResponse clips_replica = r.Get(clips);
+  REQUIRE(clips_replica.status == 200);
+  CHECK(clips_replica.body == clips_primary.body);
   CHECK_THAT(r.metrics->Render(), Catch::Contains("smiled_replica_rig_fetches_total 1"));
   // The list and writes stay on the primary.
   CHECK(r.Get("/v1/rigs").status == 421);
