@@ -397,8 +397,13 @@ Result<AnovaTable> OneWayAnova(std::span<const std::vector<double>> groups,
   t.ms_within = t.ss_within / t.df_within;
 
   if (options.method == AnovaMethod::kClassic) {
-    if (pooled.all_constant) return Unexpected(ZeroWithinVariance(pooled));
-    t.f = t.ms_between / t.ms_within;
+    // Perfect separation (every group constant, the means differ): F = +inf, p = 0, as
+    // scipy.stats.f_oneway answers. A clear result, not an error; 0/0 (all identical) is.
+    if (pooled.all_constant && pooled.all_identical) {
+      return Unexpected(ZeroWithinVariance(pooled));
+    }
+    t.f =
+        pooled.all_constant ? std::numeric_limits<double>::infinity() : t.ms_between / t.ms_within;
     t.p = FUpperTail(t.f, t.df_between, t.df_within);
     return t;
   }
@@ -474,8 +479,10 @@ Result<PosthocTable> Posthoc(std::span<const std::vector<double>> groups,
   const double kd = static_cast<double>(k);
   const double df_pooled = pooled.n_total - kd;
   if (options.method == PosthocMethod::kTukeyKramer) {
-    if (pooled.all_constant) return Unexpected(ZeroWithinVariance(pooled));
-    t.mse = pooled.ss_within / df_pooled;
+    if (pooled.all_constant && pooled.all_identical) {
+      return Unexpected(ZeroWithinVariance(pooled));
+    }
+    t.mse = pooled.ss_within / df_pooled;  // 0 under perfect separation: q = +inf below
   } else {
     for (std::size_t g = 0; g < k; ++g) {
       if (m[g].n < 2.0) {
@@ -501,6 +508,13 @@ Result<PosthocTable> Posthoc(std::span<const std::vector<double>> groups,
         c.df = (va + vb) * (va + vb) /
                (va * va / (m[a].n - 1.0) + vb * vb / (m[b].n - 1.0));  // Welch-Satterthwaite
       }
+    }
+    if (!(c.se > 0.0) && c.diff != 0.0 && options.method == PosthocMethod::kTukeyKramer) {
+      // MSE = 0 (perfect separation): q = +inf, p_adj = 0, like the ANOVA's F.
+      c.q = std::numeric_limits<double>::infinity();
+      c.p_adj = 0.0;
+      c.significant = true;
+      return c;
     }
     if (!(c.se > 0.0)) {
       return Unexpected(

@@ -242,13 +242,23 @@ TEST_CASE("binning: rebin with no qualifying k says why for every k", "[binning]
   std::vector<FaceMean> two = {{"a", 1.0}, {"b", 1.0}, {"c", 5.0}};
   auto t = Rebin(two);
   REQUIRE(t.has_value());
-  CHECK(t->k == 0);
+  REQUIRE(t->rejected.size() == 2);  // k = 4 and 3
   CHECK(t->rejected[0].cause == RejectionCause::kTooFewDistinctMeans);
   CHECK(t->rejected[0].message == "k=4: only 2 distinct face means among 3 faces");
-  // k = 2 here: both bins constant -> F infinite -> the test is undefined, reported as such.
-  CHECK(t->rejected.back().k == 2);
-  CHECK(t->rejected.back().cause == RejectionCause::kTestUndefined);
-  CHECK(t->rejected.back().message.find("infinite") != std::string::npos);
+  // k = 2 here: both bins constant, the means differ: perfect separation, F = +inf and
+  // p = 0 (scipy.stats.f_oneway's answer), so k = 2 qualifies (no counts: classic rule).
+  CHECK(t->k == 2);
+  REQUIRE(t->anova.has_value());
+  CHECK(std::isinf(t->anova->f));
+  CHECK(t->anova->p == 0.0);
+  REQUIRE(t->pairs.size() == 1);
+  CHECK(std::isinf(t->pairs[0].comparison.q));
+  CHECK(t->pairs[0].comparison.p_adj == 0.0);
+  // Every mean identical: F is 0/0 at every k, reported as undefined.
+  std::vector<FaceMean> same = {{"a", 3.0}, {"b", 3.0}, {"c", 3.0}};
+  auto u = Rebin(same);
+  REQUIRE(u.has_value());
+  CHECK(u->k == 0);
 
   auto none = Rebin({});
   REQUIRE(none.has_value());
@@ -288,6 +298,49 @@ TEST_CASE("binning: rebin input and option errors", "[binning]") {
   CHECK(Rebin(faces, opt).error().field() == "labels[3]");
   opt.labels[3] = {"x", "x", "y"};
   CHECK(Rebin(faces, opt).error().field() == "labels[3]");
+}
+
+TEST_CASE("binning: perfect separation publishes F = inf under both decisions", "[binning]") {
+  // 3 levels x 8 faces, every face of a level at exactly the same mean (issue 19): zero
+  // within-bin spread. The responses behind each mean do vary (n = 20, sd = 1), so the
+  // selection-aware test has a noise model and must still choose k = 3.
+  std::vector<FaceMean> faces;
+  for (int level = 0; level < 3; ++level) {
+    for (int i = 0; i < 8; ++i) {
+      faces.push_back(
+          {"f" + std::to_string(level) + std::to_string(i), 2.0 + 2.0 * level, 20, 1.0});
+    }
+  }
+  for (KDecision decision : {KDecision::kSelectionAware, KDecision::kClassic}) {
+    RebinOptions opt;
+    opt.selection.decision = decision;
+    auto r = Rebin(faces, opt);
+    REQUIRE(r.has_value());
+    CHECK(r->decided_by == decision);
+    CHECK(r->k == 3);  // k = 4: only 3 distinct means
+    REQUIRE(r->anova.has_value());
+    CHECK(std::isinf(r->anova->f));
+    CHECK(r->anova->p == 0.0);
+    CHECK(r->anova->ss_within == 0.0);
+    // SS_between = 8 * (4 + 0 + 4) = 64, exactly.
+    CHECK(r->anova->ss_between == Approx(64.0).epsilon(1e-12));
+    REQUIRE(r->pairs.size() == 3);
+    for (const BinPair& p : r->pairs) {
+      CHECK(std::isinf(p.comparison.q));
+      CHECK(p.comparison.p_adj == 0.0);
+      CHECK(p.comparison.significant);
+    }
+    if (decision == KDecision::kSelectionAware) {
+      // The separation statistics use the known se, so they stay finite: the observed
+      // survey beats all 999 null draws, p = 1 / 1000.
+      REQUIRE(r->selection.has_value());
+      CHECK(std::isfinite(r->selection->anova.observed));
+      CHECK(r->selection->anova.p == Approx(1.0 / 1000.0));
+      for (const BinPair& p : r->pairs) {
+        if (p.p_selection) CHECK(*p.p_selection == Approx(1.0 / 1000.0));
+      }
+    }
+  }
 }
 
 }  // namespace

@@ -364,14 +364,30 @@ TEST_CASE("stats: ANOVA and post-hoc error cases", "[stats]") {
   auto nodf = OneWayAnova(G{{1}, {2}, {3}});
   CHECK(code(nodf) == StatusCode::kInvalidArgument);
   CHECK(nodf.error().message().find("degrees of freedom") != std::string::npos);
-  // zero within-group variance: infinite F vs undefined F
+  // zero within-group variance: perfect separation is F = +inf, p = 0 (scipy.stats.f_oneway
+  // answers (inf, 0.0)); every value identical is 0/0, undefined.
   auto inf_f = OneWayAnova(G{{1, 1, 1}, {2, 2}});
-  CHECK(code(inf_f) == StatusCode::kOutOfRange);
-  CHECK(inf_f.error().message().find("infinite") != std::string::npos);
+  REQUIRE(inf_f.has_value());
+  CHECK(std::isinf(inf_f->f));
+  CHECK(inf_f->p == 0.0);
+  CHECK(inf_f->ss_within == 0.0);
+  CHECK(inf_f->ss_between == Approx(1.2).epsilon(1e-12));  // 3*0.4^2 + 2*0.6^2
+  CHECK(inf_f->df_within == 3.0);
   auto undef_f = OneWayAnova(G{{3, 3}, {3, 3, 3}});
   CHECK(code(undef_f) == StatusCode::kOutOfRange);
   CHECK(undef_f.error().message().find("undefined") != std::string::npos);
-  CHECK(code(Posthoc(G{{1, 1, 1}, {2, 2}})) == StatusCode::kOutOfRange);
+  auto inf_q = Posthoc(G{{1, 1, 1}, {2, 2}, {4}});
+  REQUIRE(inf_q.has_value());
+  CHECK(inf_q->mse == 0.0);
+  REQUIRE(inf_q->pairs.size() == 3);
+  for (const PairwiseComparison& c : inf_q->pairs) {
+    CHECK(std::isinf(c.q));
+    CHECK(c.p_adj == 0.0);
+    CHECK(c.significant);
+  }
+  // Two constant groups at the same value under MSE = 0: that pair's q is 0/0.
+  CHECK(code(Posthoc(G{{1, 1}, {1, 1}, {2, 2}})) == StatusCode::kOutOfRange);
+  CHECK(code(Posthoc(G{{3, 3}, {3, 3, 3}})) == StatusCode::kOutOfRange);
   // A group of one is fine for the classic ANOVA and Tukey-Kramer (df = N - k > 0) ...
   CHECK(OneWayAnova(G{{1}, {2, 3}, {4, 6}}).has_value());
   CHECK(Posthoc(G{{1}, {2, 3}, {4, 6}}).has_value());

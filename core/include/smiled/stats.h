@@ -178,10 +178,13 @@ struct AnovaTable {
 //   InvalidArgument: fewer than 2 groups (field "groups"), an empty group ("groups[i]"),
 //     a NaN or infinite value ("groups[i][j]"), N - k < 1 (every group a single value:
 //     no within-group degrees of freedom); Welch: a group with fewer than 2 values.
-//   OutOfRange: zero within-group variance (every group constant). If the group means
-//     differ, F is +infinite (message says "infinite"); if every value is identical, F is
-//     0/0, undefined (message says "undefined"). Welch: any constant group (its weight
-//     n/s^2 is infinite).
+//   OutOfRange: every value identical: F is 0/0, undefined (message says "undefined").
+//     Welch: any constant group (its weight n/s^2 is infinite; message says "infinite"
+//     when every group is).
+// Perfect separation (classic: every group constant, the means differ) is a result, not an
+// error: ss_within = ms_within = 0, F = +inf, p = 0, as scipy.stats.f_oneway answers
+// (1.10: "returns (inf, 0)" with a ConstantInputWarning). JSON writers must spell F
+// themselves (server/model/model_json.cpp writes the string "inf").
 Result<AnovaTable> OneWayAnova(std::span<const std::vector<double>> groups,
                                const AnovaOptions& options = {});
 
@@ -233,9 +236,11 @@ struct PosthocTable {
 // Pairwise comparisons of the group means, p-values from the studentized range
 // distribution (smiled/studentized_range.h, our own quadrature).
 // Errors: as OneWayAnova's (InvalidArgument for < 2 groups, empty groups, non-finite values,
-// N - k < 1; Games-Howell: a group with < 2 values). OutOfRange when a q would be infinite
-// or undefined: Tukey-Kramer with MSE = 0 (every group constant), Games-Howell with both
-// groups of a pair constant.
+// N - k < 1; Games-Howell: a group with < 2 values). OutOfRange when a q would be
+// undefined: Tukey-Kramer with MSE = 0 and a pair of equal means (every value identical,
+// or two constant groups at the same value), Games-Howell with both groups of a pair
+// constant. Tukey-Kramer with MSE = 0 (perfect separation) and different means: q = +inf,
+// p_adj = 0, significant, consistent with the ANOVA's F = +inf.
 Result<PosthocTable> Posthoc(std::span<const std::vector<double>> groups,
                              const PosthocOptions& options = {});
 
