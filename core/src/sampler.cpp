@@ -169,6 +169,33 @@ Decision Decide(int w_in, int v_in, int kc, int nc, int n, double t) {
   return Decision::kUndecided;
 }
 
+// The out test for crossing voters that come in coincident groups (sampler.h, PvlCellTest).
+// Each crossing group g (p_g positives among w_g voters) joins the neighbourhood whole or
+// not at all. An upper bound of the vote fraction over every feasible choice: for a total
+// W of joining witnesses the votes are at most the fractional-knapsack greedy G(W) (groups
+// by p_g / w_g, descending), and a feasible choice has w_in + W >= n, so
+//   fraction <= max over W in [0, W_total] of (v_in + G(W)) / max(n, w_in + W).
+// G is piecewise linear, so that maximum lies at a prefix end or at w_in + W = n. A small
+// relative margin keeps "out" safe against the rounding of PvlDecide's division.
+bool CoincidentOut(int w_in, int v_in, std::vector<std::pair<int, int>>& groups, int n, double t) {
+  std::sort(groups.begin(), groups.end(), [](const auto& a, const auto& b) {
+    return static_cast<long long>(a.first) * b.second > static_cast<long long>(b.first) * a.second;
+  });
+  const double need = static_cast<double>(n - w_in);  // witnesses still missing for n
+  double w = 0.0, v = 0.0, best = 0.0;
+  auto at = [&](double ww, double vv) {
+    best = std::max(best, (v_in + vv) / std::max(static_cast<double>(n), w_in + ww));
+  };
+  at(0.0, 0.0);
+  for (const auto& [p, size] : groups) {
+    if (w < need && w + size > need) at(need, v + (need - w) * p / size);
+    w += size;
+    v += p;
+    at(w, v);
+  }
+  return best < t * (1.0 - 1e-9);
+}
+
 }  // namespace
 
 PvlCellTest::PvlCellTest(const PvlClassifier& classifier)
@@ -198,6 +225,22 @@ PvlCellTest::PvlCellTest(const PvlClassifier& classifier)
   const double margin = 1e-9 * r_ + 256.0 * std::numeric_limits<double>::epsilon() * scale;
   r_in_ = r_ - margin;
   r_out_ = r_ + margin;
+  // Coincident voters, by their exact coordinates.
+  std::vector<std::uint32_t> order(static_cast<std::size_t>(nv));
+  for (std::uint32_t j = 0; j < order.size(); ++j) order[j] = j;
+  auto point = [&](std::uint32_t j) { return voters_.data() + j * d; };
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    if (std::lexicographical_compare(point(a), point(a) + d, point(b), point(b) + d)) return true;
+    if (std::lexicographical_compare(point(b), point(b) + d, point(a), point(a) + d)) return false;
+    return a < b;
+  });
+  group_.assign(static_cast<std::size_t>(nv), 0);
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const bool same =
+        i > 0 && std::equal(point(order[i]), point(order[i]) + d, point(order[i - 1]));
+    group_[order[i]] = same ? group_[order[i - 1]] : order[i];
+    grouped_ = grouped_ || same;
+  }
 }
 
 CellState PvlCellTest::Classify(const double* lo, const double* hi, const std::uint32_t* begin,
@@ -233,6 +276,28 @@ CellState PvlCellTest::Classify(const double* lo, const double* hi, const std::u
       return CellState::kOut;
     case Decision::kUndecided:
       break;
+  }
+  if (grouped_ && kc > 0) {
+    // Crossing voters of one point are all crossing (same distances): count them by group.
+    std::vector<std::pair<std::uint32_t, std::pair<int, int>>> by_group;  // group, (p, w)
+    for (std::size_t k = mark; k < crossing->size(); ++k) {
+      const std::uint32_t j = (*crossing)[k];
+      by_group.push_back({group_[j], {positive_[j], 1}});
+    }
+    std::sort(by_group.begin(), by_group.end());
+    std::vector<std::pair<int, int>> groups;
+    for (std::size_t k = 0; k < by_group.size(); ++k) {
+      if (k > 0 && by_group[k].first == by_group[k - 1].first) {
+        groups.back().first += by_group[k].second.first;
+        groups.back().second += 1;
+      } else {
+        groups.push_back(by_group[k].second);
+      }
+    }
+    if (CoincidentOut(*w_in, *v_in, groups, n_, t_)) {
+      crossing->resize(mark);
+      return CellState::kOut;
+    }
   }
   return CellState::kBoundary;
 }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -37,6 +38,40 @@ bool Oracle(const PvlClassifier& c, const double* x) {
     }
   }
   return w >= c.params().n && static_cast<double>(v) / w >= c.params().t;
+}
+
+// Every cell of `cover` (about `cells_tested` of them, by stride) agrees with the oracle
+// at 4 random points, and so does the classifier's own Predict; counts the points by the
+// state of their cell.
+struct CellCounts {
+  int in = 0, out = 0, boundary = 0;
+};
+CellCounts CheckCellsAgainstOracle(const PvlClassifier& clf, const PvlCover& cover, Rng& rng,
+                                   std::size_t cells_tested) {
+  CellCounts n;
+  const std::size_t cells = cover.num_cells();
+  const std::size_t stride = std::max<std::size_t>(1, cells / cells_tested);
+  for (std::size_t i = 0; i < cells; i += stride) {
+    const CoverCell c = cover.cell(i);
+    for (int k = 0; k < 4; ++k) {
+      Eigen::VectorXd x(3);
+      for (int j = 0; j < 3; ++j) x(j) = UniformReal(rng, c.lower(j), c.upper(j));
+      const bool truth = Oracle(clf, x.data());
+      INFO("cell " << i);
+      if (c.state == CellState::kIn) {
+        REQUIRE(truth);
+        ++n.in;
+      } else if (c.state == CellState::kOut) {
+        REQUIRE_FALSE(truth);
+        ++n.out;
+      } else {
+        REQUIRE(cover.CellPredict(i, x.data()) == truth);
+        ++n.boundary;
+      }
+      REQUIRE(clf.Predict(x) == truth);
+    }
+  }
+  return n;
 }
 
 // Two-sample chi-square homogeneity test over a g^3 grid of the unit cube; bins with a
@@ -87,32 +122,11 @@ TEST_CASE("sampler: cover cells classified in/out agree with brute-force PVL", "
     CoverOptions co;
     co.keep_out_cells = true;
     const PvlCover cover = *PvlCover::Build(clf, co);
-    const std::size_t cells = cover.num_cells();
-    const std::size_t stride = std::max<std::size_t>(1, cells / 1500);
-    int in = 0, out = 0, boundary = 0;
-    for (std::size_t i = 0; i < cells; i += stride) {
-      const CoverCell c = cover.cell(i);
-      for (int k = 0; k < 4; ++k) {
-        Eigen::VectorXd x(3);
-        for (int j = 0; j < 3; ++j) x(j) = UniformReal(rng, c.lower(j), c.upper(j));
-        const bool truth = Oracle(clf, x.data());
-        INFO("level " << cs.level << " m " << cs.m << " cell " << i);
-        if (c.state == CellState::kIn) {
-          REQUIRE(truth);
-          ++in;
-        } else if (c.state == CellState::kOut) {
-          REQUIRE_FALSE(truth);
-          ++out;
-        } else {
-          REQUIRE(cover.CellPredict(i, x.data()) == truth);
-          ++boundary;
-        }
-        REQUIRE(clf.Predict(x) == truth);
-      }
-    }
-    CHECK(in > 0);
-    CHECK(out > 0);
-    CHECK(boundary > 0);
+    INFO("level " << cs.level << " m " << cs.m);
+    const CellCounts n = CheckCellsAgainstOracle(clf, cover, rng, 1500);
+    CHECK(n.in > 0);
+    CHECK(n.out > 0);
+    CHECK(n.boundary > 0);
   }
 }
 
@@ -347,3 +361,100 @@ TEST_CASE("sampler: a far face in unscaled space builds and samples", "[sampler]
     }
   }
 }
+
+// ---- coincident voters (issue 19): the cover proves an empty region empty, and the
+// grouped out test never marks a positive point "out" (the brute-force oracle above).
+
+namespace {
+
+// `per_level[l]` faces of level l at each of the 8 corners of the sweep's box.
+PvlDataset Corners(const std::vector<int>& per_level) {
+  PvlDataset ds;
+  int faces_per_corner = 0;
+  for (int c : per_level) faces_per_corner += c;
+  ds.features.resize(8 * faces_per_corner, 3);
+  int row = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    for (int level = 0; level < static_cast<int>(per_level.size()); ++level) {
+      for (int j = 0; j < per_level[static_cast<std::size_t>(level)]; ++j, ++row) {
+        char id[16];
+        std::snprintf(id, sizeof id, "c%02d", row);
+        ds.ids.push_back(id);
+        ds.labels.push_back(level);
+        ds.features.row(row) << (corner & 1 ? 16.0 : -8.0), (corner & 2 ? 0.52 : 0.34),
+            (corner & 4 ? 0.24 : 0.0);
+      }
+    }
+  }
+  ds.num_levels = static_cast<int>(per_level.size());
+  ds.scaling = *Scaling::Fit(ScalingMethod::kMinMax, ds.features);
+  return ds;
+}
+
+TEST_CASE("coincident cover: 8 corners x 4 faces, one per level, is proved empty", "[sampler]") {
+  // Every neighbourhood holds whole corners, each 1 vote of 4 witnesses: the vote fraction
+  // is 0.25 < t = 0.3 everywhere.
+  const PvlData data = *PvlData::Create(Corners({1, 1, 1, 1}));
+  Rng rng = MakeRng(19);
+  for (int level = 0; level < 4; ++level) {
+    const PvlClassifier clf = *PvlClassifier::Train(data, level, PvlOptions{});
+    // The oracle: no point of the domain is positive.
+    for (int i = 0; i < 20000; ++i) {
+      double x[3];
+      for (double& v : x) v = Uniform01(rng);
+      REQUIRE_FALSE(Oracle(clf, x));
+    }
+    const PvlCover cover = *PvlCover::Build(clf);
+    INFO("level " << level << " r " << clf.params().r);
+    CHECK(cover.stats().empty);
+    SampleOptions so;
+    so.count = 3;
+    const SampleResult s = *SampleExact(cover, so);
+    CHECK(s.termination == SampleTermination::kEmptyRegion);
+    CHECK(s.proposals == 0);
+  }
+}
+
+TEST_CASE("coincident cover: grouped out test stays exact where the region is not empty",
+          "[sampler]") {
+  Rng rng = MakeRng(7);
+  SECTION("two positives of level 0 per corner: 2 of 5 >= 0.3") {
+    const PvlData data = *PvlData::Create(Corners({2, 1, 1, 1}));
+    const PvlClassifier clf = *PvlClassifier::Train(data, 0, PvlOptions{});
+    const PvlCover cover = *PvlCover::Build(clf);
+    REQUIRE_FALSE(cover.stats().empty);
+    CheckCellsAgainstOracle(clf, cover, rng, 1000);
+    SampleOptions so;
+    so.count = 200;
+    const SampleResult s = *SampleExact(cover, so);
+    REQUIRE(s.termination == SampleTermination::kCompleted);
+    for (Eigen::Index i = 0; i < s.scaled.rows(); ++i) {
+      Eigen::VectorXd x = s.scaled.row(i).transpose();
+      REQUIRE(Oracle(clf, x.data()));
+    }
+  }
+  SECTION("the sweep with every face doubled") {
+    PvlDataset ds = Sweep();
+    PvlDataset twice = ds;
+    twice.features.resize(128, 3);
+    twice.features << ds.features, ds.features;
+    for (int i = 0; i < 64; ++i) {
+      twice.ids.push_back(ds.ids[static_cast<std::size_t>(i)] + "b");
+      twice.labels.push_back(ds.labels[static_cast<std::size_t>(i)]);
+    }
+    const PvlData data = *PvlData::Create(twice);
+    for (int level = 0; level < 4; ++level) {
+      PvlOptions o;
+      o.m = 16;
+      const PvlClassifier clf = *PvlClassifier::Train(data, level, o);
+      CoverOptions co;
+      co.keep_out_cells = true;
+      const PvlCover cover = *PvlCover::Build(clf, co);
+      INFO("level " << level);
+      REQUIRE_FALSE(cover.stats().empty);
+      CheckCellsAgainstOracle(clf, cover, rng, 1000);
+    }
+  }
+}
+
+}  // namespace

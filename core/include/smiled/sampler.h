@@ -131,6 +131,13 @@ class PvlCellTest {
   double r_out_ = 0.0;          // r plus the safety margin
   std::vector<double> voters_;  // row-major
   std::vector<char> positive_;
+  // Voters at exactly the same point enter and leave every neighbourhood together: group_[j]
+  // is the first voter at voter j's point, and grouped_ says whether any two coincide. The
+  // out test then bounds the vote fraction over whole groups (CoincidentOut in sampler.cpp),
+  // so a region whose every neighbourhood has a fraction below t — e.g. four faces of four
+  // levels at each point, 0.25 < t = 0.3 — is proved empty rather than left to the sampler.
+  std::vector<std::uint32_t> group_;
+  bool grouped_ = false;
 };
 
 class PvlCover {
