@@ -33,6 +33,14 @@ json FeaturesFromVector(const Eigen::VectorXd& v) {
 // JSON numbers must be finite; NaN/inf become null.
 json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
+// A test statistic that may be +inf (perfect separation: every bin constant, the bin
+// means differ; F and q are +inf and p is 0, as SciPy answers). JSON has no infinity, and
+// null already means "not computed", so +inf is written as the string "inf" (the contract:
+// proto/openapi.json Anova.f, PosthocPair.q). The statistics tables are the report's
+// description of the bins: the parser never reads them back, so a restored version with
+// F = "inf" rebuilds like any other.
+json Statistic(double v) { return std::isinf(v) && v > 0 ? json("inf") : Number(v); }
+
 // One entry per label of `doc` (the parser reads the labels back from here), with the
 // statistics of the report's bin when it has one.
 json BinsJson(const ModelDocument& doc, const std::vector<Bin>& bins) {
@@ -63,7 +71,7 @@ json PosthocJson(const ModelReport& r) {
     pairs.push_back({{"a", p.a},
                      {"b", p.b},
                      {"diff", -p.comparison.diff},  // mean(b) - mean(a), a below b
-                     {"q", p.comparison.q},
+                     {"q", Statistic(p.comparison.q)},
                      {"p_adj", p.comparison.p_adj},
                      {"significant", p.comparison.significant},
                      {"adjacent", p.comparison.b == p.comparison.a + 1}});
@@ -84,7 +92,7 @@ json AnovaJson(const std::optional<AnovaTable>& table) {
           {"df_within", a.df_within},
           {"ms_between", a.ms_between},
           {"ms_within", a.ms_within},
-          {"f", Number(a.f)},
+          {"f", Statistic(a.f)},
           {"p", a.p}};
 }
 
