@@ -27,6 +27,13 @@ HttpResponse NoModelProblem(const ApiContext& c) {
   if (status.last_attempt && !status.last_attempt->reason.empty()) {
     why += ": " + status.last_attempt->reason;
   }
+  // A data problem (issue 19) does not pass by itself: 409 naming the faces, no Retry-After.
+  if (status.last_attempt && status.last_attempt->outcome == TrainOutcome::kDataProblem) {
+    return WithProblemMembers(Problem(409, "No model", why, {}, "urn:smiled:problem:data"),
+                              {{"training", TrainingStatusToJson(status)},
+                               {"face_ids", status.last_attempt->faces},
+                               {"face_count", status.last_attempt->faces_total}});
+  }
   HttpResponse r =
       WithProblemMembers(Problem(503, "No model", why, {}, "urn:smiled:problem:no-model"),
                          {{"training", TrainingStatusToJson(status)}});

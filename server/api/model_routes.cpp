@@ -104,13 +104,21 @@ class ModelRoutes {
       return HttpResponse::Json(published ? 201 : 200,
                                 WithTraining(model->json(), c_.trainer->status()));
     }
+    json members = {{"training", TrainingStatusToJson(c_.trainer->status())}};
+    if (a.outcome == TrainOutcome::kDataProblem) {
+      // A property of the stored faces (issue 19): not transient, so no 503; the previous
+      // model, if any, keeps serving.
+      members["face_ids"] = a.faces;
+      members["face_count"] = a.faces_total;
+      return WithProblemMembers(
+          Problem(409, "Data problem", a.reason, {}, "urn:smiled:problem:data"), members);
+    }
     const bool insignificant =
         a.outcome == TrainOutcome::kInsignificant || a.outcome == TrainOutcome::kNoData;
     HttpResponse r =
         Problem(insignificant ? 409 : 503, insignificant ? "Insignificant" : "Training failed",
                 a.reason, {}, insignificant ? "urn:smiled:problem:insignificant" : "about:blank");
-    return WithProblemMembers(std::move(r),
-                              {{"training", TrainingStatusToJson(c_.trainer->status())}});
+    return WithProblemMembers(std::move(r), members);
   }
 
   HttpResponse Tradeoff(const HttpRequest& req) const {

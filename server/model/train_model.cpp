@@ -4,6 +4,7 @@
 #include <cmath>
 #include <exception>
 #include <map>
+#include <optional>
 #include <utility>
 
 #include <fmt/format.h>
@@ -18,6 +19,100 @@ ModelVersion Failed(std::string reason) {
   out.outcome = TrainOutcome::kFailed;
   out.reason = std::move(reason);
   return out;
+}
+
+// A kDataProblem naming `ids` (sorted, at most kMaxProblemFaces of them).
+ModelVersion DataProblem(std::string reason, std::vector<std::string> ids) {
+  ModelVersion out;
+  out.outcome = TrainOutcome::kDataProblem;
+  out.reason = std::move(reason);
+  std::sort(ids.begin(), ids.end());
+  out.faces_total = static_cast<std::int64_t>(ids.size());
+  if (ids.size() > kMaxProblemFaces) ids.resize(kMaxProblemFaces);
+  out.faces = std::move(ids);
+  return out;
+}
+
+// "f001, f002" or "f001, f002, ... (31 in all)": the first few ids of a data problem.
+std::string IdList(const std::vector<std::string>& ids) {
+  constexpr std::size_t kShown = 5;
+  std::string out;
+  for (std::size_t i = 0; i < ids.size() && i < kShown; ++i) out += (i ? ", " : "") + ids[i];
+  if (ids.size() > kShown) out += fmt::format(", ... ({} in all)", ids.size());
+  return out;
+}
+
+// Stored faces outside kFeatureBounds (the parser refuses them, so they came by other
+// means). No scaling survives a feature near 1e300 (the range or the sd overflows), and a
+// face far outside what a rig can show is a typo, not a smile: a data problem naming them.
+std::optional<ModelVersion> FacesOutOfBounds(const storage::TrainingSnapshot& snapshot) {
+  std::vector<std::string> ids;
+  std::string first;
+  for (const auto& f : snapshot.faces) {
+    const FeatureVector& x = f.face.features;
+    if (Status s = CheckFeatureBounds(x.data(), "features"); !s.ok()) {
+      for (std::size_t j = 0; ids.empty() && j < kFeatureNames.size(); ++j) {
+        if (s.field() == "features." + std::string(kFeatureNames[j])) {
+          first = fmt::format("face {} has {} = {:g}, which {}", f.face.id, kFeatureNames[j],
+                              x(static_cast<Eigen::Index>(j)), s.message());
+        }
+      }
+      ids.push_back(f.face.id);
+    }
+  }
+  if (ids.empty()) return std::nullopt;
+  std::sort(ids.begin(), ids.end());
+  return DataProblem(
+      fmt::format("{} stored face{} outside the plausible range of facial space, so no scaling "
+                  "can be fitted ({}): {}. Correct the face{} with PUT /v1/faces/{{id}}, then "
+                  "retrain",
+                  ids.size(), ids.size() == 1 ? " lies" : "s lie", first, IdList(ids),
+                  ids.size() == 1 ? "" : "s"),
+      ids);
+}
+
+// Model::Create failed resolving r = auto (PvlData::AutoRadius: OutOfRange "r" when the
+// median distance to the n-th nearest face is 0, InvalidArgument "n" when there are not
+// more than n used faces). Both are properties of the used faces: say which.
+std::optional<ModelVersion> AutoRadiusProblem(const Status& error, const PvlOptions& pvl,
+                                              const std::vector<ModelFace>& faces) {
+  if (pvl.r) return std::nullopt;
+  if (error.code() == StatusCode::kInvalidArgument && error.field() == "n") {
+    std::vector<std::string> ids;
+    for (const ModelFace& f : faces) ids.push_back(f.id);
+    return DataProblem(
+        fmt::format("only {} face{} used (rated often enough and not excluded), and r = auto "
+                    "needs more than n = {}: the radius is taken from each face's n-th nearest "
+                    "other face. Rate more faces, lower n, or set r explicitly",
+                    faces.size(), faces.size() == 1 ? " is" : "s are", pvl.n),
+        std::move(ids));
+  }
+  if (error.code() != StatusCode::kOutOfRange || error.field() != "r") return std::nullopt;
+  // Faces at exactly the same point, grouped; a face sharing its point with n or more others
+  // has its n-th nearest neighbour at distance 0.
+  std::map<std::array<double, 3>, std::vector<std::string>> at;
+  for (const ModelFace& f : faces)
+    at[{f.features[0], f.features[1], f.features[2]}].push_back(f.id);
+  std::vector<std::string> ids;
+  std::size_t points = 0;
+  for (const auto& [point, group] : at) {
+    if (static_cast<int>(group.size()) <= pvl.n) continue;
+    ++points;
+    ids.insert(ids.end(), group.begin(), group.end());
+  }
+  if (ids.empty()) {  // nearly, not exactly, coincident: every used face is involved
+    for (const ModelFace& f : faces) ids.push_back(f.id);
+  }
+  std::sort(ids.begin(), ids.end());
+  return DataProblem(
+      fmt::format("{} of the {} used faces share their point of facial space with at least n = "
+                  "{} others ({} distinct point{}), so the distance to the n-th nearest face is 0 "
+                  "for most faces and r = auto ({} x its median) is 0: PVL cannot form a "
+                  "neighbourhood. Give the faces distinct features (PUT /v1/faces/{{id}}), or "
+                  "set r explicitly. Faces: {}",
+                  ids.size(), faces.size(), pvl.n, points, points == 1 ? "" : "s",
+                  pvl.r_auto_factor, IdList(ids)),
+      ids);
 }
 
 // DESIGN §3: aggregates → pending / excluded / used, in snapshot order.
@@ -36,18 +131,12 @@ Result<SuppressionResult> SuppressFaces(const storage::TrainingSnapshot& snapsho
   return Suppress(aggregates, options);
 }
 
-// The scaling is fitted to the whole stimulus set (its bounding box), DESIGN §2. Every
-// face must lie in kFeatureBounds: the parser refuses others, so one here was stored by
-// other means, and is reported rather than trained on.
+// The scaling is fitted to the whole stimulus set (its bounding box), DESIGN §2, after
+// FacesOutOfBounds found every face inside kFeatureBounds.
 Result<Scaling> FitScaling(const storage::TrainingSnapshot& snapshot, ScalingMethod method) {
   Eigen::MatrixXd stimuli(static_cast<Eigen::Index>(snapshot.faces.size()), 3);
   for (std::size_t i = 0; i < snapshot.faces.size(); ++i) {
-    const FeatureVector& f = snapshot.faces[i].face.features;
-    if (Status s = CheckFeatureBounds(f.data(), "features"); !s.ok()) {
-      return Unexpected(Status::InvalidArgument(
-          fmt::format("stored face {}: {} {}", snapshot.faces[i].face.id, s.field(), s.message())));
-    }
-    stimuli.row(static_cast<Eigen::Index>(i)) = f.transpose();
+    stimuli.row(static_cast<Eigen::Index>(i)) = snapshot.faces[i].face.features.transpose();
   }
   return Scaling::Fit(method, stimuli);
 }
@@ -152,8 +241,12 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
     out.reason = "no faces are stored yet";
     return out;
   }
+  if (auto problem = FacesOutOfBounds(snapshot)) return std::move(*problem);
   auto scaling = FitScaling(snapshot, options.scaling);
-  if (!scaling) return Failed(scaling.error().ToString());
+  if (!scaling) {
+    return DataProblem("the faces' features cannot be scaled (" + scaling.error().message() + ")",
+                       {});
+  }
 
   std::vector<FaceMean> means;
   for (const FaceVerdict& v : verdicts->faces) {
@@ -189,15 +282,18 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
   report.suppression = std::move(*verdicts);
   report.bins = std::move(*rebin);
   // Model::Create trains the classifiers once; the document is written from them.
+  const std::vector<ModelFace> used = doc.faces;
   auto model =
       Model::Create(std::move(doc), [&report](const Model& m) { return Render(m, report); });
   ModelVersion out;
-  out.rejected_k = report.bins.rejected;
   if (!model) {
-    out.outcome = TrainOutcome::kFailed;
-    out.reason = model.error().ToString();
-    return out;
+    if (auto problem = AutoRadiusProblem(model.error(), options.pvl, used))
+      out = *problem;
+    else
+      out = Failed(model.error().ToString());
   }
+  out.rejected_k = report.bins.rejected;
+  if (!model) return out;
   out.outcome = TrainOutcome::kPublished;
   out.model = std::move(*model);
   out.levels = std::move(report.levels);
@@ -216,6 +312,8 @@ std::string_view TrainOutcomeName(TrainOutcome outcome) {
       return "insignificant";
     case TrainOutcome::kNoData:
       return "no_data";
+    case TrainOutcome::kDataProblem:
+      return "data_problem";
     case TrainOutcome::kFailed:
       return "failed";
   }

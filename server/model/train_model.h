@@ -34,15 +34,25 @@
 namespace smiled::server {
 
 // What a training run led to. TrainModel answers kPublished (a model to publish),
-// kInsignificant, kNoData or kFailed; kUnchanged is the trainer's (same data, same options).
+// kInsignificant, kNoData, kDataProblem or kFailed; kUnchanged is the trainer's (same data,
+// same options).
+//
+// kDataProblem (issue 19): the stored faces themselves cannot give a model, and retrying will
+// not help until the data change: a stored face outside kFeatureBounds (e.g. a feature near
+// 1e300, which no scaling survives), or faces that coincide so that r = auto is 0 (or too few
+// used faces for n witnesses). Its reason is plain language, without status codes, and
+// ModelVersion::faces names the offending faces. kFailed is left for what is not a property of
+// the data (a damaged aggregate row, an exception): the service's fault, worth retrying.
 enum class TrainOutcome {
   kPublished,      // a new version
   kUnchanged,      // the data and options fingerprint equals the serving model's
   kInsignificant,  // no k in [2, k_max] qualified
   kNoData,         // no faces are stored yet
+  kDataProblem,    // the stored faces cannot give a model (see above); reason + faces say why
   kFailed,         // an error (the reason says which)
 };
-// "published", "unchanged", "insignificant", "no_data", "failed" (logs, JSON, metric labels).
+// "published", "unchanged", "insignificant", "no_data", "data_problem", "failed" (logs, JSON,
+// metric labels).
 std::string_view TrainOutcomeName(TrainOutcome outcome);
 
 // Everything in the configuration that changes the trained model.
@@ -66,9 +76,16 @@ struct ModelStamp {
   std::string fingerprint;  // ModelFingerprint(snapshot, options)
 };
 
+// At most this many face ids are listed with a data problem (the count says how many).
+inline constexpr std::size_t kMaxProblemFaces = 20;
+
 struct ModelVersion {
   TrainOutcome outcome = TrainOutcome::kFailed;
   std::string reason;  // why not kPublished; empty when kPublished
+  // kDataProblem: the offending faces, by id (at most kMaxProblemFaces), and how many there
+  // are in all.
+  std::vector<std::string> faces;
+  std::int64_t faces_total = 0;
   std::vector<KRejection> rejected_k;
   std::shared_ptr<const Model> model;  // set iff kPublished (its json() is the document)
   std::vector<PvlLevelReport> levels;  // kPublished: one report per bin, index order
@@ -78,8 +95,9 @@ struct ModelVersion {
 std::string ModelFingerprint(const storage::TrainingSnapshot& snapshot,
                              const TrainModelOptions& options);
 
-// Trains on `snapshot` (faces ordered by id). Never throws: every error, including an
-// exception from below and a stored face outside kFeatureBounds, is a kFailed with the reason.
+// Trains on `snapshot` (faces ordered by id). Never throws: a stored face outside
+// kFeatureBounds and coinciding faces are a kDataProblem; every other error, including an
+// exception from below, is a kFailed with the reason.
 ModelVersion TrainModel(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
                         const ModelStamp& stamp);
 

@@ -29,12 +29,14 @@ json AttemptJson(const TrainingAttempt& a) {
           {"outcome", std::string(TrainOutcomeName(a.outcome))},
           {"version", a.version > 0 ? json(a.version) : json(nullptr)},
           {"reason", a.reason.empty() ? json(nullptr) : json(a.reason)},
-          {"rejected_k", rejected}};
+          {"rejected_k", rejected},
+          {"face_ids", a.faces},
+          {"face_count", a.faces_total}};
 }
 
-constexpr TrainOutcome kOutcomes[] = {TrainOutcome::kPublished, TrainOutcome::kUnchanged,
+constexpr TrainOutcome kOutcomes[] = {TrainOutcome::kPublished,     TrainOutcome::kUnchanged,
                                       TrainOutcome::kInsignificant, TrainOutcome::kNoData,
-                                      TrainOutcome::kFailed};
+                                      TrainOutcome::kDataProblem,   TrainOutcome::kFailed};
 constexpr const char* kRetrainsHelp = "Trainings by outcome";
 
 }  // namespace
@@ -227,6 +229,8 @@ void Trainer::Record(TrainingAttempt& attempt, ModelVersion result, double durat
   attempt.outcome = result.outcome;
   attempt.reason = std::move(result.reason);
   attempt.rejected_k = std::move(result.rejected_k);
+  attempt.faces = std::move(result.faces);
+  attempt.faces_total = result.faces_total;
   attempt.duration_seconds = duration_seconds;
   attempt.version = result.model ? result.model->version() : models_.CurrentVersion();
   const std::string_view name = TrainOutcomeName(attempt.outcome);

@@ -9,6 +9,8 @@
 // reason, an exception included) or finds no significant k keeps the previous model
 // serving; it is logged, counted (smiled_retrains_total{outcome}), and reported by status()
 // and degraded() (GET /readyz "degraded", smiled_model_degraded) until a training succeeds.
+// A failure is logged as an error; an insignificant survey or a data problem (a property of
+// the stored faces, TrainOutcome::kDataProblem) as a warning: nothing is broken.
 //
 // Thread-safety: every public method may be called from any thread.
 #ifndef SMILED_SERVER_TRAINER_TRAINER_H_
@@ -54,6 +56,9 @@ struct TrainingAttempt {
   std::int64_t version = 0;  // published (or still served) version; 0 = none
   std::string reason;        // why not published; empty when published or unchanged
   std::vector<KRejection> rejected_k;
+  // kDataProblem: the offending faces (at most kMaxProblemFaces) and their count.
+  std::vector<std::string> faces;
+  std::int64_t faces_total = 0;
 };
 
 struct TrainingStatus {

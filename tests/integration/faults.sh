@@ -360,12 +360,20 @@ check "stored extreme face: the last good model serves" test "$(jqb .model_versi
 call GET "/v1/smiles?level=0&count=3&seed=1"
 expect_status 200 "stored extreme face: generation from the last good model"
 call POST /v1/model/retrain
-expect_problem 503 "stored extreme face: a manual retrain fails"
-check "stored extreme face: outcome failed" test "$(jqb .training.last_attempt.outcome)" = failed
+expect_problem 409 "stored extreme face: a manual retrain is a data problem (issue 19)"
+check "stored extreme face: type data" test "$(jqb .type)" = urn:smiled:problem:data
+check "stored extreme face: the problem names the face" \
+  test "$(jqb '.face_ids | index("extreme-db") != null')" = true
+check "stored extreme face: no status codes in detail ($(jqb .detail))" \
+  bash -c '! grep -q "INVALID_ARGUMENT" <<<"$1"' _ "$(jqb .detail)"
+check "stored extreme face: outcome data_problem" \
+  test "$(jqb .training.last_attempt.outcome)" = data_problem
+check "stored extreme face: logged as a warning, not an error" \
+  bash -c 'grep "published nothing (data_problem)" "$1" | grep -q " warning "' _ "$WORK/server.log"
 call GET /metrics
 check "stored extreme face: smiled_model_degraded 1" grep -q '^smiled_model_degraded 1' <<<"$BODY"
-check "stored extreme face: failed trainings counted" \
-  grep -qE '^smiled_retrains_total\{outcome="failed"\} [1-9]' <<<"$BODY"
+check "stored extreme face: data problems counted" \
+  grep -qE '^smiled_retrains_total\{outcome="data_problem"\} [1-9]' <<<"$BODY"
 check "stored extreme face: server alive" kill -0 "$SERVER_PID"
 stop_server
 check "stored extreme face: stopped cleanly" \

@@ -93,18 +93,41 @@ TEST_CASE("train_model: no faces is no data", "[train]") {
 }
 
 TEST_CASE("train_model: failures are outcomes, never crashes", "[train]") {
-  SECTION("a stored face outside the feature bounds (regression: 1e155 crashed)") {
+  SECTION("stored faces outside the feature bounds (regression: 1e155 crashed)") {
+    // A data problem (issue 19): plain language, every offending face named, any scaling.
     for (ScalingMethod m : {ScalingMethod::kNone, ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
       auto snapshot = Survey(4, 5, 1.0);
       snapshot.faces[7].face.features = {0.0, 1e155, 0.0};  // brace form: any feature type
+      snapshot.faces[3].face.features = {1e300, 0.4, 0.1};
       TrainModelOptions o;
       o.scaling = m;
       const ModelVersion v = TrainModel(snapshot, o, Stamp());
-      CHECK(v.outcome == TrainOutcome::kFailed);
-      CHECK_THAT(v.reason, Catch::Contains("f007") &&
-                               Catch::Contains("features.lip_corner_extension") &&
-                               Catch::Contains("[0, 2]"));
+      CHECK(v.outcome == TrainOutcome::kDataProblem);
+      CHECK_THAT(v.reason, Catch::Contains("2 stored faces lie outside") &&
+                               Catch::Contains("face f003 has lip_corner_angle = 1e+300") &&
+                               Catch::Contains("[-90, 90]") && Catch::Contains("f003, f007"));
+      CHECK_THAT(v.reason, !Catch::Contains("INVALID_ARGUMENT"));
+      CHECK(v.faces == std::vector<std::string>{"f003", "f007"});
+      CHECK(v.faces_total == 2);
       CHECK_FALSE(v.model);
+    }
+  }
+  SECTION("every face at one point: r = auto is 0") {
+    for (ScalingMethod m : {ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
+      auto snapshot = Survey(4, 8, 1.0);
+      for (auto& f : snapshot.faces) f.face.features = {4.0, 0.43, 0.12};
+      TrainModelOptions o;
+      o.scaling = m;
+      const ModelVersion v = TrainModel(snapshot, o, Stamp());
+      CHECK(v.outcome == TrainOutcome::kDataProblem);
+      CHECK_THAT(v.reason, Catch::Contains("32 of the 32 used faces share their point") &&
+                               Catch::Contains("1 distinct point") &&
+                               Catch::Contains("f000, f001, f002, f003, f004, ... (32 in all)"));
+      CHECK(v.faces_total == 32);
+      REQUIRE(v.faces.size() == kMaxProblemFaces);
+      CHECK(v.faces.front() == "f000");
+      CHECK(v.faces.back() == "f019");
+      CHECK(v.rejected_k.empty());  // k = 4 was found; the faces are the problem
     }
   }
   SECTION("a corrupt aggregate") {
@@ -118,8 +141,9 @@ TEST_CASE("train_model: failures are outcomes, never crashes", "[train]") {
     TrainModelOptions o;
     o.pvl.n = 50;  // more witnesses than faces
     const ModelVersion v = TrainModel(Survey(4, 5, 1.0), o, Stamp());
-    CHECK(v.outcome == TrainOutcome::kFailed);
-    CHECK_THAT(v.reason, Catch::Contains("r = auto"));
+    CHECK(v.outcome == TrainOutcome::kDataProblem);
+    CHECK_THAT(v.reason, Catch::Contains("only 20 faces are used") && Catch::Contains("r = auto"));
+    CHECK(v.faces_total == 20);
   }
 }
 
