@@ -176,7 +176,15 @@ Result<SmilesResult> Model::Sample(int level, std::size_t count, std::uint64_t s
   auto sampled = SampleExact(cover, options);
   if (!sampled) return Unexpected(sampled.error());
   if (sampled->termination != SampleTermination::kCompleted) {
-    return Unexpected(Status::Unavailable(sampled->message));
+    // Deterministic for this model, level, parameters and seed: a retry cannot help, so the
+    // 422 empty-region (as SampleCalibrated answers), never a 503. The cover proves most
+    // empty regions empty (above, in milliseconds); this is the rest, a region too small
+    // to be hit.
+    const PvlParams& p = out.params;
+    return Unexpected(Status::FailedPrecondition(fmt::format(
+        "the positive region of level {} is too small to sample for m={}, r={}, n={}, t={} "
+        "({}); try a larger m or r, or a smaller n or t",
+        out.label, p.m, p.r, p.n, p.t, sampled->message)));
   }
   out.points.reserve(static_cast<std::size_t>(sampled->points.rows()));
   for (Eigen::Index i = 0; i < sampled->points.rows(); ++i) {

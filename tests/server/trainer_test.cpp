@@ -2,14 +2,19 @@
 // leaves serving and reports (status, degraded, metrics).
 #include "server/trainer/trainer.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <httplib.h>
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
@@ -20,6 +25,7 @@
 namespace fs = std::filesystem;
 using namespace smiled;
 using namespace smiled::server;
+using nlohmann::json;
 
 namespace {
 
@@ -74,6 +80,113 @@ struct Fixture {
   std::unique_ptr<Trainer> trainer;
 };
 
+// Every stored face moved to one point of facial space.
+void CollapseFaces(storage::Store& store) {
+  auto faces = store.ListFaces();
+  REQUIRE(faces);
+  std::vector<storage::Face> moved;
+  for (const auto& f : *faces) {
+    storage::Face face = f.face;
+    face.features = FeatureVector(4.0, 0.43, 0.12);
+    moved.push_back(face);
+  }
+  REQUIRE(store.UpsertFaces(moved));
+}
+
+// `face` rated with `qualities`, repeated `times` times.
+void Rate(storage::Store& store, const std::string& face, const std::vector<int>& qualities,
+          int times) {
+  std::vector<storage::Response> rs;
+  for (int k = 0; k < times; ++k) {
+    for (std::size_t i = 0; i < qualities.size(); ++i) {
+      storage::Response r;
+      r.id = face + "-" + std::to_string(k) + "-" + std::to_string(i);
+      r.face_id = face;
+      r.participant_id = "p" + std::to_string(k) + "-" + std::to_string(i);
+      r.quality = qualities[i];
+      r.intent = "happy";
+      r.created_at = "2026-12-19T10:00:00Z";
+      rs.push_back(std::move(r));
+    }
+  }
+  REQUIRE(store.InsertResponses(std::move(rs)));
+}
+
+// The 8 corners of the sweep's box, 4 faces at each (one per level): every face of a level
+// has exactly the same mean, so the bins have zero within-bin spread (perfect separation),
+// and every neighbourhood has a vote fraction of 0.25 < t (empty regions).
+void SeedCorners(storage::Store& store) {
+  const std::vector<std::vector<int>> level_ratings = {{1, 2}, {3, 4}, {5, 6}, {6, 7}};
+  std::vector<storage::Face> faces;
+  for (int corner = 0; corner < 8; ++corner) {
+    for (int level = 0; level < 4; ++level) {
+      storage::Face f;
+      char id[16];
+      std::snprintf(id, sizeof id, "c%d-l%d", corner, level);
+      f.id = id;
+      f.features = FeatureVector(corner & 1 ? 16.0 : -8.0, corner & 2 ? 0.52 : 0.34,
+                                 corner & 4 ? 0.24 : 0.0);
+      faces.push_back(f);
+    }
+  }
+  REQUIRE(store.UpsertFaces(faces));
+  for (const auto& f : faces) {
+    Rate(store, f.id, level_ratings[static_cast<std::size_t>(f.id.back() - '0')], 5);
+  }
+}
+
+// A log sink that remembers the last messages, attached for the scope.
+struct CapturedLog {
+  CapturedLog() { spdlog::default_logger()->sinks().push_back(sink); }
+  ~CapturedLog() {
+    auto& sinks = spdlog::default_logger()->sinks();
+    sinks.erase(std::remove(sinks.begin(), sinks.end(), sink), sinks.end());
+  }
+  // The level of the last message that contains `text`; off when none does.
+  spdlog::level::level_enum LevelOf(const std::string& text) {
+    spdlog::level::level_enum level = spdlog::level::off;
+    for (const auto& m : sink->last_raw()) {
+      if (std::string_view(m.payload.data(), m.payload.size()).find(text) != std::string::npos) {
+        level = m.level;
+      }
+    }
+    return level;
+  }
+  std::shared_ptr<spdlog::sinks::ringbuffer_sink_mt> sink =
+      std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(32);
+};
+
+// A server with the ops and model routes over `f`'s store and registry and `trainer`, on
+// an ephemeral port of 127.0.0.1, serving on a background thread for the object's life.
+struct Routes {
+  Routes(Fixture& f, Trainer& trainer, std::shared_ptr<Metrics> metrics)
+      : server(Options(), metrics) {
+    const ApiContext context{&config, f.store.get(), f.models.get(),    &trainer,
+                             nullptr, metrics,       RandomSeedSource()};
+    RegisterOpsRoutes(server, context);
+    RegisterModelRoutes(server, context);
+    REQUIRE(server.Bind("127.0.0.1", 0).ok());
+    thread = std::thread([this] { (void)server.Listen(); });
+  }
+  ~Routes() {
+    server.Stop();
+    thread.join();
+  }
+  static HttpServerOptions Options() {
+    HttpServerOptions h;
+    h.access_log = false;
+    return h;
+  }
+  httplib::Client Client() const {
+    httplib::Client c("127.0.0.1", server.port());
+    c.set_read_timeout(60, 0);
+    return c;
+  }
+  ServeConfig config;
+  HttpServer server;
+  std::thread thread;
+};
+
 }  // namespace
 
 TEST_CASE("trainer: no data is reported, degraded, and publishes nothing", "[trainer]") {
@@ -115,29 +228,33 @@ TEST_CASE("trainer: publishes with the injected clock, then is unchanged", "[tra
   CHECK_THAT(f.metrics->Render(), Catch::Contains("smiled_model_degraded 0"));
 }
 
-TEST_CASE("trainer: a failed training keeps the previous model and says why", "[trainer]") {
+TEST_CASE("trainer: a data problem keeps the previous model and says why", "[trainer]") {
   Fixture f(/*seed=*/true);
   REQUIRE(f.trainer->RetrainNow("startup").outcome == TrainOutcome::kPublished);
   const auto served = f.models->Current();
   // A face outside the bounds, stored past the parser (e.g. a database from before them):
-  // under --scaling none it crashed every training with SIGSEGV.
+  // under --scaling none it crashed every training with SIGSEGV. A property of the data
+  // (issue 19): a data problem naming the face, not a failure.
   storage::Face bad;
   bad.id = "zz-extreme";
   bad.features = {0.0, 1e155, 0.0};
   REQUIRE(f.store->UpsertFaces({bad}));
   const TrainingAttempt a = f.trainer->RetrainNow("ingest");
-  CHECK(a.outcome == TrainOutcome::kFailed);
+  CHECK(a.outcome == TrainOutcome::kDataProblem);
   CHECK_THAT(a.reason, Catch::Contains("zz-extreme") && Catch::Contains("lip_corner_extension"));
+  CHECK(a.faces == std::vector<std::string>{"zz-extreme"});
+  CHECK(a.faces_total == 1);
   CHECK(a.version == served->version());
   CHECK(f.models->Current() == served);
   REQUIRE(f.trainer->degraded());
-  CHECK_THAT(*f.trainer->degraded(), Catch::Contains("failed") && Catch::Contains("zz-extreme"));
+  CHECK_THAT(*f.trainer->degraded(),
+             Catch::Contains("data_problem") && Catch::Contains("zz-extreme"));
   const TrainingStatus s = f.trainer->status();
   REQUIRE(s.last_attempt);
-  CHECK(s.last_attempt->outcome == TrainOutcome::kFailed);
+  CHECK(s.last_attempt->outcome == TrainOutcome::kDataProblem);
   CHECK(s.serving_version == served->version());
   const std::string m = f.metrics->Render();
-  CHECK_THAT(m, Catch::Contains(R"(smiled_retrains_total{outcome="failed"} 1)"));
+  CHECK_THAT(m, Catch::Contains(R"(smiled_retrains_total{outcome="data_problem"} 1)"));
   CHECK_THAT(m, Catch::Contains("smiled_model_degraded 1"));
   // Restoring (a restart) serves the last good persisted model again.
   ModelRegistry restarted({}, StoreVersionLoader(*f.store), nullptr);
@@ -178,15 +295,8 @@ TEST_CASE("trainer: an insignificant retrain keeps serving; /readyz is 200 degra
   CHECK_THAT(metrics->Render(),
              Catch::Contains(R"(smiled_retrains_total{outcome="insignificant"} 1)"));
 
-  ServeConfig config;
-  HttpServerOptions h;
-  h.access_log = false;
-  HttpServer server(h, metrics);
-  RegisterOpsRoutes(server, ApiContext{&config, f.store.get(), f.models.get(), &trainer, nullptr,
-                                       metrics, RandomSeedSource()});
-  REQUIRE(server.Bind("127.0.0.1", 0).ok());
-  std::thread thread([&] { (void)server.Listen(); });
-  httplib::Client client("127.0.0.1", server.port());
+  Routes routes(f, trainer, metrics);
+  auto client = routes.Client();
   auto res = client.Get("/readyz");
   REQUIRE(res);
   CHECK(res->status == 200);
@@ -197,7 +307,142 @@ TEST_CASE("trainer: an insignificant retrain keeps serving; /readyz is 200 degra
   // A training that publishes again clears it.
   REQUIRE(f.trainer->RetrainNow("manual", /*force=*/true).outcome == TrainOutcome::kPublished);
   CHECK_FALSE(f.trainer->degraded());
-  server.Stop();
-  thread.join();
   trainer.Stop();
+}
+
+TEST_CASE("trainer: degenerate data: perfect separation publishes F = \"inf\" and restores",
+          "[trainer]") {
+  Fixture f(/*seed=*/false);
+  Routes routes(f, *f.trainer, f.metrics);
+  SeedCorners(*f.store);
+  const TrainingAttempt a = f.trainer->RetrainNow("manual");
+  INFO(a.reason);
+  REQUIRE(a.outcome == TrainOutcome::kPublished);
+  auto client = routes.Client();
+  auto res = client.Get("/v1/model");
+  REQUIRE(res);
+  REQUIRE(res->status == 200);
+  const json doc = json::parse(res->body);
+  CHECK(doc["k"] == 4);
+  CHECK(doc["anova"]["f"] == "inf");
+  CHECK(doc["anova"]["p"] == 0.0);
+  CHECK(doc["anova"]["ss_within"] == 0.0);
+  CHECK(doc["anova"]["p_selection"].get<double>() == Approx(1.0 / 1000.0));
+  REQUIRE(doc["posthoc"]["pairs"].size() == 6);
+  for (const json& p : doc["posthoc"]["pairs"]) {
+    CHECK(p["q"] == "inf");
+    CHECK(p["p_adj"] == 0.0);
+  }
+  // The persisted version is served by number and rebuilt by a restart.
+  res = client.Get("/v1/model/versions/" + std::to_string(a.version));
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  ModelRegistry restarted({}, StoreVersionLoader(*f.store), nullptr);
+  Trainer again(*f.store, restarted, f.trainer->options(), nullptr, f.clock.clock());
+  REQUIRE(again.RestoreLatest().ok());
+  REQUIRE(restarted.Current());
+  CHECK(restarted.Current()->version() == a.version);
+  CHECK(restarted.Current()->json() == f.models->Current()->json());
+  again.Stop();
+}
+
+TEST_CASE(
+    "trainer: degenerate data: an empty positive region is the 422 empty-region, and /readyz says "
+    "so",
+    "[trainer]") {
+  Fixture f(/*seed=*/false);
+  Routes routes(f, *f.trainer, f.metrics);
+  SeedCorners(*f.store);
+  REQUIRE(f.trainer->RetrainNow("manual").outcome == TrainOutcome::kPublished);
+  auto client = routes.Client();
+  for (const char* query : {"level=High&count=3&seed=1", "level=None&count=3&min_confidence=0",
+                            "level=Low&count=1&region=pvl"}) {
+    INFO(query);
+    const auto t0 = std::chrono::steady_clock::now();
+    auto res = client.Get(std::string("/v1/smiles?") + query);
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    REQUIRE(res);
+    CHECK(res->status == 422);
+    CHECK_FALSE(res->has_header("Retry-After"));
+    const json body = json::parse(res->body);
+    CHECK(body["type"] == "urn:smiled:problem:empty-region");
+    CHECK_THAT(body["detail"].get<std::string>(), Catch::Contains("empty"));
+    std::printf("empty region answered in %.1f ms (%s)\n", ms, query);
+  }
+  auto res = client.Get("/readyz");
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  const json ready = json::parse(res->body);
+  CHECK(ready["status"] == "degraded");
+  CHECK_THAT(
+      ready["reason"].get<std::string>(),
+      Catch::Contains("levels None, Low, Medium, High") && Catch::Contains("cannot generate"));
+  CHECK(ready["checks"]["levels"]["High"] == "empty positive region at the defaults");
+}
+
+TEST_CASE(
+    "trainer: degenerate data: faces at one point are a 409 data problem; the last model serves",
+    "[trainer]") {
+  Fixture f(/*seed=*/true);
+  Routes routes(f, *f.trainer, f.metrics);
+  REQUIRE(f.trainer->RetrainNow("startup").outcome == TrainOutcome::kPublished);
+  const auto served = f.models->Current();
+  auto client = routes.Client();
+  auto before = client.Get("/readyz");
+  REQUIRE(before);
+  CHECK(json::parse(before->body)["status"] == "ready");  // the demo's levels all generate
+  CollapseFaces(*f.store);
+  CapturedLog log;
+  auto res = client.Post("/v1/model/retrain");
+  REQUIRE(res);
+  CHECK(res->status == 409);
+  CHECK_FALSE(res->has_header("Retry-After"));
+  const json body = json::parse(res->body);
+  CHECK(body["type"] == "urn:smiled:problem:data");
+  const std::string detail = body["detail"].get<std::string>();
+  CHECK_THAT(detail,
+             Catch::Contains("share their point of facial space") && Catch::Contains("r = auto"));
+  CHECK_THAT(detail, !Catch::Contains("OUT_OF_RANGE") && !Catch::Contains("r: "));
+  const std::int64_t used = static_cast<std::int64_t>(served->document().faces.size());
+  CHECK(body["face_count"] == used);
+  REQUIRE(body["face_ids"].size() == std::min<std::size_t>(kMaxProblemFaces, used));
+  CHECK(body["face_ids"][0] == served->document().faces.front().id);  // sorted by id
+  CHECK(body["training"]["last_attempt"]["outcome"] == "data_problem");
+  CHECK(body["training"]["last_attempt"]["face_ids"] == body["face_ids"]);
+  CHECK(log.LevelOf("published nothing (data_problem)") == spdlog::level::warn);
+  // The last good model keeps serving.
+  CHECK(f.models->Current() == served);
+  res = client.Get("/v1/smiles?level=High&count=2&seed=3");
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  CHECK(json::parse(res->body)["model_version"] == served->version());
+  res = client.Get("/readyz");
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  const json ready = json::parse(res->body);
+  CHECK(ready["status"] == "degraded");
+  CHECK_THAT(ready["reason"].get<std::string>(), Catch::Contains("data_problem"));
+  CHECK_THAT(f.metrics->Render(),
+             Catch::Contains(R"(smiled_retrains_total{outcome="data_problem"} 1)"));
+}
+
+TEST_CASE("trainer: degenerate data: with no model yet, generation names the data problem (409)",
+          "[trainer]") {
+  Fixture f(/*seed=*/true);
+  Routes routes(f, *f.trainer, f.metrics);
+  CollapseFaces(*f.store);
+  REQUIRE(f.trainer->RetrainNow("startup").outcome == TrainOutcome::kDataProblem);
+  auto client = routes.Client();
+  auto res = client.Get("/v1/smiles?level=High&count=2");
+  REQUIRE(res);
+  CHECK(res->status == 409);
+  CHECK_FALSE(res->has_header("Retry-After"));
+  const json body = json::parse(res->body);
+  CHECK(body["type"] == "urn:smiled:problem:data");
+  CHECK(body["face_ids"].size() == kMaxProblemFaces);
+  CHECK_THAT(body["detail"].get<std::string>(), Catch::Contains("no model has been published"));
+  res = client.Get("/readyz");
+  REQUIRE(res);
+  CHECK(res->status == 503);  // nothing to serve at all
 }
