@@ -113,6 +113,24 @@ Status ServeConfig::Validate() const {
   if (tradeoff_concurrency < 1 || tradeoff_concurrency > 64) {
     return Status::InvalidArgument("must be 1..64", "--tradeoff-concurrency");
   }
+  if (!OneOf(survey_policy, {"sweep", "adaptive"})) {
+    return Status::InvalidArgument("must be sweep or adaptive", "--survey-policy");
+  }
+  if (!(survey_sweep_share >= 0.0 && survey_sweep_share <= 1.0)) {
+    return Status::InvalidArgument("must be in [0,1]", "--survey-sweep-share");
+  }
+  if (adaptive_max_faces < 0 || adaptive_max_faces > 10000) {
+    return Status::InvalidArgument("must be 0..10000", "--adaptive-max-faces");
+  }
+  if (!(adaptive_min_distance >= 0.0 && adaptive_min_distance <= 1.0)) {
+    return Status::InvalidArgument("must be in [0,1]", "--adaptive-min-distance");
+  }
+  if (!OneOf(adaptive_rule, {"misclassification", "straddle"})) {
+    return Status::InvalidArgument("must be misclassification or straddle", "--adaptive-rule");
+  }
+  if (adaptive_candidates < 16 || adaptive_candidates > 8192) {
+    return Status::InvalidArgument("must be 16..8192", "--adaptive-candidates");
+  }
   if (!OneOf(log_format, {"text", "json"})) {
     return Status::InvalidArgument("must be text or json", "--log-format");
   }

@@ -52,6 +52,18 @@ struct ServeConfig {
                                       "disgusted", "surprised", "neutral", "other"};
   std::size_t max_batch = 1000;  // responses per POST /v1/responses
 
+  // --- adaptive survey (DESIGN §12)
+  // sweep: GET /v1/survey/next hands out the least-rated face the participant has not rated
+  // (DESIGN §6). adaptive: the same until a model with a perception model is served; then
+  // the face (existing, or a new stimulus it creates) where a rating teaches the model most
+  // (smiled/acquisition.h), with `survey_sweep_share` of picks kept on the sweep.
+  std::string survey_policy = "adaptive";
+  double survey_sweep_share = 0.2;                  // in [0, 1]
+  int adaptive_max_faces = 64;                      // adaptive stimuli at most, in [0, 10000]
+  double adaptive_min_distance = 0.08;              // between any two stimuli, box units, in [0, 1]
+  std::string adaptive_rule = "misclassification";  // misclassification | straddle
+  int adaptive_candidates = 512;                    // points scored per request, 16..8192
+
   // --- training (DESIGN §3, §4)
   int min_responses = 5;
   std::string se_fence = "1.5";  // se-outlier fence Q3 + x·IQR (DESIGN §3), or "off"

@@ -71,6 +71,22 @@ void AddSurveyFlags(CLI::App& cmd, ServeConfig& c) {
   Opt(cmd, "--intents", c.intents, "Emotional intents a response may name", "SMILED_INTENTS")
       ->delimiter(',');
   Opt(cmd, "--max-batch", c.max_batch, "Responses per POST /v1/responses", "SMILED_MAX_BATCH");
+  Opt(cmd, "--survey-policy", c.survey_policy,
+      "survey/next: sweep (least-rated face) or adaptive (where a rating teaches the model "
+      "most, once a model with a perception model is served)",
+      "SMILED_SURVEY_POLICY");
+  Opt(cmd, "--survey-sweep-share", c.survey_sweep_share,
+      "Adaptive survey: share of picks kept on the sweep's least-rated faces, in [0,1]",
+      "SMILED_SURVEY_SWEEP_SHARE");
+  Opt(cmd, "--adaptive-max-faces", c.adaptive_max_faces,
+      "Adaptive survey: most new stimuli the service creates", "SMILED_ADAPTIVE_MAX_FACES");
+  Opt(cmd, "--adaptive-min-distance", c.adaptive_min_distance,
+      "Adaptive survey: least distance of a new stimulus to any face (stimulus box = unit cube)",
+      "SMILED_ADAPTIVE_MIN_DISTANCE");
+  Opt(cmd, "--adaptive-rule", c.adaptive_rule,
+      "Adaptive survey: acquisition rule, misclassification or straddle", "SMILED_ADAPTIVE_RULE");
+  Opt(cmd, "--adaptive-candidates", c.adaptive_candidates,
+      "Adaptive survey: candidate points scored per request", "SMILED_ADAPTIVE_CANDIDATES");
 }
 
 void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {

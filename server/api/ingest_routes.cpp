@@ -17,6 +17,7 @@
 #include "server/api/api_util.h"
 #include "server/model/model_json.h"
 #include "server/storage/rfc3339.h"
+#include "server/survey/adaptive_survey.h"
 #include "server/web/web_routes.h"
 
 namespace smiled::server {
@@ -82,7 +83,10 @@ json FaceJson(const storage::FaceWithAggregate& f, const FaceState& state) {
 
 class IngestRoutes {
  public:
-  explicit IngestRoutes(const ApiContext& c) : c_(c) {}
+  explicit IngestRoutes(const ApiContext& c) : c_(c) {
+    // The config was validated at start-up (--adaptive-rule among it).
+    if (auto o = AdaptiveSurveyOptions::FromConfig(*c_.config)) adaptive_ = *o;
+  }
 
   HttpResponse PutFace(const HttpRequest& req) const {
     const std::string& id = req.path_params.at(0);
@@ -188,6 +192,12 @@ class IngestRoutes {
             {{"query.count", fmt::format("must be an integer in [1, {}]", kMaxSurveyCount)}});
       }
     }
+    if (c_.config->survey_policy == "adaptive") {
+      auto model = c_.models != nullptr ? c_.models->Current() : nullptr;
+      if (model && model->perception() != nullptr) {
+        return AdaptiveNext(*participant, count, *model);
+      }
+    }
     auto next = c_.store->SurveyNextFaces(*participant, count);
     if (!next) return ProblemFromStatus(next.error());
     if (next->empty()) return SurveyComplete(*participant);
@@ -202,6 +212,31 @@ class IngestRoutes {
     return JsonReply(
         200,
         {{"face", std::move(face)}, {"faces", std::move(faces)}, {"participant_id", *participant}});
+  }
+
+  // survey/next of the adaptive policy (DESIGN §12, server/survey/adaptive_survey.h): the
+  // same shape, each face with "label" and "pick" (sweep: the kept share; acquisition: chosen
+  // by the perception model, an existing face or one created for it, so that a replayed
+  // request answers byte for byte the same), and the model version that chose them.
+  HttpResponse AdaptiveNext(const std::string& participant, int count, const Model& model) const {
+    auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, participant, count);
+    if (!next) return ProblemFromStatus(next.error());
+    if (next->empty()) return SurveyComplete(participant);
+    json faces = json::array();
+    for (const auto& n : *next) {
+      const auto& f = n.face.face;
+      faces.push_back({{"id", f.id},
+                       {"features", FeaturesToJson(f.features.data())},
+                       {"svg", "/v1/faces/" + f.id + ".svg"},
+                       {"label", f.label},
+                       {"pick", n.kind == SurveyPickKind::kSweep ? "sweep" : "acquisition"}});
+    }
+    json face = faces.front();
+    return JsonReply(200, {{"face", std::move(face)},
+                           {"faces", std::move(faces)},
+                           {"participant_id", participant},
+                           {"policy", "adaptive"},
+                           {"model_version", model.version()}});
   }
 
   // The 404 of a participant with nothing left to rate; "faces": 0 on an empty server.
@@ -455,6 +490,7 @@ class IngestRoutes {
   }
 
   ApiContext c_;
+  AdaptiveSurveyOptions adaptive_;
   Counter* accepted_ = nullptr;
   Counter* duplicates_ = nullptr;
   Counter* batches_ = nullptr;

@@ -1,6 +1,8 @@
 // Faces and their aggregates: reads, upserts and the training fingerprint (store_jobs.h).
+#include <algorithm>
 #include <bit>
 #include <cmath>
+#include <limits>
 #include <set>
 
 #include <fmt/format.h>
@@ -176,32 +178,93 @@ Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::stri
   return face;
 }
 
+namespace {
+
+// The ids of LoadSurveyNext's order; limit < 0: all of them.
+Result<std::vector<std::string>> LoadSurveyNextIds(Connection& c, const std::string& participant_id,
+                                                   std::int64_t limit) {
+  std::vector<std::string> ids;
+  auto s = c.Prepare(
+      "SELECT f.id FROM faces f LEFT JOIN face_aggregates a ON a.face_id = f.id "
+      "WHERE NOT EXISTS (SELECT 1 FROM responses r WHERE r.participant_id = ?1 "
+      "AND r.face_id = f.id) ORDER BY COALESCE(a.n, 0), f.id LIMIT ?2");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, participant_id);
+  (*s)->Bind(2, limit);
+  for (;;) {
+    auto row = (*s)->Step();
+    if (!row) return Unexpected(row.error());
+    if (!*row) break;
+    ids.push_back((*s)->ColumnText(0));
+  }
+  return ids;
+}
+
+}  // namespace
+
 Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
                                                       const std::string& participant_id,
                                                       int limit) {
-  std::vector<std::string> ids;
-  {
-    auto s = c.Prepare(
-        "SELECT f.id FROM faces f LEFT JOIN face_aggregates a ON a.face_id = f.id "
-        "WHERE NOT EXISTS (SELECT 1 FROM responses r WHERE r.participant_id = ?1 "
-        "AND r.face_id = f.id) ORDER BY COALESCE(a.n, 0), f.id LIMIT ?2");
-    if (!s) return Unexpected(s.error());
-    (*s)->Bind(1, participant_id);
-    (*s)->Bind(2, static_cast<std::int64_t>(limit));
-    for (;;) {
-      auto row = (*s)->Step();
-      if (!row) return Unexpected(row.error());
-      if (!*row) break;
-      ids.push_back((*s)->ColumnText(0));
-    }
-  }
+  auto ids = LoadSurveyNextIds(c, participant_id, limit);
+  if (!ids) return Unexpected(ids.error());
   std::vector<FaceWithAggregate> faces;
-  for (const std::string& id : ids) {
+  for (const std::string& id : *ids) {
     auto face = LoadFace(c, id);
     if (!face) return Unexpected(face.error());
     if (*face) faces.push_back(std::move(**face));
   }
   return faces;
+}
+
+Result<SurveyCandidates> LoadSurveyCandidates(Connection& c, const std::string& participant_id) {
+  SurveyCandidates out;
+  auto faces = LoadFaces(c);
+  if (!faces) return Unexpected(faces.error());
+  out.faces = std::move(*faces);
+  auto ids = LoadSurveyNextIds(c, participant_id, -1);
+  if (!ids) return Unexpected(ids.error());
+  for (const std::string& id : *ids) {
+    auto it = std::lower_bound(
+        out.faces.begin(), out.faces.end(), id,
+        [](const FaceWithAggregate& f, const std::string& key) { return f.face.id < key; });
+    if (it != out.faces.end() && it->face.id == id) {
+      out.unrated.push_back(static_cast<std::size_t>(it - out.faces.begin()));
+    }
+  }
+  auto s = c.Prepare("SELECT count(*) FROM responses WHERE participant_id = ?1");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, participant_id);
+  auto row = (*s)->Step();
+  if (!row) return Unexpected(row.error());
+  if (*row) out.rated = (*s)->ColumnInt(0);
+  return out;
+}
+
+Result<AdaptiveFaceResult> CreateAdaptiveFace(Connection& c, const AdaptiveFaceRequest& request,
+                                              const std::string& now) {
+  auto faces = LoadFaces(c);
+  if (!faces) return Unexpected(faces.error());
+  AdaptiveFaceResult result;
+  double nearest = std::numeric_limits<double>::infinity();
+  for (const auto& f : *faces) {
+    if (IsAdaptiveLabel(f.face.label)) ++result.adaptive_faces;
+    const double d = f.face.id == request.face.id
+                         ? 0.0
+                         : request.distance(f.face.features, request.face.features);
+    if (d < nearest) {
+      nearest = d;
+      result.id = f.face.id;
+    }
+  }
+  if (nearest < request.min_distance || nearest == 0.0) return result;
+  result.id.clear();
+  if (result.adaptive_faces >= request.max_faces) return result;
+  auto created = UpsertFaces(c, {request.face}, now);
+  if (!created) return Unexpected(created.error());
+  result.created = true;
+  result.id = request.face.id;
+  ++result.adaptive_faces;
+  return result;
 }
 
 Result<std::vector<std::string>> LoadMissingFaces(Connection& c,

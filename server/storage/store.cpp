@@ -383,6 +383,20 @@ Result<std::vector<FaceWithAggregate>> Store::SurveyNextFaces(const std::string&
       [&](Connection& c) { return jobs::LoadSurveyNext(c, participant_id, limit); });
 }
 
+Result<SurveyCandidates> Store::ReadSurveyCandidates(const std::string& participant_id) {
+  return Read<SurveyCandidates>(
+      [&](Connection& c) { return jobs::LoadSurveyCandidates(c, participant_id); });
+}
+
+Result<AdaptiveFaceResult> Store::CreateAdaptiveFace(AdaptiveFaceRequest request) {
+  if (!request.distance) {
+    return Unexpected(Status::InvalidArgument("no distance function", "distance"));
+  }
+  auto r = std::make_shared<const AdaptiveFaceRequest>(std::move(request));
+  return writer_->Run<AdaptiveFaceResult>(
+      [r, now = Now()](Connection& c) { return jobs::CreateAdaptiveFace(c, *r, now); });
+}
+
 Result<Counts> Store::GetCounts() {
   return Read<Counts>([](Connection& c) { return jobs::LoadCounts(c); });
 }

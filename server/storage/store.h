@@ -163,6 +163,17 @@ class Store {
   Result<std::vector<FaceWithAggregate>> SurveyNextFaces(const std::string& participant_id,
                                                          int limit);
 
+  // Every face, which of them `participant_id` has not rated (in SurveyNextFaces' order)
+  // and how many responses the participant has, read in one transaction (the adaptive
+  // survey, DESIGN §12).
+  Result<SurveyCandidates> ReadSurveyCandidates(const std::string& participant_id);
+  // Creates the adaptive stimulus of `request` in one write transaction, after checking
+  // there the distance to every stored face and the bound of adaptive faces; so two
+  // concurrent calls never create two faces closer than min_distance, nor more than
+  // max_faces adaptive ones. Errors: as UpsertFaces; kInvalidArgument ("distance") when
+  // the request has no distance function.
+  Result<AdaptiveFaceResult> CreateAdaptiveFace(AdaptiveFaceRequest request);
+
   Result<Counts> GetCounts();
 
   // ---- trainer ----------------------------------------------------------------------

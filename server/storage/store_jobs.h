@@ -36,6 +36,11 @@ Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::stri
 // that order; empty if none.
 Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
                                                       const std::string& participant_id, int limit);
+// Every face, the participant's unrated ones in LoadSurveyNext's order, and its count.
+Result<SurveyCandidates> LoadSurveyCandidates(Connection& c, const std::string& participant_id);
+// See Store::CreateAdaptiveFace (inside the writer's transaction).
+Result<AdaptiveFaceResult> CreateAdaptiveFace(Connection& c, const AdaptiveFaceRequest& request,
+                                              const std::string& now);
 // The ids of `ids` that are not faces, in order, each once.
 Result<std::vector<std::string>> LoadMissingFaces(Connection& c,
                                                   const std::vector<std::string>& ids);

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <optional>
 #include <string>
@@ -92,6 +93,37 @@ struct ResponseConflict {
 struct UpsertFacesResult {
   std::int64_t created = 0;
   std::int64_t updated = 0;  // existed; label/features replaced (possibly unchanged)
+};
+
+// The stimuli the adaptive survey creates (DESIGN §12) are ordinary faces whose label is
+// "adaptive" or starts with "adaptive " (e.g. "adaptive (model v7)").
+inline bool IsAdaptiveLabel(const std::string& label) {
+  return label == "adaptive" || label.rfind("adaptive ", 0) == 0;
+}
+
+// What the adaptive survey reads for one participant, in one snapshot.
+struct SurveyCandidates {
+  std::vector<FaceWithAggregate> faces;  // every face, ordered by id
+  // Indices into `faces` of those the participant has not rated, least-rated first (ties:
+  // smallest id): the order of Store::SurveyNextFaces.
+  std::vector<std::size_t> unrated;
+  std::int64_t rated = 0;  // responses stored for the participant
+};
+
+// Store::CreateAdaptiveFace: `face` is created unless a stored face lies closer than
+// `min_distance` (by `distance`) or `max_faces` adaptive faces exist already.
+struct AdaptiveFaceRequest {
+  Face face;
+  double min_distance = 0.0;
+  std::int64_t max_faces = 0;
+  std::function<double(const FeatureVector&, const FeatureVector&)> distance;
+};
+struct AdaptiveFaceResult {
+  bool created = false;
+  // The face created, or else the nearest stored face when it is within min_distance;
+  // empty when the bound of adaptive faces was reached.
+  std::string id;
+  std::int64_t adaptive_faces = 0;  // adaptive faces stored after the call
 };
 
 struct Counts {

@@ -45,6 +45,8 @@ struct RouteTestServiceOptions {
   std::string dir_template = "smiled-routes-XXXXXX";
   // Read timeout of the clients Client() returns, in seconds.
   std::time_t read_timeout_s = 60;
+  // Also register the ingest routes (faces, survey, responses).
+  bool ingest_routes = false;
 };
 
 class RouteTestService {
@@ -83,6 +85,7 @@ class RouteTestService {
     server_ = std::make_unique<server::HttpServer>(h, metrics_);
     server::RegisterModelRoutes(*server_, context_);
     server::RegisterRigRoutes(*server_, context_);
+    if (options.ingest_routes) server::RegisterIngestRoutes(*server_, context_);
     REQUIRE(server_->Bind("127.0.0.1", 0).ok());
     thread_ = std::thread([this] { (void)server_->Listen(); });
   }
@@ -111,6 +114,8 @@ class RouteTestService {
   server::ModelRegistry& models() { return *models_; }
   server::RigCache& rigs() { return *rigs_; }
   server::Metrics& metrics() { return *metrics_; }
+  // The routes read it per request: change it only while no request is in flight.
+  server::ServeConfig& config() { return config_; }
 
  private:
   std::time_t read_timeout_s_;

@@ -1,0 +1,79 @@
+// server/survey/adaptive_survey.h — GET /v1/survey/next under --survey-policy adaptive
+// (DESIGN §12): for one participant, the faces where one more rating teaches the
+// perception model most, existing ones or new stimuli the service creates.
+//
+// The rule (smiled/acquisition.h): a(x) at every face the participant has not rated, as
+// a(x)/(n + 1), and at `candidates` points uniform in the stimulus box (the served model's
+// scaling box, so new stimuli are always inside it), as a(x). The best is handed out; a
+// winning new point is created as a face "adaptive-<hex>" labelled "adaptive (model vN)",
+// pending until rated --min-responses times like any face, through
+// Store::CreateAdaptiveFace, which checks the minimum distance to every stored face and the
+// bound on adaptive faces inside its write transaction (two tablets never create two faces
+// at one spot; the loser is handed the winner's face when it has not rated it).
+//
+// Safeguards:
+//   - pick number j of a participant (j = its stored responses + the position in this
+//     request's list) stays on the sweep when IsSweepPick(j, sweep_share, o(participant)):
+//     the least-rated non-adaptive face it has not rated. Exactly that share of every
+//     participant's picks, spread evenly;
+//   - at most `max_faces` adaptive faces, each at least `min_distance` (box units: the
+//     stimulus box mapped to the unit cube) from every other face;
+//   - deterministic per (model version, participant, responses stored): the candidate points
+//     are drawn from a seed of those three, so a replayed request gives the same faces (a
+//     face it created the first time is then found at its spot and handed out again);
+//   - without a served model with a perception model, the sweep's order (the same faces as
+//     --survey-policy sweep).
+//
+// Thread-safety: a pure function of its arguments, using the Store's own thread-safety.
+#ifndef SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
+#define SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "server/config.h"
+#include "server/model/model.h"
+#include "server/storage/store.h"
+#include "smiled/acquisition.h"
+#include "smiled/status.h"
+
+namespace smiled::server {
+
+struct AdaptiveSurveyOptions {
+  double sweep_share = 0.2;
+  std::int64_t max_faces = 64;
+  double min_distance = 0.08;
+  AcquisitionRule rule = AcquisitionRule::kMisclassification;
+  int candidates = 512;
+
+  // From --survey-sweep-share, --adaptive-*; errors name the flag.
+  static Result<AdaptiveSurveyOptions> FromConfig(const ServeConfig& config);
+};
+
+enum class SurveyPickKind {
+  kSweep,     // the sweep's least-rated face (the kept share, or no model yet)
+  kExisting,  // an existing face chosen by the acquisition
+  kCreated,   // a new stimulus created for this pick
+};
+std::string_view SurveyPickKindName(SurveyPickKind kind);  // "sweep", "existing", "created"
+
+struct SurveyPick {
+  storage::FaceWithAggregate face;
+  SurveyPickKind kind = SurveyPickKind::kSweep;
+  double value = 0.0;  // the rating value the pick had (0 for sweep picks)
+};
+
+// The distance of two raw points in box units of `scaling`'s box (a feature whose box is
+// flat counts 0).
+double BoxDistance(const Scaling& scaling, const FeatureVector& a, const FeatureVector& b);
+
+// Up to `count` distinct faces `participant_id` has not rated (fewer when fewer are left and
+// no more may be created). `model` may be null. Errors: the store's.
+Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
+                                                   const AdaptiveSurveyOptions& options,
+                                                   const std::string& participant_id, int count);
+
+}  // namespace smiled::server
+
+#endif  // SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
