@@ -2,11 +2,15 @@
 // is built here and handed to the ones that need it (no globals, STYLE.md).
 #include "server/app.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include <fmt/format.h>
@@ -25,6 +29,7 @@
 #include "server/rigs/rig_cache.h"
 #include "server/simulate/fidelity.h"
 #include "server/simulate/simulate.h"
+#include "server/simulate/survey_loop.h"
 #include "server/storage/store.h"
 #include "server/trainer/trainer.h"
 #include "server/web/web_routes.h"
@@ -289,9 +294,51 @@ int PrintFidelity(const simulate::SimulatedSurvey& survey, const SimulateConfig&
   std::fwrite(text.data(), 1, text.size(), stdout);
   return 0;
 }
+// `smiled simulate --policy`: the survey loop on a scratch database, checkpoints to stdout.
+int PrintSurveyLoop(const SimulateConfig& config) {
+  namespace fs = std::filesystem;
+  std::string dir = (fs::temp_directory_path() / "smiled-simulate-XXXXXX").string();
+  if (mkdtemp(dir.data()) == nullptr) {
+    std::fprintf(stderr, "smiled simulate: cannot create a scratch directory\n");
+    return 1;
+  }
+  simulate::SurveyLoopOptions o;
+  o.policy = config.policy;
+  o.responses = config.responses;
+  o.retrain_every = config.retrain_every;
+  o.checkpoints = config.checkpoints;
+  o.seed = config.seed;
+  o.adaptive.sweep_share = config.sweep_share;
+  o.adaptive.max_faces = config.adaptive_max_faces;
+  o.adaptive.min_distance = config.adaptive_min_distance;
+  o.fidelity.min_confidence = config.min_confidence;
+  o.fidelity.samples = config.samples;
+  o.training.min_confidence = config.min_confidence;
+  o.db_path = dir + "/loop.db";
+  int rc = 0;
+  if (auto rule = ParseAcquisitionRule(config.adaptive_rule)) {
+    o.adaptive.rule = *rule;
+    auto result = simulate::RunSurveyLoop(o, [&](const simulate::SurveyLoopCheckpoint& c) {
+      const std::string text = simulate::RenderCheckpoint(config.policy, c);
+      std::fwrite(text.data(), 1, text.size(), stdout);
+      std::fflush(stdout);
+    });
+    if (!result) {
+      std::fprintf(stderr, "smiled simulate: %s\n", result.error().ToString().c_str());
+      rc = result.error().code() == StatusCode::kInvalidArgument ? 2 : 1;
+    }
+  } else {
+    std::fprintf(stderr, "smiled simulate: --adaptive-rule: %s\n", rule.error().ToString().c_str());
+    rc = 2;
+  }
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  return rc;
+}
 }  // namespace
 
 int RunSimulate(const SimulateConfig& config) {
+  if (!config.policy.empty()) return PrintSurveyLoop(config);
   simulate::SimulationOptions options;
   options.seed = config.seed;
   options.participants = config.participants;

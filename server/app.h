@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "server/config.h"
 
@@ -28,6 +29,15 @@ struct SimulateConfig {
   bool fidelity = false;
   double min_confidence = 0.9;
   std::size_t samples = 2000;
+  // --policy sweep|adaptive: instead of the survey, run the whole survey loop in-process
+  // (server/simulate/survey_loop.h) for `responses` and print the fidelity at checkpoints.
+  std::string policy;
+  std::int64_t retrain_every = 500;
+  std::vector<std::int64_t> checkpoints;  // empty: every 1000 and the end
+  double sweep_share = 0.2;
+  int adaptive_max_faces = 64;
+  double adaptive_min_distance = 0.08;
+  std::string adaptive_rule = "misclassification";
 };
 // `smiled simulate`: prints the simulated demo survey as JSON to stdout (or, with
 // --fidelity, the fidelity table of a model trained on it).

@@ -166,6 +166,42 @@ int main(int argc, char** argv) {
                    "--fidelity: points drawn per level and setting")
       ->capture_default_str();
 
+  simulate
+      ->add_option("--policy", sim_config.policy,
+                   "Run the survey loop in-process under this survey policy (sweep or adaptive): "
+                   "simulated raters answer what survey/next hands out, --responses in all, and "
+                   "print the model's fidelity at checkpoints")
+      ->check(CLI::IsMember({"sweep", "adaptive"}));
+  simulate
+      ->add_option("--retrain-every", sim_config.retrain_every,
+                   "--policy: retrain after every this many responses")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  simulate
+      ->add_option("--checkpoints", sim_config.checkpoints,
+                   "--policy: response counts to measure at (default every 1000 and the end)")
+      ->delimiter(',');
+  simulate
+      ->add_option("--survey-sweep-share", sim_config.sweep_share,
+                   "--policy adaptive: share of picks kept on the sweep")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-max-faces", sim_config.adaptive_max_faces,
+                   "--policy adaptive: most new stimuli")
+      ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-min-distance", sim_config.adaptive_min_distance,
+                   "--policy adaptive: least distance of a new stimulus to any face (box units)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-rule", sim_config.adaptive_rule,
+                   "--policy adaptive: misclassification or straddle")
+      ->check(CLI::IsMember({"misclassification", "straddle"}))
+      ->capture_default_str();
+
   auto* routes = app.add_subcommand("routes", "Print the routes the server registers");
   auto* version = app.add_subcommand("version", "Print the version");
 

@@ -34,13 +34,6 @@ enum Stream : std::uint64_t {
 constexpr std::array<const char*, 8> kIntents = {"happy",     "sad",       "angry",   "fearful",
                                                  "disgusted", "surprised", "neutral", "other"};
 
-// Standard normal by Box–Muller from two Uniform01 draws (no std:: distributions).
-double StandardNormal(Rng& rng) {
-  const double u1 = 1.0 - Uniform01(rng);  // (0, 1]
-  const double u2 = Uniform01(rng);
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
-}
-
 double Logistic(double x) { return 1.0 / (1.0 + std::exp(-x)); }
 
 // Unnormalised intent weights, in kIntents order, for perceived happiness p.
@@ -101,6 +94,18 @@ nlohmann::ordered_json ResponseJson(const storage::Response& r) {
 }
 
 }  // namespace
+
+// Standard normal by Box–Muller from two Uniform01 draws (no std:: distributions).
+double StandardNormal(Rng& rng) {
+  const double u1 = 1.0 - Uniform01(rng);  // (0, 1]
+  const double u2 = Uniform01(rng);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+std::int64_t SimulatedQuality(double h, double bias, double scale, double noise_sd, Rng& rng) {
+  const double perceived = h + bias + scale * noise_sd * StandardNormal(rng);
+  return std::clamp<std::int64_t>(std::lround(perceived), 1, 7);
+}
 
 Status SimulationOptions::Validate() const {
   if (participants < 1) {

@@ -41,6 +41,7 @@
 
 #include "server/storage/store.h"
 #include "server/storage/types.h"
+#include "smiled/random.h"
 #include "smiled/status.h"
 
 namespace smiled::server::simulate {
@@ -81,6 +82,12 @@ double PerceivedHappiness(const FeatureVector& features);
 // 1 and 7 move it away from h near the ends). Computed in closed form for each s (normal
 // cdfs at the rounding points) and by 64-point midpoint quadrature over s.
 double ExpectedRating(const FeatureVector& features, const SimulationOptions& options = {});
+
+// One simulated answer (a non-polarizing face): round(h + bias + scale·noise_sd·ε) clamped
+// to 1..7, ε ~ N(0, 1) drawn from `rng` (the survey loop's raters, survey_loop.h).
+std::int64_t SimulatedQuality(double h, double bias, double scale, double noise_sd, Rng& rng);
+// A standard normal draw by Box–Muller (no std:: distributions: the same on every platform).
+double StandardNormal(Rng& rng);
 
 // Runs the simulated survey. Errors: options.Validate().
 Result<SimulatedSurvey> Simulate(const SimulationOptions& options = {});
