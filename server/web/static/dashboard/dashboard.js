@@ -82,6 +82,14 @@
     cards.push(card('faces', d.faces !== undefined ? d.faces : faces.length));
     cards.push(card('faces used', d.used !== undefined ? d.used : faces.filter((f) => f.status === 'used').length));
     cards.push(card('responses', d.responses !== undefined ? d.responses : faces.reduce((a, f) => a + (f.n || 0), 0)));
+    // DESIGN §12: the stimuli the adaptive survey created, and the ratings each kind got.
+    const adaptive = faces.filter(isAdaptive);
+    if (adaptive.length > 0) {
+      const sum = (list) => list.reduce((a, f) => a + (f.n || 0), 0);
+      cards.push(card('adaptive faces', adaptive.length));
+      cards.push(card('ratings: sweep faces', sum(faces.filter((f) => !isAdaptive(f)))));
+      cards.push(card('ratings: adaptive faces', sum(adaptive)));
+    }
     cards.push(card('bins (k)', model ? levelsOf(model).length : '–'));
     cards.push(card('model version', model ? model.version : '–'));
     const r = model && model.pvl && model.pvl.defaults ? model.pvl.defaults.r : null;
@@ -306,6 +314,11 @@
         { label: 'variety', num: true }, { label: 'served' }], rows, { class: 'compact precision' })]));
   }
 
+  // A stimulus the adaptive survey created (label "adaptive" or "adaptive ...", DESIGN §12).
+  function isAdaptive(f) {
+    return typeof f.label === 'string' && (f.label === 'adaptive' || f.label.startsWith('adaptive '));
+  }
+
   // ---- samples: scatter in facial space and the gallery ---------------------------------
   function scatterCharts(root, samples, faces) {
     const figs = [0, 1, 2].map(() => S.el('figure', { class: 'scatter' }));
@@ -331,6 +344,13 @@
         if (!f.features) continue;
         const x = fr.x(f.features[fa.key]);
         const y = fr.y(f.features[fb.key]);
+        if (isAdaptive(f)) {  // a diamond: a stimulus the adaptive survey placed
+          fr.plot.appendChild(S.svg('path', {
+            class: 'adaptive-face', 'data-face': f.id, fill: 'none', stroke: '#5a4fcf', 'stroke-width': 1.4,
+            d: 'M' + x + ' ' + (y - 4) + 'l4 4l-4 4l-4 -4z',
+          }));
+          continue;
+        }
         fr.plot.appendChild(S.svg('path', { d: 'M' + (x - 3) + ' ' + y + 'h6M' + x + ' ' + (y - 3) + 'v6', stroke: '#b5aea4', 'stroke-width': 1.2 }));
       }
       samples.forEach((s) => {
@@ -396,7 +416,7 @@
     drawLevelCharts(data, faces);
     renderPrecisionTable(state.model, data);
     $('samples-legend').replaceChildren(...levels.map((l, i) => S.el('span', {}, [S.el('span', { class: 'sw sw-' + (l.index % 8) }), l.label + ' (' + smiles[i].points.length + ')'])),
-      S.el('span', { class: 'muted' }, ['+ stimulus faces']));
+      S.el('span', { class: 'muted' }, ['+ stimulus faces, \u25c7 adaptive stimuli']));
     $('gallery').replaceChildren(...levels.map((l, i) => galleryRow(l.label, l.index, smiles[i])));
   }
 
