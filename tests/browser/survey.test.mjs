@@ -343,3 +343,40 @@ test('survey: taps while offline between faces do not carry over to the next fac
   assert.deepEqual(problems.pageErrors, []);
   await page.close();
 });
+
+// DESIGN §12: with the demo model served, survey/next (adaptive, the default policy) hands out
+// new stimuli the service created; the page shows one like any face and its rating is stored.
+test('survey: an adaptive stimulus is shown and rated end to end', { timeout: 120000 }, async () => {
+  await server.ready();
+  const page = await browser.context.newPage();
+  const problems = watchPage(page);
+  await page.goto(server.base + '/survey/');
+  // A fresh tablet: earlier tests left their participant in this context's storage.
+  await page.evaluate(() => localStorage.clear());
+  await page.reload();
+  await page.fill('#participant-input', 'browser-adaptive');
+  await page.click('#participant-start');
+  let adaptive = null;
+  for (let i = 0; i < 6 && !adaptive; i++) {
+    const id = await shownFace(page);
+    const face = await getJson(server.base + '/v1/faces/' + encodeURIComponent(id));
+    assert.equal(face.status, 200);
+    if (face.body.label.startsWith('adaptive')) {
+      adaptive = face.body;
+      assert.match(id, /^adaptive-[0-9a-f]{16}$/);
+      assert.equal(face.body.status, 'pending');
+      await screenshot(page, 'survey-adaptive-face');
+    }
+    const n0 = face.body.n;
+    await rate(page, 4, 'neutral');
+    await page.waitForSelector('#queue-text[data-queued="0"]');
+    await until('face ' + id + ' n to grow', async () => (await faceN(id)) === n0 + 1, 10000);
+  }
+  assert.ok(adaptive, 'an adaptive stimulus among the first 6 faces (80 % of picks are adaptive)');
+  const listed = await getJson(server.base + '/v1/faces');
+  const row = listed.body.faces.find((f) => f.id === adaptive.id);
+  assert.ok(row && row.n === adaptive.n + 1, 'the adaptive face is listed with its rating');
+  assert.deepEqual(problems.pageErrors, []);
+  assert.deepEqual(unexpectedConsole(problems), []);
+  await page.close();
+});
