@@ -29,9 +29,10 @@
 // first ~1,000 responses after the first model, at the level boundaries; those faces then
 // enter the bins and PVL's positives, and at 4,000 responses the default call's variety is
 // about half the sweep's, None's true precision fell to 0.86–0.97 on two of three seeds and
-// High's region was empty on one (two with the straddle rule), where the sweep at 10,000 is
-// ≥ 0.99 at every level. Open: pace creation with the model's retrains, and keep boundary
-// stimuli out of the binning (they are evidence for the perception model, not bin members).
+// High's region was empty on one (and under the straddle rule, run on seed 1 only), where
+// the sweep at 10,000 is ≥ 0.99 at every level. Open: pace creation with the model's retrains, and
+// keep boundary stimuli out of the binning (they are evidence for the perception model, not bin
+// members).
 //
 // Thread-safety: a pure function of its arguments, using the Store's own thread-safety.
 #ifndef SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
