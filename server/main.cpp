@@ -75,6 +75,22 @@ void AddSurveyFlags(CLI::App& cmd, ServeConfig& c) {
   Opt(cmd, "--intents", c.intents, "Emotional intents a response may name", "SMILED_INTENTS")
       ->delimiter(',');
   Opt(cmd, "--max-batch", c.max_batch, "Responses per POST /v1/responses", "SMILED_MAX_BATCH");
+  Opt(cmd, "--survey-policy", c.survey_policy,
+      "survey/next: sweep (least-rated face) or adaptive (where a rating teaches the model "
+      "most, once a model with a perception model is served)",
+      "SMILED_SURVEY_POLICY");
+  Opt(cmd, "--survey-sweep-share", c.survey_sweep_share,
+      "Adaptive survey: share of picks kept on the sweep's least-rated faces, in [0,1]",
+      "SMILED_SURVEY_SWEEP_SHARE");
+  Opt(cmd, "--adaptive-max-faces", c.adaptive_max_faces,
+      "Adaptive survey: most new stimuli the service creates", "SMILED_ADAPTIVE_MAX_FACES");
+  Opt(cmd, "--adaptive-min-distance", c.adaptive_min_distance,
+      "Adaptive survey: least distance of a new stimulus to any face (stimulus box = unit cube)",
+      "SMILED_ADAPTIVE_MIN_DISTANCE");
+  Opt(cmd, "--adaptive-rule", c.adaptive_rule,
+      "Adaptive survey: acquisition rule, misclassification or straddle", "SMILED_ADAPTIVE_RULE");
+  Opt(cmd, "--adaptive-candidates", c.adaptive_candidates,
+      "Adaptive survey: candidate points scored per request", "SMILED_ADAPTIVE_CANDIDATES");
 }
 
 void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
@@ -152,6 +168,42 @@ int main(int argc, char** argv) {
   simulate
       ->add_option("--samples", sim_config.samples,
                    "--fidelity: points drawn per level and setting")
+      ->capture_default_str();
+
+  simulate
+      ->add_option("--policy", sim_config.policy,
+                   "Run the survey loop in-process under this survey policy (sweep or adaptive): "
+                   "simulated raters answer what survey/next hands out, --responses in all, and "
+                   "print the model's fidelity at checkpoints")
+      ->check(CLI::IsMember({"sweep", "adaptive"}));
+  simulate
+      ->add_option("--retrain-every", sim_config.retrain_every,
+                   "--policy: retrain after every this many responses")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  simulate
+      ->add_option("--checkpoints", sim_config.checkpoints,
+                   "--policy: response counts to measure at (default every 1000 and the end)")
+      ->delimiter(',');
+  simulate
+      ->add_option("--survey-sweep-share", sim_config.sweep_share,
+                   "--policy adaptive: share of picks kept on the sweep")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-max-faces", sim_config.adaptive_max_faces,
+                   "--policy adaptive: most new stimuli")
+      ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-min-distance", sim_config.adaptive_min_distance,
+                   "--policy adaptive: least distance of a new stimulus to any face (box units)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-rule", sim_config.adaptive_rule,
+                   "--policy adaptive: misclassification or straddle")
+      ->check(CLI::IsMember({"misclassification", "straddle"}))
       ->capture_default_str();
 
   auto* routes = app.add_subcommand("routes", "Print the routes the server registers");
