@@ -58,7 +58,11 @@ struct ServeConfig {
   // (DESIGN §6). adaptive: the same until a model with a perception model is served; then
   // the face (existing, or a new stimulus it creates) where a rating teaches the model most
   // (smiled/acquisition.h), with `survey_sweep_share` of picks kept on the sweep.
-  std::string survey_policy = "adaptive";
+  // The default is sweep: on the simulator (tests/bench/adaptive_bench.sh) the adaptive
+  // policy as built serves less precise and less varied smiles at 4,000 responses than the
+  // sweep at 10,000 (its 64 boundary stimuli enter the bins and the PVL training set), so it
+  // is opt-in until it measures better.
+  std::string survey_policy = "sweep";
   double survey_sweep_share = 0.2;                  // in [0, 1]
   int adaptive_max_faces = 64;                      // adaptive stimuli at most, in [0, 10000]
   double adaptive_min_distance = 0.08;              // between any two stimuli, box units, in [0, 1]

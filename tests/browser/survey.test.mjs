@@ -17,7 +17,10 @@ let browser;
 
 before(async () => {
   const dir = tempDir('smiled-browser-survey-');
-  server = new SmiledServer({ name: 'survey', db: path.join(dir, 'smiled.db'), port: await freePort() });
+  // The adaptive policy (not the default, see DESIGN §12 in server/config.h) for the
+  // adaptive stimulus test; the other tests here hold under both policies.
+  server = new SmiledServer({ name: 'survey', db: path.join(dir, 'smiled.db'), port: await freePort(),
+                              args: ['--survey-policy', 'adaptive'] });
   await server.start();
   browser = await launchBrowser('survey');
 });
@@ -344,7 +347,7 @@ test('survey: taps while offline between faces do not carry over to the next fac
   await page.close();
 });
 
-// DESIGN §12: with the demo model served, survey/next (adaptive, the default policy) hands out
+// DESIGN §12: with the demo model served, survey/next (--survey-policy adaptive) hands out
 // new stimuli the service created; the page shows one like any face and its rating is stored.
 test('survey: an adaptive stimulus is shown and rated end to end', { timeout: 120000 }, async () => {
   await server.ready();

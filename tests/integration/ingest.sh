@@ -3,10 +3,9 @@
 # replays and conflicts; every documented error of the ingest routes; a restart keeps the
 # data and serves the same model version with byte-identical smiles.
 source "$(dirname "$0")/lib.sh"
-# This script checks the sweep's order of survey/next and that a retrain of unchanged data
-# changes nothing. The adaptive policy (the default, DESIGN §12) creates stimuli from
+# This script checks the sweep's order of survey/next (the default policy) and that a
+# retrain of unchanged data changes nothing. The adaptive policy creates stimuli from
 # survey/next, which is new data; it has its own tests (tests/server/adaptive_*_test.cpp).
-export SMILED_SURVEY_POLICY=sweep
 
 "$SMILED_BIN" simulate >"$WORK/sim.json"
 check "simulate prints faces" test "$(jq '.faces | length' "$WORK/sim.json")" = 64

@@ -91,11 +91,12 @@ export async function getJson(url, init) {
 // 10 s) and waits for the exit. The same instance can be started again on the same
 // database and port.
 export class SmiledServer {
-  constructor({ name, db, port, demo = true }) {
+  constructor({ name, db, port, demo = true, args = [] }) {
     this.name = name;
     this.db = db;
     this.port = port;
     this.demo = demo;
+    this.args = args;  // extra `smiled serve` arguments of this server
     this.proc = null;
     this.starts = 0;
   }
@@ -105,6 +106,7 @@ export class SmiledServer {
   async start() {
     const args = ['serve', '--bind', '127.0.0.1', '--port', String(this.port), '--db', this.db];
     if (this.demo) args.push('--demo');
+    args.push(...this.args);
     const extra = (process.env.SMILED_BROWSER_SERVE_ARGS || '').split(' ').filter(Boolean);
     args.push(...extra);
     this.starts++;
