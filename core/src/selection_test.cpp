@@ -7,6 +7,7 @@
 #include <limits>
 #include <numeric>
 #include <string>
+#include <thread>
 #include <utility>
 
 #include "smiled/binning.h"
@@ -243,6 +244,45 @@ class SampleEvaluator {
   PartitionWorkspace ws_;
 };
 
+// The simulated samples of one test, drawn in order from one stream and evaluated on up to
+// kMaxThreads threads. draw(sample) fills the next sample (sequentially: the numbers never
+// depend on the thread count); evaluate(worker, b, sample) measures sample b on worker
+// `worker` (each worker owns its evaluator, so no state is shared). Samples are drawn in
+// blocks of about kBlockValues values, so memory stays bounded at any n (8 MB).
+//
+// Why threads: a draw costs O(k n log n) and B = 999 draws per test, 4 tests per rebin; the
+// draws are independent, so the cost divides by the cores (issue 19: <= 200 ms at 2,000
+// faces). Small problems stay on the calling thread, where a thread costs more than it saves.
+constexpr std::size_t kMaxThreads = 4;
+constexpr std::size_t kBlockValues = std::size_t{1} << 20;
+constexpr std::size_t kThreadMinValues = std::size_t{1} << 17;  // n * draws below: one thread
+
+std::size_t DrawThreads(std::size_t n, std::size_t draws) {
+  if (n * draws < kThreadMinValues) return 1;
+  const std::size_t hw = std::max(1u, std::thread::hardware_concurrency());
+  return std::min({hw, kMaxThreads, draws});
+}
+
+template <class Draw, class Evaluate>
+void ForEachDraw(std::size_t draws, std::size_t n, std::size_t threads, Draw&& draw,
+                 Evaluate&& evaluate) {
+  const std::size_t block = std::clamp<std::size_t>(kBlockValues / std::max<std::size_t>(n, 1), 1,
+                                                    std::max<std::size_t>(draws, 1));
+  std::vector<double> buffer(block * n);
+  for (std::size_t first = 0; first < draws; first += block) {
+    const std::size_t m = std::min(block, draws - first);
+    for (std::size_t j = 0; j < m; ++j) draw(std::span<double>(buffer.data() + j * n, n));
+    const auto work = [&](std::size_t worker) {
+      for (std::size_t j = worker; j < m; j += threads) {
+        evaluate(worker, first + j, std::span<const double>(buffer.data() + j * n, n));
+      }
+    };
+    std::vector<std::jthread> helpers;
+    for (std::size_t w = 1; w < std::min(threads, m); ++w) helpers.emplace_back(work, w);
+    work(0);
+  }  // each block's helpers join before the buffer is refilled
+}
+
 Status CheckSample(std::span<const double> sample, std::size_t n, std::size_t k,
                    std::size_t index) {
   const std::string field = "samples[" + std::to_string(index) + "]";
@@ -315,13 +355,18 @@ std::vector<std::vector<double>> AnovaNull(std::span<const double> se, std::size
   const auto draws = static_cast<std::size_t>(options.draws);
   std::vector<std::vector<double>> out(k_max - 1, std::vector<double>(draws));
   NormalSource normal(MakeRng(options.seed, kAnovaStream));
-  SampleEvaluator eval(se, k_max);
-  std::vector<double> sample(se.size()), f;
-  for (std::size_t b = 0; b < draws; ++b) {
-    for (std::size_t i = 0; i < se.size(); ++i) sample[i] = se[i] * normal.Next();
-    eval.FAll(sample, f);
-    for (std::size_t q = 0; q + 1 < k_max; ++q) out[q][b] = f[q];
-  }
+  const std::size_t threads = DrawThreads(se.size(), draws);
+  std::vector<SampleEvaluator> eval(threads, SampleEvaluator(se, k_max));
+  std::vector<std::vector<double>> f(threads);
+  ForEachDraw(
+      draws, se.size(), threads,
+      [&](std::span<double> sample) {
+        for (std::size_t i = 0; i < se.size(); ++i) sample[i] = se[i] * normal.Next();
+      },
+      [&](std::size_t w, std::size_t b, std::span<const double> sample) {
+        eval[w].FAll(sample, f[w]);
+        for (std::size_t q = 0; q + 1 < k_max; ++q) out[q][b] = f[w][q];
+      });
   return out;
 }
 
@@ -416,14 +461,21 @@ Result<AdjacentSelection> AdjacentSelectionTests(const ObservedBins& observed,
   auto centres = NullCentres(observed.sorted_means, static_cast<std::int64_t>(k - 1));
   if (!centres) return Unexpected(centres.error());
   NormalSource normal(MakeRng(options.seed, kAdjacentStreamBase + k));
-  SampleEvaluator eval(observed.se, k);
-  std::vector<double> sample(n);
+  const auto draws = static_cast<std::size_t>(options.draws);
+  const std::size_t threads = DrawThreads(n, draws);
+  std::vector<SampleEvaluator> eval(threads, SampleEvaluator(observed.se, k));
   AdjacentSelection out;
-  out.null.reserve(static_cast<std::size_t>(options.draws));
-  for (std::int64_t b = 0; b < options.draws; ++b) {
-    for (std::size_t i = 0; i < n; ++i) sample[i] = (*centres)[i] + observed.se[i] * normal.Next();
-    out.null.push_back(eval.Full(sample).min_adjacent);
-  }
+  out.null.resize(draws);
+  ForEachDraw(
+      draws, n, threads,
+      [&](std::span<double> sample) {
+        for (std::size_t i = 0; i < n; ++i) {
+          sample[i] = (*centres)[i] + observed.se[i] * normal.Next();
+        }
+      },
+      [&](std::size_t w, std::size_t b, std::span<const double> sample) {
+        out.null[b] = eval[w].Full(sample).min_adjacent;
+      });
   for (double z2 : ObservedSeparation(observed).adjacent) out.pairs.push_back(Rank(z2, out.null));
   return out;
 }
