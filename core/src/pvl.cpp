@@ -198,6 +198,8 @@ struct PvlClassifier::Impl {
   std::unique_ptr<internal::PointIndex> index;  // over the voters, in voter order
 
   explicit Impl(PvlData d) : data(std::move(d)) {}
+  // Fills voter_face, voter_positive and index: `kept` (in order), then `neg`.
+  void IndexVoters(const std::vector<int>& kept, const std::vector<int>& neg);
 };
 
 Result<PvlClassifier> PvlClassifier::Train(const PvlData& data, int level,
@@ -257,17 +259,39 @@ Result<PvlClassifier> PvlClassifier::Train(const PvlData& data, int level,
     if (j < keep) rep.kept.push_back(data.id(pos[order[j]]));
   }
 
+  std::vector<int> kept_faces(keep);
+  for (std::size_t j = 0; j < keep; ++j) kept_faces[j] = pos[order[j]];
+  impl->IndexVoters(kept_faces, neg);
+  return PvlClassifier(std::move(impl));
+}
+
+void PvlClassifier::Impl::IndexVoters(const std::vector<int>& kept, const std::vector<int>& neg) {
   // Voters: kept positives in margin order, then negatives in data order.
+  const int d = data.dim();
   std::vector<double> voters;
-  voters.reserve((keep + neg.size()) * static_cast<std::size_t>(d));
+  voters.reserve((kept.size() + neg.size()) * static_cast<std::size_t>(d));
   auto add = [&](int face, bool positive) {
-    impl->voter_face.push_back(face);
-    impl->voter_positive.push_back(positive ? 1 : 0);
+    voter_face.push_back(face);
+    voter_positive.push_back(positive ? 1 : 0);
     voters.insert(voters.end(), data.scaled_point(face), data.scaled_point(face) + d);
   };
-  for (std::size_t j = 0; j < keep; ++j) add(pos[order[j]], true);
+  for (int i : kept) add(i, true);
   for (int i : neg) add(i, false);
-  impl->index = std::make_unique<internal::PointIndex>(std::move(voters), d);
+  index = std::make_unique<internal::PointIndex>(std::move(voters), d);
+}
+
+PvlClassifier internal::ClassifierFromVoters(const PvlData& data, int level,
+                                             const PvlParams& params, const std::vector<int>& kept,
+                                             const std::vector<int>& negatives) {
+  auto impl = std::make_shared<PvlClassifier::Impl>(data);
+  impl->level = level;
+  impl->params = params;
+  PvlLevelReport& rep = impl->report;
+  rep.level = level;
+  rep.params = params;
+  rep.negatives = static_cast<int>(negatives.size());
+  for (int i : kept) rep.kept.push_back(data.id(i));
+  impl->IndexVoters(kept, negatives);
   return PvlClassifier(std::move(impl));
 }
 

@@ -3,15 +3,145 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
+#include <limits>
 #include <vector>
 
 #include "smiled/tradeoff.h"
+#include "survey_fixture.h"
 #include "sweep_fixture.h"
 
 using namespace smiled;
 using smiled::test::Sweep;
+
+namespace {
+
+// The trade-off by definition (tradeoff.h), with nothing reused: for every m and fold,
+// Train on data.WithoutFace(f), predict the held-out face, build the fold's cover and
+// sample it. The oracle of the incremental computation.
+std::vector<TradeoffPoint> BruteForceCurve(const PvlData& data, int level, const TradeoffOptions& o,
+                                           double r) {
+  int positives = 0;
+  for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level ? 1 : 0;
+  std::vector<TradeoffPoint> out;
+  for (int m = o.m_min; m <= o.m_max; ++m) {
+    TradeoffPoint pt;
+    pt.m = m;
+    double variety_sum = 0.0;
+    for (int f = 0; f < data.size(); ++f) {
+      PvlOptions po = o.pvl;
+      po.m = m;
+      po.r = r;
+      const PvlClassifier clf = *PvlClassifier::Train(data.WithoutFace(f), level, po);
+      if (clf.Predict(data.scaled_point(f))) {
+        ++pt.predicted_positive;
+        pt.true_positive += data.label(f) == level ? 1 : 0;
+      }
+      const PvlCover cover = *PvlCover::Build(clf, o.cover);
+      if (cover.stats().empty) {
+        ++pt.empty_folds;
+        continue;
+      }
+      SampleOptions so;
+      so.count = static_cast<std::size_t>(o.samples_per_fold);
+      so.seed = o.seed;
+      so.stream = (static_cast<std::uint64_t>(std::max(1, std::min(m, positives))) << 32) |
+                  static_cast<std::uint64_t>(f);
+      const SampleResult s = *SampleExact(cover, so);
+      if (s.scaled.rows() < 2) continue;
+      double mean_var = 0.0;
+      for (int k = 0; k < data.dim(); ++k) {
+        const double mu = s.scaled.col(k).mean();
+        mean_var += (s.scaled.col(k).array() - mu).square().sum() /
+                    static_cast<double>(s.scaled.rows() - 1);
+      }
+      variety_sum += mean_var / data.dim();
+      ++pt.variety_folds;
+    }
+    pt.precision = pt.predicted_positive == 0
+                       ? std::numeric_limits<double>::quiet_NaN()
+                       : static_cast<double>(pt.true_positive) / pt.predicted_positive;
+    pt.variety = pt.variety_folds == 0 ? std::numeric_limits<double>::quiet_NaN()
+                                       : variety_sum / pt.variety_folds;
+    out.push_back(pt);
+  }
+  return out;
+}
+
+bool SameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+void CheckAgainstBruteForce(const PvlData& data, int level, const TradeoffOptions& o) {
+  const TradeoffResult res = *ComputeTradeoff(data, level, o);
+  const std::vector<TradeoffPoint> want = BruteForceCurve(data, level, o, res.params.r);
+  REQUIRE(res.curve.size() == want.size());
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    const TradeoffPoint& a = res.curve[i];
+    const TradeoffPoint& b = want[i];
+    INFO("faces " << data.size() << " level " << level << " m " << b.m);
+    CHECK(a.m == b.m);
+    CHECK(a.predicted_positive == b.predicted_positive);
+    CHECK(a.true_positive == b.true_positive);
+    CHECK(SameBits(a.precision, b.precision));
+    CHECK(a.empty_folds == b.empty_folds);
+    CHECK(a.variety_folds == b.variety_folds);
+    CHECK(SameBits(a.variety, b.variety));
+  }
+}
+
+}  // namespace
+
+TEST_CASE("tradeoff: bit for bit the curve of training every fold from scratch", "[tradeoff]") {
+  const PvlData sweep = *PvlData::Create(Sweep());
+  TradeoffOptions o;
+  o.seed = 3;
+  o.samples_per_fold = 10;
+  for (int level : {0, 3}) {
+    o.m_min = 13;
+    o.m_max = 17;  // past the 16 positives: the saturated folds too
+    CheckAgainstBruteForce(sweep, level, o);
+  }
+  // A random survey: margins of every kind, positives whose nearest negative is held out,
+  // and coincident faces (ties in margins and in the rank order, by id; a duplicate
+  // negative, so the second-nearest distance equals the nearest).
+  PvlDataset ds = test::RandomSurvey(32, 1);
+  ds.features.row(5) = ds.features.row(6);
+  ds.features.row(7) = ds.features.row(6);
+  const PvlData data = *PvlData::Create(ds);
+  for (int level : {0, 2}) {
+    o.m_min = 1;
+    o.m_max = 9;
+    CheckAgainstBruteForce(data, level, o);
+  }
+  // An explicit r and another n and t.
+  o.pvl.r = 0.3;
+  o.pvl.n = 3;
+  o.pvl.t = 0.5;
+  o.m_min = 1;
+  o.m_max = 4;
+  CheckAgainstBruteForce(sweep, 2, o);
+}
+
+TEST_CASE("tradeoff: a set cancel flag stops the computation", "[tradeoff]") {
+  const PvlData data = *PvlData::Create(Sweep());
+  TradeoffOptions o;
+  std::atomic<bool> cancel{true};
+  int asked = 0;
+  o.cancelled = [&] {
+    ++asked;
+    return cancel.load();
+  };
+  const auto res = ComputeTradeoff(data, 3, o);
+  REQUIRE_FALSE(res.has_value());
+  CHECK(res.error().code() == StatusCode::kUnavailable);
+  CHECK(asked == 1);
+  cancel = false;
+  asked = 0;
+  CHECK(ComputeTradeoff(data, 3, o).has_value());
+  CHECK(asked == data.size());  // once per fold
+}
 
 TEST_CASE("tradeoff: hold-one-out precision matches a direct computation", "[tradeoff]") {
   const PvlData data = *PvlData::Create(Sweep());

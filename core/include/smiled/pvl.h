@@ -155,6 +155,19 @@ struct PvlPrediction {
   int votes = 0;      // of which kept positives
 };
 
+class PvlClassifier;
+
+namespace internal {
+// For the trade-off curve (tradeoff.cpp): the classifier whose voters are `kept` (faces of
+// `data`, in this order, as positives) then `negatives` (as negatives), with `params` as
+// given (r resolved). Train(data', level, o) equals ClassifierFromVoters(data, level, p, kept,
+// negatives) point for point and cover for cover when data' is `data` without some faces,
+// and kept / negatives are the faces Train(data', ...) keeps / counts as negatives, in its
+// order. Its report() has only level, params, kept and negatives filled.
+PvlClassifier ClassifierFromVoters(const PvlData& data, int level, const PvlParams& params,
+                                   const std::vector<int>& kept, const std::vector<int>& negatives);
+}  // namespace internal
+
 class PvlClassifier {
  public:
   // Trains Algorithm 1 for `level` on `data` with `options` (r resolved here when auto).
@@ -184,6 +197,9 @@ class PvlClassifier {
   struct Impl;
 
  private:
+  friend PvlClassifier internal::ClassifierFromVoters(const PvlData&, int, const PvlParams&,
+                                                      const std::vector<int>&,
+                                                      const std::vector<int>&);
   explicit PvlClassifier(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
   std::shared_ptr<const Impl> impl_;
 };

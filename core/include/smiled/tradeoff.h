@@ -18,11 +18,20 @@
 // m = auto: the m with the largest variety among those with precision >= precision_floor
 // (default 0.9); ties go to the smaller m. Unset when no m qualifies (see `message`).
 //
+// Cost: hold-one-out predictions for every fold and m come from one radius query per face
+// (no classifier per fold); variety needs a cover per fold and m, reused where the voters
+// are the same (see tradeoff.cpp). The result is that of training and building every fold
+// from scratch, bit for bit.
+//
+// Cancellation: when `cancelled` is set and answers true, the computation stops at the next
+// fold and returns Unavailable ("cancelled").
+//
 // Deterministic for a seed. Thread-safety: a pure function of its inputs.
 #ifndef SMILED_TRADEOFF_H_
 #define SMILED_TRADEOFF_H_
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -49,6 +58,9 @@ struct TradeoffOptions {
   int samples_per_fold = 100;        // variety sample size per fold. Range [2, 100000].
   std::uint64_t seed = 0;            // sampling seed
   CoverOptions cover = FoldCover();  // cover of each fold model (coarse: 100 samples)
+  // Asked between folds (from the computing thread); true = stop with Unavailable.
+  // Empty = never cancelled.
+  std::function<bool()> cancelled;
 
   Status Validate() const;
 };

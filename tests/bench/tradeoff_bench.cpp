@@ -1,0 +1,75 @@
+// Benchmarks of the trade-off curve (issue 19 §3; DESIGN §4 "tradeoff"): one case per
+// timing goal, on the seeded surveys of tests/core/survey_fixture.h (level 3, r = auto,
+// n = 6, t = 0.3, seed 1):
+//   BM_TradeoffCorners      the 32-face corner set, m = 1..8          (goal <= 0.5 s)
+//   BM_TradeoffAutoRange/250 250 faces, m = 1..#positives (= m = auto's range, 1..62)
+//                                                                      (goal <= 1 s)
+//   BM_TradeoffRange/2000   2,000 faces, m = 1..100                    (goal <= 5 s)
+//   BM_TradeoffOneM/5000    5,000 faces, one m (m = 8)                 (goal <= 1 s)
+// Run: tradeoff_bench --benchmark_filter=... (each case is one timed iteration).
+#include <benchmark/benchmark.h>
+
+#include "core/survey_fixture.h"
+#include "smiled/tradeoff.h"
+
+using namespace smiled;
+
+namespace {
+
+const PvlData& Survey(int faces) {
+  static std::vector<std::pair<int, PvlData>> cache;
+  for (auto& [n, d] : cache)
+    if (n == faces) return d;
+  cache.emplace_back(
+      faces, *PvlData::Create(faces == 32 ? test::CornerSurvey() : test::RandomSurvey(faces, 7)));
+  return cache.back().second;
+}
+
+void Run(benchmark::State& state, const PvlData& data, int m_min, int m_max) {
+  TradeoffOptions o;
+  o.m_min = m_min;
+  o.m_max = m_max;
+  o.seed = 1;
+  int predicted = 0;
+  for (auto _ : state) {
+    auto res = ComputeTradeoff(data, 3, o);
+    if (!res) {
+      state.SkipWithError(res.error().message().c_str());
+      return;
+    }
+    predicted = res->curve.back().predicted_positive;
+    benchmark::DoNotOptimize(res->curve.data());
+  }
+  state.counters["faces"] = data.size();
+  state.counters["m_max"] = m_max;
+  state.counters["predicted_positive_at_m_max"] = predicted;
+}
+
+void BM_TradeoffCorners(benchmark::State& state) { Run(state, Survey(32), 1, 8); }
+BENCHMARK(BM_TradeoffCorners)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_TradeoffAutoRange(benchmark::State& state) {
+  const PvlData& data = Survey(static_cast<int>(state.range(0)));
+  int positives = 0;
+  for (int i = 0; i < data.size(); ++i) positives += data.label(i) == 3 ? 1 : 0;
+  Run(state, data, 1, std::min(positives, 100));
+}
+BENCHMARK(BM_TradeoffAutoRange)->Arg(250)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_TradeoffRange(benchmark::State& state) {
+  Run(state, Survey(static_cast<int>(state.range(0))), 1, static_cast<int>(state.range(1)));
+}
+BENCHMARK(BM_TradeoffRange)
+    ->Args({2000, 100})
+    ->Args({2000, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
+
+void BM_TradeoffOneM(benchmark::State& state) {
+  Run(state, Survey(static_cast<int>(state.range(0))), 8, 8);
+}
+BENCHMARK(BM_TradeoffOneM)->Arg(5000)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+}  // namespace
+
+BENCHMARK_MAIN();
