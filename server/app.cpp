@@ -108,6 +108,7 @@ int ListenUntilSignalled(HttpServer& server, const ServeConfig& config) {
   if (Status s = server.Bind(config.bind, config.port); !s.ok()) return Fail("cannot listen", s);
   auto watcher = SignalWatcher::Start([&server](int signo) {
     spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
+    Model::CancelTradeoffs();  // a running trade-off curve stops at its next fold
     server.Stop();
   });
   if (!watcher) return Fail("signal handling", watcher.error());
@@ -185,6 +186,7 @@ int RunServe(const ServeConfig& config) {
     return Fail("refusing to start", s);
   }
   Model::SetMaxConcurrentTradeoffs(config.tradeoff_concurrency);
+  Model::SetWarmUpTradeoffs(true);  // each published model precomputes its default curves
   if (config.replica()) return RunReplica(config, *tokens);
 
   storage::StoreOptions store_options;

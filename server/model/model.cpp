@@ -8,6 +8,7 @@
 #include <utility>
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 namespace smiled::server {
 namespace {
@@ -59,6 +60,7 @@ Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const
   }
   if (Status s = model->BuildPerception(); !s.ok()) return Unexpected(s);
   if (render) model->doc_.json = render(*model);
+  model->StartWarmUp();
   return std::shared_ptr<const Model>(std::move(model));
 }
 
@@ -210,6 +212,15 @@ Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& 
   return (*runtime)->classifier.PredictRaw(x);
 }
 
+namespace {
+// Process-wide (over every Model): distinct curves being computed, the bound on them, the
+// shutdown flag, and whether Create precomputes the default curves.
+std::atomic<int> running_tradeoffs{0};
+std::atomic<int> max_concurrent_tradeoffs{1};
+std::atomic<bool> tradeoffs_cancelled{false};
+std::atomic<bool> warm_up_tradeoffs{false};
+}  // namespace
+
 Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_min, int m_max,
                                                              const PvlOverrides& overrides,
                                                              double precision_floor) const {
@@ -227,42 +238,64 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_mi
   if (Status s = t.Validate(); !s.ok()) return Unexpected(s);
   const std::string key =
       fmt::format("{}|{}|{}|{:a}", Key(level, *options), m_min, m_max, precision_floor);
+  // Single flight: the first request for a key computes it; requests for the same key
+  // that arrive meanwhile wait for that computation instead of starting their own.
+  std::shared_ptr<TradeoffFlight> flight;
   {
     std::lock_guard lock(cache_mu_);
     if (auto it = tradeoff_cache_.find(key); it != tradeoff_cache_.end()) return it->second;
+    if (auto it = tradeoff_flights_.find(key); it != tradeoff_flights_.end()) {
+      flight = it->second;
+    } else if (TradeoffsCancelled() || stopping_.load()) {
+      return Unexpected(Status::Unavailable("shutting down: no new trade-off curves"));
+    } else if (running_tradeoffs.fetch_add(1) >= MaxConcurrentTradeoffs()) {
+      running_tradeoffs.fetch_sub(1);
+      return Unexpected(Status::Unavailable(fmt::format(
+          "{} other trade-off curves are being computed; retry later", MaxConcurrentTradeoffs())));
+    } else {
+      tradeoff_flights_.emplace(key, std::make_shared<TradeoffFlight>());
+    }
   }
-  static std::atomic<int> running{0};
-  if (running.fetch_add(1) >= MaxConcurrentTradeoffs()) {
-    running.fetch_sub(1);
-    return Unexpected(Status::Unavailable(
-        "another trade-off curve is being computed (one not yet cached costs seconds of CPU); "
-        "retry later"));
+  if (flight) {
+    std::unique_lock lock(flight->mu);
+    flight->cv.wait(lock, [&] { return flight->result.has_value(); });
+    return *flight->result;
   }
-  struct Release {
-    std::atomic<int>& n;
-    ~Release() { n.fetch_sub(1); }
-  } release{running};
+  Result<std::shared_ptr<const ModelTradeoff>> result = ComputeCurve(level, overrides, t);
+  running_tradeoffs.fetch_sub(1);
+  std::lock_guard lock(cache_mu_);
+  if (result) {
+    if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
+    tradeoff_cache_.emplace(key, *result);
+  }
+  const auto it = tradeoff_flights_.find(key);
+  {
+    std::lock_guard flight_lock(it->second->mu);
+    it->second->result = result;
+  }
+  it->second->cv.notify_all();
+  tradeoff_flights_.erase(it);
+  return result;
+}
+
+Result<std::shared_ptr<const ModelTradeoff>> Model::ComputeCurve(int level,
+                                                                 const PvlOverrides& overrides,
+                                                                 TradeoffOptions t) const {
+  t.cancelled = [this] { return TradeoffsCancelled() || stopping_.load(); };
   auto result = ComputeTradeoff(data_, level, t);
   if (!result) return Unexpected(result.error());
   ModelTradeoff curve;
   curve.holdout = std::move(*result);
   if (perception_) {
     curve.estimated = EstimateCurve(level, overrides, curve.holdout);
-    ChooseEstimatedM(precision_floor, &curve);
+    if (t.cancelled()) return Unexpected(Status::Unavailable("trade-off computation cancelled"));
+    ChooseEstimatedM(t.precision_floor, &curve);
   } else {
     curve.estimated_message = fmt::format("model version {} has no perception model ({})",
                                           doc_.version, doc_.perception_note);
   }
-  auto shared = std::make_shared<const ModelTradeoff>(std::move(curve));
-  std::lock_guard lock(cache_mu_);
-  if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
-  tradeoff_cache_.emplace(key, shared);
-  return shared;
+  return std::make_shared<const ModelTradeoff>(std::move(curve));
 }
-
-namespace {
-std::atomic<int> max_concurrent_tradeoffs{1};
-}  // namespace
 
 void Model::SetMaxConcurrentTradeoffs(int n) {
   max_concurrent_tradeoffs.store(std::clamp(n, 1, 64));
@@ -270,13 +303,51 @@ void Model::SetMaxConcurrentTradeoffs(int n) {
 
 int Model::MaxConcurrentTradeoffs() { return max_concurrent_tradeoffs.load(); }
 
+void Model::CancelTradeoffs(bool cancel) { tradeoffs_cancelled.store(cancel); }
+
+std::size_t Model::CachedTradeoffs() const {
+  std::lock_guard lock(cache_mu_);
+  return tradeoff_cache_.size();
+}
+
+bool Model::TradeoffsCancelled() { return tradeoffs_cancelled.load(); }
+
+void Model::SetWarmUpTradeoffs(bool on) { warm_up_tradeoffs.store(on); }
+
+void Model::StartWarmUp() {
+  if (!warm_up_tradeoffs.load()) return;
+  warm_up_ = std::thread([this] {
+    for (int level = 0; level < static_cast<int>(defaults_.size()); ++level) {
+      if (stopping_.load() || TradeoffsCancelled()) return;
+      // The curve GET /v1/model/tradeoff?level= computes with no other parameter, which is
+      // also the one m = auto reads (m = 1..min(positives, 100)).
+      const int m_max = std::clamp(LevelPositives(level), 1, kAutoMMax);
+      auto curve = Tradeoff(level, 1, m_max, PvlOverrides{}, kDefaultPrecisionFloor);
+      if (!curve && !stopping_.load() && !TradeoffsCancelled()) {
+        spdlog::warn("model {}: default trade-off curve of level {} not precomputed: {}",
+                     doc_.version, level, curve.error().ToString());
+      }
+    }
+  });
+}
+
+Model::~Model() {
+  stopping_.store(true);
+  if (warm_up_.joinable()) warm_up_.join();
+}
+
+int Model::LevelPositives(int level) const {
+  int positives = 0;
+  for (const ModelFace& f : doc_.faces) positives += f.bin == level ? 1 : 0;
+  return positives;
+}
+
 Result<int> Model::AutoM(int level, const PvlOverrides& overrides, double precision_floor,
                          AutoMBy by) const {
   if (level < 0 || level >= static_cast<int>(defaults_.size())) {
     return Unexpected(Status::InvalidArgument("level out of range", "level"));
   }
-  int positives = 0;
-  for (const ModelFace& f : doc_.faces) positives += f.bin == level ? 1 : 0;
+  const int positives = LevelPositives(level);
   PvlOverrides o = overrides;
   o.m.reset();
   o.m_auto = false;

@@ -20,6 +20,8 @@
 #define SMILED_SERVER_MODEL_MODEL_H_
 
 #include <array>
+#include <atomic>
+#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -31,6 +33,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <thread>
 #include <vector>
 
 #include "smiled/features.h"
@@ -249,15 +252,28 @@ class Model {
   // Whether facial-space point `raw` (raw units) is in `level`'s positive region.
   Result<bool> Predict(int level, const double raw[3], const PvlOverrides& overrides) const;
 
-  // The precision–variety curve (DESIGN §4). Results are cached per arguments. A cache
-  // miss costs up to seconds of CPU for wide m ranges, so at most MaxConcurrentTradeoffs()
-  // are computed at once in the process (over every Model): beyond that, Unavailable (a 503
-  // + Retry-After), so tradeoff requests cannot hold every worker.
+  // The precision–variety curve (DESIGN §4). Results are cached per arguments. Requests
+  // for a curve being computed wait for that one computation (single flight); at most
+  // MaxConcurrentTradeoffs() distinct curves are computed at once in the process (over
+  // every Model): beyond that, Unavailable (a 503 + Retry-After), so tradeoff requests
+  // cannot hold every worker. A computation stops (Unavailable) once CancelTradeoffs() was
+  // called or the Model is being destroyed.
   //
   // SetMaxConcurrentTradeoffs is a process-wide setting (--tradeoff-concurrency), made by
   // app.cpp before the server starts; n is clamped to [1, 64]. Thread-safe.
   static void SetMaxConcurrentTradeoffs(int n);
   static int MaxConcurrentTradeoffs();
+  // Shutdown (cancel = true): running curves stop at their next fold (Unavailable) and new
+  // ones are refused; false lets curves run again (tests). Process-wide. Thread-safe.
+  static void CancelTradeoffs(bool cancel = true);
+  static bool TradeoffsCancelled();
+  // Curves in this model's cache (what the warm-up has finished, among others).
+  std::size_t CachedTradeoffs() const;
+  // When on (app.cpp turns it on for `serve`; off by default, e.g. in tests), Create starts
+  // a background thread that computes every level's default curve (what GET
+  // /v1/model/tradeoff?level= and m = auto ask for), so those are cache hits. The thread
+  // stops early on CancelTradeoffs() or when the Model is destroyed (which joins it).
+  static void SetWarmUpTradeoffs(bool on);
   static constexpr int kAutoMMax = 100;  // m = auto searches 1..min(positives, this)
   Result<std::shared_ptr<const ModelTradeoff>> Tradeoff(int level, int m_min, int m_max,
                                                         const PvlOverrides& overrides,
@@ -268,6 +284,10 @@ class Model {
   // FailedPrecondition when no m reaches the floor, or kEstimated without perception model.
   Result<int> AutoM(int level, const PvlOverrides& overrides, double precision_floor,
                     AutoMBy by = AutoMBy::kHoldout) const;
+
+  ~Model();
+  Model(const Model&) = delete;
+  Model& operator=(const Model&) = delete;
 
  private:
   struct LevelRuntime {
@@ -292,6 +312,18 @@ class Model {
   std::vector<RegionEstimate> EstimateCurve(int level, const PvlOverrides& overrides,
                                             const TradeoffResult& curve) const;
   static void ChooseEstimatedM(double precision_floor, ModelTradeoff* curve);
+  // The trade-off section (model.cpp): one curve computed (no cache), the background
+  // warm-up of the default curves, and the number of faces in `level`.
+  Result<std::shared_ptr<const ModelTradeoff>> ComputeCurve(int level,
+                                                            const PvlOverrides& overrides,
+                                                            TradeoffOptions t) const;
+  void StartWarmUp();
+  int LevelPositives(int level) const;
+  struct TradeoffFlight {
+    std::mutex mu;
+    std::condition_variable cv;
+    std::optional<Result<std::shared_ptr<const ModelTradeoff>>> result;  // GUARDED_BY(mu)
+  };
 
   ModelDocument doc_;
   PvlData data_;
@@ -312,6 +344,10 @@ class Model {
   mutable std::map<std::string, RegionEstimate> estimate_cache_;  // GUARDED_BY(cache_mu_)
   mutable std::map<std::string, std::shared_ptr<const ModelTradeoff>>
       tradeoff_cache_;  // GUARDED_BY(cache_mu_)
+  mutable std::map<std::string, std::shared_ptr<TradeoffFlight>>
+      tradeoff_flights_;               // GUARDED_BY(cache_mu_): curves being computed
+  std::atomic<bool> stopping_{false};  // set by ~Model
+  std::thread warm_up_;                // StartWarmUp's thread (joined by ~Model)
 };
 
 }  // namespace smiled::server

@@ -328,6 +328,7 @@ std::vector<RegionEstimate> Model::EstimateCurve(int level, const PvlOverrides& 
   std::vector<RegionEstimate> out;
   out.reserve(curve.curve.size());
   for (const TradeoffPoint& point : curve.curve) {
+    if (stopping_.load() || TradeoffsCancelled()) break;  // ComputeCurve reports it
     PvlOverrides o = overrides;
     o.m = point.m;
     o.m_auto = false;

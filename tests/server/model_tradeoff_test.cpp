@@ -1,0 +1,120 @@
+// The trade-off section of server/model/model.h: single flight per curve, the bound on
+// distinct computations, cancellation at shutdown, and the default curves computed in the
+// background when a model is published (issue 19 §3).
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <thread>
+#include <vector>
+
+#include <catch2/catch.hpp>
+
+#include "server/model/model.h"
+#include "server/model/train_model.h"
+
+using namespace smiled;
+using namespace smiled::server;
+
+namespace {
+
+// The default 4×4×4 sweep, rated by the synthetic rating of tests/core/sweep_fixture.h.
+storage::TrainingSnapshot SweepSnapshot() {
+  storage::TrainingSnapshot s;
+  const double angle[] = {-8, 0, 8, 16}, ext[] = {0.34, 0.40, 0.46, 0.52},
+               dental[] = {0.0, 0.08, 0.16, 0.24};
+  int i = 0;
+  for (double a : angle)
+    for (double e : ext)
+      for (double d : dental) {
+        storage::FaceWithAggregate f;
+        f.face.id = "t" + std::to_string(100 + i++);
+        f.face.features = {a, e, d};
+        f.aggregate.n = 30;
+        f.aggregate.mean = 2.0 + 0.11 * a + 7.3 * (e - 0.34) - 31.0 * (d - 0.13) * (d - 0.13);
+        f.aggregate.m2 = 0.25 * 29;
+        s.faces.push_back(f);
+        s.responses += 30;
+      }
+  s.fingerprint = "tradeoff";
+  return s;
+}
+
+std::shared_ptr<const Model> Train() {
+  const ModelVersion v = TrainModel(SweepSnapshot(), {}, {1, "2026-12-19T00:00:00Z", "fp"});
+  REQUIRE(v.outcome == TrainOutcome::kPublished);
+  return v.model;
+}
+
+}  // namespace
+
+TEST_CASE("model_tradeoff: concurrent requests for one curve share one computation",
+          "[model_tradeoff]") {
+  Model::SetMaxConcurrentTradeoffs(1);
+  const auto model = Train();
+  constexpr int kThreads = 4;
+  std::vector<Result<std::shared_ptr<const ModelTradeoff>>> got(
+      kThreads, Unexpected(Status::Internal("not run")));
+  std::atomic<int> ready{0};
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kThreads; ++i) {
+    threads.emplace_back([&, i] {
+      ready.fetch_add(1);
+      while (ready.load() < kThreads) std::this_thread::yield();
+      got[static_cast<std::size_t>(i)] = model->Tradeoff(3, 1, 16, {}, 0.9);
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (int i = 0; i < kThreads; ++i) {
+    INFO("thread " << i);
+    REQUIRE(got[static_cast<std::size_t>(i)].has_value());  // no 503 for the same curve
+    CHECK(got[static_cast<std::size_t>(i)]->get() == got[0]->get());
+  }
+  CHECK(got[0].value()->holdout.curve.size() == 16);
+}
+
+TEST_CASE("model_tradeoff: a shutdown cancels a running curve and refuses new ones",
+          "[model_tradeoff]") {
+  const auto model = Train();
+  Result<std::shared_ptr<const ModelTradeoff>> running = Unexpected(Status::Internal("not run"));
+  std::thread worker([&] { running = model->Tradeoff(0, 1, 16, {}, 0.5); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  Model::CancelTradeoffs(true);
+  worker.join();
+  const auto refused = model->Tradeoff(1, 1, 16, {}, 0.5);
+  Model::CancelTradeoffs(false);
+  REQUIRE_FALSE(running.has_value());
+  CHECK(running.error().code() == StatusCode::kUnavailable);
+  REQUIRE_FALSE(refused.has_value());
+  CHECK(refused.error().code() == StatusCode::kUnavailable);
+  // Nothing cancelled was cached: the same curve computes in full afterwards.
+  const auto again = model->Tradeoff(0, 1, 16, {}, 0.5);
+  REQUIRE(again.has_value());
+  CHECK((*again)->holdout.curve.size() == 16);
+}
+
+TEST_CASE("model_tradeoff: a published model computes its default curves in the background",
+          "[model_tradeoff]") {
+  Model::SetWarmUpTradeoffs(true);
+  const auto model = Train();
+  Model::SetWarmUpTradeoffs(false);
+  const int levels = static_cast<int>(model->labels().size());
+  // Bounded wait: the four 64-face curves take well under a second.
+  for (int i = 0; i < 3000 && model->CachedTradeoffs() < static_cast<std::size_t>(levels); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  REQUIRE(model->CachedTradeoffs() == static_cast<std::size_t>(levels));
+  for (int level = 0; level < levels; ++level) {
+    int positives = 0;
+    for (const ModelFace& f : model->document().faces) positives += f.bin == level ? 1 : 0;
+    // The curve a GET /v1/model/tradeoff?level= with no other parameter asks for.
+    const auto curve = model->Tradeoff(level, 1, std::clamp(positives, 1, 100), {}, 0.9);
+    REQUIRE(curve.has_value());
+  }
+  CHECK(model->CachedTradeoffs() == static_cast<std::size_t>(levels));  // all were hits
+  // Destroying a model while it warms up stops the warm-up (the destructor joins it).
+  Model::SetWarmUpTradeoffs(true);
+  auto busy = Train();
+  Model::SetWarmUpTradeoffs(false);
+  busy.reset();
+}
