@@ -200,7 +200,7 @@ int RunServe(const ServeConfig& config) {
     return Fail("refusing to start", s);
   }
   Model::SetMaxConcurrentTradeoffs(config.tradeoff_concurrency);
-  Model::SetWarmUpTradeoffs(true);  // each published model precomputes its default curves
+  Model::SetWarmUpTradeoffs(config.tradeoff_warm_up);
   if (config.replica()) return RunReplica(config, *tokens);
 
   storage::StoreOptions store_options;

@@ -90,6 +90,11 @@ struct ServeConfig {
   // Trade-off curves not yet cached that are computed at once, over the whole process (each
   // costs up to seconds of CPU); beyond that GET /v1/model/tradeoff and m = auto get 503.
   int tradeoff_concurrency = 1;
+  // Each published (or restored) model computes its default curves in the background, so
+  // GET /v1/model/tradeoff?level= and m = auto find them cached. Off by default: a default
+  // curve still costs seconds to tens of seconds of CPU per level (issue 19 §3 is not met),
+  // and the warm-up holds one of the tradeoff_concurrency slots while it runs.
+  bool tradeoff_warm_up = false;
 
   // --- logging
   std::string log_format = "text";  // text | json

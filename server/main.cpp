@@ -121,6 +121,9 @@ void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
   Opt(cmd, "--tradeoff-concurrency", c.tradeoff_concurrency,
       "Trade-off curves computed at once (uncached ones cost seconds of CPU; beyond: 503)",
       "SMILED_TRADEOFF_CONCURRENCY");
+  cmd.add_flag("--tradeoff-warm-up", c.tradeoff_warm_up,
+               "Each published model computes its default trade-off curves in the background")
+      ->envname("SMILED_TRADEOFF_WARM_UP");
 }
 
 void AddServeFlags(CLI::App& cmd, ServeConfig& c) {
