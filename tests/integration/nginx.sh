@@ -202,7 +202,10 @@ check "nginx logged the same id" wait_for 5 grep -q "rid=$NRID " "$NG/access.log
 check "smiled logged nginx's id" bash -c "grep -q -- '$NRID' '$WORK/replica1.log' '$WORK/replica2.log'"
 
 # ---- rig runtime calls ------------------------------------------------------------------------
-RIG_SMILES="/v1/rigs/$RIG/smiles?level=High&count=2&seed=5"
+# The ingest above retrains the primary at any moment; a pinned version makes the answer
+# the same wherever it is served, whether or not the replicas have caught up.
+direct 0 GET /v1/model
+RIG_SMILES="/v1/rigs/$RIG/smiles?level=High&count=2&seed=5&model_version=$(jqb .version)"
 edge GET "$RIG_SMILES" "${A_CLIENT[@]}"
 expect_status 200 "rig smiles through nginx"
 RIG_BODY=$BODY
