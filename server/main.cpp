@@ -1,6 +1,7 @@
 // smiled — command-line entry point. Parses flags (CLI11, each with a SMILED_*
 // environment override) into the plain config structs of server/app.h and hands over.
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -61,7 +62,11 @@ void AddStorageFlags(CLI::App& cmd, ServeConfig& c) {
 void AddReplicaFlags(CLI::App& cmd, ServeConfig& c) {
   cmd.add_option("--replica-of", c.replica_of,
                  "Run as a stateless replica of this primary (http://host:port): no database")
-      ->envname("SMILED_REPLICA_OF");
+      ->envname("SMILED_REPLICA_OF")
+      ->check([](const std::string& v) {
+        return v.empty() ? std::string("must not be empty (omit it to run a primary)")
+                         : std::string();
+      });
   Opt(cmd, "--replica-poll", c.replica_poll_s,
       "Replica: seconds between checks of the primary's model version", "SMILED_REPLICA_POLL");
   cmd.add_option("--replica-token", c.replica_token,
@@ -214,6 +219,15 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
 
+  // An empty SMILED_REPLICA_OF (a Deployment whose value came out empty) would otherwise
+  // start a second, empty primary: refuse it like an empty --replica-of (found by probing).
+  if (const char* env = std::getenv("SMILED_REPLICA_OF");
+      *serve && env != nullptr && *env == '\0' && serve_config.replica_of.empty()) {
+    std::fprintf(stderr,
+                 "smiled: invalid configuration: SMILED_REPLICA_OF is set but empty (unset it to "
+                 "run a primary)\n");
+    return 2;
+  }
   if (*serve) return smiled::server::RunServe(serve_config);
   if (*migrate) return smiled::server::RunMigrate(migrate_db);
   if (*simulate) return smiled::server::RunSimulate(sim_config);

@@ -42,6 +42,7 @@ FaceSide ShapeSide(std::string_view name) {
 
 namespace {
 
+constexpr double kMinFps = 1.0;  // below, a clip of a few seconds has almost no frames
 constexpr double kMaxFps = 240.0;
 constexpr double kMaxPhaseS = 10.0;
 
@@ -66,8 +67,8 @@ double Fraction(double t, double start, const ClipTiming& timing) {
 }  // namespace
 
 Status ClipTiming::Validate() const {
-  if (!(std::isfinite(fps) && fps > 0.0 && fps <= kMaxFps)) {
-    return Status::InvalidArgument("must be in (0, 240]", "fps");
+  if (!(std::isfinite(fps) && fps >= kMinFps && fps <= kMaxFps)) {
+    return Status::InvalidArgument("must be in [1, 240]", "fps");
   }
   if (Status s = CheckPhase(onset_s, false, "onset_ms"); !s.ok()) return s;
   if (Status s = CheckPhase(hold_s, true, "hold_ms"); !s.ok()) return s;

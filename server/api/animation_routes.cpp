@@ -45,7 +45,7 @@ Result<double> QueryMs(const HttpRequest& req, const char* name, double fallback
 
 Parsed<AnimationQuery> ParseAnimationQuery(const HttpRequest& req) {
   AnimationQuery q;
-  auto fps = QueryDouble(req, "fps", 0.0, 240.0, /*min_exclusive=*/true);
+  auto fps = QueryDouble(req, "fps", 1.0, 240.0);
   if (!fps) return Fail(ProblemFromStatus(fps.error()));
   q.timing.fps = fps->value_or(kDefaultFps);
   auto onset = QueryMs(req, "onset_ms", kDefaultOnsetMs, false, 10000.0);
@@ -59,10 +59,14 @@ Parsed<AnimationQuery> ParseAnimationQuery(const HttpRequest& req) {
   q.timing.hold_s = *hold / 1000.0;
   q.timing.offset_s = *offset / 1000.0;
   q.asymmetry_ms = *asymmetry;
-  if (*hold < *asymmetry) {
+  // Both sides are at the apex together for hold - delay > hold - asymmetry seconds; at
+  // least one frame interval of that makes a frame show the whole apex.
+  const double frame_ms = 1000.0 / q.timing.fps;
+  if (*hold < *asymmetry + frame_ms) {
     const std::string why = fmt::format(
-        "must be at least asymmetry_ms ({} ms), so that both sides hold the apex together",
-        *asymmetry);
+        "must be at least asymmetry_ms + one frame ({} + {:.4g} ms), so that a frame shows "
+        "both sides at the apex",
+        *asymmetry, frame_ms);
     return Fail(ValidationProblem("invalid hold_ms", {{"query.hold_ms", why}}));
   }
   if (Status s = q.timing.Validate(); !s.ok()) {

@@ -128,6 +128,22 @@ Status CheckQuery(const HttpRequest& request, std::initializer_list<std::string_
   for (const auto& [name, value] : request.query) {
     if (Status s = check(name, parsed); !s.ok()) return s;
   }
+  // cpp-httplib keeps what follows the LAST '=' of a pair as its value, so "fps=30;fps=60"
+  // was fps = 60 and "count=2;seed=5" count = 5 (found by probing). A pair with a second
+  // unencoded '=' is ambiguous: refuse it by name rather than guess.
+  for (std::string_view text = request.query_text; !text.empty();) {
+    const std::size_t amp = text.find('&');
+    const std::string_view pair = text.substr(0, amp);
+    text = amp == std::string_view::npos ? std::string_view() : text.substr(amp + 1);
+    const std::size_t eq = pair.find('=');
+    if (eq != std::string_view::npos && pair.find('=', eq + 1) != std::string_view::npos) {
+      const std::vector<std::string> name = QueryNames(pair);
+      return Status::InvalidArgument(
+          "has a second '=' in its value: encode '=' as %3D (and ';' is not a separator: use "
+          "'&')",
+          "query." + (name.empty() ? std::string() : name.front()));
+    }
+  }
   for (const std::string& name : QueryNames(request.query_text)) {
     if (Status s = check(name, raw); !s.ok()) return s;
   }

@@ -1,5 +1,6 @@
 #include "server/rigs/rig_cache.h"
 
+#include <algorithm>
 #include <array>
 #include <random>
 #include <utility>
@@ -168,8 +169,25 @@ void RigCache::Insert(const std::shared_ptr<const RegisteredRig>& rig, std::uint
   cached_->store(slots_.size());
 }
 
+namespace {
+// "rig_" + 60 hex digits (SHA-256 ids) or 16 (legacy FNV-1a ids): the only ids a rig can
+// have. A replica answers any other id as the primary would (404) without asking it, so
+// made-up ids cannot keep its workers waiting on the primary (found by probing).
+bool IsWellFormedRigId(std::string_view id) {
+  constexpr std::string_view kPrefix = "rig_";
+  if (!id.starts_with(kPrefix)) return false;
+  const std::string_view hex = id.substr(kPrefix.size());
+  if (hex.size() != RigCache::kRigIdHexDigits && hex.size() != 16) return false;
+  return std::all_of(hex.begin(), hex.end(),
+                     [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'); });
+}
+}  // namespace
+
 Result<std::shared_ptr<const RegisteredRig>> RigCache::Get(const std::string& id) {
   if (auto hit = Lookup(id)) return hit;
+  if (store_ == nullptr && !IsWellFormedRigId(id)) {
+    return Unexpected(Status::NotFound(fmt::format("no rig '{}'", id), "id"));
+  }
   std::promise<Loaded> promise;
   std::unique_lock<std::mutex> lock(mu_);
   if (auto it = slots_.find(id); it != slots_.end()) return it->second.rig;

@@ -47,6 +47,25 @@ replica_ready() { on_replica GET /readyz; [[ $STATUS == 200 ]]; }
 replica_serves() { on_replica GET /v1/model; [[ $STATUS == 200 && $(jqb .version) == "$1" ]]; }
 replica_stale() { on_replica GET /readyz; [[ $(jqb .replica.state) == stale ]]; }
 
+# ---- an empty primary URL is a configuration error, not a second primary ----------------
+# (found by probing: SMILED_REPLICA_OF= started a primary with a new smiled.db in the cwd)
+mkdir -p "$WORK/empty-replica-of"
+empty_env_refused() {
+  (cd "$WORK/empty-replica-of" && SMILED_REPLICA_OF= timeout 10 "$SMILED_BIN" serve \
+    --bind 127.0.0.1 --port 0 >"$WORK/empty-env.log" 2>&1)
+  local rc=$?
+  [[ $rc == 2 ]] && grep -q "SMILED_REPLICA_OF is set but empty" "$WORK/empty-env.log"
+}
+empty_flag_refused() {
+  (cd "$WORK/empty-replica-of" && timeout 10 "$SMILED_BIN" serve --bind 127.0.0.1 --port 0 \
+    --replica-of "" >"$WORK/empty-flag.log" 2>&1)
+  local rc=$?
+  [[ $rc != 0 && $rc != 124 ]] && grep -q "must not be empty" "$WORK/empty-flag.log"
+}
+check "SMILED_REPLICA_OF set but empty: exit 2 with the reason" empty_env_refused
+check "--replica-of \"\": refused with the reason" empty_flag_refused
+check "neither made a database" test -z "$(ls -A "$WORK/empty-replica-of")"
+
 # ---- a replica before its primary exists: alive, not ready --------------------------------
 (cd "$WORK/replica-cwd" && exec "$SMILED_BIN" serve --bind 127.0.0.1 --port "$RPORT" \
   --replica-of "$PRIMARY" --replica-poll 1) >>"$WORK/replica.log" 2>&1 &

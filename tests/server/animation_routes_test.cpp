@@ -208,6 +208,20 @@ TEST_CASE("animations: bad parameters are 422 naming the field", "[animations]")
   CHECK(ErrorPath(Get(Path("level=High&offset_ms=20000"))) == "query.offset_ms");
   CHECK(ErrorPath(Get(Path("level=High&hold_ms=-1"))) == "query.hold_ms");
   CHECK(ErrorPath(Get(Path("level=High&hold_ms=50"))) == "query.hold_ms");  // < asymmetry
+  // Found by probing: fps = 0.0001 gave frames 10,000 s apart, a clip that never smiled;
+  // and a hold shorter than one frame past the delay has no frame at the full apex.
+  CHECK(ErrorPath(Get(Path("level=High&fps=0.0001"))) == "query.fps");
+  // A second '=' in a pair is refused: the HTTP parser keeps what follows the last one, so
+  // "fps=30;fps=60" answered at 60 fps (probing).
+  CHECK(ErrorPath(Get(Path("level=High&fps=30;fps=60"))) == "query.fps");
+  CHECK(ErrorPath(Get(Path("level=High&count=2;seed=5"))) == "query.count");
+  CHECK(ErrorPath(Get(Path("level=High;count=2"))) == "query.level");
+  CHECK(Get(Path("level=High&fps=30%3D")).status == 422);  // encoded: one '=', a bad number
+  CHECK(ErrorPath(Get(Path("level=High&fps=0.5"))) == "query.fps");
+  CHECK(Get(Path("level=High&fps=1&hold_ms=1125")).status == 200);
+  CHECK(ErrorPath(Get(Path("level=High&fps=30&hold_ms=150"))) == "query.hold_ms");  // < 125 + 33.3
+  CHECK(ErrorPath(Get(Path("level=High&fps=240&onset_ms=0.001&hold_ms=0&offset_ms=0.001&"
+                           "asymmetry_ms=0"))) == "query.hold_ms");
   CHECK(ErrorPath(Get(Path("level=High&asymmetry_ms=1001"))) == "query.asymmetry_ms");
   CHECK(ErrorPath(Get(Path("level=High&count=0"))) == "query.count");
   CHECK(ErrorPath(Get(Path("level=High&frobnicate=1"))) == "query.frobnicate");

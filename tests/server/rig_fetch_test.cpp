@@ -89,6 +89,19 @@ TEST_CASE("rig fetch: a fetched rig is served and kept; an unknown one is not fo
   auto missing = cache.Get(Record(2).id);
   REQUIRE_FALSE(missing);
   CHECK(missing.error().code() == StatusCode::kNotFound);
+  CHECK(primary.fetches == 2);
+  // An id no rig can have is not found without asking the primary (found by probing: made-up
+  // ids held a replica's workers on the primary, up to the fetch timeout each).
+  for (const std::string& bad :
+       {std::string("rig_dead"), std::string("rig_") + std::string(60, 'g'),
+        std::string("rig_") + std::string(59, 'a'), std::string("RIG_") + std::string(60, 'a'),
+        std::string("rig_") + std::string(60, 'A'), std::string("")}) {
+    INFO(bad);
+    auto r = cache.Get(bad);
+    REQUIRE_FALSE(r);
+    CHECK(r.error().code() == StatusCode::kNotFound);
+  }
+  CHECK(primary.fetches == 2);
   // Registering, listing and deleting belong to the primary.
   CHECK(cache.Delete(primary.rigs[0].id).code() == StatusCode::kFailedPrecondition);
   CHECK(cache.List().error().code() == StatusCode::kFailedPrecondition);

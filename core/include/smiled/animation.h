@@ -64,7 +64,7 @@ std::string_view FaceSideName(FaceSide side);
 FaceSide ShapeSide(std::string_view name);
 
 struct ClipTiming {
-  double fps = 30.0;      // frames per second, (0, 240]
+  double fps = 30.0;      // frames per second, [1, 240]
   double onset_s = 0.4;   // neutral → apex, > 0
   double hold_s = 0.5;    // at the apex, ≥ 0
   double offset_s = 0.6;  // apex → neutral, > 0
