@@ -83,34 +83,54 @@ Parsed<json> ParseJsonObject(const HttpRequest& request) {
   return j;
 }
 
-std::vector<std::string> QueryNames(std::string_view text) {
+namespace {
+
+// One `name=value` pair of a raw query text: its decoded name, and whether its value holds a
+// second unencoded '='.
+struct RawQueryPair {
+  std::string name;
+  bool second_equals = false;
+};
+
+std::vector<RawQueryPair> RawQueryPairs(std::string_view text) {
   auto hex = [](char c) -> int {
     if (c >= '0' && c <= '9') return c - '0';
     if (c >= 'a' && c <= 'f') return c - 'a' + 10;
     if (c >= 'A' && c <= 'F') return c - 'A' + 10;
     return -1;
   };
-  std::vector<std::string> names;
+  std::vector<RawQueryPair> pairs;
   while (!text.empty()) {
     const std::size_t amp = text.find('&');
     const std::string_view pair = text.substr(0, amp);
     text = amp == std::string_view::npos ? std::string_view() : text.substr(amp + 1);
     if (pair.empty()) continue;
-    const std::string_view raw = pair.substr(0, pair.find('='));
-    std::string name;
+    const std::size_t eq = pair.find('=');
+    const std::string_view raw = pair.substr(0, eq);
+    RawQueryPair out;
+    out.second_equals =
+        eq != std::string_view::npos && pair.find('=', eq + 1) != std::string_view::npos;
     for (std::size_t i = 0; i < raw.size(); ++i) {
       if (raw[i] == '+') {
-        name += ' ';
+        out.name += ' ';
       } else if (raw[i] == '%' && i + 2 < raw.size() && hex(raw[i + 1]) >= 0 &&
                  hex(raw[i + 2]) >= 0) {
-        name += static_cast<char>(hex(raw[i + 1]) * 16 + hex(raw[i + 2]));
+        out.name += static_cast<char>(hex(raw[i + 1]) * 16 + hex(raw[i + 2]));
         i += 2;
       } else {
-        name += raw[i];
+        out.name += raw[i];
       }
     }
-    names.push_back(std::move(name));
+    pairs.push_back(std::move(out));
   }
+  return pairs;
+}
+
+}  // namespace
+
+std::vector<std::string> QueryNames(std::string_view text) {
+  std::vector<std::string> names;
+  for (RawQueryPair& pair : RawQueryPairs(text)) names.push_back(std::move(pair.name));
   return names;
 }
 
@@ -128,24 +148,17 @@ Status CheckQuery(const HttpRequest& request, std::initializer_list<std::string_
   for (const auto& [name, value] : request.query) {
     if (Status s = check(name, parsed); !s.ok()) return s;
   }
-  // cpp-httplib keeps what follows the LAST '=' of a pair as its value, so "fps=30;fps=60"
-  // was fps = 60 and "count=2;seed=5" count = 5 (found by probing). A pair with a second
-  // unencoded '=' is ambiguous: refuse it by name rather than guess.
-  for (std::string_view text = request.query_text; !text.empty();) {
-    const std::size_t amp = text.find('&');
-    const std::string_view pair = text.substr(0, amp);
-    text = amp == std::string_view::npos ? std::string_view() : text.substr(amp + 1);
-    const std::size_t eq = pair.find('=');
-    if (eq != std::string_view::npos && pair.find('=', eq + 1) != std::string_view::npos) {
-      const std::vector<std::string> name = QueryNames(pair);
+  for (const RawQueryPair& pair : RawQueryPairs(request.query_text)) {
+    // cpp-httplib keeps what follows the LAST '=' of a pair as its value, so "fps=30;fps=60"
+    // was fps = 60 and "count=2;seed=5" count = 5 (found by probing). A pair with a second
+    // unencoded '=' is ambiguous: refuse it by name rather than guess.
+    if (pair.second_equals) {
       return Status::InvalidArgument(
           "has a second '=' in its value: encode '=' as %3D (and ';' is not a separator: use "
           "'&')",
-          "query." + (name.empty() ? std::string() : name.front()));
+          "query." + pair.name);
     }
-  }
-  for (const std::string& name : QueryNames(request.query_text)) {
-    if (Status s = check(name, raw); !s.ok()) return s;
+    if (Status s = check(pair.name, raw); !s.ok()) return s;
   }
   return Status::Ok();
 }
