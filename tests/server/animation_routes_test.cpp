@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 // After the Eigen-using headers: it includes httplib.h (see route_test_service.h).
+#include "rig_fixture.h"
 #include "route_test_service.h"
 
 namespace {
@@ -34,13 +35,7 @@ json TwoSidedRig() {
   };
   return {{"name", "two-sided"},
           {"units", "cm"},
-          {"control_points",
-           {{"upper_lip", v(0, -4.30, 0.5)},
-            {"lower_lip", v(0, -4.32, 0.5)},
-            {"mouth_corner_left", v(2.3, -4.40, 0)},
-            {"mouth_corner_right", v(-2.3, -4.40, 0)},
-            {"pupil_left", v(3.25, 2.6, 0)},
-            {"pupil_right", v(-3.25, 2.6, 0)}}},
+          {"control_points", test::SymmetricFacePoints()},
           {"blendshapes",
            json::array({shape("mouthSmileLeft", {{"mouth_corner_left", v(0.6, 0.9, -0.3)}}),
                         shape("mouthSmileRight", {{"mouth_corner_right", v(-0.6, 0.9, -0.3)}}),

@@ -12,6 +12,7 @@
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
+#include "rig_fixture.h"
 #include "server/metrics/metrics.h"
 #include "server/rigs/rig_cache.h"
 #include "smiled/rig_io.h"
@@ -29,13 +30,7 @@ storage::Rig Record(int k) {
   const double s = 0.5 + 0.01 * k;
   const json rig = {
       {"name", "fetched-" + std::to_string(k)},
-      {"control_points",
-       {{"upper_lip", v(0, -4.30, 0.5)},
-        {"lower_lip", v(0, -4.32, 0.5)},
-        {"mouth_corner_left", v(2.3, -4.40, 0)},
-        {"mouth_corner_right", v(-2.3, -4.40, 0)},
-        {"pupil_left", v(3.25, 2.6, 0)},
-        {"pupil_right", v(-3.25, 2.6, 0)}}},
+      {"control_points", test::SymmetricFacePoints()},
       {"blendshapes",
        json::array(
            {{{"name", "mouthSmileLeft"}, {"deltas", {{"mouth_corner_left", v(s, 0.9, 0)}}}},

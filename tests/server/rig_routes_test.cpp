@@ -20,6 +20,7 @@
 
 // After the Eigen-using headers: it includes httplib.h, which pulls in <resolv.h>, whose
 // `_res` macro breaks Eigen's declarations.
+#include "rig_fixture.h"
 #include "route_test_service.h"
 
 namespace {
@@ -43,13 +44,7 @@ json SyntheticRig(const std::string& tag) {
   return {
       {"name", "synthetic-" + tag},
       {"units", "cm"},
-      {"control_points",
-       {{"upper_lip", v(0, -4.30, 0.5)},
-        {"lower_lip", v(0, -4.32, 0.5)},
-        {"mouth_corner_left", v(2.3, -4.40, 0)},
-        {"mouth_corner_right", v(-2.3, -4.40, 0)},
-        {"pupil_left", v(3.25, 2.6, 0)},
-        {"pupil_right", v(-3.25, 2.6, 0)}}},
+      {"control_points", test::SymmetricFacePoints()},
       {"blendshapes",
        json::array(
            {{{"name", "mouthSmileLeft"},

@@ -16,6 +16,7 @@
 #include "smiled/scaling.h"
 
 // After the Eigen-using headers: it includes httplib.h (see route_test_service.h).
+#include "rig_fixture.h"
 #include "route_test_service.h"
 
 namespace {
@@ -105,13 +106,7 @@ TEST_CASE("spread: rig smiles and animations take spread=true; bad values are 42
   const json rig = {
       {"name", "spread-rig"},
       {"units", "cm"},
-      {"control_points",
-       {{"upper_lip", v(0, -4.30, 0.5)},
-        {"lower_lip", v(0, -4.32, 0.5)},
-        {"mouth_corner_left", v(2.3, -4.40, 0)},
-        {"mouth_corner_right", v(-2.3, -4.40, 0)},
-        {"pupil_left", v(3.25, 2.6, 0)},
-        {"pupil_right", v(-3.25, 2.6, 0)}}},
+      {"control_points", test::SymmetricFacePoints()},
       {"blendshapes",
        json::array(
            {{{"name", "mouthSmileLeft"}, {"deltas", {{"mouth_corner_left", v(0.6, 0.9, -0.3)}}}},
