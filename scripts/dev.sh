@@ -64,9 +64,11 @@ case "$cmd" in
     cmake --build build/release -j "$jobs"
     run_ctest build/release -j "$jobs"
     echo "== ASan+UBSan build: unit tests"
+    # -O1 -g1 (line tables for the sanitizers' stack traces) compiles in half the time of
+    # RelWithDebInfo's -O2 -g; only the two unit-test executables are built.
     configure build/asan -DSMILED_SANITIZE=ON -DSMILED_BUILD_BENCH=OFF \
-      -DCMAKE_BUILD_TYPE=RelWithDebInfo
-    cmake --build build/asan -j "$jobs"
+      -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG"
+    cmake --build build/asan --target core_tests server_tests -j "$jobs"
     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
       run_ctest build/asan -L unit -j "$jobs"
     echo "tests: $total_pass passed, $total_fail failed"

@@ -11,6 +11,7 @@ import path from 'node:path';
 import {
   SmiledServer, launchBrowser, watchPage, screenshot, freePort, tempDir, until, getJson, sqliteResponse, unexpectedConsole,
 } from './lib/harness.mjs';
+import { retryNowIfOffered } from './lib/survey.mjs';
 
 let server;
 let browser;
@@ -323,7 +324,7 @@ test('survey: taps while offline between faces do not carry over to the next fac
   // here) and its image loaded (held back too); the participant keeps tapping.
   net.offline = false;
   net.hold = true;
-  await page.click('#retry-now');
+  await retryNowIfOffered(page);
   assert.ok(await net.held('next'), 'the page asks for the next face');
   await tapRatingNow(page, 7, 'other');
   net.release();

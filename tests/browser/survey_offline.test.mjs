@@ -8,7 +8,7 @@ import path from 'node:path';
 import {
   SmiledServer, launchBrowser, watchPage, screenshot, freePort, tempDir, until, getJson, sqliteResponse,
 } from './lib/harness.mjs';
-import { shownFace, rate, freshParticipant, totalRatings } from './lib/survey.mjs';
+import { shownFace, rate, freshParticipant, totalRatings, retryNowIfOffered } from './lib/survey.mjs';
 
 let server;
 let browser;
@@ -102,7 +102,7 @@ test('survey offline: 10 ratings offline, a reload offline, then online: 10 rows
   console.log('offline: ' + await screenshot(page, 'survey-offline-10-queued'));
 
   await server.start();
-  await page.click('#retry-now');
+  await retryNowIfOffered(page);
   await page.waitForSelector('#queue-text[data-queued="0"]', { timeout: 30000 });
   await until('10 more ratings through the API', async () => (await totalRatings(server.base)) === total0 + 10, 15000);
   for (const r of queued) {

@@ -16,7 +16,7 @@ if ! "$cxx" -fsanitize=fuzzer,address,undefined "$bin/probe.cpp" -o "$bin/probe"
   exit 77
 fi
 cmake -S "$src" -B "$bin" -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" -DSMILED_BUILD_FUZZ=ON -DSMILED_BUILD_TESTS=ON \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DSMILED_BUILD_FUZZ=ON -DSMILED_BUILD_TESTS=ON \
   -DSMILED_BUILD_BENCH=OFF -DSMILED_SANITIZE=OFF -DSMILED_WERROR=OFF \
   -DSMILED_FUZZ_SECONDS="$secs" >"$bin/configure.log" 2>&1 || { cat "$bin/configure.log"; exit 1; }
 cmake --build "$bin" --target smiled_fuzz -j "$jobs"

@@ -105,3 +105,13 @@ export async function runAxe(page) {
     };
   });
 }
+
+// Taps "retry now" if the status bar still offers it. The page's own retry timer may have
+// started sending already (the button then hides itself), so a click that waited for the
+// button would wait for nothing.
+export async function retryNowIfOffered(page) {
+  await page.evaluate(() => {
+    const retry = document.getElementById('retry-now');
+    if (!retry.classList.contains('hidden')) retry.click();
+  });
+}
