@@ -311,8 +311,8 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
   }
 
   // Workspace.
-  for (Eigen::VectorXd* v : {&solver.z_, &solver.z_best_, &solver.z_trial_, &solver.step_,
-                             &solver.gradient_, &solver.dir_, &solver.hinv_g_}) {
+  for (Eigen::VectorXd* v : {&solver.z_, &solver.z_best_, &solver.z_trial_, &solver.z_clamp_,
+                             &solver.step_, &solver.gradient_, &solver.dir_, &solver.hinv_g_}) {
     v->setZero(k);
   }
   solver.jac_.setZero(5, k);

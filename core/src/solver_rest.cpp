@@ -73,6 +73,9 @@ bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
          r.cwiseAbs().maxCoeff() <= options_.exact_tolerance;
 }
 
+// The smallest relative decrease of Q that counts as progress in the rest phase.
+constexpr double kRestProgress = 1e-15;
+
 // Phase 2 (§5 "λ and w0 only choose among the exact solutions"): projected Newton steps on
 // the rest cost Q (solver.h; Hessian 2H, gradient 2g) in the null space of the feature
 // Jacobian:
@@ -82,86 +85,128 @@ bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
 // stops are removed from F. Each trial point is pulled back onto f = t by RestoreFit() and
 // accepted only if the fit holds to exact_tolerance and Q decreased (halving the step
 // otherwise).
+//
+// Bounds (RestStep): the ratio test cuts the step where the first variable meets its bound.
+// Alone, it meets one bound per iteration, each iteration an evaluation of the rig and a
+// restoration: the all-52 regularised solve, whose rest optimum has most shapes at 0, took
+// a median of 57 iterations. So a step first chains the ratio test within one
+// linearisation (walk to the first bound, hold that variable, re-solve from there, until a
+// full step fits the box: the primal active-set solve of the linearised problem) and falls
+// back to the single cut step when the chained one does not lower Q.
 template <int M>
-void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
+void BlendshapeSolver::RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain,
+                                double* alpha_max) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
   const Eigen::Index k = z_.size();
-  VecM r;
+  // The base of the step: z_, or the point the chain has walked to (chain), with the
+  // linearised residual there.
+  z_clamp_ = z_;
+  VecM rb = r;
+  RestGradient(z_, &dir_);
+  for (Eigen::Index j = 0; j < k; ++j) {
+    const bool held =
+        (z_(j) <= lower_(j) && dir_(j) > 0.0) || (z_(j) >= upper_(j) && dir_(j) < 0.0);
+    free_[static_cast<std::size_t>(j)] = held ? 0 : 1;
+  }
+  *alpha_max = 1.0;
+  for (Eigen::Index pass = 0; pass <= 2 * k + 1; ++pass) {
+    if (pass > 0 && chain) RestGradient(z_clamp_, &dir_);
+    // H_FF⁻¹ g and the columns of W = J_F H_FF⁻¹ in one pass. H = diag(metric) +
+    // τ Σ (e_a − e_b)(e_a − e_b)ᵀ: 2×2 blocks for coupled pairs, 1×1 when a member is held.
+    for (Eigen::Index j = 0; j < k; ++j) {
+      if (!free_[static_cast<std::size_t>(j)]) continue;
+      const int p = coupled_variable_[static_cast<std::size_t>(j)];
+      if (p < 0 || !free_[static_cast<std::size_t>(p)]) {
+        const double h = p < 0 ? metric_(j) : metric_(j) + coupling_;
+        hinv_g_(j) = dir_(j) / h;
+        w_.col(j).template head<M>() = jac_.col(j).template head<M>() / h;
+        continue;
+      }
+      const double hjj = metric_(j) + coupling_, hpp = metric_(p) + coupling_;
+      const double det = hjj * hpp - coupling_ * coupling_;
+      hinv_g_(j) = (hpp * dir_(j) + coupling_ * dir_(p)) / det;
+      w_.col(j).template head<M>() =
+          (hpp * jac_.col(j).template head<M>() + coupling_ * jac_.col(p).template head<M>()) / det;
+    }
+    MatM a = MatM::Zero();
+    VecM b = rb;
+    for (Eigen::Index j = 0; j < k; ++j) {
+      if (!free_[static_cast<std::size_t>(j)]) continue;
+      a.noalias() += w_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
+      b.noalias() -= hinv_g_(j) * jac_.col(j).template head<M>();
+    }
+    const double eps = 1e-12 * std::max(a.trace(), 1e-300);
+    const VecM y = (a + eps * MatM::Identity()).ldlt().solve(b);
+    bool changed = false;
+    Eigen::Index blocking = -1;
+    *alpha_max = 1.0;
+    for (Eigen::Index j = 0; j < k; ++j) {
+      if (!free_[static_cast<std::size_t>(j)]) {
+        step_(j) = 0.0;
+        continue;
+      }
+      step_(j) = -hinv_g_(j) - w_.col(j).template head<M>().dot(y);
+      const double room = step_(j) < 0.0 ? z_clamp_(j) - lower_(j) : upper_(j) - z_clamp_(j);
+      if (step_(j) != 0.0 && room <= 1e-12 * std::abs(step_(j))) {
+        // At its bound already and pushed out: hold it there.
+        z_clamp_(j) = step_(j) < 0.0 ? lower_(j) : upper_(j);
+        free_[static_cast<std::size_t>(j)] = 0;
+        changed = true;
+      } else if (step_(j) != 0.0 && room < *alpha_max * std::abs(step_(j))) {
+        *alpha_max = room / std::abs(step_(j));
+        blocking = j;
+      }
+    }
+    if (!changed && chain && blocking >= 0) {
+      // Walk the linearised step to the first bound, hold that variable and go on from
+      // there: the active set grows within one linearisation (no evaluation of the rig).
+      for (Eigen::Index j = 0; j < k; ++j) {
+        if (free_[static_cast<std::size_t>(j)]) z_clamp_(j) += *alpha_max * step_(j);
+      }
+      z_clamp_(blocking) = step_(blocking) < 0.0 ? lower_(blocking) : upper_(blocking);
+      free_[static_cast<std::size_t>(blocking)] = 0;
+      rb *= 1.0 - *alpha_max;  // J_F δ_F = −rb: the linearised residual left
+      changed = true;
+    }
+    if (!changed) break;
+  }
+  // The step from z_: to the base, plus the free variables' step from there.
+  for (Eigen::Index j = 0; j < k; ++j) {
+    if (!free_[static_cast<std::size_t>(j)]) step_(j) = 0.0;
+    step_(j) += z_clamp_(j) - z_(j);
+  }
+}
+
+template <int M>
+void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
+  Eigen::Matrix<double, M, 1> r;
   Vector5 f;
   double distance = RestDistance2(z_);
   for (int it = 0; it < options_.max_iterations; ++it) {
     if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
     ++*iterations;
-    RestGradient(z_, &dir_);
-    for (Eigen::Index j = 0; j < k; ++j) {
-      const bool held =
-          (z_(j) <= lower_(j) && dir_(j) > 0.0) || (z_(j) >= upper_(j) && dir_(j) < 0.0);
-      free_[static_cast<std::size_t>(j)] = held ? 0 : 1;
-    }
-    // Active set: solve on the free variables; a variable whose step leaves the box at once
-    // is fixed at its bound and the step recomputed; otherwise the step is cut where the
-    // first variable reaches its bound (ratio test).
-    double alpha_max = 1.0;
-    for (Eigen::Index pass = 0; pass <= 2 * k + 1; ++pass) {
-      // H_FF⁻¹ g and the columns of W = J_F H_FF⁻¹ in one pass. H = diag(metric) +
-      // τ Σ (e_a − e_b)(e_a − e_b)ᵀ: 2×2 blocks for coupled pairs, 1×1 when a member is held.
-      for (Eigen::Index j = 0; j < k; ++j) {
-        if (!free_[static_cast<std::size_t>(j)]) continue;
-        const int p = coupled_variable_[static_cast<std::size_t>(j)];
-        if (p < 0 || !free_[static_cast<std::size_t>(p)]) {
-          const double h = p < 0 ? metric_(j) : metric_(j) + coupling_;
-          hinv_g_(j) = dir_(j) / h;
-          w_.col(j).template head<M>() = jac_.col(j).template head<M>() / h;
-          continue;
-        }
-        const double hjj = metric_(j) + coupling_, hpp = metric_(p) + coupling_;
-        const double det = hjj * hpp - coupling_ * coupling_;
-        hinv_g_(j) = (hpp * dir_(j) + coupling_ * dir_(p)) / det;
-        w_.col(j).template head<M>() =
-            (hpp * jac_.col(j).template head<M>() + coupling_ * jac_.col(p).template head<M>()) /
-            det;
-      }
-      MatM a = MatM::Zero();
-      VecM b = r;
-      for (Eigen::Index j = 0; j < k; ++j) {
-        if (!free_[static_cast<std::size_t>(j)]) continue;
-        a.noalias() += w_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
-        b.noalias() -= hinv_g_(j) * jac_.col(j).template head<M>();
-      }
-      const double eps = 1e-12 * std::max(a.trace(), 1e-300);
-      const VecM y = (a + eps * MatM::Identity()).ldlt().solve(b);
-      bool changed = false;
-      alpha_max = 1.0;
-      for (Eigen::Index j = 0; j < k; ++j) {
-        if (!free_[static_cast<std::size_t>(j)]) {
-          step_(j) = 0.0;
-          continue;
-        }
-        step_(j) = -hinv_g_(j) - w_.col(j).template head<M>().dot(y);
-        const double room = step_(j) < 0.0 ? z_(j) - lower_(j) : upper_(j) - z_(j);
-        if (step_(j) != 0.0 && room <= 1e-12 * std::abs(step_(j))) {
-          z_(j) = step_(j) < 0.0 ? lower_(j) : upper_(j);  // at its bound: hold it there
-          free_[static_cast<std::size_t>(j)] = 0;
-          changed = true;
-        } else if (step_(j) != 0.0 && room < alpha_max * std::abs(step_(j))) {
-          alpha_max = room / std::abs(step_(j));
-        }
-      }
-      if (!changed) break;
-    }
     bool accepted = false;
-    double alpha = alpha_max;
-    for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
-      z_trial_ = z_ + alpha * step_;
-      Clip(&z_trial_);
-      if (!RestoreFit<M>(target, iterations)) continue;
-      const double trial_distance = RestDistance2(z_trial_);
-      if (trial_distance < distance - 1e-15 * (1.0 + distance)) {
-        z_.swap(z_trial_);
-        distance = trial_distance;
-        accepted = true;
+    for (const bool chain : {true, false}) {
+      double alpha = 1.0;
+      RestStep<M>(r, chain, &alpha);
+      for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
+        z_trial_ = z_ + alpha * step_;
+        Clip(&z_trial_);
+        // Q is quadratic, so its value at the linearised point is exact: when not even that
+        // point lowers Q measurably, a shorter step will not either. This is the usual end of
+        // the phase (a stationary point of Q on the exact solutions). Without it, the last
+        // iteration spent 30 halvings (30 restorations) proving it.
+        if (RestDistance2(z_trial_) >= distance - kRestProgress * (1.0 + distance)) break;
+        if (!RestoreFit<M>(target, iterations)) continue;
+        const double trial_distance = RestDistance2(z_trial_);
+        if (trial_distance < distance - kRestProgress * (1.0 + distance)) {
+          z_.swap(z_trial_);
+          distance = trial_distance;
+          accepted = true;
+        }
       }
+      if (accepted) break;
     }
     if (!accepted) return;
   }
@@ -169,6 +214,8 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
 
 template bool BlendshapeSolver::RestoreFit<3>(const Vector5&, int*);
 template bool BlendshapeSolver::RestoreFit<5>(const Vector5&, int*);
+template void BlendshapeSolver::RestStep<3>(const Eigen::Matrix<double, 3, 1>&, bool, double*);
+template void BlendshapeSolver::RestStep<5>(const Eigen::Matrix<double, 5, 1>&, bool, double*);
 template void BlendshapeSolver::RestPhase<3>(const Vector5&, int*);
 template void BlendshapeSolver::RestPhase<5>(const Vector5&, int*);
 

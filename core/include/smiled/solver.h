@@ -215,6 +215,10 @@ class BlendshapeSolver {
   // Phase 2: walk toward the rest cost's minimum keeping f(z) = target.
   template <int M>
   void RestPhase(const Vector5& target, int* iterations);
+  // The rest phase's step from z_ into step_ (solver_rest.cpp): chained through the bounds
+  // it meets within one linearisation (chain), or cut at the first one (*alpha_max < 1).
+  template <int M>
+  void RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain, double* alpha_max);
   // Gauss–Newton restoration of the fit at z_trial_; true when it reaches exact_tolerance.
   template <int M>
   bool RestoreFit(const Vector5& target, int* iterations);
@@ -243,7 +247,7 @@ class BlendshapeSolver {
   bool has_right_ = false;  // the rig has mouth_corner_right (x0_/d_ carry it)
 
   // Workspace (preallocated in Create).
-  Eigen::VectorXd z_, z_best_, z_trial_, step_, gradient_, dir_, hinv_g_;
+  Eigen::VectorXd z_, z_best_, z_trial_, z_clamp_, step_, gradient_, dir_, hinv_g_;
   Matrix5X jac_, jac_trial_, w_;
   std::vector<unsigned char> free_, free_fit_;
   Eigen::VectorXd rest_shape_;  // w0 per rig shape
