@@ -129,7 +129,10 @@ class RigRoutes {
   }
 
  private:
-  HttpResponse Register(const Rig& rig, std::string_view format) const {
+  // `glb`: the uploaded GLB, kept with the rig for format=gltf animations (its first upload
+  // wins; a rig registered before assets were kept gets one when uploaded again).
+  HttpResponse Register(const Rig& rig, std::string_view format,
+                        const storage::RigAsset* glb = nullptr) const {
     auto registered = c_.rigs->Register(rig, format);
     if (!registered) {
       const Status& s = registered.error();
@@ -137,6 +140,13 @@ class RigRoutes {
         return ValidationProblem("invalid rig: " + s.message(), {{s.field(), s.message()}});
       }
       return ProblemFromStatus(s);
+    }
+    if (glb != nullptr && c_.store != nullptr) {
+      storage::RigAsset asset = *glb;
+      asset.rig_id = registered->rig->id;
+      if (auto kept = c_.store->PutRigAsset(std::move(asset)); !kept) {
+        return ProblemFromStatus(kept.error());
+      }
     }
     HttpResponse r = JsonReply(registered->created ? 201 : 200, RigJson(*registered->rig));
     if (registered->created) r.headers.emplace_back("Location", "/v1/rigs/" + registered->rig->id);
@@ -175,7 +185,8 @@ class RigRoutes {
     }
     if (upload.up) rig->up = *upload.up;
     rig->name = upload.spec.name;
-    return Register(*rig, "glb");
+    const storage::RigAsset glb{"", upload.spec.mesh, req.body};
+    return Register(*rig, "glb", &glb);
   }
 
   ApiContext c_;

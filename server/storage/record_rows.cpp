@@ -132,4 +132,27 @@ Result<bool> DeleteRig(Connection& c, const std::string& id) {
   return c.changes() > 0;
 }
 
+Result<bool> PutRigAsset(Connection& c, const RigAsset& a) {
+  auto exists = Exists(c, "SELECT 1 FROM rigs WHERE id = ?1", std::string_view(a.rig_id));
+  if (!exists) return Unexpected(exists.error());
+  if (!*exists) return Unexpected(Status::NotFound(fmt::format("no rig '{}'", a.rig_id), "id"));
+  auto s = c.Prepare(
+      "INSERT INTO rig_assets (rig_id, mesh, glb) VALUES (?1, ?2, ?3) "
+      "ON CONFLICT (rig_id) DO NOTHING");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, a.rig_id).Bind(2, a.mesh).BindBlob(3, a.glb);
+  if (Status st = (*s)->Run(); !st.ok()) return Unexpected(st);
+  return c.changes() > 0;
+}
+
+Result<std::optional<RigAsset>> LoadRigAsset(Connection& c, const std::string& rig_id) {
+  auto s = c.Prepare("SELECT mesh, glb FROM rig_assets WHERE rig_id = ?1");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, rig_id);
+  auto row = (*s)->Step();
+  if (!row) return Unexpected(row.error());
+  if (!*row) return std::optional<RigAsset>{};
+  return std::optional<RigAsset>(RigAsset{rig_id, (*s)->ColumnInt(0), (*s)->ColumnBlob(1)});
+}
+
 }  // namespace smiled::server::storage::jobs

@@ -514,6 +514,16 @@ Status Store::DeleteRig(const std::string& id) {
   return Status::Ok();
 }
 
+Result<bool> Store::PutRigAsset(RigAsset asset) {
+  auto a = std::make_shared<const RigAsset>(std::move(asset));
+  return writer_->Run<bool>([a](Connection& c) { return jobs::PutRigAsset(c, *a); });
+}
+
+Result<std::optional<RigAsset>> Store::GetRigAsset(const std::string& rig_id) {
+  return Read<std::optional<RigAsset>>(
+      [&](Connection& c) { return jobs::LoadRigAsset(c, rig_id); });
+}
+
 GroupCommitStats Store::writer_stats() const { return writer_->stats(); }
 
 }  // namespace smiled::server::storage

@@ -222,6 +222,12 @@ class Store {
   Result<std::vector<RigInfo>> ListRigs();
   // Errors: kNotFound.
   Status DeleteRig(const std::string& id);
+  // Keeps the GLB of rig asset.rig_id unless it has one (the first upload's stays).
+  // Returns true if stored. Errors: kNotFound when there is no such rig; storage faults.
+  Result<bool> PutRigAsset(RigAsset asset);
+  // The GLB of a rig; nullopt when it has none (registered from JSON, or from a GLB before
+  // assets were kept). Storage faults only.
+  Result<std::optional<RigAsset>> GetRigAsset(const std::string& rig_id);
 
   // ---- observability ------------------------------------------------------------------
 

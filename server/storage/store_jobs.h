@@ -69,6 +69,8 @@ Result<bool> PutRig(Connection& c, const Rig& r);  // true if new
 Result<std::optional<Rig>> LoadRig(Connection& c, const std::string& id);
 Result<std::vector<RigInfo>> LoadRigs(Connection& c);
 Result<bool> DeleteRig(Connection& c, const std::string& id);  // true if it existed
+Result<bool> PutRigAsset(Connection& c, const RigAsset& a);    // true if stored
+Result<std::optional<RigAsset>> LoadRigAsset(Connection& c, const std::string& rig_id);
 
 }  // namespace smiled::server::storage::jobs
 

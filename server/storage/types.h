@@ -164,6 +164,13 @@ struct Rig {
   std::string created_at;  // empty on put = now
 };
 
+// The GLB a rig was registered from and the mesh it was read from (format=gltf answers).
+struct RigAsset {
+  std::string rig_id;
+  std::int64_t mesh = 0;
+  std::string glb;
+};
+
 // A rig without its payload (for listings).
 struct RigInfo {
   std::string id;

@@ -689,6 +689,38 @@ TEST_CASE("storage: rigs round trip, list and delete", "[storage]") {
   CHECK(store->PutRig({"", "x", "glb", "", ""}).error().code() == StatusCode::kInvalidArgument);
 }
 
+TEST_CASE("storage: a rig's GLB asset: first kept, survives a restart, deleted with the rig",
+          "[storage]") {
+  TempDir dir;
+  const std::string glb("glTF\x02\x00\x00\x00\x00\xff asset", 17);
+  {
+    auto store = MustOpen(Options(dir.File("smiled.db")));
+    CHECK(store->PutRigAsset({"rig_g", 2, glb}).error().code() == StatusCode::kNotFound);
+    REQUIRE(store->PutRig({"rig_g", "facecap", "glb", "{}", ""}));
+    REQUIRE(store->PutRig({"rig_j", "compact", "json", "{}", ""}));
+    auto none = store->GetRigAsset("rig_j");
+    REQUIRE(none);
+    CHECK_FALSE(none->has_value());
+    auto first = store->PutRigAsset({"rig_g", 2, glb});
+    REQUIRE(first);
+    CHECK(*first);
+    auto second = store->PutRigAsset({"rig_g", 0, "other"});
+    REQUIRE(second);
+    CHECK_FALSE(*second);
+  }
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  auto kept = store->GetRigAsset("rig_g");
+  REQUIRE(kept);
+  REQUIRE(kept->has_value());
+  CHECK((*kept)->mesh == 2);
+  CHECK((*kept)->glb == glb);
+  // Re-registering the rig (an update of its row) keeps the asset; deleting it drops it.
+  REQUIRE(store->PutRig({"rig_g", "facecap2", "glb", "{}", ""}));
+  CHECK(store->GetRigAsset("rig_g")->has_value());
+  CHECK(store->DeleteRig("rig_g").ok());
+  CHECK_FALSE(store->GetRigAsset("rig_g")->has_value());
+}
+
 TEST_CASE("storage: the trainer snapshot and fingerprint", "[storage]") {
   TempDir dir;
   auto store = MustOpen(Options(dir.File("smiled.db")));
