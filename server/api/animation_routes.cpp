@@ -7,9 +7,15 @@
 // of the answer (count × frames × the rig's blendshapes bounded by kMaxAnimationValues),
 // then sampling and solving. The delays come from the request's seed on their own stream,
 // so the same rig, model version and seed give byte-identical answers.
+//
+// format=gltf answers model/gltf-binary instead: the GLB the rig was registered from (kept
+// in the store, rig_assets) with the same clips as glTF animations on the mesh's morph
+// weights (smiled/gltf_write.h), under the same size bound (every morph target counts).
 #include "server/api/animation_routes.h"
 
 #include <memory>
+#include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -23,6 +29,7 @@
 #include "server/model/model_json.h"
 #include "server/rigs/rig_cache.h"
 #include "smiled/animation.h"
+#include "smiled/gltf_write.h"
 #include "smiled/random.h"
 
 namespace smiled::server {
@@ -91,6 +98,63 @@ std::optional<HttpResponse> CheckAnswerSize(const HttpRequest& req, const Animat
   return ValidationProblem("animation too large", {{"query.count", why}});
 }
 
+// format=gltf (DESIGN §13 "glTF"): the GLB the rig was registered from, read before any
+// work. nullopt for format=json (the default). A rig registered as JSON has no asset to
+// animate (409 naming format); a replica has no store and hands the call to the primary
+// (421, as docker/nginx.conf expects); a rig registered from a GLB before assets were kept
+// needs its GLB uploaded again (409).
+using AssetOrNone = std::optional<storage::RigAsset>;
+Parsed<AssetOrNone> RigAssetFor(const HttpRequest& req, const RegisteredRig& rig,
+                                storage::Store* store) {
+  const std::optional<std::string> format = req.Query("format");
+  if (!format || *format == "json") return AssetOrNone{};
+  if (*format != "gltf") {
+    return Fail(ValidationProblem("invalid format", {{"query.format", "must be json or gltf"}}));
+  }
+  if (rig.format != "glb") {
+    return Fail(Problem(409, "Conflict",
+                        fmt::format("rig '{}' was registered as {}, not from a GLB: format=gltf "
+                                    "needs the rig's own glTF asset; ask for format=json",
+                                    rig.id, rig.format),
+                        {{"query.format", "gltf needs a rig registered from a GLB"}}));
+  }
+  if (store == nullptr) {
+    return Fail(Problem(421, "Misdirected Request",
+                        "a replica holds no rig assets: send format=gltf to the primary", {},
+                        "urn:smiled:problem:replica-read-only"));
+  }
+  auto asset = store->GetRigAsset(rig.id);
+  if (!asset) return Fail(ProblemFromStatus(asset.error()));
+  if (!*asset) {
+    return Fail(Problem(409, "Conflict",
+                        fmt::format("rig '{}' was registered before its GLB was kept: upload the "
+                                    "GLB again (POST /v1/rigs, the same id) to use format=gltf",
+                                    rig.id),
+                        {{"query.format", "the rig's GLB is not stored"}}));
+  }
+  return AssetOrNone(std::move(**asset));
+}
+
+// The rig's asset with one animation per clip on the mesh's morph weights.
+HttpResponse GlbReply(const storage::RigAsset& asset, const Rig& rig,
+                      std::span<const NamedClip> clips) {
+  std::vector<std::string> targets;
+  targets.reserve(rig.blendshapes.size());
+  for (const Blendshape& b : rig.blendshapes) targets.push_back(b.name);
+  const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(asset.glb.data()),
+                                            asset.glb.size());
+  auto glb = AppendMorphAnimations(bytes, static_cast<int>(asset.mesh), targets, clips);
+  if (!glb) {
+    // The stored asset gave this rig, so any error here is the server's, not the client's.
+    return ProblemFromStatus(
+        Status::Internal("the rig's GLB could not be animated: " + glb.error().ToString()));
+  }
+  HttpResponse r;
+  r.content_type = "model/gltf-binary";
+  r.body.assign(reinterpret_cast<const char*>(glb->data()), glb->size());
+  return r;
+}
+
 class AnimationRoutes {
  public:
   explicit AnimationRoutes(const ApiContext& c) : c_(c) {}
@@ -98,7 +162,7 @@ class AnimationRoutes {
   HttpResponse Animations(const HttpRequest& req) const {
     if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
                                     "min_confidence", "region", "model_version", "fps", "onset_ms",
-                                    "hold_ms", "offset_ms", "asymmetry_ms", "spread"});
+                                    "hold_ms", "offset_ms", "asymmetry_ms", "spread", "format"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -108,6 +172,8 @@ class AnimationRoutes {
     auto q = ParseAnimationQuery(req);
     if (!q) return q.error();
     if (auto too_large = CheckAnswerSize(req, *q, r)) return *too_large;
+    auto asset = RigAssetFor(req, **rig, c_.store);
+    if (!asset) return asset.error();
     auto generated = GenerateSmiles(req, c_);
     if (!generated) return generated.error();
     const SmilesResult& s = generated->result;
@@ -119,6 +185,7 @@ class AnimationRoutes {
     if (!solved) return solved.error();
     Rng delays = MakeRng(s.seed, kAnimationDelayStream);
     json clips = json::array();
+    std::vector<NamedClip> gltf_clips;
     for (std::size_t i = 0; i < targets.size(); ++i) {
       const rig_api::SolvedPoint& p = (*solved)[i];
       const std::vector<std::string>& shapes = *p.shapes;
@@ -131,6 +198,10 @@ class AnimationRoutes {
       const ClipDelay delay = SampleClipDelay(q->asymmetry_ms / 1000.0, delays);
       auto clip = MakeClip(shapes, apex, q->timing, delay);
       if (!clip) return ProblemFromStatus(clip.error());
+      if (*asset) {
+        gltf_clips.push_back({fmt::format("smile {} {}", s.label, i), std::move(*clip)});
+        continue;
+      }
       json one = {{"point", FeaturesToJson(targets[i].data())},
                   {"confidence", i < s.confidence.size() ? json(s.confidence[i]) : json(nullptr)},
                   {"residual", p.residual},
@@ -139,6 +210,7 @@ class AnimationRoutes {
       one.update(ClipJson(*clip, delay));
       clips.push_back(std::move(one));
     }
+    if (*asset) return GlbReply(**asset, r, gltf_clips);
     json body = {{"model_version", generated->model->version()},
                  {"level", s.label},
                  {"seed", s.seed},

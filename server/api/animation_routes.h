@@ -1,5 +1,6 @@
 // server/api/animation_routes.h — GET /v1/rigs/{id}/animations (DESIGN §13): rig smiles
-// played over time, one clip per sampled smile (smiled/animation.h), in JSON.
+// played over time, one clip per sampled smile (smiled/animation.h), in JSON, or with
+// format=gltf as the rig's own GLB with one glTF animation per clip (smiled/gltf_write.h).
 #ifndef SMILED_SERVER_API_ANIMATION_ROUTES_H_
 #define SMILED_SERVER_API_ANIMATION_ROUTES_H_
 

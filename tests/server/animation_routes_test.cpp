@@ -228,4 +228,16 @@ TEST_CASE("animations: bad parameters are 422 naming the field", "[animations]")
   CHECK(Get("/v1/rigs/rig_nope/animations?level=High").status == 404);
 }
 
+TEST_CASE("animations: format=gltf needs a rig registered from a GLB", "[animations]") {
+  // A JSON rig has no glTF asset: 409 naming format, not an empty or made-up GLB.
+  const Reply json_rig = Get(Path("level=High&format=gltf"));
+  CHECK(json_rig.status == 409);
+  REQUIRE(json_rig.body.contains("errors"));
+  CHECK(json_rig.body["errors"][0]["path"] == "query.format");
+  CHECK(json_rig.body["detail"].get<std::string>().find("format=json") != std::string::npos);
+  CHECK(ErrorPath(Get(Path("level=High&format=xml"))) == "query.format");
+  // format=json is the default answer.
+  CHECK(Get(Path("level=High&seed=4&format=json")).text == Get(Path("level=High&seed=4")).text);
+}
+
 }  // namespace

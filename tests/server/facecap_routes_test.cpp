@@ -9,11 +9,15 @@
 #include <fstream>
 #include <iterator>
 #include <memory>
+#include <span>
 #include <sstream>
 #include <string>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
+
+#include "../core/glb_test_reader.h"
+#include "smiled/rig_io.h"
 
 // After the Eigen-using headers: it includes httplib.h, which pulls in <resolv.h>, whose
 // `_res` macro breaks Eigen's declarations.
@@ -193,6 +197,68 @@ TEST_CASE("facecap routes: GLB upload (meshopt) reads the world-frame values", "
   Reply sm = GetPath("/v1/rigs/" + id + "/smiles?level=High&count=10&seed=11");
   REQUIRE(sm.status == 200);
   CHECK(sm.body["smiles"].size() == 10);
+}
+
+TEST_CASE("facecap routes: animations as a GLB hold the JSON clips", "[facecap]") {
+  const std::string glb = ReadFile(RigsDir() + "/facecap.glb");
+  Reply r = Post(GlbQuery(false), glb, "model/gltf-binary");
+  REQUIRE((r.status == 201 || r.status == 200));
+  const std::string id = r.body["id"].get<std::string>();
+  const json& source = r.body["source_names"];
+  const std::string query = "/v1/rigs/" + id + "/animations?level=High&count=2&seed=7";
+  Reply clips = GetPath(query);
+  REQUIRE(clips.status == 200);
+  auto got = TheService().Client().Get((query + "&format=gltf").c_str());
+  REQUIRE(got);
+  REQUIRE(got->status == 200);
+  CHECK(got->get_header_value("Content-Type") == "model/gltf-binary");
+  const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(got->body.data()),
+                                            got->body.size());
+
+  // Our reader decodes the asset as uploaded; the test reader finds one animation per clip.
+  auto prim = ReadGltfPrimitive(bytes, 2, 0);
+  REQUIRE(prim);
+  REQUIRE(prim->target_names.size() == 52);
+  const test::TestGlb g = test::ReadTestGlb(bytes);
+  const std::size_t targets = prim->target_names.size();
+  std::size_t found = 0;
+  for (std::size_t c = 0; c < clips.body["clips"].size(); ++c) {
+    const json& clip = clips.body["clips"][c];
+    const std::string name = "smile High " + std::to_string(c);
+    for (const json& anim : g.doc["animations"]) {
+      if (anim["name"] != name) continue;
+      ++found;
+      REQUIRE(anim["channels"].size() == 1);
+      CHECK(anim["channels"][0]["target"] == json{{"node", 2}, {"path", "weights"}});
+      const json& sampler = anim["samplers"][0];
+      CHECK(sampler["interpolation"] == "LINEAR");
+      const auto times = test::ReadTestFloats(g, sampler["input"].get<std::size_t>());
+      const auto w = test::ReadTestFloats(g, sampler["output"].get<std::size_t>());
+      REQUIRE(times.size() == clip["times"].size());
+      REQUIRE(w.size() == times.size() * targets);
+      for (std::size_t k = 0; k < times.size(); ++k) {
+        CHECK(times[k] == static_cast<float>(clip["times"][k].get<double>()));
+      }
+      for (std::size_t t = 0; t < targets; ++t) {
+        // The target's ARKit name: the rig's source_names map name -> file name for the
+        // names that differ; the others are the file's.
+        std::string arkit = prim->target_names[t];
+        for (const auto& [k, v] : source.items()) {
+          if (v == prim->target_names[t]) arkit = k;
+        }
+        const json* curve = clip["weights"].contains(arkit) ? &clip["weights"][arkit] : nullptr;
+        for (std::size_t k = 0; k < times.size(); ++k) {
+          const float want = curve ? static_cast<float>((*curve)[k].get<double>()) : 0.0f;
+          CHECK(w[k * targets + t] == want);
+        }
+      }
+    }
+  }
+  CHECK(found == 2);
+  // Same seed, same bytes.
+  auto again = TheService().Client().Get((query + "&format=gltf").c_str());
+  REQUIRE(again);
+  CHECK(again->body == got->body);
 }
 
 }  // namespace
