@@ -10,20 +10,20 @@ extends:
 plugins:
   - ./tests/openapi/redocly-smiled-plugin.mjs  # relative to this file
 rules:
-  # The two web pages are served at /survey/ and /dashboard/ on purpose: each is a
+  # The web pages are served at /survey/, /dashboard/ and /player/ on purpose: each is a
   # directory whose HTML loads its assets by relative URL (`survey.css`,
   # `../common/base.css`), so the trailing slash is their canonical URL, and `/survey`,
-  # `/dashboard` answer 308 to it. The built-in rule cannot except a path, so it is
+  # `/dashboard`, `/player` answer 308 to it. The built-in rule cannot except a path, so it is
   # replaced by the same check for every other path.
   no-path-trailing-slash: off
   rule/no-path-trailing-slash-except-pages:
     subject:
       type: Paths
-    message: 'A path should not have a trailing slash (only the web pages /survey/ and /dashboard/ do).'
+    message: 'A path should not have a trailing slash (only the web pages /survey/, /dashboard/ and /player/ do).'
     severity: error
     assertions:
-      notPattern: '/^(?!\/(survey|dashboard)\/$).*\/$/'
-  # `/survey` and `/dashboard` exist only to redirect (308) to the pages above: they have no
+      notPattern: '/^(?!\/(survey|dashboard|player)\/$).*\/$/'
+  # `/survey`, `/dashboard` and `/player` exist only to redirect (308) to the pages above: they have no
   # 2xx by design. Every other operation must still have one.
   operation-2xx-response: off
   rule/operation-2xx-response-except-redirects:
@@ -34,7 +34,7 @@ rules:
           type: Operation
           property: operationId
         assertions:
-          notPattern: '/^redirect(Survey|Dashboard)$/'
+          notPattern: '/^redirect(Survey|Dashboard|Player)$/'
     message: Operation must have at least one `2XX` response (only the page redirects have none).
     severity: warn
     assertions:

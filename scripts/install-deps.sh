@@ -39,3 +39,17 @@ if [[ " ${stages[*]} " == *" test "* ]]; then
     $sudo apt-get install -y -qq --no-install-recommends nodejs npm
   fi
 fi
+# three.js for the animation player page (server/web/package-lock.json), which the build
+# embeds in the binary: npm ci into server/web/node_modules unless it holds the locked
+# version already (the build itself never downloads).
+if [[ " ${stages[*]} " == *" build "* ]]; then
+  if ! command -v npm >/dev/null 2>&1; then
+    $sudo apt-get install -y -qq --no-install-recommends nodejs npm
+  fi
+  web="$here/server/web"
+  want=$(node -p "require('$web/package-lock.json').packages['node_modules/three'].version")
+  have=$(node -p "try { require('$web/node_modules/three/package.json').version } catch (e) { '' }")
+  if [[ $want != "$have" ]]; then
+    (cd "$web" && npm ci --ignore-scripts --no-audit --no-fund)
+  fi
+fi

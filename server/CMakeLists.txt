@@ -25,7 +25,53 @@ add_custom_command(
   COMMENT "Embedding web assets, migrations and the OpenAPI document"
   VERBATIM)
 
-add_library(smiled_server_lib STATIC ${SMILED_SERVER_SOURCES} "${SMILED_EMBED_OUT}")
+# three.js for the animation player page (server/web/static/player/): the npm package of
+# server/web/package-lock.json, installed into server/web/node_modules by
+# scripts/install-deps.sh, and the files the page loads embedded as "vendor/three/<path>"
+# (cmake/EmbedVendor.cmake). Without it the build still works; the player page then says
+# that three.js is missing.
+set(SMILED_THREE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules/three" CACHE PATH
+    "three.js npm package embedded for the player page (scripts/install-deps.sh installs it)")
+set(SMILED_THREE_FILES
+    build/three.module.js build/three.core.js
+    examples/jsm/loaders/GLTFLoader.js examples/jsm/loaders/KTX2Loader.js
+    examples/jsm/utils/BufferGeometryUtils.js examples/jsm/utils/SkeletonUtils.js
+    examples/jsm/utils/WorkerPool.js examples/jsm/math/ColorSpaces.js
+    examples/jsm/libs/meshopt_decoder.module.js examples/jsm/libs/ktx-parse.module.js
+    examples/jsm/libs/zstddec.module.js examples/jsm/libs/basis/basis_transcoder.js
+    examples/jsm/libs/basis/basis_transcoder.wasm examples/jsm/controls/OrbitControls.js
+    LICENSE)
+set(SMILED_VENDOR_ENTRIES "")
+set(SMILED_VENDOR_PATHS "")
+if(EXISTS "${SMILED_THREE_DIR}/package.json")
+  foreach(f IN LISTS SMILED_THREE_FILES)
+    if(NOT EXISTS "${SMILED_THREE_DIR}/${f}")
+      message(FATAL_ERROR "three.js at ${SMILED_THREE_DIR} has no ${f} (run scripts/install-deps.sh)")
+    endif()
+    list(APPEND SMILED_VENDOR_ENTRIES "vendor/three/${f}=${SMILED_THREE_DIR}/${f}")
+    list(APPEND SMILED_VENDOR_PATHS "${SMILED_THREE_DIR}/${f}")
+  endforeach()
+else()
+  message(WARNING "three.js is not installed at ${SMILED_THREE_DIR} (scripts/install-deps.sh "
+                  "installs it): the player page will be served without it")
+endif()
+set(SMILED_VENDOR_OUT "${CMAKE_CURRENT_BINARY_DIR}/embedded_vendor_data.cpp")
+set(SMILED_VENDOR_INPUTS "${CMAKE_CURRENT_BINARY_DIR}/embed_vendor_inputs.cmake")
+file(WRITE "${SMILED_VENDOR_INPUTS}.tmp" "set(VENDOR_FILES [[${SMILED_VENDOR_ENTRIES}]])\n")
+file(COPY_FILE "${SMILED_VENDOR_INPUTS}.tmp" "${SMILED_VENDOR_INPUTS}" ONLY_IF_DIFFERENT)
+add_custom_command(
+  OUTPUT "${SMILED_VENDOR_OUT}"
+  COMMAND ${CMAKE_COMMAND} "-DOUT=${SMILED_VENDOR_OUT}" "-DINPUTS=${SMILED_VENDOR_INPUTS}"
+          -P "${CMAKE_SOURCE_DIR}/cmake/EmbedVendor.cmake"
+  DEPENDS ${SMILED_VENDOR_PATHS} "${CMAKE_SOURCE_DIR}/cmake/EmbedVendor.cmake"
+          "${SMILED_VENDOR_INPUTS}"
+  COMMENT "Embedding the player page's three.js"
+  VERBATIM)
+set_source_files_properties("${SMILED_VENDOR_OUT}" PROPERTIES OBJECT_DEPENDS
+                            "${SMILED_VENDOR_PATHS}")
+
+add_library(smiled_server_lib STATIC ${SMILED_SERVER_SOURCES} "${SMILED_EMBED_OUT}"
+                                     "${SMILED_VENDOR_OUT}")
 target_include_directories(smiled_server_lib PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/..")
 target_link_libraries(smiled_server_lib
   PUBLIC smiled_core nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt SQLite::SQLite3

@@ -19,6 +19,11 @@ struct EmbeddedAsset {
 // Every embedded file, web files first, then migrations in name order, then openapi.json.
 const std::vector<EmbeddedAsset>& EmbeddedAssets();
 
+// The third-party browser modules of server/web/package-lock.json that pages load
+// ("vendor/three/build/three.module.js", ...; cmake/EmbedVendor.cmake). Empty when the
+// build found them not installed.
+const std::vector<EmbeddedAsset>& EmbeddedVendorAssets();
+
 // The bytes of the embedded file `name`, or nullopt.
 std::optional<std::string_view> FindEmbeddedAsset(std::string_view name);
 

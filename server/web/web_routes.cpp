@@ -6,10 +6,14 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <iterator>
 #include <map>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include <openssl/evp.h>
 
 #include "server/api/api_util.h"
 #include "server/embedded_assets.h"
@@ -26,7 +30,9 @@ constexpr const char* kPageCsp =
 // The SVG is an image: no scripts, no external loads even when opened directly.
 constexpr const char* kSvgCsp = "default-src 'none'; style-src 'unsafe-inline'";
 
-constexpr std::string_view kPagePrefixes[] = {"survey/", "dashboard/", "common/"};
+constexpr std::string_view kPagePrefixes[] = {"survey/", "dashboard/", "player/", "common/",
+                                              "vendor/"};
+constexpr const char* kPages[] = {"survey", "dashboard", "player"};
 
 std::uint64_t Fnv1a64(std::string_view bytes) {
   std::uint64_t h = 1469598103934665603ull;
@@ -70,11 +76,13 @@ struct Asset {
 const std::map<std::string, Asset, std::less<>>& PageAssets() {
   static const auto* const kAssets = [] {
     auto* m = new std::map<std::string, Asset, std::less<>>();
-    for (const auto& a : EmbeddedAssets()) {
-      for (const auto prefix : kPagePrefixes) {
-        if (a.name.substr(0, prefix.size()) == prefix) {
-          m->emplace(std::string(a.name), Asset{a.bytes, ETagOf(a.bytes)});
-          break;
+    for (const auto* list : {&EmbeddedAssets(), &EmbeddedVendorAssets()}) {
+      for (const auto& a : *list) {
+        for (const auto prefix : kPagePrefixes) {
+          if (a.name.substr(0, prefix.size()) == prefix) {
+            m->emplace(std::string(a.name), Asset{a.bytes, ETagOf(a.bytes)});
+            break;
+          }
         }
       }
     }
@@ -128,6 +136,18 @@ void AddSvgHeaders(HttpResponse& r, const std::string& etag) {
   r.headers.emplace_back("X-Content-Type-Options", "nosniff");
 }
 
+// Base64 of the SHA-256 of `bytes` (a CSP hash source); nullopt when libcrypto fails.
+std::optional<std::string> Sha256Base64(std::string_view bytes) {
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int length = 0;
+  if (EVP_Digest(bytes.data(), bytes.size(), digest, &length, EVP_sha256(), nullptr) != 1) {
+    return std::nullopt;
+  }
+  unsigned char out[4 * ((EVP_MAX_MD_SIZE + 2) / 3) + 1];
+  const int n = EVP_EncodeBlock(out, digest, static_cast<int>(length));
+  return std::string(reinterpret_cast<const char*>(out), static_cast<std::size_t>(n));
+}
+
 HttpResponse NotModified(const std::string& etag, std::string cache_control) {
   HttpResponse r = HttpResponse::Text(304, "", "");
   r.headers.emplace_back("ETag", etag);
@@ -177,14 +197,56 @@ std::string_view ContentTypeFor(std::string_view name) {
   if (ext == "ico") return "image/x-icon";
   if (ext == "txt") return "text/plain; charset=utf-8";
   if (ext == "woff2") return "font/woff2";
+  if (ext == "wasm") return "application/wasm";
   return "application/octet-stream";
+}
+
+// The player page's policy: the pages' own, plus what three.js needs to load a game asset —
+// its import map (an inline script, allowed by its SHA-256, computed from the embedded
+// page), WebAssembly (the meshopt and Basis decoders) and the KTX2 decoder's worker, which
+// three.js starts from a blob: URL and which inherits this policy: the Basis transcoder's
+// Emscripten bindings build functions from strings, so this page alone allows
+// 'unsafe-eval'. Scripts still come only from this origin.
+std::string PlayerCsp() {
+  static const std::string kCsp = [] {
+    std::string policy = kPageCsp;
+    std::string script_src = "script-src 'self' 'unsafe-eval' 'wasm-unsafe-eval'";
+    const auto page = PageAssets().find(std::string_view("player/index.html"));
+    if (page != PageAssets().end()) {
+      const std::string_view html = page->second.bytes;
+      constexpr std::string_view kOpen = "<script type=\"importmap\">";
+      const auto open = html.find(kOpen);
+      const auto close = html.find("</script>", open);
+      if (open != std::string_view::npos && close != std::string_view::npos) {
+        const std::string_view map = html.substr(open + kOpen.size(), close - open - kOpen.size());
+        if (auto digest = Sha256Base64(map)) script_src += " 'sha256-" + *digest + "'";
+      }
+    }
+    const auto at = policy.find("script-src 'self'");
+    policy.replace(at, std::string_view("script-src 'self'").size(), script_src);
+    return policy + "; worker-src 'self' blob:";
+  }();
+  return kCsp;
+}
+
+// The content type an asset is served with. Third-party modules ("vendor/...", megabytes of
+// JavaScript) are served as application/javascript with a charset: cpp-httplib 0.11
+// compresses text/* bodies (and exactly "application/javascript") with brotli at quality 11
+// whenever a browser offers br, which took 13 s for three.core.js (1.4 MB) on the test
+// machine, for every load (the compressed body is not kept).
+std::string_view VendorAwareContentType(std::string_view name) {
+  const std::string_view type = ContentTypeFor(name);
+  if (name.starts_with("vendor/") && type.starts_with("text/javascript")) {
+    return "application/javascript; charset=utf-8";
+  }
+  return type;
 }
 
 HttpResponse HandleWebAsset(const HttpRequest& request) {
   const std::string& path = request.path;
   if (path.empty() || path.front() != '/') return NotFound(path);
   std::string name = path.substr(1);
-  if (name == "survey" || name == "dashboard") {
+  if (std::find(std::begin(kPages), std::end(kPages), name) != std::end(kPages)) {
     // Relative URLs in the page resolve against the directory: redirect, keeping the query.
     std::string location = path + "/";
     char sep = '?';
@@ -208,12 +270,13 @@ HttpResponse HandleWebAsset(const HttpRequest& request) {
   // Names are not content-hashed, so browsers revalidate every time (cheap with the ETag).
   if (MatchesIfNoneMatch(request, asset.etag)) return NotModified(asset.etag, "no-cache");
   HttpResponse r =
-      HttpResponse::Text(200, std::string(ContentTypeFor(name)), std::string(asset.bytes));
+      HttpResponse::Text(200, std::string(VendorAwareContentType(name)), std::string(asset.bytes));
   r.headers.emplace_back("ETag", asset.etag);
   r.headers.emplace_back("Cache-Control", "no-cache");
   r.headers.emplace_back("X-Content-Type-Options", "nosniff");
   if (name.size() >= 5 && name.substr(name.size() - 5) == ".html") {
-    r.headers.emplace_back("Content-Security-Policy", kPageCsp);
+    r.headers.emplace_back("Content-Security-Policy",
+                           name == "player/index.html" ? PlayerCsp() : std::string(kPageCsp));
     r.headers.emplace_back("Referrer-Policy", "no-referrer");
     r.headers.emplace_back("X-Frame-Options", "DENY");
   }
@@ -328,13 +391,14 @@ HttpResponse HandleRenderSvg(const HttpRequest& request) {
 void RegisterWebRoutes(HttpServer& server) {
   // One route per OpenAPI path template (metrics and `smiled routes` use the template);
   // every pattern captures the page path the handler serves.
-  for (const char* page : {"survey", "dashboard"}) {
+  for (const char* page : kPages) {
     const std::string p(page);
     server.Route("GET", "/(" + p + ")", PublicRoute("/" + p), HandleWebAsset);
     server.Route("GET", "/(" + p + "/)", PublicRoute("/" + p + "/"), HandleWebAsset);
     server.Route("GET", "/(" + p + "/.+)", PublicRoute("/" + p + "/{asset}"), HandleWebAsset);
   }
   server.Route("GET", "/(common/.+)", PublicRoute("/common/{asset}"), HandleWebAsset);
+  server.Route("GET", "/(vendor/.+)", PublicRoute("/vendor/{asset}"), HandleWebAsset);
   RouteOptions render;
   render.metric_name = "/v1/render.svg";
   server.Route("GET", "/v1/render\\.svg", render, HandleRenderSvg);
