@@ -18,6 +18,11 @@
 #                      Needs the shared rigs (SMILED_RIGS_DIR): SKIPPED (77) without them.
 #   browser.dashboard_nomodel  no model: the reason at once, calm polling, no console error
 #   browser.dashboard_views    heat map, calibration, floors; chart text, axe-core, screenshots
+#   browser.gltf_clip  animations?format=gltf of facecap.glb: glTF-Validator clean, three.js
+#                      GLTFLoader + AnimationMixer influences equal the JSON weights (issue 16).
+#                      Needs the shared rigs: SKIPPED (77) without them.
+#   browser.player     the /player/ page plays facecap's GLB clip, scrubs to the apex (the JSON
+#                      weights), screenshot artifacts/player.png. Needs the shared rigs.
 find_program(SMILED_NODE node)
 find_program(SMILED_NPM npm)
 find_program(SMILED_CHROMIUM chromium PATHS /usr/bin NO_DEFAULT_PATH)
@@ -27,7 +32,7 @@ endif()
 
 set(_browser_tests pages survey dashboard survey_layout survey_offline survey_ids survey_empty
                    survey_a11y rig_render)
-list(APPEND _browser_tests dashboard_nomodel dashboard_views)
+list(APPEND _browser_tests dashboard_nomodel dashboard_views gltf_clip player)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
                  "they are registered but report SKIPPED")
@@ -50,7 +55,7 @@ set_tests_properties(browser.setup PROPERTIES LABELS browser FIXTURES_SETUP smil
 foreach(t IN LISTS _browser_tests)
   set(_run "")
   set(_timeout 420)
-  if(t STREQUAL "rig_render")
+  if(t MATCHES "^(rig_render|gltf_clip|player)$")
     # SKIPPED (exit 77) with a visible line when the shared rigs are absent.
     set(_run sh "${PROJECT_SOURCE_DIR}/tests/run-needing-rigs.sh")
     set(_timeout 180)
