@@ -7,9 +7,10 @@
 -- only in what the rig does not read — textures, other meshes — give one rig). Deleting the
 -- rig deletes its asset (foreign keys are on). Rigs registered from a GLB before this
 -- version have no asset until the GLB is uploaded again. Applied in one transaction with
--- PRAGMA user_version = 4.
+-- PRAGMA user_version = 4. IF NOT EXISTS: a database whose user_version was set back (as
+-- tests do to replay earlier upgrades) already has the table.
 
-CREATE TABLE rig_assets (
+CREATE TABLE IF NOT EXISTS rig_assets (
   rig_id TEXT PRIMARY KEY REFERENCES rigs (id) ON DELETE CASCADE,
   mesh   INTEGER NOT NULL,
   glb    BLOB NOT NULL
