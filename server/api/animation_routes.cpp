@@ -96,9 +96,10 @@ class AnimationRoutes {
   explicit AnimationRoutes(const ApiContext& c) : c_(c) {}
 
   HttpResponse Animations(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
-                                    "min_confidence", "region", "model_version", "fps", "onset_ms",
-                                    "hold_ms", "offset_ms", "asymmetry_ms", "spread"});
+    if (Status s = CheckQuery(
+            req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by", "min_confidence",
+                  "region", "model_version", "fps", "onset_ms", "hold_ms", "offset_ms",
+                  "asymmetry_ms", "spread", "character", "style_radius"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -153,6 +154,7 @@ class AnimationRoutes {
                  {"clips", std::move(clips)}};
     body.update(CalibrationJson(s));
     body.update(SpreadJson(*generated));
+    body.update(CharacterJson(*generated));
     return JsonReply(200, body);
   }
 

@@ -1,5 +1,6 @@
 #include "server/api/generation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <utility>
@@ -7,8 +8,10 @@
 
 #include <fmt/format.h>
 
+#include "server/http/utf8_text.h"
 #include "server/model/model_json.h"
 #include "server/trainer/trainer_json.h"
+#include "smiled/random.h"
 #include "smiled/spread.h"
 
 namespace smiled::server {
@@ -247,6 +250,162 @@ Result<double> KeepSpreadSet(const Model& model, std::size_t count, SmilesResult
 
 }  // namespace
 
+Parsed<std::optional<CharacterQuery>> CharacterFor(const HttpRequest& request) {
+  auto id = request.Query("character");
+  if (!id) {
+    if (request.Query("style_radius")) {
+      return Fail(ValidationProblem("style_radius needs character",
+                                    {{"query.style_radius", "is only accepted with character"}}));
+    }
+    return std::optional<CharacterQuery>();
+  }
+  const bool control = std::any_of(id->begin(), id->end(), [](char ch) {
+    const auto u = static_cast<unsigned char>(ch);
+    return u < 0x20 || u == 0x7f;
+  });
+  if (id->empty() || id->size() > kMaxCharacterIdBytes || control || !IsValidUtf8(*id)) {
+    return Fail(ValidationProblem(
+        "invalid character",
+        {{"query.character", fmt::format("must be 1 to {} bytes of UTF-8 without control "
+                                         "characters",
+                                         kMaxCharacterIdBytes)}}));
+  }
+  CharacterQuery q{*id, kDefaultStyleRadius};
+  auto radius = QueryDouble(request, "style_radius", 0.0, kMaxStyleRadius, /*min_exclusive=*/true);
+  if (!radius) {
+    return Fail(ValidationProblem(
+        "invalid style_radius",
+        {{"query.style_radius",
+          fmt::format("must be a number in (0, {}] (scaled space)", kMaxStyleRadius)}}));
+  }
+  if (*radius) q.style_radius = **radius;
+  return std::optional<CharacterQuery>(std::move(q));
+}
+
+RegionTest RegionTestOf(std::shared_ptr<const Model> model, int level,
+                        const PvlOverrides& overrides, const Calibration& calibration) {
+  const bool pvl = calibration.region == RegionKind::kPvl;
+  const bool confident =
+      calibration.min_confidence > 0 || calibration.region == RegionKind::kPerception;
+  const double c = calibration.min_confidence;
+  return [model = std::move(model), level, overrides, pvl, confident, c](const double* x) {
+    const Eigen::VectorXd& lower = model->data().domain_lower();
+    const Eigen::VectorXd& upper = model->data().domain_upper();
+    const Eigen::Map<const Eigen::VectorXd> scaled(x, lower.size());
+    if ((scaled.array() < lower.array()).any() || (scaled.array() > upper.array()).any()) {
+      return false;
+    }
+    const Eigen::VectorXd raw = model->scaling().Inverse(scaled);
+    if (pvl) {
+      auto in = model->Predict(level, raw.data(), overrides);
+      if (!in || !*in) return false;
+    }
+    if (!confident) return true;
+    auto perceived = model->Perceive(raw.data());
+    return perceived && (c <= 0.0 || perceived->confidence[static_cast<std::size_t>(level)] >= c);
+  };
+}
+
+namespace {
+
+Eigen::MatrixXd ScaledRows(const Model& model, const std::vector<std::array<double, 3>>& raw) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(raw.size()), 3);
+  for (std::size_t i = 0; i < raw.size(); ++i) {
+    const Eigen::Vector3d x(raw[i][0], raw[i][1], raw[i][2]);
+    out.row(static_cast<Eigen::Index>(i)) = model.scaling().Forward(x).transpose();
+  }
+  return out;
+}
+
+std::array<double, 3> RawOf(const Model& model, const Eigen::VectorXd& scaled) {
+  const Eigen::VectorXd raw = model.scaling().Inverse(scaled);
+  return {raw(0), raw(1), raw(2)};
+}
+
+// character=: the base of the character, then `count` smiles around it within the style
+// radius (smiled/character.h). The probe draw of one point validates the parameters and the
+// region exactly as a plain call does (the same errors), and gives the calibration, the
+// region estimate and the note of the answer.
+Result<SmilesResult> SampleCharacter(const std::shared_ptr<const Model>& model, int level,
+                                     std::size_t count, std::uint64_t seed,
+                                     const PvlOverrides& overrides, const Calibration& calibration,
+                                     const CharacterQuery& q, CharacterSmiles* info) {
+  auto probe = model->Sample(level, 1, kCharacterPoolSeed, overrides, calibration);
+  if (!probe) return tl::unexpected(probe.error());
+  SmilesResult out = std::move(*probe);
+  out.seed = seed;
+  auto base = CharacterBaseOf(model, level, q.id, overrides, out.calibration);
+  if (!base) return tl::unexpected(base.error());
+  const RegionTest inside = RegionTestOf(model, level, overrides, out.calibration);
+  JitterOptions options;
+  options.radius = q.style_radius;
+  options.count = count;
+  Rng rng = MakeRng(seed, CharacterHash(q.id, out.label));
+  auto jitter = SampleAroundBase(base->point, model->data().domain_lower(),
+                                 model->data().domain_upper(), inside, options, rng);
+  if (!jitter) return tl::unexpected(jitter.error());
+  out.points.clear();
+  out.confidence.clear();
+  out.quality.clear();
+  for (Eigen::Index i = 0; i < jitter->points.rows(); ++i) {
+    out.points.push_back(RawOf(*model, jitter->points.row(i).transpose()));
+    if (!model->perception()) continue;
+    auto perceived = model->Perceive(out.points.back().data());
+    if (!perceived) return tl::unexpected(perceived.error());
+    out.quality.push_back(perceived->quality);
+    out.confidence.push_back(perceived->confidence[static_cast<std::size_t>(level)]);
+  }
+  out.acceptance_rate = jitter->acceptance_rate;
+  out.proposals = jitter->proposals;
+  info->id = q.id;
+  info->style_radius = q.style_radius;
+  info->anchor = RawOf(*model, base->anchor);
+  info->base = RawOf(*model, base->point);
+  info->projected = base->projected;
+  info->distance = base->distance;
+  info->proposals = jitter->proposals;
+  info->fell_back = jitter->fell_back;
+  info->note = jitter->message;
+  return out;
+}
+
+}  // namespace
+
+Result<CharacterBase> CharacterBaseOf(const std::shared_ptr<const Model>& model, int level,
+                                      std::string_view id, const PvlOverrides& overrides,
+                                      const Calibration& calibration) {
+  if (level < 0 || level >= static_cast<int>(model->labels().size())) {
+    return tl::unexpected(Status::InvalidArgument("level out of range", "level"));
+  }
+  const RegionTest inside = RegionTestOf(model, level, overrides, calibration);
+  const std::string& label = model->labels()[static_cast<std::size_t>(level)];
+  const Eigen::VectorXd anchor = CharacterAnchor(
+      CharacterHash(id, label), model->data().domain_lower(), model->data().domain_upper());
+  Eigen::MatrixXd pool;
+  if (!inside(anchor.data())) {
+    auto drawn =
+        model->Sample(level, kCharacterPoolSize, kCharacterPoolSeed, overrides, calibration);
+    if (!drawn) return tl::unexpected(drawn.error());
+    pool = ScaledRows(*model, drawn->points);
+  }
+  return CharacterBaseFrom(anchor, pool, inside);
+}
+
+json CharacterJson(const Generated& g) {
+  if (!g.character) return json::object();
+  const CharacterSmiles& c = *g.character;
+  json out = {{"id", c.id},
+              {"base", FeaturesToJson(c.base.data())},
+              {"anchor", FeaturesToJson(c.anchor.data())},
+              {"base_rule", c.projected ? "nearest" : "anchor"},
+              {"distance", c.distance},
+              {"style_radius", c.style_radius},
+              {"proposals", c.proposals},
+              {"fallback", c.fell_back}};
+  if (!c.note.empty()) out["note"] = c.note;
+  return {{"character", std::move(out)}};
+}
+
 json SpreadJson(const Generated& g) {
   if (!g.spread) return json::object();
   return {{"spread", true},
@@ -264,6 +423,15 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
   if (!seed) return Fail(ProblemFromStatus(seed.error()));
   auto spread = SpreadFor(request, count->value_or(1));
   if (!spread) return Fail(spread.error());
+  auto character = CharacterFor(request);
+  if (!character) return Fail(character.error());
+  if (*character && *spread) {
+    return Fail(
+        ValidationProblem("spread=true cannot be combined with character",
+                          {{"query.spread",
+                            "cannot be true with character (a character's smiles stay within "
+                            "style_radius of its base)"}}));
+  }
   auto overrides = OverridesFor(request, /*with_m=*/true);
   if (!overrides) return Fail(overrides.error());
   auto by = AutoMByFor(request);
@@ -288,8 +456,12 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
   }
   const std::uint64_t chosen = *seed ? **seed : SeedBits(c.seeds());
   const auto wanted = static_cast<std::size_t>(count->value_or(1));
-  auto sampled = (*model)->Sample(*level, *spread ? wanted * kSpreadPoolFactor : wanted, chosen,
-                                  *overrides, *calibration);
+  CharacterSmiles drawn_character;
+  auto sampled = *character
+                     ? SampleCharacter(*model, *level, wanted, chosen, *overrides, *calibration,
+                                       **character, &drawn_character)
+                     : (*model)->Sample(*level, *spread ? wanted * kSpreadPoolFactor : wanted,
+                                        chosen, *overrides, *calibration);
   if (!sampled) {
     const Status& s = sampled.error();
     if (s.code() == StatusCode::kFailedPrecondition) {
@@ -302,6 +474,7 @@ Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& c
   }
   sampled->m_auto = m_auto;
   Generated out{*model, std::move(*sampled), *by};
+  if (*character) out.character = std::move(drawn_character);
   if (*spread) {
     auto d = KeepSpreadSet(**model, wanted, &out.result);
     if (!d) return Fail(ProblemFromStatus(d.error()));

@@ -4,7 +4,11 @@
 #ifndef SMILED_SERVER_API_GENERATION_H_
 #define SMILED_SERVER_API_GENERATION_H_
 
+#include <array>
 #include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
 
 #include <nlohmann/json.hpp>
 
@@ -12,6 +16,7 @@
 #include "server/api/api_util.h"
 #include "server/model/model.h"
 #include "server/trainer/trainer.h"
+#include "smiled/character.h"
 
 namespace smiled::server {
 
@@ -38,13 +43,58 @@ Parsed<Calibration> CalibrationFor(const HttpRequest& request, const ApiContext&
 // m_auto_by (holdout, the default, or estimated) from the query; 422 naming it otherwise.
 Parsed<AutoMBy> AutoMByFor(const HttpRequest& request);
 
+// What character= produced (DESIGN §13, smiled/character.h): the base of the character at
+// this level and model version, and how its smiles were drawn around it.
+struct CharacterSmiles {
+  std::string id;
+  double style_radius = kDefaultStyleRadius;
+  std::array<double, 3> anchor{};  // raw units: the version-independent anchor
+  std::array<double, 3> base{};    // raw units: the base of this version
+  bool projected = false;          // the region lacks the anchor: base = the nearest point found
+  double distance = 0.0;           // |base - anchor| in scaled space
+  std::size_t proposals = 0;       // of the jitter
+  bool fell_back = false;          // the jitter hit its cap: some points are the base
+  std::string note;                // why, when fell_back
+};
+
 struct Generated {
   std::shared_ptr<const Model> model;
   SmilesResult result;
   AutoMBy m_auto_by = AutoMBy::kHoldout;  // what m = auto used (when result.m_auto)
   bool spread = false;        // spread=true: result.points is a spread set (DESIGN §13)
   double min_distance = 0.0;  // spread: its smallest pairwise distance in scaled space
+  std::optional<CharacterSmiles> character = std::nullopt;  // character=ID was given
 };
+
+// The query parameters of a character (DESIGN §13). character: 1 to kMaxCharacterIdBytes
+// bytes of UTF-8 without control characters; style_radius: a number in (0,
+// kMaxStyleRadius], default kDefaultStyleRadius, only with character. 422 naming
+// query.character / query.style_radius otherwise. nullopt without character=.
+struct CharacterQuery {
+  std::string id;
+  double style_radius = kDefaultStyleRadius;
+};
+Parsed<std::optional<CharacterQuery>> CharacterFor(const HttpRequest& request);
+
+// The membership test, in scaled space, of the region a generation call samples: the
+// model's domain box, PVL (region = pvl) and confidence >= c (c > 0 or region =
+// perception). `calibration` is the one the sampler used (SmilesResult::calibration, where
+// a model without perception model has c = 0). The test uses Model::Predict and
+// Model::Perceive at the raw point Scaling::Inverse(x), the point the answer reports.
+RegionTest RegionTestOf(std::shared_ptr<const Model> model, int level,
+                        const PvlOverrides& overrides, const Calibration& calibration);
+
+// The base of character `id` at `level` of `model` for that region (smiled/character.h):
+// the anchor when the region contains it, else the nearest point found from the model's
+// kCharacterPoolSize-point pool (seed kCharacterPoolSeed). Errors: Sample's.
+Result<CharacterBase> CharacterBaseOf(const std::shared_ptr<const Model>& model, int level,
+                                      std::string_view id, const PvlOverrides& overrides,
+                                      const Calibration& calibration);
+
+// {"character": {"id", "base" {features}, "anchor" {features}, "base_rule" ("anchor" |
+// "nearest"), "distance", "style_radius", "proposals", "fallback"[, "note"]}} with
+// character=, else {}.
+nlohmann::json CharacterJson(const Generated& generated);
 
 // Largest `count` of a spread set (its candidate pool is kSpreadPoolFactor × count).
 inline constexpr std::int64_t kMaxSpreadCount = 200;
@@ -55,10 +105,14 @@ inline constexpr std::int64_t kMaxSpreadCount = 200;
 // above kMaxSpreadCount.
 // {"spread": true, "min_distance": d} of a spread set (null for one point), else {}.
 nlohmann::json SpreadJson(const Generated& generated);
-// Parses level, count, seed, spread, m, r, n, t, m_auto_by, min_confidence, region, model_version
-// and samples. An empty region is a 422 "empty-region" problem carrying the parameters
-// (and for a calibrated region the level, c and the best confidence there). Without a
-// `seed` parameter the seed comes from `context.seeds` (a 500 when it is empty).
+// Parses level, count, seed, spread, character, style_radius, m, r, n, t, m_auto_by,
+// min_confidence, region, model_version and samples. With character= the points are drawn
+// uniformly within style_radius of the character's base (scaled space, clipped to the
+// region; smiled/character.h), from `seed` on the stream CharacterHash(id, level), and
+// acceptance_rate is that draw's; spread=true with character= is a 422 naming query.spread. An
+// empty region is a 422 "empty-region" problem carrying the parameters (and for a calibrated region
+// the level, c and the best confidence there). Without a `seed` parameter the seed comes from
+// `context.seeds` (a 500 when it is empty).
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& context);
 
 // {"m","r","n","t","r_rule","m_rule"[,"m_auto_by"]} of the parameters used.

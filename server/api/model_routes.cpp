@@ -194,8 +194,9 @@ class ModelRoutes {
   }
 
   HttpResponse Smiles(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
-                                    "min_confidence", "region", "model_version", "spread"});
+    if (Status s = CheckQuery(
+            req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by", "min_confidence",
+                  "region", "model_version", "spread", "character", "style_radius"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -213,6 +214,7 @@ class ModelRoutes {
                  {"points", std::move(points)}};
     body.update(CalibrationJson(s));
     body.update(SpreadJson(*generated));
+    body.update(CharacterJson(*generated));
     return JsonReply(200, body);
   }
 

@@ -99,9 +99,10 @@ class SolveRoutes {
   }
 
   HttpResponse Smiles(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by",
-                                    "min_confidence", "region", "model_version", "regularization",
-                                    "max_iterations", "blendshapes", "symmetric", "spread"});
+    if (Status s = CheckQuery(
+            req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by", "min_confidence",
+                  "region", "model_version", "regularization", "max_iterations", "blendshapes",
+                  "symmetric", "spread", "character", "style_radius"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
@@ -140,6 +141,7 @@ class SolveRoutes {
                  {"smiles", std::move(smiles)}};
     body.update(CalibrationJson(s));
     body.update(SpreadJson(*generated));
+    body.update(CharacterJson(*generated));
     return JsonReply(200, body);
   }
 

@@ -102,20 +102,7 @@ TEST_CASE("spread: the set comes from the sampler's pool and is deterministic", 
 
 TEST_CASE("spread: rig smiles and animations take spread=true; bad values are 422",
           "[spread_routes]") {
-  auto v = [](double x, double y, double z) { return json::array({x, y, z}); };
-  const json rig = {
-      {"name", "spread-rig"},
-      {"units", "cm"},
-      {"control_points", test::SymmetricFacePoints()},
-      {"blendshapes",
-       json::array(
-           {{{"name", "mouthSmileLeft"}, {"deltas", {{"mouth_corner_left", v(0.6, 0.9, -0.3)}}}},
-            {{"name", "mouthSmileRight"}, {"deltas", {{"mouth_corner_right", v(-0.6, 0.9, -0.3)}}}},
-            {{"name", "jawOpen"},
-             {"deltas",
-              {{"lower_lip", v(0, -1.6, -0.4)},
-               {"mouth_corner_left", v(-0.1, -0.4, 0)},
-               {"mouth_corner_right", v(0.1, -0.4, 0)}}}}})}};
+  const json rig = test::ThreeShapeSmileRig("spread-rig");
   auto r = TheService().Client().Post("/v1/rigs", rig.dump(), "application/json");
   REQUIRE(r);
   const std::string id = json::parse(r->body)["id"];
