@@ -13,6 +13,11 @@
 namespace smiled {
 namespace {
 
+// The nearest-point search's local refinement (CharacterBaseFrom).
+constexpr int kRefineRounds = 10;
+constexpr int kRefineStarts = 8;
+constexpr std::uint64_t kRefineSeed = 0x7265666e;
+
 constexpr std::uint64_t kFnvOffset = 0xcbf29ce484222325ULL;
 constexpr std::uint64_t kFnvPrime = 0x100000001b3ULL;
 
@@ -124,6 +129,26 @@ Result<CharacterBase> CharacterBaseFrom(const Eigen::VectorXd& anchor, const Eig
   if (tried == 0) {
     return tl::unexpected(Status::FailedPrecondition(
         "the character's anchor is outside the region and no point of the region was found"));
+  }
+  // Local refinement: starts uniform in the ball of radius rho around the best edge point
+  // (kept when the test accepts them), each bisected towards the anchor; rho halves per round.
+  Rng rng = MakeRng(kRefineSeed);
+  Eigen::VectorXd u(anchor.size());
+  double rho = 0.5 * best;
+  for (int round = 0; round < kRefineRounds; ++round, rho *= 0.5) {
+    for (int j = 0; j < kRefineStarts; ++j) {
+      do {
+        for (Eigen::Index k = 0; k < u.size(); ++k) u(k) = UniformReal(rng, -1.0, 1.0);
+      } while (u.squaredNorm() > 1.0);
+      const Eigen::VectorXd start = out.point + rho * u;
+      if (!inside(start.data())) continue;
+      Eigen::VectorXd edge = BisectToEdge(start, anchor, inside);
+      const double d = (edge - anchor).norm();
+      if (d < best) {
+        best = d;
+        out.point = std::move(edge);
+      }
+    }
   }
   out.projected = true;
   out.distance = best;

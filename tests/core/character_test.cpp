@@ -97,10 +97,10 @@ TEST_CASE("character: an anchor outside moves to the region's nearest point", "[
     CHECK(base->projected);
     CHECK(inside(base->point.data()));
     CHECK(base->distance == Approx((base->point - anchor).norm()));
-    // Exact distance to the ball: |a - c| - r; the search is within a few 1e-3 of it.
+    // Exact distance to the ball: |a - c| - r.
     CHECK(base->distance >= (anchor - c).norm() - r - 1e-12);
-    CHECK(base->distance <= (anchor - c).norm() - r + 5e-3);
-    CHECK((base->point - nearest).norm() < 0.05);
+    CHECK(base->distance <= (anchor - c).norm() - r + 1e-4);
+    CHECK((base->point - nearest).norm() < 5e-3);
   }
 }
 

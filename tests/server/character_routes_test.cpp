@@ -5,6 +5,7 @@
 // smile lies within style_radius of the base in the model's scaled space and inside the
 // region sampled (checked with the model's own PVL and perception answers at the reported
 // point); bad parameters are 422 naming the field.
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <string>
@@ -179,6 +180,37 @@ TEST_CASE("character: 100 ids give 100 distinct bases, every smile near its base
   INFO("projected bases: " << projected);
   CHECK(projected > 0);
   CHECK(projected < 100);
+}
+
+TEST_CASE("character: a region that still contains the base keeps it", "[character_routes]") {
+  // The PVL region (min_confidence=0) contains the calibrated one (c = 0.9): a base that is
+  // its anchor in the smaller region is the same base in the larger one, as for a model
+  // version whose region still contains it.
+  int kept = 0;
+  double worst = 0.0;
+  for (int i = 0; i < 40; ++i) {
+    const std::string q =
+        "/v1/smiles?level=High&count=1&seed=1&character=kept-" + std::to_string(i);
+    const json narrow = GetJson(q);
+    const json wide = GetJson(q + "&min_confidence=0");
+    REQUIRE(narrow["min_confidence"].get<double>() > 0);
+    CHECK(wide["character"]["anchor"] == narrow["character"]["anchor"]);
+    if (narrow["character"]["base_rule"] == "anchor") {
+      ++kept;
+      CHECK(wide["character"]["base_rule"] == "anchor");
+      CHECK(wide["character"]["base"] == narrow["character"]["base"]);
+    }
+    if (wide["character"]["base_rule"] == "nearest") {
+      CHECK(narrow["character"]["base_rule"] == "nearest");
+      // The exact nearest point of the larger region is at least as near the anchor; the
+      // search is local (smiled/character.h): measured 2.2 % farther at worst here.
+      const double w = wide["character"]["distance"], n = narrow["character"]["distance"];
+      worst = std::max(worst, w / n - 1);
+    }
+  }
+  INFO("worst relative excess of the larger region's distance: " << worst);
+  CHECK(worst <= 0.05);
+  CHECK(kept > 0);
 }
 
 TEST_CASE("character: bad parameters are 422 naming the field", "[character_routes]") {

@@ -23,13 +23,17 @@
 // every retrain, and the "nearest point" rule would never apply.
 //
 // The nearest point. The region has no closed form (a PVL vote, possibly intersected with a
-// confidence level set), so CharacterBaseFrom takes `pool`, an exact-uniform draw of the
-// region (the model's sampler, fixed seed), and for the kBaseCandidates pool points nearest
-// to the anchor bisects the segment from the pool point (inside) to the anchor (outside) down
-// to kBisectionTolerance; the candidate nearest to the anchor wins. The result is always a
-// point the region test accepts, at most as far from the anchor as the nearest pool point;
-// it is the exact nearest point when the region is star-shaped from that pool point towards
-// the anchor, and otherwise a region point on the nearest crossing found.
+// confidence level set), so CharacterBaseFrom searches it: `pool` is an exact-uniform draw of
+// the region (the model's sampler, fixed seed); the segments from the kBaseCandidates pool
+// points nearest the anchor (inside) to the anchor (outside) are bisected down to
+// kBisectionTolerance, and the crossing nearest the anchor is refined locally (rounds of
+// starts drawn in a shrinking ball around it, each bisected towards the anchor). The result
+// is always a point the region test accepts, at most as far from the anchor as the nearest
+// pool point; it approximates the nearest point of the region (a local search: a region
+// with a nearer part that no pool point near the anchor leads to is missed). Measured
+// (tests): within 1e-4 of the exact distance to a ball region; on the demo model, the
+// distance found for the PVL region was at most 2.2 % above that found for the calibrated
+// region inside it (which bounds the exact one).
 //
 // The jitter. SampleAroundBase draws points exactly uniform over
 //   ball(base, radius) ∩ domain box ∩ region   (Euclidean, scaled space)
@@ -67,7 +71,7 @@ inline constexpr double kMaxStyleRadius = 0.5;
 inline constexpr std::size_t kCharacterPoolSize = 4096;
 inline constexpr std::uint64_t kCharacterPoolSeed = 0x636861726163746bULL;  // "charactk"
 // Pool points whose segments to the anchor are bisected.
-inline constexpr std::size_t kBaseCandidates = 8;
+inline constexpr std::size_t kBaseCandidates = 32;
 // Bisection stops when the bracket is shorter than this (scaled units).
 inline constexpr double kBisectionTolerance = 1e-9;
 
