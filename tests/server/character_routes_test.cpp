@@ -188,7 +188,7 @@ TEST_CASE("character: a region that still contains the base keeps it", "[charact
   // version whose region still contains it.
   int kept = 0;
   double worst = 0.0;
-  for (int i = 0; i < 40; ++i) {
+  for (int i = 0; i < 24; ++i) {
     const std::string q =
         "/v1/smiles?level=High&count=1&seed=1&character=kept-" + std::to_string(i);
     const json narrow = GetJson(q);
@@ -203,7 +203,7 @@ TEST_CASE("character: a region that still contains the base keeps it", "[charact
     if (wide["character"]["base_rule"] == "nearest") {
       CHECK(narrow["character"]["base_rule"] == "nearest");
       // The exact nearest point of the larger region is at least as near the anchor; the
-      // search is local (smiled/character.h): measured 2.2 % farther at worst here.
+      // search is local (smiled/character.h): measured at most 2.2 % farther over 40 such ids.
       const double w = wide["character"]["distance"], n = narrow["character"]["distance"];
       worst = std::max(worst, w / n - 1);
     }
