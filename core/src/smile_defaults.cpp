@@ -166,6 +166,18 @@ Result<SmileSolver> SmileSolver::Create(const Rig& rig, const Eigen::Vector3d& f
 
 std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& sides,
                                SolverSummary* summary) {
+  // The narrower stages are screened (SolveEffort::kScreen): a stage's answer is used when it
+  // reaches the target, and then it was solved in full. A stage that cannot reach it cost six
+  // starts, the escape sweep and a rest phase before (a quarter of the demo model's smiles
+  // on facecap need the second stage), of which only the starts decide "reached".
+  for (std::size_t s = 0; s < stages_.size(); ++s) {
+    const bool last = s + 1 == stages_.size();
+    stages_[s].solver.Solve(target, sides, summary,
+                            last ? SolveEffort::kFull : SolveEffort::kScreen);
+    if (summary->reachable) return s;
+    if (summary->termination == SolverTermination::kInvalidTarget) return 0;
+  }
+  // No stage reaches the target: the closest of the full solves, the first on ties.
   stages_.front().solver.Solve(target, sides, summary);
   std::size_t chosen = 0;
   for (std::size_t s = 1; s < stages_.size() && !summary->reachable; ++s) {

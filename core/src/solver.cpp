@@ -555,7 +555,7 @@ void BlendshapeSolver::Solve(const FeatureVector& target, SolverSummary* summary
 }
 
 void BlendshapeSolver::Solve(const FeatureVector& target, const SideTargets& sides,
-                             SolverSummary* summary) {
+                             SolverSummary* summary, SolveEffort effort) {
   summary->target = target;
   summary->iterations = 0;
   summary->starts = 0;
@@ -574,14 +574,15 @@ void BlendshapeSolver::Solve(const FeatureVector& target, const SideTargets& sid
     return;
   }
   if (num_residuals_ == 5) {
-    SolveWith<5>(t, summary);
+    SolveWith<5>(t, summary, effort);
   } else {
-    SolveWith<3>(t, summary);
+    SolveWith<3>(t, summary, effort);
   }
 }
 
 template <int M>
-void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary) {
+void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
+                                 SolveEffort effort) {
   Rng rng = MakeRng(options_.seed);
   const Eigen::Index k = z_.size();
   double best_cost = kInf;
@@ -620,10 +621,15 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary) 
     summary->message = TerminationMessage(best, false);
     return;
   }
-  if (best != SolverTermination::kConverged)
+  // A screened solve ends at the starts when none of them came near the target.
+  const bool screened_out = effort == SolveEffort::kScreen &&
+                            best != SolverTermination::kConverged &&
+                            Evaluate<M>(z_best_, target, &r, nullptr, &f) &&
+                            r.cwiseAbs().maxCoeff() > options_.reachable_tolerance;
+  if (best != SolverTermination::kConverged && !screened_out)
     EscapePhase<M>(target, &best_cost, &best, &summary->iterations);
   z_ = z_best_;
-  if (options_.regularization > 0.0) {
+  if (options_.regularization > 0.0 && !screened_out) {
     // For an unreachable target keep the closest point's features: every z with those
     // features is equally close, and phase 2 picks the one nearest w0.
     Vector5 fit_target = target;

@@ -127,6 +127,13 @@ struct SideTargets {
   std::optional<CornerTarget> right;
 };
 
+// How hard a solve tries. kFull: as the header comment says. kScreen: when no start comes
+// within reachable_tolerance of the target, stop there (no escape sweep, no rest phase; the
+// summary holds the best start's closest point, unpolished). A target a start does reach is
+// solved in full. For a caller that only uses a solve that reaches the target (SmileSolver's
+// narrower stages).
+enum class SolveEffort { kFull, kScreen };
+
 struct SolverSummary {
   Eigen::VectorXd weights;  // one per rig blendshape, in Rig::blendshapes order (inactive 0)
   FeatureVector target = FeatureVector::Zero();
@@ -159,8 +166,9 @@ class BlendshapeSolver {
   // Solves for one target. Does not allocate when `summary` comes from MakeSummary() (or
   // a previous Solve()). Never fails: problems are reported in summary->termination.
   void Solve(const FeatureVector& target, SolverSummary* summary);
-  // The same with per-side targets (SideTargets).
-  void Solve(const FeatureVector& target, const SideTargets& sides, SolverSummary* summary);
+  // The same with per-side targets (SideTargets), and a SolveEffort.
+  void Solve(const FeatureVector& target, const SideTargets& sides, SolverSummary* summary,
+             SolveEffort effort = SolveEffort::kFull);
   // Whether this solver fits both corners (five residuals).
   bool both_corners() const { return num_residuals_ == 5; }
   int num_residuals() const { return num_residuals_; }
@@ -223,7 +231,7 @@ class BlendshapeSolver {
   template <int M>
   bool RestoreFit(const Vector5& target, int* iterations);
   template <int M>
-  void SolveWith(const Vector5& target, SolverSummary* summary);
+  void SolveWith(const Vector5& target, SolverSummary* summary, SolveEffort effort);
   void Clip(Eigen::VectorXd* z) const;
   // The rest cost Q(z) over the variables (header comment), and its gradient (halved).
   double RestDistance2(const Eigen::VectorXd& z) const;
