@@ -358,6 +358,29 @@ void EdgeCore::Write(const HttpResponse& r, httplib::Response& res) const {
   if (CurrentRequest() != nullptr) CurrentRequest()->edge_wrote = true;
 }
 
+// cpp-httplib 0.11.4 compresses text, SVG and JSON answers itself, and picks brotli at its
+// slowest quality (11) whenever Accept-Encoding contains "br" anywhere: a 116 KB animation
+// took 0.56 s instead of 0.05 s, a 1 MB script 13 s. It has no setting for that, so the edge
+// takes every coding that mentions "br" out of the request's Accept-Encoding before the
+// library reads it: those answers are gzip'd (zlib's default level) when the client accepts
+// gzip, and sent as they are otherwise.
+void HideBrotli(httplib::Request* req) {
+  const auto [first, last] = req->headers.equal_range("Accept-Encoding");
+  for (auto it = first; it != last; ++it) {
+    std::string kept;
+    std::string_view rest = it->second;
+    while (!rest.empty()) {
+      const std::size_t comma = rest.find(',');
+      const std::string_view coding = rest.substr(0, comma);
+      rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
+      if (coding.find("br") != std::string_view::npos) continue;
+      if (!kept.empty()) kept += ',';
+      kept += coding;
+    }
+    it->second = kept;
+  }
+}
+
 httplib::Server::HandlerResponse EdgeCore::AdmitHook(const httplib::Request& req,
                                                      httplib::Response& res) {
   using HR = httplib::Server::HandlerResponse;
@@ -368,6 +391,7 @@ httplib::Server::HandlerResponse EdgeCore::AdmitHook(const httplib::Request& req
   st.headers_done = true;
   // The request object is ours (a local of process_request); the hooks see it as const.
   auto& mreq = const_cast<httplib::Request&>(req);
+  HideBrotli(&mreq);
 
   const std::string client_id = req.get_header_value("X-Request-Id");
   st.request_id = ValidRequestId(client_id) ? client_id : NewRequestId();

@@ -339,6 +339,27 @@ TEST_CASE("http: compressed request bodies are rejected with 415", "[http]") {
   ExpectStillServing(srv);
 }
 
+TEST_CASE("http: answers are never brotli-compressed (the library's quality 11 is too slow)",
+          "[http]") {
+  Running srv(MakeServer());
+  auto c = srv.Client();
+  c.set_decompress(false);
+  for (const char* accept : {"br", "gzip, deflate, br", "br;q=1.0, gzip;q=0.5", "BR, x-br"}) {
+    CAPTURE(accept);
+    auto res = c.Get("/v1/faces/f1", {{"Accept-Encoding", accept}});
+    REQUIRE(res);
+    CHECK(res->status == 200);
+    const std::string encoding = res->get_header_value("Content-Encoding");
+    CHECK(encoding.find("br") == std::string::npos);
+    const bool gzip = std::string_view(accept).find("gzip") != std::string_view::npos;
+    CHECK(encoding == (gzip ? "gzip" : ""));
+  }
+  // Without "br" the library's own choice stands (gzip when asked for).
+  auto res = c.Get("/v1/faces/f1", {{"Accept-Encoding", "gzip"}});
+  REQUIRE(res);
+  CHECK(res->get_header_value("Content-Encoding") == "gzip");
+}
+
 TEST_CASE("http: form bodies are rejected with 415, not parsed into query parameters", "[http]") {
   Running srv(MakeServer());
   auto c = srv.Client();
