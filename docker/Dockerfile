@@ -11,6 +11,12 @@ RUN apt-get update \
     | xargs apt-get install -y --no-install-recommends \
  && rm -rf /var/lib/apt/lists/*
 COPY . .
+# three.js for the player page (server/web/package-lock.json), embedded by the build: the
+# image's only npm step, from the committed lock; node itself stays out of the runtime stage.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends nodejs npm \
+ && rm -rf /var/lib/apt/lists/* \
+ && (cd server/web && npm ci --ignore-scripts --no-audit --no-fund)
 RUN cmake -S . -B /build -DCMAKE_BUILD_TYPE=Release -DSMILED_BUILD_TESTS=OFF \
           -DSMILED_BUILD_BENCH=OFF \
  && cmake --build /build --target smiled -j "$(nproc)" \
