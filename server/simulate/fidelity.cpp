@@ -7,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include "server/simulate/random_survey.h"
 #include "smiled/stats.h"
 
 namespace smiled::server::simulate {
@@ -72,26 +73,10 @@ Status FidelityOptions::Validate() const {
 
 Result<std::shared_ptr<const Model>> TrainOnSurvey(const SimulatedSurvey& survey,
                                                    const TrainModelOptions& options) {
-  std::map<std::string, Aggregate> aggregates;
-  for (const storage::Response& r : survey.responses) {
-    if (Status s = aggregates[r.face_id].Add(static_cast<double>(r.quality)); !s.ok()) {
-      return Unexpected(s);
-    }
-  }
-  std::map<std::string, storage::FaceWithAggregate> faces;  // ordered by id, as the store
-  for (const storage::Face& f : survey.faces) faces[f.id].face = f;
-  storage::TrainingSnapshot snapshot;
-  for (auto& [id, f] : faces) {
-    const Aggregate& a = aggregates[id];
-    f.aggregate.n = a.n();
-    f.aggregate.mean = a.mean();
-    f.aggregate.m2 = a.m2();
-    snapshot.faces.push_back(std::move(f));
-  }
-  snapshot.responses = static_cast<std::int64_t>(survey.responses.size());
-  snapshot.fingerprint = "simulated";
+  auto snapshot = SnapshotOf(survey);
+  if (!snapshot) return Unexpected(snapshot.error());
   const ModelVersion v =
-      TrainModel(snapshot, options, ModelStamp{1, "2026-03-02T09:00:00Z", "simulated"});
+      TrainModel(*snapshot, options, ModelStamp{1, "2026-03-02T09:00:00Z", "simulated"});
   if (v.outcome != TrainOutcome::kPublished) {
     return Unexpected(Status::Internal(fmt::format("training on the simulated survey: {}: {}",
                                                    TrainOutcomeName(v.outcome), v.reason)));
