@@ -53,7 +53,9 @@ Result<TrainerOptions> TrainerOptionsFrom(const ServeConfig& c) {
   for (auto& [k, names] : *labels) o.rebin.labels[k] = std::move(names);
   o.rebin.k_max = c.k_max;
   o.rebin.alpha = c.alpha;
-  o.pvl.m = c.pvl_m;
+  auto m = ParsePvlM(c.pvl_m);
+  if (!m) return Unexpected(m.error());
+  o.pvl.m = *m;
   o.pvl.n = c.pvl_n;
   o.pvl.t = c.pvl_t;
   if (c.pvl_r != "auto") o.pvl.r = std::stod(c.pvl_r);  // Validate() checked the syntax

@@ -24,6 +24,17 @@ Result<std::optional<double>> ParseSeFence(const std::string& text) {
   return std::optional<double>(x);
 }
 
+Result<std::optional<int>> ParsePvlM(const std::string& text) {
+  if (text == "positives") return std::optional<int>();
+  char* end = nullptr;
+  const long m = std::strtol(text.c_str(), &end, 10);
+  if (text.empty() || *end != '\0' || m < 1 || m > 1000000) {
+    return Unexpected(Status::InvalidArgument(
+        "must be 'positives' (the default rule) or an integer in [1, 1000000]", "--pvl-m"));
+  }
+  return std::optional<int>(static_cast<int>(m));
+}
+
 Result<std::map<std::int64_t, std::vector<std::string>>> ParseBinLabels(
     const std::vector<std::string>& specs) {
   std::map<std::int64_t, std::vector<std::string>> out;
@@ -93,7 +104,7 @@ Status ServeConfig::Validate() const {
   if (auto labels = ParseBinLabels(bin_labels); !labels) return labels.error();
   if (!(alpha > 0.0 && alpha < 1.0)) return Status::InvalidArgument("must be in (0,1)", "--alpha");
   if (k_max < 2 || k_max > 16) return Status::InvalidArgument("must be 2..16", "--k-max");
-  if (pvl_m < 1) return Status::InvalidArgument("must be at least 1", "--pvl-m");
+  if (auto m = ParsePvlM(pvl_m); !m) return m.error();
   if (pvl_n < 1) return Status::InvalidArgument("must be at least 1", "--pvl-n");
   if (!(pvl_t >= 0.0 && pvl_t <= 1.0))
     return Status::InvalidArgument("must be in [0,1]", "--pvl-t");

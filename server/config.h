@@ -77,7 +77,9 @@ struct ServeConfig {
   std::vector<std::string> bin_labels;
   double alpha = 0.001;
   int k_max = 4;
-  int pvl_m = 8;
+  // "positives" (the default rule, smiled/pvl.h DefaultM: each level keeps
+  // max(8, ceil(positives / 4))) or a fixed integer >= 1, kept as given.
+  std::string pvl_m = "positives";
   int pvl_n = 6;
   double pvl_t = 0.3;
   std::string pvl_r = "auto";             // "auto" or a positive number
@@ -106,6 +108,9 @@ struct ServeConfig {
 
 // --se-fence: the fence multiplier, or nullopt for "off". Errors name --se-fence.
 Result<std::optional<double>> ParseSeFence(const std::string& text);
+// --pvl-m: nullopt for "positives" (the default rule), else the integer (>= 1, at most
+// 1000000). Errors name --pvl-m.
+Result<std::optional<int>> ParsePvlM(const std::string& text);
 // --bin-labels entries → k → labels (syntax only; RebinOptions::Validate checks the rest).
 // Errors name --bin-labels.
 Result<std::map<std::int64_t, std::vector<std::string>>> ParseBinLabels(

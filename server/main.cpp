@@ -109,7 +109,9 @@ void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
       ->delimiter(';');
   Opt(cmd, "--alpha", c.alpha, "Significance level of ANOVA and post-hoc tests", "SMILED_ALPHA");
   Opt(cmd, "--k-max", c.k_max, "Most bins", "SMILED_K_MAX");
-  Opt(cmd, "--pvl-m", c.pvl_m, "PVL: positives kept per bin", "SMILED_PVL_M");
+  Opt(cmd, "--pvl-m", c.pvl_m,
+      "PVL: positives kept per bin, or 'positives' (each bin keeps max(8, ceil(its positives/4)))",
+      "SMILED_PVL_M");
   Opt(cmd, "--pvl-n", c.pvl_n, "PVL: witnesses needed", "SMILED_PVL_N");
   Opt(cmd, "--pvl-t", c.pvl_t, "PVL: vote threshold", "SMILED_PVL_T");
   Opt(cmd, "--pvl-r", c.pvl_r, "PVL: radius in scaled space, or auto", "SMILED_PVL_R");

@@ -27,8 +27,15 @@ std::string Num(double v) {
 
 }  // namespace
 
+int DefaultM(int positives) {
+  const int p = std::max(positives, 0);
+  return std::max(kDefaultMFloor, (p + kDefaultMDivisor - 1) / kDefaultMDivisor);
+}
+
 Status PvlOptions::Validate() const {
-  if (m < 1 || m > kMaxCount) return Status::InvalidArgument("m must be in [1, 1000000]", "m");
+  if (m && (*m < 1 || *m > kMaxCount)) {
+    return Status::InvalidArgument("m must be in [1, 1000000]", "m");
+  }
   if (r.has_value() && !(std::isfinite(*r) && *r >= 1e-12 && *r <= 1e6)) {
     return Status::InvalidArgument("r must be finite and in [1e-12, 1e6] (or auto)", "r");
   }
@@ -212,7 +219,6 @@ Result<PvlClassifier> PvlClassifier::Train(const PvlData& data, int level,
   }
   auto impl = std::make_shared<Impl>(data);
   PvlParams& p = impl->params;
-  p.m = options.m;
   p.n = options.n;
   p.t = options.t;
   p.r_auto = !options.r.has_value();
@@ -229,6 +235,8 @@ Result<PvlClassifier> PvlClassifier::Train(const PvlData& data, int level,
   // Step 1: one-vs-rest split.
   std::vector<int> pos, neg;
   for (int i = 0; i < data.size(); ++i) (data.label(i) == level ? pos : neg).push_back(i);
+  p.m_default = !options.m.has_value();
+  p.m = options.m ? *options.m : DefaultM(static_cast<int>(pos.size()));
 
   // Step 2: margin = distance to the nearest negative; rank descending, ties by id.
   std::vector<double> neg_pts;
@@ -252,7 +260,7 @@ Result<PvlClassifier> PvlClassifier::Train(const PvlData& data, int level,
   rep.params = p;
   rep.negatives = static_cast<int>(neg.size());
   for (int i : pos) rep.positives.push_back(data.id(i));
-  const std::size_t keep = std::min(order.size(), static_cast<std::size_t>(options.m));
+  const std::size_t keep = std::min(order.size(), static_cast<std::size_t>(p.m));
   for (std::size_t j = 0; j < order.size(); ++j) {
     rep.ranked.push_back(data.id(pos[order[j]]));
     rep.margins.push_back(margin[order[j]]);

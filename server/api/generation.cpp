@@ -144,7 +144,7 @@ json ParamsJson(const PvlParams& p, bool m_auto, AutoMBy m_auto_by) {
               {"n", p.n},
               {"t", p.t},
               {"r_rule", p.r_auto ? "auto" : "fixed"},
-              {"m_rule", m_auto ? "auto" : "fixed"}};
+              {"m_rule", m_auto ? "auto" : (p.m_default ? "positives" : "fixed")}};
   if (m_auto) out["m_auto_by"] = std::string(AutoMByName(m_auto_by));
   return out;
 }

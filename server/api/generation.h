@@ -61,7 +61,8 @@ nlohmann::json SpreadJson(const Generated& generated);
 // `seed` parameter the seed comes from `context.seeds` (a 500 when it is empty).
 Parsed<Generated> GenerateSmiles(const HttpRequest& request, const ApiContext& context);
 
-// {"m","r","n","t","r_rule","m_rule"[,"m_auto_by"]} of the parameters used.
+// {"m","r","n","t","r_rule","m_rule"[,"m_auto_by"]} of the parameters used; m_rule is
+// "auto" (m = auto), "positives" (the default rule, smiled/pvl.h DefaultM) or "fixed".
 nlohmann::json ParamsJson(const PvlParams& params, bool m_auto = false,
                           AutoMBy m_auto_by = AutoMBy::kHoldout);
 

@@ -22,8 +22,8 @@ std::string Lower(std::string_view s) {
 
 // A cache key that distinguishes every parameter set bit for bit.
 std::string Key(int level, const PvlOptions& o) {
-  return fmt::format("{}|{}|{}|{}|{}", level, o.m, o.r ? fmt::format("{:a}", *o.r) : "auto", o.n,
-                     fmt::format("{:a}", o.t));
+  return fmt::format("{}|{}|{}|{}|{}", level, MKey(o), o.r ? fmt::format("{:a}", *o.r) : "auto",
+                     o.n, fmt::format("{:a}", o.t));
 }
 
 }  // namespace

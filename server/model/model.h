@@ -109,6 +109,10 @@ struct PvlOverrides {
   bool empty() const { return !m && !r && !n && !t && !r_auto && !m_auto; }
 };
 
+// m of a parameter set in cache keys and fingerprints: the number as given, or
+// "positives" for the default rule (DefaultM of each level's positives, smiled/pvl.h).
+inline std::string MKey(const PvlOptions& o) { return o.m ? std::to_string(*o.m) : "positives"; }
+
 // Default hold-one-out precision floor of m = auto and of GET /v1/model/tradeoff.
 inline constexpr double kDefaultPrecisionFloor = 0.9;
 // Default min_confidence c (--min-confidence, DESIGN §11).

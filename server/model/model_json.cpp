@@ -102,20 +102,23 @@ json PvlJson(const ModelDocument& doc, const ModelReport& r) {
     const PvlLevelReport& l = r.levels[level];
     json margins = json::array();
     for (double m : l.margins) margins.push_back(Number(m));
-    levels[doc.labels[level]] = {{"index", level},
-                                 {"positives", l.positives},
-                                 {"kept", l.kept},
-                                 {"margins", margins},
-                                 {"negatives", l.negatives}};
+    levels[doc.labels[level]] = {{"index", level},           {"m", l.params.m},
+                                 {"positives", l.positives}, {"kept", l.kept},
+                                 {"margins", margins},       {"negatives", l.negatives}};
   }
-  return {{"defaults",
-           {{"m", r.defaults.m},
-            {"r", r.defaults.r},
-            {"r_rule", doc.pvl_defaults.r ? "fixed" : "auto"},
-            {"r_auto_factor", doc.pvl_defaults.r_auto_factor},
-            {"n", r.defaults.n},
-            {"t", r.defaults.t}}},
-          {"levels", levels}};
+  // m_rule "positives" (the default, issue 19): each level keeps DefaultM of its positives
+  // (levels.*.m), and defaults.m is the rule's floor (m_divisor its divisor); "fixed": every
+  // level keeps defaults.m.
+  const bool m_rule = !doc.pvl_defaults.m.has_value();
+  json defaults = {{"m", m_rule ? kDefaultMFloor : *doc.pvl_defaults.m},
+                   {"m_rule", m_rule ? "positives" : "fixed"},
+                   {"r", r.defaults.r},
+                   {"r_rule", doc.pvl_defaults.r ? "fixed" : "auto"},
+                   {"r_auto_factor", doc.pvl_defaults.r_auto_factor},
+                   {"n", r.defaults.n},
+                   {"t", r.defaults.t}};
+  if (m_rule) defaults["m_divisor"] = kDefaultMDivisor;
+  return {{"defaults", std::move(defaults)}, {"levels", levels}};
 }
 
 json Numbers(const std::vector<double>& v) {
@@ -470,7 +473,12 @@ Result<ModelDocument> ParseModelDocumentOrThrow(std::string text) {
   const json pvl = j.value("pvl", json::object());
   const json defaults = pvl.is_object() ? pvl.value("defaults", json()) : json();
   if (!defaults.is_object()) return Unexpected(Bad("pvl.defaults", "missing"));
-  doc.pvl_defaults.m = defaults.value("m", 8);
+  // A document without m_rule predates the default rule: its m was fixed (8 by default).
+  if (defaults.value("m_rule", "fixed") == "positives") {
+    doc.pvl_defaults.m.reset();
+  } else {
+    doc.pvl_defaults.m = defaults.value("m", 8);
+  }
   doc.pvl_defaults.n = defaults.value("n", 6);
   doc.pvl_defaults.t = defaults.value("t", 0.3);
   doc.pvl_defaults.r_auto_factor = defaults.value("r_auto_factor", 1.05);

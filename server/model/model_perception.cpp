@@ -33,7 +33,7 @@ std::string RegionKey(int level, const PvlOptions& o, const Calibration& c) {
   if (c.region == RegionKind::kPerception) {
     return fmt::format("perception|{}|{:a}", level, c.min_confidence);
   }
-  return fmt::format("pvl|{}|{}|{}|{}|{:a}|{:a}", level, o.m,
+  return fmt::format("pvl|{}|{}|{}|{}|{:a}|{:a}", level, MKey(o),
                      o.r ? fmt::format("{:a}", *o.r) : "auto", o.n, o.t, c.min_confidence);
 }
 

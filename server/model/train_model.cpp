@@ -189,6 +189,11 @@ std::vector<ModelFace> BinnedFaces(const storage::TrainingSnapshot& snapshot,
 // DESIGN §11: fits θ on the used faces; a failed fit leaves the document without a
 // perception model, and says why.
 void FitPerception(const TrainModelOptions& options, double pooled_sd, ModelDocument* doc) {
+  if (!options.fit_perception) {
+    doc->perception.reset();
+    doc->perception_note = "the perception model was not fitted (turned off for this training)";
+    return;
+  }
   PerceptionFitSummary summary;
   auto model = PerceptionModel::Fit(PerceptionDataOf(*doc), options.perception, &summary);
   if (!model) {
@@ -348,12 +353,12 @@ std::string TrainModelOptions::Fingerprint() const {
   }
   return fmt::format(
       "min={} se={} fence={:a} kmax={} alpha={:a} anova={} posthoc={} "
-      "labels={} m={} n={} t={:a} r={} rf={:a} scaling={} gp={} c={:a}",
+      "labels={} m={} n={} t={:a} r={} rf={:a} scaling={} gp={} c={:a}{}",
       suppression.min_responses, suppression.exclude_se_outliers, suppression.fence_multiplier,
       rebin.k_max, rebin.alpha, AnovaMethodName(rebin.anova), PosthocMethodName(rebin.posthoc),
-      label_text, pvl.m, pvl.n, pvl.t, pvl.r ? fmt::format("{:a}", *pvl.r) : "auto",
+      label_text, MKey(pvl), pvl.n, pvl.t, pvl.r ? fmt::format("{:a}", *pvl.r) : "auto",
       pvl.r_auto_factor, ScalingMethodName(scaling), PerceptionFingerprint(perception),
-      min_confidence);
+      min_confidence, fit_perception ? "" : " gp=off");
 }
 
 std::string ModelFingerprint(const storage::TrainingSnapshot& snapshot,

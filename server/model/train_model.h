@@ -61,7 +61,12 @@ struct TrainModelOptions {
   RebinOptions rebin;
   PvlOptions pvl;  // defaults of the published model (r unset = auto)
   ScalingMethod scaling = ScalingMethod::kMinMax;
-  PerceptionFitOptions perception;                // the GP fit (DESIGN §11)
+  PerceptionFitOptions perception;  // the GP fit (DESIGN §11)
+  // Off: no perception model is fitted, and the version publishes without one, as when the
+  // fit fails (its document says why). For tools and tests that measure PVL alone: measured
+  // at 2,000 simulated faces, the perception model's region covers and estimates take
+  // ~75 s of a 77 s training (Release, server.trainer's 2,000-face case with it on).
+  bool fit_perception = true;
   double min_confidence = kDefaultMinConfidence;  // c of the report's defaults, in [0, 1)
 
   Status Validate() const;

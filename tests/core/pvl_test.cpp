@@ -367,7 +367,7 @@ TEST_CASE("pvl: squared distances that overflow still find the k nearest", "[pvl
     REQUIRE(clf);
     CHECK(std::isfinite(clf->params().r));
     CHECK(clf->report().margins.size() == 5);
-    const Oracle oracle(*data, level, o.m, clf->params().r, o.n, o.t);
+    const Oracle oracle(*data, level, clf->params().m, clf->params().r, o.n, o.t);
     for (int i = 0; i < data->size(); ++i) {
       CHECK(clf->Predict(data->scaled_point(i)) == oracle.Predict(data->scaled_point(i)).positive);
     }
@@ -383,4 +383,51 @@ TEST_CASE("pvl: squared distances that overflow still find the k nearest", "[pvl
   auto fixed = PvlClassifier::Train(*far, 0, one);
   REQUIRE(fixed);
   CHECK(std::isinf(fixed->report().margins[0]));
+}
+
+// Issue 19 §2: the default m is max(8, ceil(P / 4)) of the level's P positives (DefaultM);
+// an explicit m is kept as given. The table is computed by hand from that formula.
+TEST_CASE("pvl: the default m grows with the level's positives; an explicit m is kept", "[pvl]") {
+  const std::vector<std::pair<int, int>> table = {{0, 8},    {1, 8},     {16, 8},     {32, 8},
+                                                  {33, 9},   {36, 9},    {37, 10},    {100, 25},
+                                                  {125, 32}, {500, 125}, {1250, 313}, {5000, 1250}};
+  for (const auto& [positives, m] : table) {
+    INFO("positives " << positives);
+    CHECK(DefaultM(positives) == m);
+  }
+  // 41 positives on a line (level 0), 12 negatives (level 1) beyond them.
+  std::vector<std::vector<double>> pts;
+  std::vector<int> labels;
+  for (int i = 0; i < 41; ++i) {
+    pts.push_back({0.01 * i, 0.0});
+    labels.push_back(0);
+  }
+  for (int i = 0; i < 12; ++i) {
+    pts.push_back({0.5 + 0.01 * i, 0.0});
+    labels.push_back(1);
+  }
+  auto data = PvlData::Create(FromScaled(pts, labels, 2));
+  REQUIRE(data);
+  PvlOptions o;
+  o.r = 0.05;
+  auto by_rule = PvlClassifier::Train(*data, 0, o);
+  REQUIRE(by_rule);
+  CHECK(by_rule->params().m == 11);  // ceil(41 / 4)
+  CHECK(by_rule->params().m_default);
+  REQUIRE(by_rule->report().kept.size() == 11);
+  // The kept ones are the 11 farthest from the negatives: p000000..p000010.
+  CHECK(by_rule->report().kept.front() == "p000000");
+  CHECK(by_rule->report().kept.back() == "p000010");
+  auto few = PvlClassifier::Train(*data, 1, o);  // 12 positives: the floor
+  REQUIRE(few);
+  CHECK(few->params().m == 8);
+  CHECK(few->report().kept.size() == 8);
+  o.m = 8;
+  auto fixed = PvlClassifier::Train(*data, 0, o);
+  REQUIRE(fixed);
+  CHECK(fixed->params().m == 8);
+  CHECK_FALSE(fixed->params().m_default);
+  CHECK(fixed->report().kept.size() == 8);
+  o.m = 0;
+  CHECK(o.Validate().field() == "m");
 }

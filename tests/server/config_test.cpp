@@ -59,3 +59,23 @@ TEST_CASE("config: --min-confidence must be in [0, 1)", "[config]") {
     CHECK(c.Validate().ok());
   }
 }
+
+TEST_CASE("config: --pvl-m is 'positives' (the default rule) or an integer kept as given",
+          "[config]") {
+  CHECK(ServeConfig{}.pvl_m == "positives");
+  auto rule = smiled::server::ParsePvlM("positives");
+  REQUIRE(rule);
+  CHECK_FALSE(rule->has_value());
+  auto twelve = smiled::server::ParsePvlM("12");
+  REQUIRE(twelve);
+  CHECK(*twelve == std::optional<int>(12));
+  for (const char* bad : {"", "0", "-3", "8.5", "auto", "1000001"}) {
+    INFO(bad);
+    auto m = smiled::server::ParsePvlM(bad);
+    REQUIRE_FALSE(m);
+    CHECK(m.error().field() == "--pvl-m");
+    ServeConfig c;
+    c.pvl_m = bad;
+    CHECK(c.Validate().field() == "--pvl-m");
+  }
+}

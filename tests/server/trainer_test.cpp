@@ -20,6 +20,7 @@
 
 #include "server/api/api.h"
 #include "server/metrics/metrics.h"
+#include "server/simulate/random_survey.h"
 #include "server/simulate/simulate.h"
 
 namespace fs = std::filesystem;
@@ -445,4 +446,92 @@ TEST_CASE("trainer: degenerate data: with no model yet, generation names the dat
   res = client.Get("/readyz");
   REQUIRE(res);
   CHECK(res->status == 503);  // nothing to serve at all
+}
+
+// Issue 19 §2: at 2,000 faces the old fixed m = 8 left 3 of 4 levels with an empty region.
+// The default m grows with each level's positives (DefaultM: max(8, ceil(P / 4))), so every
+// level generates and /readyz is ready; an admin's explicit m is kept as given (and with
+// m = 8 here /readyz names the levels that cannot generate).
+TEST_CASE("trainer: at 2,000 simulated faces every level of the default model generates",
+          "[trainer]") {
+  Fixture f(/*seed=*/false);
+  simulate::RandomSurveyOptions so;
+  so.faces = 2000;
+  auto survey = simulate::SimulateRandomSurvey(so);
+  REQUIRE(survey);
+  REQUIRE(f.store->UpsertFaces(survey->faces));
+  REQUIRE(f.store->InsertResponses(survey->responses));
+  // PVL alone: the perception model's covers and estimates would take ~75 s at this size.
+  TrainerOptions options = f.trainer->options();
+  options.model.fit_perception = false;
+  Trainer trainer(*f.store, *f.models, options, f.metrics, f.clock.clock());
+  const auto t0 = std::chrono::steady_clock::now();
+  REQUIRE(trainer.RetrainNow("manual").outcome == TrainOutcome::kPublished);
+  std::printf("2,000 faces: trained in %.2f s\n",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  const auto model = f.models->Current();
+  REQUIRE(model);
+  REQUIRE(model->labels().size() >= 2);
+  const json doc = json::parse(model->json());
+  CHECK(doc["pvl"]["defaults"]["m_rule"] == "positives");
+  CHECK(doc["pvl"]["defaults"]["m"] == 8);
+  CHECK(doc["pvl"]["defaults"]["m_divisor"] == 4);
+  for (int level = 0; level < static_cast<int>(model->labels().size()); ++level) {
+    const std::string& label = model->labels()[static_cast<std::size_t>(level)];
+    INFO(label);
+    const PvlLevelReport& report = model->level_report(level);
+    const int positives = static_cast<int>(report.positives.size());
+    CHECK(report.params.m == std::max(8, (positives + 3) / 4));
+    CHECK(report.params.m_default);
+    CHECK(report.kept.size() == static_cast<std::size_t>(report.params.m));
+    CHECK(doc["pvl"]["levels"][label]["m"] == report.params.m);
+    auto empty = model->PvlRegionEmpty(level, {});
+    REQUIRE(empty);
+    CHECK_FALSE(*empty);
+    // A request's m is kept as given.
+    PvlOverrides eight;
+    eight.m = 8;
+    auto params = model->Params(level, eight);
+    REQUIRE(params);
+    CHECK(params->m == 8);
+    CHECK_FALSE(params->m_default);
+  }
+  Routes routes(f, trainer, f.metrics);
+  auto client = routes.Client();
+  auto res = client.Get("/readyz");
+  REQUIRE(res);
+  CHECK(res->status == 200);
+  json ready = json::parse(res->body);
+  CHECK(ready["status"] == "ready");
+  for (const auto& [label, state] : ready["checks"]["levels"].items()) CHECK(state == "ok");
+  res = client.Get("/v1/smiles?level=High&count=3&seed=1");
+  REQUIRE(res);
+  REQUIRE(res->status == 200);
+  const json smiles = json::parse(res->body);
+  CHECK(smiles["params"]["m_rule"] == "positives");
+  CHECK(smiles["params"]["m"] == model->level_report(model->ResolveLevel("High").value()).params.m);
+
+  // The admin's explicit m = 8 (--pvl-m 8) is kept: the old emptiness, named by /readyz.
+  TrainerOptions fixed = options;
+  fixed.model.pvl.m = 8;
+  Trainer admin(*f.store, *f.models, fixed, nullptr, f.clock.clock());
+  REQUIRE(admin.RetrainNow("manual").outcome == TrainOutcome::kPublished);
+  const auto eight = f.models->Current();
+  REQUIRE(eight != model);
+  int empty_levels = 0;
+  for (int level = 0; level < static_cast<int>(eight->labels().size()); ++level) {
+    CHECK(eight->level_report(level).params.m == 8);
+    CHECK_FALSE(eight->level_report(level).params.m_default);
+    empty_levels += *eight->PvlRegionEmpty(level, {}) ? 1 : 0;
+  }
+  CHECK(json::parse(eight->json())["pvl"]["defaults"]["m_rule"] == "fixed");
+  std::printf("2,000 faces, m = 8: %d of %zu levels empty\n", empty_levels, eight->labels().size());
+  CHECK(empty_levels > 0);
+  res = client.Get("/readyz");
+  REQUIRE(res);
+  ready = json::parse(res->body);
+  CHECK(ready["status"] == "degraded");
+  CHECK_THAT(ready["reason"].get<std::string>(), Catch::Contains("cannot generate"));
+  admin.Stop();
+  trainer.Stop();
 }

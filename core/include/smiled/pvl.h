@@ -3,7 +3,8 @@
 //
 //   1. pos = training faces whose bin is the level c, neg = all other training faces.
 //   2. rank pos by distance (scaled space) to their nearest negative, descending, ties by
-//      face id (byte-wise string compare, ascending); keep the first m (m >= #pos keeps all).
+//      face id (byte-wise string compare, ascending); keep the first m (m >= #pos keeps all;
+//      the default m grows with #pos, DefaultM below).
 //   3. x is positive iff, among kept-pos ∪ neg at distance < r (strict) of x, there are
 //      witnesses >= n and (double)votes / (double)witnesses >= t (3 of 10 passes t = 0.3).
 //
@@ -59,10 +60,53 @@ inline bool PvlDecide(int votes, int witnesses, int n, double t) {
          static_cast<double>(votes) / static_cast<double>(witnesses) >= t;
 }
 
-// Parameters of one classifier (DESIGN §2 defaults: m = 8, r = auto, n = 6, t = 0.3).
+// The default m (issue 19 §2): the report's m = 8 was chosen for its 64-face survey, about
+// 16 positives per level. The ranking keeps the m positives farthest from any negative, and
+// a query's witnesses are those kept positives and *all* negatives within r, while r = auto
+// shrinks as the survey grows (it follows the distance to the n-th nearest face). So a fixed
+// m keeps a vanishing share of each level's positives: measured on simulated surveys of
+// 2,000 faces (uniform stimuli, tests/bench/default_m_bench.cpp), m = 8 left 8 of 12 levels
+// (3 surveys) with no point where the kept positives reach the vote fraction t: an empty
+// region.
+// The default therefore keeps a fixed share of the level's positives, with the report's
+// value as the floor:
+//
+//     DefaultM(P) = max(kDefaultMFloor, ceil(P / kDefaultMDivisor)) = max(8, ceil(P / 4))
+//
+// P <= 32 (the report's survey, the 64-face demo) gives m = 8 exactly as before. No cap
+// beyond P itself: the classifier's cost does not depend on m (a query counts its witnesses
+// within r, never the kept list), and a cap would bring the empty regions back above it.
+// Measured (`default_m_bench 3`: 3 seeds per size, 8 ratings per face, r = auto, n = 6,
+// t = 0.3, 1,000 points per level; precision = share of points whose true mean rating lies
+// in the level's interval; variety = DESIGN §4's, scaled space; means over the levels that
+// sample; k as the trainer chooses it, so 32..125 faces have fewer than 12 levels):
+//
+//   faces   empty levels        precision            variety
+//           m=8  1/8  1/4       m=8   1/8   1/4      m=8     1/8     1/4
+//     125   2/11 2/11 0/11      0.630 0.630 0.704    0.0246  0.0246  0.0229
+//     250   0/12 0/12 0/12      0.679 0.741 0.779    0.0121  0.0236  0.0328
+//     500   1/12 0/12 0/12      0.881 0.868 0.868    0.0132  0.0232  0.0256
+//   1,000   6/12 0/12 0/12      0.600 0.907 0.922    0.0059  0.0237  0.0373
+//   2,000   8/12 0/12 0/12      1.000 0.958 0.950    0.0008  0.0341  0.0424
+//   5,000  11/12 0/12 0/12      1.000 0.982 0.977    0.0003  0.0353  0.0427
+//
+// (m = 8's precision of 1.000 at 2,000 and more is that of the 4 and 1 levels that were not
+// empty, each a sliver.) A share of 1/8 still left levels empty at 125 faces and gave less
+// variety from 250 faces on; 1/2 and keeping every positive lost precision from 500 faces
+// on (at 2,000: 0.911 and 0.740), the report's point that positives near the negatives are
+// the imprecise ones. At 32 and 64 faces 1/8 and 1/4 give m = 8 in every level. An explicit m
+// (PvlOptions::m set: a request's m, --pvl-m N) is used as given.
+inline constexpr int kDefaultMFloor = 8;
+inline constexpr int kDefaultMDivisor = 4;
+// max(kDefaultMFloor, ceil(positives / kDefaultMDivisor)); positives < 0 counts as 0.
+int DefaultM(int positives);
+
+// Parameters of one classifier (DESIGN §2 defaults: m by DefaultM, r = auto, n = 6,
+// t = 0.3).
 struct PvlOptions {
   // Positives kept per level, in margin order; m >= #positives keeps all. Range [1, 1e6].
-  int m = 8;
+  // Unset = DefaultM(the level's positives), resolved per level when a classifier trains.
+  std::optional<int> m;
   // Neighbour radius in scaled space (strict <). Unset = auto (§4). Range [1e-12, 1e6].
   std::optional<double> r;
   // Minimum number of witnesses (voters within r). Range [1, 1e6].
@@ -79,6 +123,7 @@ struct PvlOptions {
 // The parameter values a classifier actually used (r resolved when auto).
 struct PvlParams {
   int m = 8;
+  bool m_default = false;  // m came from DefaultM (PvlOptions::m unset)
   double r = 0.0;
   int n = 6;
   double t = 0.3;

@@ -187,7 +187,7 @@
       [{ label: 'level' }, { label: 'positives', num: true }, { label: 'kept', num: true }, { label: 'm', num: true }, { label: 'r', num: true }, { label: 'n', num: true }, { label: 't', num: true }, { label: 'kept faces (margin order)' }],
       levelsOf(model).map((l) => {
         const lv = levels[l.label] || {};
-        const p = Object.assign({}, d, lv.params || {});
+        const p = Object.assign({}, d, lv.params || {}, { m: levelM(model, lv) });
         return [l.label, Array.isArray(lv.positives) ? lv.positives.length : '–', Array.isArray(lv.kept) ? lv.kept.length : '–',
           p.m, S.fmt(p.r, 4) + (p.r_rule ? ' (' + p.r_rule + ')' : ''), p.n, p.t, Array.isArray(lv.kept) ? lv.kept.join(' ') : ''];
       }), { class: 'compact' }));
@@ -196,11 +196,18 @@
   // ---- Figures 6–7: precision and variety over m, the floor, estimated precision --------
   // What a level's curve says about the served default (issue 18 item 8): why there is no
   // auto m, and whether the default setting is served below the precision floor.
+  // The m a level keeps at the defaults: pvl.levels[label].m (the default rule grows it with
+  // the level's positives), else pvl.defaults.m (documents before the rule).
+  function levelM(model, lv) {
+    if (Number.isInteger(lv.m)) return lv.m;
+    return Object.assign({}, (model.pvl && model.pvl.defaults) || {}, lv.params || {}).m;
+  }
+
   function levelVerdict(level, body, model) {
     const pts = (body && Array.isArray(body.points) ? body.points : []);
     const floor = Number.isFinite(body && body.precision_floor) ? body.precision_floor : 0.9;
     const lv = (model.pvl && model.pvl.levels && model.pvl.levels[level]) || {};
-    const m = Object.assign({}, (model.pvl && model.pvl.defaults) || {}, lv.params || {}).m;
+    const m = levelM(model, lv);
     const at = pts.find((p) => p.m === m);
     const best = pts.filter((p) => Number.isFinite(p.precision)).sort((a, b) => b.precision - a.precision || a.m - b.m)[0];
     const perc = model.perception && model.perception.available && model.perception.levels ? model.perception.levels[level] : null;
