@@ -71,6 +71,42 @@ std::optional<ModelVersion> FacesOutOfBounds(const storage::TrainingSnapshot& sn
       ids);
 }
 
+// Stored faces that all lie at one point up to rounding (issue 19: a spread of 1e-12): the
+// scaling stretches each feature's range to the unit interval, so without this the noise
+// would be trained on as if it were a survey. "One point" is relative to each feature's
+// scale: every feature's range is at most kNearlyCoincident x max(|lower|, |upper|, its
+// unit), the unit being 1 (degrees, IPD). Faces exactly at one point (every range 0) are
+// left to AutoRadiusProblem, which groups them by point; fewer than two faces are not a
+// survey of anything.
+constexpr double kNearlyCoincident = 1e-9;
+std::optional<ModelVersion> FacesNearlyCoincide(const storage::TrainingSnapshot& snapshot) {
+  if (snapshot.faces.size() < 2) return std::nullopt;
+  FeatureVector lower = snapshot.faces.front().face.features;
+  FeatureVector upper = lower;
+  for (const auto& f : snapshot.faces) {
+    lower = lower.cwiseMin(f.face.features);
+    upper = upper.cwiseMax(f.face.features);
+  }
+  double widest = 0.0;
+  for (Eigen::Index j = 0; j < lower.size(); ++j) {
+    const double scale = std::max({std::abs(lower(j)), std::abs(upper(j)), 1.0});
+    const double spread = (upper(j) - lower(j)) / scale;
+    if (!(spread <= kNearlyCoincident)) return std::nullopt;
+    widest = std::max(widest, upper(j) - lower(j));
+  }
+  if (widest == 0.0) return std::nullopt;
+  std::vector<std::string> ids;
+  for (const auto& f : snapshot.faces) ids.push_back(f.face.id);
+  return DataProblem(  // sorts the ids
+      fmt::format("all {} stored faces lie at one point of facial space (every feature's range "
+                  "is at most {:g} of its magnitude; the widest is {:g}), so there is no "
+                  "survey to learn from: scaling would stretch rounding noise over the whole "
+                  "space. Give the faces distinct features (PUT /v1/faces/{{id}}), then "
+                  "retrain. Faces: {}",
+                  ids.size(), kNearlyCoincident, widest, IdList(ids)),
+      ids);
+}
+
 // Model::Create failed resolving r = auto (PvlData::AutoRadius: OutOfRange "r" when the
 // median distance to the n-th nearest face is 0, InvalidArgument "n" when there are not
 // more than n used faces). Both are properties of the used faces: say which.
@@ -247,6 +283,7 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
     return out;
   }
   if (auto problem = FacesOutOfBounds(snapshot)) return std::move(*problem);
+  if (auto problem = FacesNearlyCoincide(snapshot)) return std::move(*problem);
   auto scaling = FitScaling(snapshot, options.scaling);
   if (!scaling) {
     return DataProblem("the faces' features cannot be scaled (" + scaling.error().message() + ")",

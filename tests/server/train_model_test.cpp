@@ -130,6 +130,33 @@ TEST_CASE("train_model: failures are outcomes, never crashes", "[train]") {
       CHECK(v.rejected_k.empty());  // k = 4 was found; the faces are the problem
     }
   }
+  SECTION("faces within 1e-12 of one point: the same data problem, whatever r") {
+    for (ScalingMethod m : {ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
+      for (bool explicit_r : {false, true}) {
+        auto snapshot = Survey(4, 8, 1.0);
+        for (std::size_t i = 0; i < snapshot.faces.size(); ++i) {
+          const double e = 1e-12 * static_cast<double>(i % 7);
+          snapshot.faces[i].face.features = {4.0 + e, 0.43 - e, 0.12 + 0.5 * e};
+        }
+        TrainModelOptions o;
+        o.scaling = m;
+        if (explicit_r) o.pvl.r = 0.4;
+        const ModelVersion v = TrainModel(snapshot, o, Stamp());
+        CHECK(v.outcome == TrainOutcome::kDataProblem);
+        CHECK_THAT(v.reason, Catch::Contains("all 32 stored faces lie at one point") &&
+                                 Catch::Contains("f000, f001, f002, f003, f004, ... (32 in all)"));
+        CHECK(v.faces_total == 32);
+        CHECK_FALSE(v.model);
+      }
+    }
+    // A spread of 1e-6 of the features' magnitude is a (tiny) survey, not one point.
+    auto snapshot = Survey(4, 8, 1.0);
+    for (std::size_t i = 0; i < snapshot.faces.size(); ++i) {
+      const double e = 1e-6 * static_cast<double>(i);
+      snapshot.faces[i].face.features = {4.0 + 4.0 * e, 0.43 + e, 0.12 + e};
+    }
+    CHECK(TrainModel(snapshot, {}, Stamp()).outcome != TrainOutcome::kDataProblem);
+  }
   SECTION("a corrupt aggregate") {
     auto snapshot = Survey(4, 5, 1.0);
     snapshot.faces[2].aggregate.m2 = -1.0;
