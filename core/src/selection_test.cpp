@@ -2,6 +2,7 @@
 #include "smiled/selection_test.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -193,6 +194,59 @@ BinSeparation Separation(std::span<const double> x, std::span<const double> var,
   return out;
 }
 
+// A stable LSD radix sort of doubles by value, with the original positions carried along:
+// the order of std::sort with the comparator (value, position), in O(n) per sample.
+// Why: sorting each simulated sample was the largest cost of a draw (issue 19, "Cost"; the
+// perf profile of 2,000 faces had it at 36 %), and under H0 a sort of the simulated means
+// cannot be avoided. Keys are the IEEE-754 bits made order-preserving (sign bit flipped for
+// positives, all bits for negatives); -0.0 is keyed as +0.0, so equal values keep their
+// positions' order, as in the comparator. Six passes of 11 bits; a pass whose digit is the
+// same in every key is skipped. Values must not be NaN.
+class RadixSorter {
+ public:
+  // Afterwards Position(i) is the original position of the i-th smallest value (ties in
+  // position order).
+  void Sort(std::span<const double> x) {
+    const std::size_t n = x.size();
+    key_.resize(n);
+    pos_.resize(n);
+    key_tmp_.resize(n);
+    pos_tmp_.resize(n);
+    std::fill(count_.begin(), count_.end(), 0u);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto bits = std::bit_cast<std::uint64_t>(x[i] + 0.0);  // -0.0 + 0.0 == +0.0
+      key_[i] = (bits >> 63) != 0 ? ~bits : bits | (std::uint64_t{1} << 63);
+      pos_[i] = static_cast<std::uint32_t>(i);
+      for (std::size_t d = 0; d < kPasses; ++d) ++count_[d * kBuckets + Digit(key_[i], d)];
+    }
+    for (std::size_t d = 0; d < kPasses; ++d) {
+      std::uint32_t* count = &count_[d * kBuckets];
+      if (n == 0 || count[Digit(key_[0], d)] == n) continue;  // one digit: the pass is a no-op
+      std::uint32_t sum = 0;
+      for (std::size_t b = 0; b < kBuckets; ++b) sum += std::exchange(count[b], sum);
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::uint32_t to = count[Digit(key_[i], d)]++;
+        key_tmp_[to] = key_[i];
+        pos_tmp_[to] = pos_[i];
+      }
+      key_.swap(key_tmp_);
+      pos_.swap(pos_tmp_);
+    }
+  }
+  std::size_t Position(std::size_t i) const { return pos_[i]; }
+
+ private:
+  static constexpr std::size_t kBits = 11;
+  static constexpr std::size_t kBuckets = std::size_t{1} << kBits;
+  static constexpr std::size_t kPasses = (64 + kBits - 1) / kBits;
+  static std::size_t Digit(std::uint64_t key, std::size_t pass) {
+    return static_cast<std::size_t>(key >> (pass * kBits)) & (kBuckets - 1);
+  }
+  std::vector<std::uint64_t> key_, key_tmp_;
+  std::vector<std::uint32_t> pos_, pos_tmp_;
+  std::vector<std::uint32_t> count_ = std::vector<std::uint32_t>(kPasses * kBuckets);
+};
+
 // Sum of squares about the mean, two-pass.
 double TotalSs(std::span<const double> x) {
   const double mean = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(x.size());
@@ -207,14 +261,13 @@ class SampleEvaluator {
   SampleEvaluator(std::span<const double> se, std::size_t k) : k_(k), mean_var_(MeanSquare(se)) {
     var_.resize(se.size());
     for (std::size_t i = 0; i < se.size(); ++i) var_[i] = se[i] * se[i];
-    order_.resize(se.size());
     x_.resize(se.size());
     v_.resize(se.size());
   }
   // F_se of the optimal q-partition for every q in [2, k] (anova side; variances unused).
   void FAll(std::span<const double> sample, std::vector<double>& f) {
-    x_.assign(sample.begin(), sample.end());
-    std::sort(x_.begin(), x_.end());
+    sorter_.Sort(sample);
+    for (std::size_t i = 0; i < x_.size(); ++i) x_[i] = sample[sorter_.Position(i)];
     ws_.Run(x_, k_, false);
     const double total = ws_.Within(1);
     f.resize(k_ - 1);
@@ -222,15 +275,39 @@ class SampleEvaluator {
       f[q - 2] = (std::max(0.0, total - ws_.Within(q)) / static_cast<double>(q - 1)) / mean_var_;
     }
   }
+  // Whether F_se of every q in [2, k] is sure to be below observed[q - 2] without the sort
+  // and the partition (the ANOVA's early exit: such a draw counts in no exceed).
+  // Proof that FAll's F_q <= the bound below, in floating point. F_q = fl(fl(max(0, fl(T -
+  // W_q)) / (q - 1)) / mean_var) with W_q >= 0 (a sum of costs clamped at 0), so F_q <=
+  // fl(fl(T / (q - 1)) / mean_var) by monotone rounding, and the bound follows from any U >= T.
+  // T = Cost(0, n - 1) <= S2, the rounded sum of fl(d_i^2), d_i = fl(x_i - m), m = the sorted
+  // sample's element n/2 (a median); so T <= (1 + u)^(n+2) sum (x_i - m)^2, u = eps / 2.
+  // sum (x_i - m)^2 = SS + n (mean - m)^2 <= 2 SS, since |mean - median| <= sd (population
+  // sd: |E(X - m)| <= E|X - m| <= E|X - mean| <= sd). Here SS' = the two-pass sum in draw
+  // order, about its rounded mean: SS' >= (1 - u)^(n+2) sum (x_i - mean')^2 >= (1 - u)^(n+2) SS.
+  // So T <= 2 SS' (1 + u)^(n+2) / (1 - u)^(n+2) <= 2 SS' (1 + 3 (n + 2) u) < U = fl(2 SS' (1 +
+  // 2 (n + 2) eps)) (the factor's rounding is far inside the gap). A strong observed
+  // separation (the demo survey's, F_se in the thousands, where the null's F_se ~ 1..n / (q -
+  // 1)) exits every draw here.
+  bool BelowAll(std::span<const double> sample, std::span<const double> observed) const {
+    const auto n = static_cast<double>(sample.size());
+    double sum = 0.0;
+    for (double v : sample) sum += v;
+    const double mean = sum / n;
+    double ss = 0.0;
+    for (double v : sample) ss += (v - mean) * (v - mean);
+    const double u = 2.0 * ss * (1.0 + 2.0 * (n + 2.0) * std::numeric_limits<double>::epsilon());
+    for (std::size_t q = 2; q <= k_; ++q) {
+      if (!((u / static_cast<double>(q - 1)) / mean_var_ < observed[q - 2])) return false;
+    }
+    return true;
+  }
   // The separation of the optimal k-partition.
   BinSeparation Full(std::span<const double> sample) {
-    std::iota(order_.begin(), order_.end(), std::size_t{0});
-    std::sort(order_.begin(), order_.end(), [&](std::size_t a, std::size_t b) {
-      return sample[a] < sample[b] || (sample[a] == sample[b] && a < b);
-    });
-    for (std::size_t i = 0; i < order_.size(); ++i) {
-      x_[i] = sample[order_[i]];
-      v_[i] = var_[order_[i]];
+    sorter_.Sort(sample);
+    for (std::size_t i = 0; i < x_.size(); ++i) {
+      x_[i] = sample[sorter_.Position(i)];
+      v_[i] = var_[sorter_.Position(i)];
     }
     ws_.Run(x_, k_, true);
     return Separation(x_, v_, ws_.Begin(), ws_.Within(1), ws_.Within(k_), mean_var_);
@@ -240,7 +317,7 @@ class SampleEvaluator {
   std::size_t k_;
   double mean_var_;
   std::vector<double> var_, x_, v_;
-  std::vector<std::size_t> order_;
+  RadixSorter sorter_;
   PartitionWorkspace ws_;
 };
 
@@ -297,13 +374,15 @@ Status CheckSample(std::span<const double> sample, std::size_t n, std::size_t k,
   return Status::Ok();
 }
 
+MonteCarloP FromCount(double observed, std::int64_t exceed, std::int64_t draws) {
+  return {observed, exceed, draws,
+          static_cast<double>(1 + exceed) / static_cast<double>(1 + draws)};
+}
+
 MonteCarloP Rank(double observed, std::span<const double> simulated) {
-  MonteCarloP p;
-  p.observed = observed;
-  p.draws = static_cast<std::int64_t>(simulated.size());
-  for (double s : simulated) p.exceed += s >= observed ? 1 : 0;
-  p.p = static_cast<double>(1 + p.exceed) / static_cast<double>(1 + p.draws);
-  return p;
+  std::int64_t exceed = 0;
+  for (double s : simulated) exceed += s >= observed ? 1 : 0;
+  return FromCount(observed, exceed, static_cast<std::int64_t>(simulated.size()));
 }
 
 Status CheckObserved(const ObservedBins& o) {
@@ -348,26 +427,63 @@ void Conclude(const BinSeparation& obs, SelectionTestResult& result) {
   for (double z2 : obs.adjacent) result.adjacent.push_back(Rank(z2, result.adjacent_null));
 }
 
-// F_se of the optimal q-partition, q = 2..k_max, of B samples of the one-mean null
-// (se_i z_i: F_se is shift-invariant, so the common mean is 0). Element q-2, draw b.
-std::vector<std::vector<double>> AnovaNull(std::span<const double> se, std::size_t k_max,
-                                           const SelectionTestOptions& options) {
+// The B samples of the one-mean null (se_i z_i: F_se is shift-invariant, so the common
+// mean is 0), drawn from the ANOVA stream; evaluate(worker, evaluator, b, sample) measures
+// draw b with the worker's own evaluator (k_max bins).
+template <class Evaluate>
+void ForEachAnovaDraw(std::span<const double> se, std::size_t k_max,
+                      const SelectionTestOptions& options, Evaluate&& evaluate) {
   const auto draws = static_cast<std::size_t>(options.draws);
-  std::vector<std::vector<double>> out(k_max - 1, std::vector<double>(draws));
   NormalSource normal(MakeRng(options.seed, kAnovaStream));
   const std::size_t threads = DrawThreads(se.size(), draws);
   std::vector<SampleEvaluator> eval(threads, SampleEvaluator(se, k_max));
-  std::vector<std::vector<double>> f(threads);
   ForEachDraw(
       draws, se.size(), threads,
       [&](std::span<double> sample) {
         for (std::size_t i = 0; i < se.size(); ++i) sample[i] = se[i] * normal.Next();
       },
       [&](std::size_t w, std::size_t b, std::span<const double> sample) {
-        eval[w].FAll(sample, f[w]);
+        evaluate(w, eval[w], b, sample);
+      });
+}
+
+// F_se of the optimal q-partition, q = 2..k_max, of every one-mean null draw. Element q-2,
+// draw b.
+std::vector<std::vector<double>> AnovaNull(std::span<const double> se, std::size_t k_max,
+                                           const SelectionTestOptions& options) {
+  std::vector<std::vector<double>> out(
+      k_max - 1, std::vector<double>(static_cast<std::size_t>(options.draws)));
+  std::vector<std::vector<double>> f(kMaxThreads);
+  ForEachAnovaDraw(
+      se, k_max, options,
+      [&](std::size_t w, SampleEvaluator& eval, std::size_t b, std::span<const double> sample) {
+        eval.FAll(sample, f[w]);
         for (std::size_t q = 0; q + 1 < k_max; ++q) out[q][b] = f[w][q];
       });
   return out;
+}
+
+// #{F_se of the q-partition >= observed[q - 2]} over the same draws as AnovaNull, q =
+// 2..k_max: a draw whose F_se cannot reach any observed value is not partitioned
+// (SampleEvaluator::BelowAll), so the counts equal AnovaNull's exactly.
+std::vector<std::int64_t> AnovaExceed(std::span<const double> se, std::span<const double> observed,
+                                      std::size_t k_max, const SelectionTestOptions& options) {
+  std::vector<std::vector<std::int64_t>> exceed(kMaxThreads, std::vector<std::int64_t>(k_max - 1));
+  std::vector<std::vector<double>> f(kMaxThreads);
+  ForEachAnovaDraw(
+      se, k_max, options,
+      [&](std::size_t w, SampleEvaluator& eval, std::size_t, std::span<const double> sample) {
+        if (eval.BelowAll(sample, observed)) return;
+        eval.FAll(sample, f[w]);
+        for (std::size_t q = 0; q + 1 < k_max; ++q) {
+          exceed[w][q] += f[w][q] >= observed[q] ? 1 : 0;
+        }
+      });
+  std::vector<std::int64_t> total(k_max - 1);
+  for (const auto& e : exceed) {
+    for (std::size_t q = 0; q < total.size(); ++q) total[q] += e[q];
+  }
+  return total;
 }
 
 }  // namespace
@@ -492,9 +608,11 @@ Result<std::vector<MonteCarloP>> AnovaSelectionTests(std::span<const double> se,
   }
   if (se.size() < uk) return Unexpected(Status::InvalidArgument("fewer faces than k_max", "se"));
   if (Status s = CheckSe(se); !s.ok()) return Unexpected(std::move(s));
-  const std::vector<std::vector<double>> null = AnovaNull(se, uk, options);
+  const std::vector<std::int64_t> exceed = AnovaExceed(se, observed_f_se, uk, options);
   std::vector<MonteCarloP> out;
-  for (std::size_t q = 2; q <= uk; ++q) out.push_back(Rank(observed_f_se[q - 2], null[q - 2]));
+  for (std::size_t q = 2; q <= uk; ++q) {
+    out.push_back(FromCount(observed_f_se[q - 2], exceed[q - 2], options.draws));
+  }
   return out;
 }
 

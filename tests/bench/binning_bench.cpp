@@ -90,6 +90,7 @@ BENCHMARK(BM_RebinSelectionAware)
     ->Args({64, 2})
     ->Args({500, 2})
     ->Args({2000, 2})
+    ->MeasureProcessCPUTime()  // the CPU column counts the draws' helper threads too
     ->Unit(benchmark::kMillisecond);
 
 void BM_OptimalPartitions(benchmark::State& state) {
