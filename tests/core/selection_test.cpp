@@ -150,6 +150,48 @@ TEST_CASE("selection: the seeded path is deterministic and seed-dependent", "[se
   CHECK(c->adjacent_null != a->adjacent_null);
 }
 
+// AnovaSelectionTests skips the partition of a draw whose F_se is provably below every
+// observed value. Oracle: the full null of the same draws (SelectionTest's anova_null, one
+// F_se per draw), counted by brute force, at thresholds inside the null's range (draws
+// decided both ways), just above it, and up to where the bound (about 2 SS / (q - 1) /
+// mean se^2) lets some draws and not others skip.
+TEST_CASE("selection: the ANOVA's early exit changes no count", "[selection]") {
+  Rng rng = MakeRng(11);
+  auto faces = Survey(std::vector<double>(300, 4.0), 1.5, rng);
+  std::vector<double> means, se;
+  for (const auto& f : faces) means.push_back(f.mean);
+  std::sort(means.begin(), means.end());
+  for (std::size_t i = 0; i < means.size(); ++i) {
+    se.push_back(0.3 + 0.002 * static_cast<double>(i % 50));
+  }
+  SelectionTestOptions o;
+  o.draws = 199;
+  for (std::int64_t k = 2; k <= 4; ++k) {
+    INFO("k_max " << k);
+    auto part = OptimalPartition(means, k);
+    REQUIRE(part);
+    auto full = SelectionTest({means, se, part->begin}, o);
+    REQUIRE(full);
+    std::vector<double> sorted_null = full->anova_null;
+    std::sort(sorted_null.begin(), sorted_null.end());
+    const double top = sorted_null.back();
+    std::vector<double> thresholds = {sorted_null.front(), sorted_null[100], top,
+                                      std::nextafter(top, 1e300)};
+    for (double factor = 1.25; factor <= 6.0; factor += 0.25) thresholds.push_back(factor * top);
+    for (double t : thresholds) {
+      INFO("threshold " << t);
+      // Every smaller q at the same threshold: the exit needs all of them below.
+      std::vector<double> observed(static_cast<std::size_t>(k - 1), t);
+      auto fast = AnovaSelectionTests(se, observed, k, o);
+      REQUIRE(fast);
+      std::int64_t exceed = 0;
+      for (double f : full->anova_null) exceed += f >= t ? 1 : 0;
+      CHECK(fast->back().exceed == exceed);
+      CHECK(fast->back().p == static_cast<double>(1 + exceed) / 200.0);
+    }
+  }
+}
+
 TEST_CASE("selection: errors name the field", "[selection]") {
   const std::vector<double> means = {1.0, 2.0, 3.0, 4.0};
   std::vector<double> se = {0.1, 0.1, 0.1, 0.1};
