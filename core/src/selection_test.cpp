@@ -2,6 +2,7 @@
 #include "smiled/selection_test.h"
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cmath>
 #include <cstdint>
@@ -322,16 +323,20 @@ class SampleEvaluator {
 };
 
 // The simulated samples of one test, drawn in order from one stream and evaluated on up to
-// kMaxThreads threads. draw(sample) fills the next sample (sequentially: the numbers never
-// depend on the thread count); evaluate(worker, b, sample) measures sample b on worker
-// `worker` (each worker owns its evaluator, so no state is shared). Samples are drawn in
-// blocks of about kBlockValues values, so memory stays bounded at any n (8 MB).
+// kMaxThreads threads. draw(sample) fills the next sample (sequentially, on the calling
+// thread: the numbers never depend on the thread count); evaluate(worker, b, sample)
+// measures sample b on worker `worker` (each worker owns its evaluator, so no state is
+// shared; which worker takes which sample does not change any result). Samples are drawn in
+// blocks of about kBlockValues values, two blocks at a time, so memory stays bounded at any n
+// (8 MB): while the helpers evaluate one block, the calling thread draws the next, then
+// joins the evaluation (the draws are sequential and were a third of the CPU time at 2,000
+// faces, idle time for the helpers when they did not overlap).
 //
 // Why threads: a draw costs O(k n log n) and B = 999 draws per test, 4 tests per rebin; the
 // draws are independent, so the cost divides by the cores (issue 19: <= 200 ms at 2,000
 // faces). Small problems stay on the calling thread, where a thread costs more than it saves.
 constexpr std::size_t kMaxThreads = 4;
-constexpr std::size_t kBlockValues = std::size_t{1} << 20;
+constexpr std::size_t kBlockValues = std::size_t{1} << 19;
 constexpr std::size_t kThreadMinValues = std::size_t{1} << 17;  // n * draws below: one thread
 
 std::size_t DrawThreads(std::size_t n, std::size_t draws) {
@@ -345,19 +350,32 @@ void ForEachDraw(std::size_t draws, std::size_t n, std::size_t threads, Draw&& d
                  Evaluate&& evaluate) {
   const std::size_t block = std::clamp<std::size_t>(kBlockValues / std::max<std::size_t>(n, 1), 1,
                                                     std::max<std::size_t>(draws, 1));
-  std::vector<double> buffer(block * n);
-  for (std::size_t first = 0; first < draws; first += block) {
+  std::vector<double> buffer[2];
+  const auto fill = [&](std::vector<double>& to, std::size_t first) {
+    to.resize(block * n);
+    for (std::size_t j = 0; j < std::min(block, draws - first); ++j) {
+      draw(std::span<double>(to.data() + j * n, n));
+    }
+  };
+  if (draws > 0) fill(buffer[0], 0);
+  for (std::size_t first = 0, cur = 0; first < draws; first += block, cur ^= 1) {
     const std::size_t m = std::min(block, draws - first);
-    for (std::size_t j = 0; j < m; ++j) draw(std::span<double>(buffer.data() + j * n, n));
+    const double* samples = buffer[cur].data();
+    std::atomic<std::size_t> next{0};
     const auto work = [&](std::size_t worker) {
-      for (std::size_t j = worker; j < m; j += threads) {
-        evaluate(worker, first + j, std::span<const double>(buffer.data() + j * n, n));
+      for (std::size_t j = next++; j < m; j = next++) {
+        evaluate(worker, first + j, std::span<const double>(samples + j * n, n));
       }
     };
     std::vector<std::jthread> helpers;
     for (std::size_t w = 1; w < std::min(threads, m); ++w) helpers.emplace_back(work, w);
-    work(0);
-  }  // each block's helpers join before the buffer is refilled
+    if (first + block < draws) {
+      if (helpers.empty()) work(0);  // one thread: this block first, then the next
+      fill(buffer[cur ^ 1], first + block);
+    }
+    work(0);  // (a no-op when the block is already done)
+  }           // the helpers join here, so the buffer they read is refilled (with block i + 2) only
+              // after they are done
 }
 
 Status CheckSample(std::span<const double> sample, std::size_t n, std::size_t k,
