@@ -201,8 +201,9 @@ BinSeparation Separation(std::span<const double> x, std::span<const double> var,
 // perf profile of 2,000 faces had it at 36 %), and under H0 a sort of the simulated means
 // cannot be avoided. Keys are the IEEE-754 bits made order-preserving (sign bit flipped for
 // positives, all bits for negatives); -0.0 is keyed as +0.0, so equal values keep their
-// positions' order, as in the comparator. Six passes of 11 bits; a pass whose digit is the
-// same in every key is skipped. Values must not be NaN.
+// positions' order, as in the comparator. Eight passes of 8 bits (faster than six of 11 bits
+// at n = 2,000 in the profile: the counts fit in L1); a pass whose digit is the same in
+// every key is skipped. Values must not be NaN.
 class RadixSorter {
  public:
   // Afterwards Position(i) is the original position of the i-th smallest value (ties in
@@ -237,7 +238,7 @@ class RadixSorter {
   std::size_t Position(std::size_t i) const { return pos_[i]; }
 
  private:
-  static constexpr std::size_t kBits = 11;
+  static constexpr std::size_t kBits = 8;
   static constexpr std::size_t kBuckets = std::size_t{1} << kBits;
   static constexpr std::size_t kPasses = (64 + kBits - 1) / kBits;
   static std::size_t Digit(std::uint64_t key, std::size_t pass) {
