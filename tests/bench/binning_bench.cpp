@@ -4,6 +4,7 @@
 // and two (k = 4, 3 and 2 are tried: the ANOVA null + three adjacent nulls).
 //   build/<dir>/tests/bench/binning_bench --benchmark_repetitions=5
 //       --benchmark_report_aggregates_only=true
+// The selection-aware figures' CPU column is the process's (the draws run on up to 4 threads).
 // The face means are means of 5..40 simulated 1..7 ratings around the latent levels, so
 // the data look like a survey (many tied means) and several k are tried before one passes.
 #include <algorithm>
