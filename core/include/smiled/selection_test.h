@@ -148,7 +148,10 @@ Result<AdjacentSelection> AdjacentSelectionTests(const ObservedBins& observed,
 
 // Only the ANOVA side of SelectionTest for every k in [2, k_max] from one set of draws (one
 // optimal partition per draw serves every k): element k-2 is F_se's p-value for the k
-// partition whose observed F_se is observed_f_se[k-2]. Same draws as SelectionTest's anova.
+// partition whose observed F_se is observed_f_se[k-2]. Same draws as SelectionTest's anova,
+// and the same counts: a draw whose F_se is provably below every observed value (a
+// floating-point-safe bound from its sum of squares) is not sorted or partitioned, which
+// makes a strongly separated survey's test cost little more than its draws.
 // Errors: k_max < 2, observed_f_se.size() != k_max - 1; se as SeparationOf.
 Result<std::vector<MonteCarloP>> AnovaSelectionTests(std::span<const double> se,
                                                      std::span<const double> observed_f_se,
