@@ -160,10 +160,26 @@ class AnimationRoutes {
   explicit AnimationRoutes(const ApiContext& c) : c_(c) {}
 
   HttpResponse Animations(const HttpRequest& req) const {
-    if (Status s = CheckQuery(
-            req, {"level", "count", "seed", "m", "r", "n", "t", "m_auto_by", "min_confidence",
-                  "region", "model_version", "fps", "onset_ms", "hold_ms", "offset_ms",
-                  "asymmetry_ms", "spread", "character", "style_radius", "format"});
+    if (Status s = CheckQuery(req, {"level",
+                                    "count",
+                                    "seed",
+                                    "m",
+                                    "r",
+                                    "n",
+                                    "t",
+                                    "m_auto_by",
+                                    "min_confidence",
+                                    "region",
+                                    "model_version",
+                                    "fps",
+                                    "onset_ms",
+                                    "hold_ms",
+                                    "offset_ms",
+                                    "asymmetry_ms",
+                                    "spread",
+                                    "character",
+                                    "style_radius",
+                                    "format"});
         !s.ok()) {
       return ProblemFromStatus(s);
     }
