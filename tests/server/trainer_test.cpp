@@ -122,9 +122,7 @@ void SeedCorners(storage::Store& store) {
   for (int corner = 0; corner < 8; ++corner) {
     for (int level = 0; level < 4; ++level) {
       storage::Face f;
-      char id[16];
-      std::snprintf(id, sizeof id, "c%d-l%d", corner, level);
-      f.id = id;
+      f.id = "c" + std::to_string(corner) + "-l" + std::to_string(level);
       f.features = FeatureVector(corner & 1 ? 16.0 : -8.0, corner & 2 ? 0.52 : 0.34,
                                  corner & 4 ? 0.24 : 0.0);
       faces.push_back(f);
