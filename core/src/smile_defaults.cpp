@@ -161,6 +161,7 @@ Result<SmileSolver> SmileSolver::Create(const Rig& rig, const Eigen::Vector3d& f
     out.stages_.push_back(Stage{stage, std::move(*solver), std::move(shapes)});
   }
   out.scratch_ = out.MakeSummary();
+  out.last_ = out.MakeSummary();
   return out;
 }
 
@@ -177,16 +178,24 @@ std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& s
     if (summary->reachable) return s;
     if (summary->termination == SolverTermination::kInvalidTarget) return 0;
   }
-  // No stage reaches the target: the closest of the full solves, the first on ties.
+  // No screen reached the target: the closest of the full solves, the first on ties (a
+  // narrower stage's full solve may still reach it, through its escape sweep). The last
+  // stage's full answer is at hand: keep it rather than solve it again.
+  const std::size_t last = stages_.size() - 1;
+  if (last == 0) return 0;
+  std::swap(*summary, last_);
   stages_.front().solver.Solve(target, sides, summary);
   std::size_t chosen = 0;
-  for (std::size_t s = 1; s < stages_.size() && !summary->reachable; ++s) {
-    if (summary->termination == SolverTermination::kInvalidTarget) break;
+  for (std::size_t s = 1; s < last && !summary->reachable; ++s) {
     stages_[s].solver.Solve(target, sides, &scratch_);
     if (scratch_.reachable || scratch_.residual < summary->residual) {
       std::swap(*summary, scratch_);
       chosen = s;
     }
+  }
+  if (!summary->reachable && last_.residual < summary->residual) {
+    std::swap(*summary, last_);
+    chosen = last;
   }
   return chosen;
 }

@@ -138,6 +138,7 @@ class SmileSolver {
   SmileSolver() = default;
   std::vector<Stage> stages_;
   SolverSummary scratch_;
+  SolverSummary last_;  // the last stage's full answer while the others are compared
 };
 
 }  // namespace smiled
