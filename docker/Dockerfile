@@ -18,7 +18,7 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/* \
  && (cd server/web && npm ci --ignore-scripts --no-audit --no-fund)
 RUN cmake -S . -B /build -DCMAKE_BUILD_TYPE=Release -DSMILED_BUILD_TESTS=OFF \
-          -DSMILED_BUILD_BENCH=OFF \
+          -DSMILED_BUILD_BENCH=OFF -DSMILED_REQUIRE_PLAYER=ON \
  && cmake --build /build --target smiled -j "$(nproc)" \
  && strip /build/server/smiled
 

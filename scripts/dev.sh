@@ -17,7 +17,8 @@ cmd=${1:-}
 configure() {  # configure <dir> <cmake args...>
   local dir=$1
   shift
-  cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=Release "$@" >"$dir.configure.log" 2>&1 || {
+  cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=Release -DSMILED_REQUIRE_PLAYER=ON "$@" \
+    >"$dir.configure.log" 2>&1 || {
     cat "$dir.configure.log"
     return 1
   }

@@ -28,8 +28,10 @@ add_custom_command(
 # three.js for the animation player page (server/web/static/player/): the npm package of
 # server/web/package-lock.json, installed into server/web/node_modules by
 # scripts/install-deps.sh, and the files the page loads embedded as "vendor/three/<path>"
-# (cmake/EmbedVendor.cmake). Without it the build still works; the player page then says
-# that three.js is missing.
+# (cmake/EmbedVendor.cmake). Without it a developer build still works (the player page then
+# says that three.js is missing), but SMILED_REQUIRE_PLAYER=ON, which scripts/dev.sh and
+# docker/Dockerfile set for every build they ship or test, makes it a configure error.
+option(SMILED_REQUIRE_PLAYER "Fail the configure when three.js for the player page is missing" OFF)
 set(SMILED_THREE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules/three" CACHE PATH
     "three.js npm package embedded for the player page (scripts/install-deps.sh installs it)")
 set(SMILED_THREE_FILES
@@ -51,6 +53,9 @@ if(EXISTS "${SMILED_THREE_DIR}/package.json")
     list(APPEND SMILED_VENDOR_ENTRIES "vendor/three/${f}=${SMILED_THREE_DIR}/${f}")
     list(APPEND SMILED_VENDOR_PATHS "${SMILED_THREE_DIR}/${f}")
   endforeach()
+elseif(SMILED_REQUIRE_PLAYER)
+  message(FATAL_ERROR "three.js is not installed at ${SMILED_THREE_DIR}: run "
+                      "scripts/install-deps.sh build (SMILED_REQUIRE_PLAYER is ON)")
 else()
   message(WARNING "three.js is not installed at ${SMILED_THREE_DIR} (scripts/install-deps.sh "
                   "installs it): the player page will be served without it")

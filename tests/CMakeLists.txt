@@ -98,6 +98,16 @@ if(SMILED_NODE_LINT AND SMILED_NPM_LINT AND NOT SMILED_SANITIZE)
                        FIXTURES_REQUIRED smiled_redocly_npm)
 endif()
 
+# build.require_player: with SMILED_REQUIRE_PLAYER=ON (what scripts/dev.sh and the Dockerfile
+# build), a missing three.js is a configure error, not a player page without it. Configures
+# a throwaway tree (only the server, no tests) with SMILED_THREE_DIR pointing nowhere.
+if(NOT SMILED_SANITIZE)
+  add_test(NAME build.require_player
+           COMMAND sh "${CMAKE_CURRENT_SOURCE_DIR}/build/require_player.sh" "${CMAKE_COMMAND}"
+                   "${CMAKE_SOURCE_DIR}" "${CMAKE_CURRENT_BINARY_DIR}/require-player")
+  set_tests_properties(build.require_player PROPERTIES LABELS format TIMEOUT 120)
+endif()
+
 # Build-free checks of docker/ (no Docker engine on the build machines).
 find_program(SMILED_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(SMILED_PYTHON3)

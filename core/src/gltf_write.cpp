@@ -11,6 +11,7 @@
 #include <string>
 #include <string_view>
 #include <unordered_map>
+#include <unordered_set>
 
 #include <nlohmann/json.hpp>
 
@@ -248,7 +249,18 @@ Result<std::vector<std::uint8_t>> AppendMorphAnimations(std::span<const std::uin
   }
   bin.resize(Align4(bin.size()), 0);
 
+  // Animation names stay unique: a clip whose name the asset (or an earlier clip) has
+  // already is named "<name> (2)", "<name> (3)"...
+  std::unordered_set<std::string> taken;
+  for (const Json& a : **animations) {
+    if (a.is_object() && a.contains("name") && a["name"].is_string()) {
+      taken.insert(a["name"].get<std::string>());
+    }
+  }
   for (const NamedClip& named : clips) {
+    std::string name = named.name;
+    for (int k = 2; taken.contains(name); ++k) name = named.name + " (" + std::to_string(k) + ")";
+    taken.insert(name);
     const Clip& clip = named.clip;
     auto weights = TargetWeights(clip, index, target_names.size());
     if (!weights) return Unexpected(weights.error());
@@ -264,7 +276,7 @@ Result<std::vector<std::uint8_t>> AppendMorphAnimations(std::span<const std::uin
     }
     (*animations)
         ->push_back(
-            {{"name", named.name},
+            {{"name", std::move(name)},
              {"samplers",
               Json::array({{{"input", input}, {"output", output}, {"interpolation", "LINEAR"}}})},
              {"channels", std::move(channels)}});

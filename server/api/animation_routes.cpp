@@ -98,19 +98,38 @@ std::optional<HttpResponse> CheckAnswerSize(const HttpRequest& req, const Animat
   return ValidationProblem("animation too large", {{"query.count", why}});
 }
 
-// format=gltf (DESIGN §13 "glTF"): the GLB the rig was registered from, read before any
-// work. nullopt for format=json (the default). A rig registered as JSON has no asset to
-// animate (409 naming format); a replica has no store and hands the call to the primary
-// (421, as docker/nginx.conf expects); a rig registered from a GLB before assets were kept
-// needs its GLB uploaded again (409).
-using AssetOrNone = std::optional<storage::RigAsset>;
-Parsed<AssetOrNone> RigAssetFor(const HttpRequest& req, const RegisteredRig& rig,
-                                storage::Store* store) {
+// The answer's format: "json" (the default) or "gltf"; anything else is a 422.
+Parsed<bool> WantsGltf(const HttpRequest& req) {
   const std::optional<std::string> format = req.Query("format");
-  if (!format || *format == "json") return AssetOrNone{};
+  if (!format || *format == "json") return false;
   if (*format != "gltf") {
     return Fail(ValidationProblem("invalid format", {{"query.format", "must be json or gltf"}}));
   }
+  return true;
+}
+
+// format=gltf on a replica: it has no store, so no rig assets; the call belongs to the
+// primary (421 with its address, like every other refusal of a replica, and as
+// docker/nginx.conf expects). Answered before the rig is looked up, so a replica does not
+// fetch a rig from the primary only to refuse the call.
+HttpResponse GltfOnReplica(const ServeConfig* config) {
+  HttpResponse r = Problem(421, "Misdirected Request",
+                           "a replica holds no rig assets: send format=gltf to the primary", {},
+                           "urn:smiled:problem:replica-read-only");
+  nlohmann::json body = nlohmann::json::parse(r.body, nullptr, /*allow_exceptions=*/false);
+  if (body.is_object() && config != nullptr) {
+    body["primary"] = config->replica_of;
+    r.body = body.dump();
+  }
+  return r;
+}
+
+// format=gltf (DESIGN §13 "glTF"): the GLB the rig was registered from, read before any
+// work (`store` is a primary's). A rig registered as JSON has no asset to animate (409
+// naming format); a rig registered from a GLB before assets were kept needs its GLB
+// uploaded again (409).
+using AssetOrNone = std::optional<storage::RigAsset>;
+Parsed<AssetOrNone> RigAssetFor(const RegisteredRig& rig, storage::Store* store) {
   if (rig.format != "glb") {
     return Fail(Problem(409, "Conflict",
                         fmt::format("rig '{}' was registered as {}, not from a GLB: format=gltf "
@@ -118,13 +137,12 @@ Parsed<AssetOrNone> RigAssetFor(const HttpRequest& req, const RegisteredRig& rig
                                     rig.id, rig.format),
                         {{"query.format", "gltf needs a rig registered from a GLB"}}));
   }
-  if (store == nullptr) {
-    return Fail(Problem(421, "Misdirected Request",
-                        "a replica holds no rig assets: send format=gltf to the primary", {},
-                        "urn:smiled:problem:replica-read-only"));
-  }
   auto asset = store->GetRigAsset(rig.id);
-  if (!asset) return Fail(ProblemFromStatus(asset.error()));
+  if (!asset) {
+    // Deleted since the lookup: the call races a DELETE, and the rig is gone.
+    if (asset.error().code() == StatusCode::kNotFound) return Fail(rig_api::RigNotFound(rig.id));
+    return Fail(ProblemFromStatus(asset.error()));
+  }
   if (!*asset) {
     return Fail(Problem(409, "Conflict",
                         fmt::format("rig '{}' was registered before its GLB was kept: upload the "
@@ -183,14 +201,21 @@ class AnimationRoutes {
         !s.ok()) {
       return ProblemFromStatus(s);
     }
+    auto gltf = WantsGltf(req);
+    if (!gltf) return gltf.error();
+    if (*gltf && c_.store == nullptr) return GltfOnReplica(c_.config);
     auto rig = rig_api::LookupRig(*c_.rigs, req);
     if (!rig) return rig.error();
     const Rig& r = *(*rig)->rig;
     auto q = ParseAnimationQuery(req);
     if (!q) return q.error();
     if (auto too_large = CheckAnswerSize(req, *q, r)) return *too_large;
-    auto asset = RigAssetFor(req, **rig, c_.store);
-    if (!asset) return asset.error();
+    AssetOrNone asset;
+    if (*gltf) {
+      auto found = RigAssetFor(**rig, c_.store);
+      if (!found) return found.error();
+      asset = std::move(*found);
+    }
     auto generated = GenerateSmiles(req, c_);
     if (!generated) return generated.error();
     const SmilesResult& s = generated->result;
@@ -215,7 +240,7 @@ class AnimationRoutes {
       const ClipDelay delay = SampleClipDelay(q->asymmetry_ms / 1000.0, delays);
       auto clip = MakeClip(shapes, apex, q->timing, delay);
       if (!clip) return ProblemFromStatus(clip.error());
-      if (*asset) {
+      if (asset) {
         gltf_clips.push_back({fmt::format("smile {} {}", s.label, i), std::move(*clip)});
         continue;
       }
@@ -227,7 +252,7 @@ class AnimationRoutes {
       one.update(ClipJson(*clip, delay));
       clips.push_back(std::move(one));
     }
-    if (*asset) return GlbReply(**asset, r, gltf_clips);
+    if (asset) return GlbReply(*asset, r, gltf_clips);
     json body = {{"model_version", generated->model->version()},
                  {"level", s.label},
                  {"seed", s.seed},

@@ -259,10 +259,13 @@ Parsed<std::optional<CharacterQuery>> CharacterFor(const HttpRequest& request) {
     }
     return std::optional<CharacterQuery>();
   }
-  const bool control = std::any_of(id->begin(), id->end(), [](char ch) {
-    const auto u = static_cast<unsigned char>(ch);
-    return u < 0x20 || u == 0x7f;
-  });
+  // C0, DEL and C1 (U+0080..U+009F, UTF-8 C2 80..C2 9F) are all control characters.
+  bool control = false;
+  for (std::size_t i = 0; i < id->size() && !control; ++i) {
+    const auto u = static_cast<unsigned char>((*id)[i]);
+    const auto next = i + 1 < id->size() ? static_cast<unsigned char>((*id)[i + 1]) : 0;
+    control = u < 0x20 || u == 0x7f || (u == 0xc2 && next >= 0x80 && next <= 0x9f);
+  }
   if (id->empty() || id->size() > kMaxCharacterIdBytes || control || !IsValidUtf8(*id)) {
     return Fail(ValidationProblem(
         "invalid character",

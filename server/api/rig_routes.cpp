@@ -133,20 +133,13 @@ class RigRoutes {
   // wins; a rig registered before assets were kept gets one when uploaded again).
   HttpResponse Register(const Rig& rig, std::string_view format,
                         const storage::RigAsset* glb = nullptr) const {
-    auto registered = c_.rigs->Register(rig, format);
+    auto registered = c_.rigs->Register(rig, format, glb);
     if (!registered) {
       const Status& s = registered.error();
       if (s.code() == StatusCode::kInvalidArgument) {
         return ValidationProblem("invalid rig: " + s.message(), {{s.field(), s.message()}});
       }
       return ProblemFromStatus(s);
-    }
-    if (glb != nullptr && c_.store != nullptr) {
-      storage::RigAsset asset = *glb;
-      asset.rig_id = registered->rig->id;
-      if (auto kept = c_.store->PutRigAsset(std::move(asset)); !kept) {
-        return ProblemFromStatus(kept.error());
-      }
     }
     HttpResponse r = JsonReply(registered->created ? 201 : 200, RigJson(*registered->rig));
     if (registered->created) r.headers.emplace_back("Location", "/v1/rigs/" + registered->rig->id);

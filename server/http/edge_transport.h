@@ -62,10 +62,11 @@ struct RequestState {
   std::size_t header_bytes = 0;
   bool headers_done = false;
   enum class Abort { kNone, kHeaderTimeout, kHeaderTooLarge } abort = Abort::kNone;
-  bool admitted = false;    // admission ran
-  bool accepted = false;    // ... and let the request through
-  bool edge_wrote = false;  // the response came from us (not a library default)
-  bool must_close = false;  // close (with lingering drain) after this response
+  bool admitted = false;      // admission ran
+  bool accepted = false;      // ... and let the request through
+  bool edge_wrote = false;    // the response came from us (not a library default)
+  bool must_close = false;    // close (with lingering drain) after this response
+  bool accepts_gzip = false;  // the library will gzip a compressible answer (see Write)
   std::string request_id;
   std::string remote_addr;  // from the socket (httplib fills its own only after parsing)
   const RouteEntry* route = nullptr;

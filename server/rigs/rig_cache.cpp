@@ -251,7 +251,8 @@ Result<std::optional<RigCache::Registered>> RigCache::FindExisting(std::string_v
   return std::optional<Registered>();
 }
 
-Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view format) {
+Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view format,
+                                                const storage::RigAsset* asset) {
   if (store_ == nullptr) return Unexpected(NoStore());
   if (Status s = ValidateRig(rig); !s.ok()) return Unexpected(s);
   std::string text = WriteCompactRig(rig);
@@ -262,7 +263,15 @@ Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view
   // Identical content registered before: answer it unchanged (created_at kept).
   auto existing = FindExisting(format, text, id);
   if (!existing) return Unexpected(existing.error());
-  if (*existing) return std::move(**existing);
+  if (*existing) {
+    if (asset == nullptr) return std::move(**existing);
+    storage::RigAsset keep = *asset;
+    keep.rig_id = (*existing)->rig->id;
+    auto kept = store_->PutRigAsset(std::move(keep));
+    if (kept) return std::move(**existing);
+    // Deleted since it was found: register it anew below.
+    if (kept.error().code() != StatusCode::kNotFound) return Unexpected(kept.error());
+  }
 
   // Check what will be stored parses back into a usable rig before storing it.
   storage::Rig record{id, rig.name, std::string(format), std::move(text), ""};
@@ -277,7 +286,12 @@ Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view
   }
   // Insert-or-find and read back in one store transaction: a DELETE racing this upload
   // runs wholly before (the rig is created again) or after (it is found), never between.
-  auto stored = store_->FindOrPutRig(std::move(record));
+  std::optional<storage::RigAsset> with;
+  if (asset != nullptr) {
+    with = *asset;
+    with->rig_id = id;
+  }
+  auto stored = store_->FindOrPutRig(std::move(record), with ? &*with : nullptr);
   if (!stored) return Unexpected(stored.error());
   // Serve what the store holds (with its created_at), exactly as a later reload will.
   auto built = Build(stored->rig);
@@ -303,18 +317,26 @@ Result<std::vector<std::shared_ptr<const RegisteredRig>>> RigCache::List() {
   return out;
 }
 
-Status RigCache::Delete(const std::string& id) {
-  if (store_ == nullptr) return NoStore();
-  Status s = store_->DeleteRig(id);
-  if (s.ok()) deletes_.fetch_add(1);
+void RigCache::Evict(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
-  ++epoch_;
+  ++epoch_;  // loads under way do not insert what they read
   if (auto it = slots_.find(id); it != slots_.end()) {
     bytes_ -= it->second.bytes;
     lru_.erase(it->second.lru);
     slots_.erase(it);
     cached_->store(slots_.size());
   }
+}
+
+Status RigCache::Delete(const std::string& id) {
+  if (store_ == nullptr) return NoStore();
+  // Out of the cache before the store delete commits, so no call served from the cache
+  // outlives the rig's row (the store delete can take a group commit); and again after,
+  // for a load that read the row before the delete and inserted it meanwhile.
+  Evict(id);
+  Status s = store_->DeleteRig(id);
+  if (s.ok()) deletes_.fetch_add(1);
+  Evict(id);
   return s;
 }
 

@@ -108,8 +108,11 @@ class RigCache {
   };
   // Registers `rig` (uploaded as `format`). Errors: InvalidArgument naming the field when
   // ValidateRig fails or the neutral features are undefined (degenerate geometry);
-  // storage faults (Unavailable).
-  Result<Registered> Register(const Rig& rig, std::string_view format);
+  // storage faults (Unavailable). `asset` (optional: the uploaded GLB, its rig_id ignored)
+  // is stored with a new rig in the same transaction, so no reader sees the rig without
+  // it; an existing rig gets it unless it has one (the first upload's stays).
+  Result<Registered> Register(const Rig& rig, std::string_view format,
+                              const storage::RigAsset* asset = nullptr);
 
   // The rig with this id, from the cache or the store. Errors: NotFound; DataLoss when
   // the stored payload does not parse; storage faults.
@@ -154,6 +157,8 @@ class RigCache {
   // Inserts unless a delete happened since `epoch`; evicts down to the bounds.
   void Insert(const std::shared_ptr<const RegisteredRig>& rig, std::uint64_t epoch);
   std::shared_ptr<const RegisteredRig> Lookup(const std::string& id);
+  // Drops `id` from the cache and bumps the epoch.
+  void Evict(const std::string& id);
 
   storage::Store* const store_;  // null on a replica
   const RigFetcher fetch_;       // empty on a primary

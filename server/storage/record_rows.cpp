@@ -146,12 +146,17 @@ Result<bool> PutRigAsset(Connection& c, const RigAsset& a) {
 }
 
 Result<std::optional<RigAsset>> LoadRigAsset(Connection& c, const std::string& rig_id) {
-  auto s = c.Prepare("SELECT mesh, glb FROM rig_assets WHERE rig_id = ?1");
+  // One read: the rig and its asset together, so "no rig" and "a rig without a GLB" are
+  // told apart in the same snapshot.
+  auto s = c.Prepare(
+      "SELECT a.mesh, a.glb, a.rig_id IS NULL FROM rigs r LEFT JOIN rig_assets a "
+      "ON a.rig_id = r.id WHERE r.id = ?1");
   if (!s) return Unexpected(s.error());
   (*s)->Bind(1, rig_id);
   auto row = (*s)->Step();
   if (!row) return Unexpected(row.error());
-  if (!*row) return std::optional<RigAsset>{};
+  if (!*row) return Unexpected(Status::NotFound(fmt::format("no rig '{}'", rig_id), "id"));
+  if ((*s)->ColumnInt(2) != 0) return std::optional<RigAsset>{};
   return std::optional<RigAsset>(RigAsset{rig_id, (*s)->ColumnInt(0), (*s)->ColumnBlob(1)});
 }
 

@@ -465,11 +465,16 @@ Result<bool> Store::PutRig(Rig rig) {
   return writer_->Run<bool>([r](Connection& c) { return jobs::PutRig(c, *r); });
 }
 
-Result<Store::FoundOrPutRig> Store::FindOrPutRig(Rig rig) {
+Result<Store::FoundOrPutRig> Store::FindOrPutRig(Rig rig, const RigAsset* asset) {
   if (rig.id.empty()) return Unexpected(Status::InvalidArgument("the rig id is empty", "id"));
+  if (asset != nullptr && asset->rig_id != rig.id) {
+    return Unexpected(Status::InvalidArgument("the asset is of another rig", "rig_id"));
+  }
   if (rig.created_at.empty()) rig.created_at = Now();
   auto r = std::make_shared<const Rig>(std::move(rig));
-  return writer_->Run<FoundOrPutRig>([r](Connection& c) -> Result<FoundOrPutRig> {
+  std::shared_ptr<const RigAsset> a;
+  if (asset != nullptr) a = std::make_shared<const RigAsset>(*asset);
+  return writer_->Run<FoundOrPutRig>([r, a](Connection& c) -> Result<FoundOrPutRig> {
     FoundOrPutRig out;
     {
       auto s = c.Prepare(
@@ -483,6 +488,9 @@ Result<Store::FoundOrPutRig> Store::FindOrPutRig(Rig rig) {
           .Bind(5, r->created_at);
       if (Status st = (*s)->Run(); !st.ok()) return Unexpected(st);
       out.created = c.changes() > 0;
+    }
+    if (a) {
+      if (auto kept = jobs::PutRigAsset(c, *a); !kept) return Unexpected(kept.error());
     }
     auto s = c.Prepare("SELECT id, name, format, data, created_at FROM rigs WHERE id = ?1");
     if (!s) return Unexpected(s.error());

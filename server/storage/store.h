@@ -210,12 +210,14 @@ class Store {
   // The rig stored under rig.id after inserting `rig` unless one exists (then it is kept
   // unchanged), read in the same write transaction: a concurrent DeleteRig runs wholly
   // before or after, so the answer is always a row. `created` is true if it was new.
-  // Errors: kInvalidArgument for an empty id; storage faults.
+  // `asset`, when given (its rig_id = rig.id), is kept in the same transaction unless the
+  // rig has one (PutRigAsset's rule). Errors: kInvalidArgument for an empty id; storage
+  // faults.
   struct FoundOrPutRig {
     Rig rig;
     bool created = false;
   };
-  Result<FoundOrPutRig> FindOrPutRig(Rig rig);
+  Result<FoundOrPutRig> FindOrPutRig(Rig rig, const RigAsset* asset = nullptr);
   // Errors: kNotFound.
   Result<Rig> GetRig(const std::string& id);
   // All rigs, ordered by id, without their payloads.
@@ -226,7 +228,8 @@ class Store {
   // Returns true if stored. Errors: kNotFound when there is no such rig; storage faults.
   Result<bool> PutRigAsset(RigAsset asset);
   // The GLB of a rig; nullopt when it has none (registered from JSON, or from a GLB before
-  // assets were kept). Storage faults only.
+  // assets were kept). Errors: kNotFound when there is no such rig (deleted since it was
+  // looked up); storage faults.
   Result<std::optional<RigAsset>> GetRigAsset(const std::string& rig_id);
 
   // ---- observability ------------------------------------------------------------------

@@ -148,8 +148,11 @@ std::optional<std::string> Sha256Base64(std::string_view bytes) {
   return std::string(reinterpret_cast<const char*>(out), static_cast<std::size_t>(n));
 }
 
-HttpResponse NotModified(const std::string& etag, std::string cache_control) {
-  HttpResponse r = HttpResponse::Text(304, "", "");
+// `content_type` is that of the 200 it stands for: the edge labels a 304 of a compressible
+// type like the 200 (Vary, the ETag of the gzip'd representation).
+HttpResponse NotModified(const std::string& etag, std::string cache_control,
+                         std::string content_type) {
+  HttpResponse r = HttpResponse::Text(304, std::move(content_type), "");
   r.headers.emplace_back("ETag", etag);
   r.headers.emplace_back("Cache-Control", std::move(cache_control));
   return r;
@@ -268,9 +271,11 @@ HttpResponse HandleWebAsset(const HttpRequest& request) {
   if (it == assets.end()) return NotFound(path);
   const Asset& asset = it->second;
   // Names are not content-hashed, so browsers revalidate every time (cheap with the ETag).
-  if (MatchesIfNoneMatch(request, asset.etag)) return NotModified(asset.etag, "no-cache");
-  HttpResponse r =
-      HttpResponse::Text(200, std::string(VendorAwareContentType(name)), std::string(asset.bytes));
+  std::string content_type(VendorAwareContentType(name));
+  if (MatchesIfNoneMatch(request, asset.etag)) {
+    return NotModified(asset.etag, "no-cache", std::move(content_type));
+  }
+  HttpResponse r = HttpResponse::Text(200, std::move(content_type), std::string(asset.bytes));
   r.headers.emplace_back("ETag", asset.etag);
   r.headers.emplace_back("Cache-Control", "no-cache");
   r.headers.emplace_back("X-Content-Type-Options", "nosniff");
@@ -322,8 +327,10 @@ HttpResponse SvgReply(const HttpRequest& request, const FaceSvgInput& point,
   if (options->title.empty()) options->title = std::string(default_title);
   std::string svg = RenderFaceSvg(point, *options);
   const std::string etag = ETagOf(svg);
-  if (MatchesIfNoneMatch(request, etag)) return NotModified(etag, "public, max-age=86400");
-  HttpResponse r = HttpResponse::Text(200, "image/svg+xml; charset=utf-8", std::move(svg));
+  constexpr const char* kSvgType = "image/svg+xml; charset=utf-8";
+  if (MatchesIfNoneMatch(request, etag))
+    return NotModified(etag, "public, max-age=86400", kSvgType);
+  HttpResponse r = HttpResponse::Text(200, kSvgType, std::move(svg));
   AddSvgHeaders(r, etag);
   return r;
 }

@@ -15,6 +15,8 @@ import { facecapFiles, registerFacecapGlb, rigsDir } from './lib/rigs.mjs';
 const QUERY = { level: 'High', count: '1', seed: '9' };
 const APEX_T = 0.9;  // default onset 400 ms + hold 500 ms
 const TOL = 1e-6;
+const ADMIN = 'player-admin-token';
+const CLIENT = 'player-client-token';
 
 let server;
 let browser;
@@ -24,9 +26,13 @@ let rig;
 before(async () => {
   const files = facecapFiles(rigsDir());
   dir = tempDir('smiled-browser-player-');
-  server = new SmiledServer({ name: 'player', db: path.join(dir, 'smiled.db'), port: await freePort() });
+  // With tokens, as every non-loopback deployment runs: the page must send the client's.
+  server = new SmiledServer({
+    name: 'player', db: path.join(dir, 'smiled.db'), port: await freePort(),
+    args: ['--token', 'admin:' + ADMIN, '--token', 'client:' + CLIENT],
+  });
   await server.start();
-  rig = await registerFacecapGlb(server.base, files);
+  rig = await registerFacecapGlb(server.base, files, { Authorization: 'Bearer ' + ADMIN });
   await server.ready(60000);
   browser = await launchBrowser('player', { webgl: true, viewport: { width: 1000, height: 1000 } });
 });
@@ -38,14 +44,15 @@ after(async () => {
 });
 
 test('the player loads facecap, plays, and the slider scrubs to the apex', async () => {
-  const json = await getJson(server.base + '/v1/rigs/' + rig.id + '/animations?' + new URLSearchParams(QUERY));
+  const json = await getJson(server.base + '/v1/rigs/' + rig.id + '/animations?' + new URLSearchParams(QUERY),
+    { headers: { Authorization: 'Bearer ' + CLIENT } });
   assert.equal(json.status, 200);
   const clip = json.body.clips[0];
   const page = await browser.context.newPage();
   const problems = watchPage(page);
   const csp = [];
   page.on('console', (m) => { if (/Content Security Policy/i.test(m.text())) csp.push(m.text()); });
-  await page.goto(server.base + '/player/?' + new URLSearchParams({ rig: rig.id, ...QUERY }));
+  await page.goto(server.base + '/player/?' + new URLSearchParams({ rig: rig.id, ...QUERY, token: CLIENT }));
   await page.waitForFunction(() => ['ready', 'error'].includes(document.body.dataset.state), null, { timeout: 60000 });
   const state = await page.evaluate(() => ({ state: document.body.dataset.state, status: document.getElementById('status').textContent }));
   assert.equal(state.state, 'ready', state.status);

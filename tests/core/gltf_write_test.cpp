@@ -129,7 +129,7 @@ TEST_CASE("gltf write: one LINEAR weights animation per clip, all targets, asset
   REQUIRE(g.doc["animations"].size() == 2);
   for (std::size_t a = 0; a < 2; ++a) {
     const json& anim = g.doc["animations"][a];
-    CHECK(anim["name"] == "smile");
+    CHECK(anim["name"] == (a == 0 ? "smile" : "smile (2)"));
     REQUIRE(anim["samplers"].size() == 1);
     CHECK(anim["samplers"][0]["interpolation"] == "LINEAR");
     // One channel: node 1 is the only one instancing the mesh.
@@ -168,6 +168,30 @@ TEST_CASE("gltf write: one LINEAR weights animation per clip, all targets, asset
   auto again = AppendMorphAnimations(in, 0, kTargets, clips);
   REQUIRE(again);
   CHECK(*again == *out);
+}
+
+TEST_CASE("gltf write: clip names never repeat the asset's own animation names", "[gltf_write]") {
+  json doc = {
+      {"asset", {{"version", "2.0"}}},
+      {"nodes", {{{"mesh", 0}}}},
+      {"meshes",
+       {{{"primitives",
+          {{{"attributes", json::object()},
+            {"targets", {json::object(), json::object(), json::object()}}}}}}}},
+      {"animations",
+       {{{"name", "smile"}, {"samplers", json::array()}, {"channels", json::array()}},
+        {{"name", "smile (2)"}, {"samplers", json::array()}, {"channels", json::array()}}}}};
+  const std::vector<NamedClip> clips = {TestClip(0.0), TestClip(0.05)};  // both "smile"
+  auto out = AppendMorphAnimations(MakeGlb(doc, {}), 0, kTargets, clips);
+  REQUIRE(out);
+  const test::TestGlb g = test::ReadTestGlb(*out);
+  REQUIRE(g.doc["animations"].size() == 4);
+  // The asset's own come first, unchanged; the clips follow, in order, under new names.
+  CHECK(g.doc["animations"][0]["name"] == "smile");
+  CHECK(g.doc["animations"][1]["name"] == "smile (2)");
+  CHECK(g.doc["animations"][2]["name"] == "smile (3)");
+  CHECK(g.doc["animations"][3]["name"] == "smile (4)");
+  CHECK(g.doc["animations"][2]["channels"].size() == 1);
 }
 
 TEST_CASE("gltf write: a GLB without a BIN chunk gets one", "[gltf_write]") {

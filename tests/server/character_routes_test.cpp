@@ -223,6 +223,9 @@ TEST_CASE("character: bad parameters are 422 naming the field", "[character_rout
       {"character=", "query.character"},
       {"character=" + long_id, "query.character"},
       {"character=a%01b", "query.character"},
+      {"character=a%7Fb", "query.character"},
+      {"character=a%C2%85b", "query.character"},  // U+0085 NEL, a C1 control
+      {"character=a%C2%9Fb", "query.character"},
       {"character=%FF%FE", "query.character"},
       {"character=hero&style_radius=0", "query.style_radius"},
       {"character=hero&style_radius=-0.1", "query.style_radius"},

@@ -3,15 +3,18 @@
 // an in-process server: both upload forms read the README's cross-check values, the solve
 // meets reachable targets, rig smiles work at every level. CTest skips this file when the
 // shared rigs are absent (tests/run-needing-rigs.sh).
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <memory>
 #include <span>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
@@ -259,6 +262,54 @@ TEST_CASE("facecap routes: animations as a GLB hold the JSON clips", "[facecap]"
   auto again = TheService().Client().Get((query + "&format=gltf").c_str());
   REQUIRE(again);
   CHECK(again->body == got->body);
+}
+
+}  // namespace
+
+namespace {
+
+// A probe found 2 false 409s ("registered before its GLB was kept") in 144 format=gltf
+// calls racing a delete and re-register. Two causes: the rig row and its GLB were two
+// transactions, and a call that found the rig just before a delete then found no GLB.
+// Every answer must be the rig's GLB (200) or "no such rig" (404).
+TEST_CASE("facecap routes: a GLB rig is never served without its GLB (delete/register race)",
+          "[facecap]") {
+  const std::string glb = ReadFile(RigsDir() + "/facecap.glb");
+  Reply r = Post(GlbQuery(false), glb, "model/gltf-binary");
+  REQUIRE((r.status == 201 || r.status == 200));
+  const std::string id = r.body["id"].get<std::string>();
+  const std::string query =
+      "/v1/rigs/" + id + "/animations?level=High&count=1&seed=1&fps=10&format=gltf";
+  std::atomic<bool> done{false};
+  std::atomic<int> registered{0}, bad_after_register{0};
+  std::thread writer([&] {
+    auto c = TheService().Client();
+    for (int i = 0; i < 25; ++i) {
+      c.Delete(("/v1/rigs/" + id).c_str());
+      auto res = c.Post(GlbQuery(false).c_str(), glb, "model/gltf-binary");
+      if (res && res->status == 201) ++registered;
+      // Registered: its GLB is there at once.
+      auto now = c.Get(query.c_str());
+      if (!now || now->status != 200) ++bad_after_register;
+    }
+    done = true;
+  });
+  std::map<int, int> statuses;
+  std::string conflict;
+  auto c = TheService().Client();
+  while (!done) {
+    auto res = c.Get(query.c_str());
+    ++statuses[res ? res->status : -1];
+    if (res && res->status != 200 && res->status != 404) conflict = res->body;
+  }
+  writer.join();
+  CHECK(registered == 25);
+  CHECK(bad_after_register == 0);
+  INFO(conflict);
+  for (const auto& [status, n] : statuses) {
+    CAPTURE(status, n);
+    CHECK((status == 200 || status == 404));
+  }
 }
 
 }  // namespace

@@ -354,10 +354,89 @@ TEST_CASE("http: answers are never brotli-compressed (the library's quality 11 i
     const bool gzip = std::string_view(accept).find("gzip") != std::string_view::npos;
     CHECK(encoding == (gzip ? "gzip" : ""));
   }
-  // Without "br" the library's own choice stands (gzip when asked for).
+  // Without "br" the library's own choice stands (gzip when asked for), except that q=0
+  // refuses a coding (RFC 9110 12.4.2).
   auto res = c.Get("/v1/faces/f1", {{"Accept-Encoding", "gzip"}});
   REQUIRE(res);
   CHECK(res->get_header_value("Content-Encoding") == "gzip");
+  for (const char* refused : {"gzip;q=0", "gzip; q=0.0", "*;q=0, gzip;Q=0.000"}) {
+    CAPTURE(refused);
+    res = c.Get("/v1/faces/f1", {{"Accept-Encoding", refused}});
+    REQUIRE(res);
+    CHECK(res->get_header_value("Content-Encoding").empty());
+  }
+  res = c.Get("/v1/faces/f1", {{"Accept-Encoding", "gzip;q=0.5"}});
+  REQUIRE(res);
+  CHECK(res->get_header_value("Content-Encoding") == "gzip");
+}
+
+TEST_CASE("http: a gzip'd answer says Vary: Accept-Encoding and has its own ETag; 304s match",
+          "[http]") {
+  spdlog::set_level(spdlog::level::warn);
+  auto s = std::make_unique<HttpServer>(FastOptions(), std::make_shared<smiled::server::Metrics>());
+  // One route per content type the service sends, each with an ETag and If-None-Match.
+  const std::vector<std::pair<std::string, std::string>> types = {
+      {"json", "application/json"},
+      {"html", "text/html; charset=utf-8"},
+      {"svg", "image/svg+xml; charset=utf-8"},
+      {"glb", "model/gltf-binary"},
+      {"js", "text/javascript; charset=utf-8"}};
+  for (const auto& [name, type] : types) {
+    s->Route("GET", "/" + name, PublicRoute("/" + name), [type = type](const HttpRequest& r) {
+      const std::string etag = "\"v1-abc\"";
+      HttpResponse out = HttpResponse::Text(200, type, std::string(2000, 'x'));
+      if (r.Header("if-none-match").value_or("") == etag) out = HttpResponse::Text(304, type, "");
+      out.headers.emplace_back("ETag", etag);
+      return out;
+    });
+  }
+  Running srv(std::move(s));
+  auto c = srv.Client();
+  c.set_decompress(false);
+  for (const auto& [name, type] : types) {
+    for (const char* accept : {"gzip", "gzip, deflate, br", "identity", ""}) {
+      CAPTURE(name, accept);
+      httplib::Headers h;
+      if (*accept != '\0') h.emplace("Accept-Encoding", accept);
+      auto res = c.Get("/" + name, h);
+      REQUIRE(res);
+      REQUIRE(res->status == 200);
+      const bool gzipped = res->get_header_value("Content-Encoding") == "gzip";
+      const bool compressible = type == "application/json" || type.rfind("text/", 0) == 0;
+      CHECK(gzipped == (compressible && std::string_view(accept).find("gzip") == 0));
+      CHECK(res->get_header_value("Vary") == (compressible ? "Accept-Encoding" : ""));
+      const std::string etag = res->get_header_value("ETag");
+      CHECK(etag == (gzipped ? "\"v1-abc-gzip\"" : "\"v1-abc\""));
+      // Revalidating with the validator it got gives a 304 with that same validator.
+      h.emplace("If-None-Match", etag);
+      auto again = c.Get("/" + name, h);
+      REQUIRE(again);
+      CHECK(again->status == 304);
+      CHECK(again->get_header_value("ETag") == etag);
+      CHECK(again->get_header_value("Vary") == res->get_header_value("Vary"));
+    }
+  }
+}
+
+TEST_CASE("http: Range is ignored: the whole answer, as a 200 (never a slice labelled 200)",
+          "[http]") {
+  Running srv(MakeServer());
+  auto c = srv.Client();
+  const auto full = c.Get("/v1/faces/f1", {{"X-Request-Id", "range-1"}});
+  REQUIRE(full);
+  for (const char* range :
+       {"bytes=0-9", "bytes=5-", "bytes=-3", "bytes=0-1,4-6", "bytes=999999-"}) {
+    CAPTURE(range);
+    auto res = c.Get("/v1/faces/f1", {{"Range", range}, {"X-Request-Id", "range-1"}});
+    REQUIRE(res);
+    CHECK(res->status == 200);
+    CHECK(res->body == full->body);
+    CHECK_FALSE(res->has_header("Content-Range"));
+  }
+  auto post = c.Post("/echo", {{"Range", "bytes=0-1"}}, "abcdef", "text/plain");
+  REQUIRE(post);
+  CHECK(post->status == 200);
+  CHECK(post->body == "abcdef");
 }
 
 TEST_CASE("http: form bodies are rejected with 415, not parsed into query parameters", "[http]") {

@@ -305,6 +305,7 @@ struct ReplicaService {
     ReplicaOptions o;
     o.primary.base_url = primary_url;
     o.primary.token = token;
+    config.replica_of = primary_url;  // as app.cpp configures a replica
     o.poll = std::chrono::milliseconds(50);
     o.max_backoff = std::chrono::milliseconds(400);
     auto client = PrimaryClient::Create(o.primary);
@@ -480,6 +481,13 @@ TEST_CASE("replica: serves rig smiles fetched once from the primary; deletion pr
 
   ReplicaService r(p.http.url(), {}, admin);
   REQUIRE(r.replica->SyncOnce().ok());
+  // format=gltf needs the primary's stored GLB: a 421 naming the primary, like every other
+  // refusal of a replica, answered before the rig is looked up (nothing is fetched).
+  const FetchedResponse gltf = r.Get("/v1/rigs/" + id + "/animations?level=High&format=gltf");
+  CHECK(gltf.status == 421);
+  CHECK(Json(gltf)["primary"] == p.http.url());
+  CHECK(r.rigs->size() == 0);
+  CHECK(r.Get("/v1/rigs/" + id + "/animations?level=High&format=obj").status == 422);
   const std::string smiles = "/v1/rigs/" + id + "/smiles?level=High&count=4&seed=11";
   const FetchedResponse from_primary = GetFrom(p.http.url(), smiles, "client-0123456789");
   REQUIRE(from_primary.status == 200);

@@ -9,6 +9,8 @@
 // animation per clip, a LINEAR sampler (input = the clip's times, output = for each time
 // the weights of ALL morph targets of the mesh in the file's target order, 0 for shapes
 // the clip does not move) and one `weights` channel per node that instances the mesh.
+// The clips' animations follow the asset's own, in clip order; a clip whose name is taken
+// (by the asset or an earlier clip) is named "<name> (2)", "<name> (3)"...
 // The JSON chunk is written again (nlohmann-json: keys sorted, so equal inputs give equal
 // bytes); chunks after the binary one are kept verbatim.
 //

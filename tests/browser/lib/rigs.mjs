@@ -50,10 +50,11 @@ export function facecapGlbQuery(landmarks) {
 }
 
 // Registers facecap.glb (201, or 200 when already there); returns the rig's JSON.
-export async function registerFacecapGlb(base, files = facecapFiles()) {
+// `headers`: extra request headers (e.g. an admin's Authorization).
+export async function registerFacecapGlb(base, files = facecapFiles(), headers = {}) {
   const res = await fetch(base + '/v1/rigs?' + facecapGlbQuery(files.landmarks), {
     method: 'POST',
-    headers: { 'Content-Type': 'model/gltf-binary' },
+    headers: { 'Content-Type': 'model/gltf-binary', ...headers },
     body: fs.readFileSync(files.glb),
   });
   const body = await res.json().catch(() => null);

@@ -114,12 +114,20 @@ async function problemText(res) {
   }
 }
 
+// The API's bearer token (../common/smiled.js: from ?token=, then kept on this device), as the
+// survey and dashboard pages send it: a server with tokens answers 401 without it.
+function apiInit() {
+  const headers = {};
+  if (window.Smiled && window.Smiled.token) headers.Authorization = 'Bearer ' + window.Smiled.token;
+  return { headers, cache: 'no-store' };
+}
+
 async function load(q) {
   setState('loading');
   setPlaying(false);
   status('Loading the smiles of ' + q.get('rig') + '…');
   const query = new URLSearchParams({ level: q.get('level'), count: q.get('count') || '1', seed: q.get('seed') || '1', format: 'gltf' });
-  const res = await fetch('/v1/rigs/' + encodeURIComponent(q.get('rig')) + '/animations?' + query);
+  const res = await fetch('/v1/rigs/' + encodeURIComponent(q.get('rig')) + '/animations?' + query, apiInit());
   if (!res.ok) throw new Error(await problemText(res));
   const bytes = await res.arrayBuffer();
   const gltf = await loader.parseAsync(bytes, '');
@@ -128,8 +136,9 @@ async function load(q) {
   scene.add(P.root);
   P.head = findHead(P.root);
   if (!P.head) throw new Error('the GLB has no mesh with morph targets');
-  // Ours are named "smile <level> <i>"; the asset's own animations are left out.
-  P.clips = gltf.animations.filter((a) => a.name.startsWith('smile '));
+  // The server appends one clip per smile after the asset's own animations (whatever their
+  // names), so ours are the last `count`.
+  P.clips = gltf.animations.slice(-Number(query.get('count')));
   if (P.clips.length === 0) throw new Error('the GLB holds no smile clip');
   const times = P.clips[0].tracks[0].times;
   P.step = times.length > 1 ? times[1] - times[0] : 0.001;
@@ -143,7 +152,7 @@ async function load(q) {
 }
 
 async function levels() {
-  const res = await fetch('/v1/model');
+  const res = await fetch('/v1/model', apiInit());
   if (!res.ok) throw new Error('no model: ' + (await problemText(res)));
   const model = await res.json();
   const wanted = new URLSearchParams(location.search).get('level');
