@@ -198,7 +198,7 @@ class AnimationRoutes {
     targets.reserve(s.points.size());
     for (const auto& p : s.points) targets.emplace_back(p[0], p[1], p[2]);
     auto solved =
-        rig_api::SolveDefaultSmiles(r, rig_api::FeatureScale(generated->model.get()), targets);
+        rig_api::SolveDefaultSmiles(**rig, rig_api::FeatureScale(generated->model.get()), targets);
     if (!solved) return solved.error();
     Rng delays = MakeRng(s.seed, kAnimationDelayStream);
     json clips = json::array();

@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "server/model/model_json.h"
+#include "server/rigs/solver_pool.h"
 #include "smiled/scaling.h"
 
 namespace smiled::server::rig_api {
@@ -176,26 +177,44 @@ Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& o
   return out;
 }
 
-Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
-                                                    std::span<const FeatureVector> targets,
-                                                    std::span<const SideTargets> sides) {
-  Result<SmileSolver> solver = SmileSolver::Create(rig, scale);
-  if (!solver) return Fail(ProblemFromStatus(solver.error()));
-  std::vector<std::shared_ptr<const std::vector<std::string>>> stage_shapes;
-  for (const SmileSolver::Stage& s : solver->stages()) {
-    stage_shapes.push_back(std::make_shared<const std::vector<std::string>>(s.shapes));
-  }
-  SolverSummary summary = solver->MakeSummary();
+namespace {
+
+// The default smile solve of every target with a solver of `pool` (built for `rig`).
+Parsed<std::vector<SolvedPoint>> SolveOnPool(SmileSolverPool& pool, const Rig& rig,
+                                             const Eigen::Vector3d& scale,
+                                             std::span<const FeatureVector> targets,
+                                             std::span<const SideTargets> sides) {
+  auto lease = pool.Acquire(rig, scale);
+  if (!lease) return Fail(ProblemFromStatus(lease.error()));
+  SmileSolverPool::Entry& e = **lease;
+  SolverSummary summary = e.solver.MakeSummary();
   std::vector<SolvedPoint> out;
   out.reserve(targets.size());
   for (std::size_t i = 0; i < targets.size(); ++i) {
     const std::size_t stage =
-        solver->Solve(targets[i], i < sides.size() ? sides[i] : SideTargets{}, &summary);
+        e.solver.Solve(targets[i], i < sides.size() ? sides[i] : SideTargets{}, &summary);
     out.push_back(Point(rig, summary));
-    out.back().shapes = stage_shapes[stage];
-    out.back().shape_set = SmileStageName(solver->stages()[stage].stage);
+    out.back().shapes = e.stage_shapes[stage];
+    out.back().shape_set = SmileStageName(e.solver.stages()[stage].stage);
   }
   return out;
+}
+
+}  // namespace
+
+Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
+                                                    std::span<const FeatureVector> targets,
+                                                    std::span<const SideTargets> sides) {
+  const auto pool = std::make_shared<SmileSolverPool>();  // used once
+  return SolveOnPool(*pool, rig, scale, targets, sides);
+}
+
+Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const RegisteredRig& rig,
+                                                    const Eigen::Vector3d& scale,
+                                                    std::span<const FeatureVector> targets,
+                                                    std::span<const SideTargets> sides) {
+  if (rig.solvers == nullptr) return SolveDefaultSmiles(*rig.rig, scale, targets, sides);
+  return SolveOnPool(*rig.solvers, *rig.rig, scale, targets, sides);
 }
 
 json SolutionJson(SolvedPoint&& p) {

@@ -20,6 +20,7 @@
 #include "server/api/api.h"
 #include "server/api/rig_request.h"
 #include "server/model/model.h"
+#include "server/rigs/rig_cache.h"
 #include "smiled/rig.h"
 #include "smiled/smile_defaults.h"
 #include "smiled/solver.h"
@@ -67,6 +68,12 @@ Parsed<std::vector<SolvedPoint>> SolveAll(const Rig& rig, const SolverOptions& o
 // corners, the smile's own shapes first, Left/Right pairs tied, the least weighted
 // activation. Each point names its stage (shape_set) and that stage's shapes.
 Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const Rig& rig, const Eigen::Vector3d& scale,
+                                                    std::span<const FeatureVector> targets,
+                                                    std::span<const SideTargets> sides = {});
+// The same on a registered rig, with a solver from its pool (server/rigs/solver_pool.h):
+// the same answers, without building the solver again on every request.
+Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const RegisteredRig& rig,
+                                                    const Eigen::Vector3d& scale,
                                                     std::span<const FeatureVector> targets,
                                                     std::span<const SideTargets> sides = {});
 nlohmann::json SolutionJson(SolvedPoint&& p);

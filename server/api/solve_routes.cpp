@@ -43,15 +43,17 @@ void DefaultBlendshapes(const Rig& rig, SolveOptionsInput* input) {
 
 // No options: the default smile solve (issue 20). Options: exactly the solve of before,
 // with the default set of DefaultBlendshapes() when the options name no shapes (GET smiles)
-// or every shape (POST: ResolveOptions leaves the subset empty).
-Parsed<std::vector<SolvedPoint>> SolveTargets(const Rig& rig, SolveOptionsInput input,
-                                              const Eigen::Vector3d& scale,
+// or every shape (POST: ResolveOptions leaves the subset empty). `registered`: the rig's
+// registration when it has one (its solver pool then serves the default smile solve).
+Parsed<std::vector<SolvedPoint>> SolveTargets(const Rig& rig, const RegisteredRig* registered,
+                                              SolveOptionsInput input, const Eigen::Vector3d& scale,
                                               std::span<const FeatureVector> targets,
                                               Errors* errors, bool smiles_route,
                                               std::span<const SideTargets> sides = {}) {
   CheckSideTargets(rig, input.given, sides, errors);
   if (!input.given) {
     if (!errors->empty()) return Fail(errors->Reply("request"));
+    if (registered != nullptr) return SolveDefaultSmiles(*registered, scale, targets, sides);
     return SolveDefaultSmiles(rig, scale, targets, sides);
   }
   if (smiles_route) DefaultBlendshapes(rig, &input);
@@ -72,7 +74,7 @@ class SolveRoutes {
     if (!body) return body.error();
     Errors errors;
     if (Status s = CheckFields(*body, "", {"targets", "options"}); !s.ok()) errors.Add(s);
-    return SolveBody(*(*rig)->rig, *body, &errors);
+    return SolveBody(*(*rig)->rig, rig->get(), *body, &errors);
   }
 
   HttpResponse SolveInline(const HttpRequest& req) const {
@@ -95,7 +97,7 @@ class SolveRoutes {
       errors.Add("rig.control_points",
                  "the neutral face has no features: " + neutral.error().message());
     }
-    return SolveBody(*rig, *body, &errors);
+    return SolveBody(*rig, nullptr, *body, &errors);
   }
 
   HttpResponse Smiles(const HttpRequest& req) const {
@@ -118,8 +120,8 @@ class SolveRoutes {
     std::vector<FeatureVector> targets;
     targets.reserve(s.points.size());
     for (const auto& p : s.points) targets.emplace_back(p[0], p[1], p[2]);
-    auto solved =
-        SolveTargets(r, input, FeatureScale(generated->model.get()), targets, &errors, true);
+    auto solved = SolveTargets(r, rig->get(), input, FeatureScale(generated->model.get()), targets,
+                               &errors, true);
     if (!errors.empty()) return errors.Reply("query");
     if (!solved) return solved.error();
     json smiles = json::array();
@@ -146,7 +148,8 @@ class SolveRoutes {
   }
 
  private:
-  HttpResponse SolveBody(const Rig& rig, const json& body, Errors* errors) const {
+  HttpResponse SolveBody(const Rig& rig, const RegisteredRig* registered, const json& body,
+                         Errors* errors) const {
     std::vector<SideTargets> sides;
     std::vector<FeatureVector> targets = ParseTargets(body, errors, &sides);
     SolveOptionsInput input;
@@ -155,8 +158,8 @@ class SolveRoutes {
     }
     if (!errors->empty()) return errors->Reply("request");
     const std::shared_ptr<const Model> model = c_.models ? c_.models->Current() : nullptr;
-    auto solved =
-        SolveTargets(rig, input, FeatureScale(model.get()), targets, errors, false, sides);
+    auto solved = SolveTargets(rig, registered, input, FeatureScale(model.get()), targets, errors,
+                               false, sides);
     if (!errors->empty()) return errors->Reply("request");
     if (!solved) return solved.error();
     json solutions = json::array();

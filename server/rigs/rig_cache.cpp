@@ -10,6 +10,7 @@
 
 #include "server/metrics/metrics.h"
 #include "server/model/model_json.h"
+#include "server/rigs/solver_pool.h"
 #include "smiled/rig_io.h"
 
 namespace smiled::server {
@@ -20,7 +21,8 @@ std::size_t EstimateBytes(const Rig& rig) {
   std::size_t names = 0;
   for (const Blendshape& b : rig.blendshapes) names += b.name.size() + b.source_name.size();
   for (const std::string& p : rig.points) names += p.size();
-  return rig.points.size() * columns * 3 * sizeof(double) + names + 256;
+  return rig.points.size() * columns * 3 * sizeof(double) + names + 256 +
+         SmileSolverPool::MaxBytes(rig);
 }
 
 Status NoStore() {
@@ -127,6 +129,7 @@ Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig&
   out->name = record.name;
   out->format = record.format;
   out->created_at = record.created_at;
+  out->solvers = std::make_shared<SmileSolverPool>();
   const Eigen::VectorXd zero =
       Eigen::VectorXd::Zero(static_cast<Eigen::Index>(parsed->blendshapes.size()));
   Result<FeatureVector> neutral = RigFeatures(*parsed, zero);

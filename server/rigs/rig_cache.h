@@ -56,12 +56,13 @@ namespace smiled::server {
 
 class Counter;
 class Metrics;
+class SmileSolverPool;
 
 // The 64 lower-case hex digits of the SHA-256 of `bytes` (OpenSSL EVP). Errors: Internal
 // when libcrypto fails (out of memory).
 Result<std::string> Sha256Hex(std::string_view bytes);
 
-// A registered rig as the routes serve it. Immutable once built.
+// A registered rig as the routes serve it. Immutable once built (but for its solver pool).
 struct RegisteredRig {
   std::string id;
   std::string name;
@@ -69,11 +70,16 @@ struct RegisteredRig {
   std::string created_at;  // RFC 3339 UTC, set by the store
   std::shared_ptr<const Rig> rig;
   FeatureVector neutral = FeatureVector::Zero();  // features at all weights 0
+  // Default smile solvers built for this rig by earlier requests (solver_pool.h; set by the
+  // cache, may be null); the only part that changes, behind its own lock, and never what an
+  // answer depends on.
+  std::shared_ptr<SmileSolverPool> solvers;
 };
 
 struct RigCacheOptions {
   // Bounds of the cache (the store holds any number of rigs): entries, and an estimate of
-  // their memory (control points × (blendshapes + correctives + 1) × 24 bytes).
+  // their memory (control points × (blendshapes + correctives + 1) × 24 bytes, plus the
+  // most the rig's idle solvers take, SmileSolverPool::MaxBytes).
   std::size_t max_entries = 256;
   std::size_t max_bytes = std::size_t{256} << 20;
 };
