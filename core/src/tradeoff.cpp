@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "kdtree.h"
+#include "variety_grid.h"
 
 namespace smiled {
 
@@ -23,13 +24,18 @@ Status TradeoffOptions::Validate() const {
   if (!(precision_floor >= 0.0 && precision_floor <= 1.0)) {
     return Status::InvalidArgument("precision_floor must be in [0, 1]", "precision_floor");
   }
-  if (samples_per_fold < 2 || samples_per_fold > 100000) {
-    return Status::InvalidArgument("samples_per_fold must be in [2, 100000]", "samples_per_fold");
+  if (variety_grid_bits < 1 || variety_grid_bits > 24) {
+    return Status::InvalidArgument("variety_grid_bits must be in [1, 24]", "variety_grid_bits");
   }
-  return cover.Validate();
+  if (stored_ball_points > (std::size_t{1} << 28)) {
+    return Status::InvalidArgument("stored_ball_points must be <= 2^28", "stored_ball_points");
+  }
+  return Status::Ok();
 }
 
 namespace {
+
+constexpr int kNever = std::numeric_limits<int>::max();  // no vote count passes PVL
 
 // Hold-one-out predictions of every face for every m without training a classifier per fold
 // (exact: the same counts Algorithm 1 makes on data.WithoutFace(f)).
@@ -144,6 +150,29 @@ HoldOut ComputeHoldOut(const PvlData& data, int level, double r) {
 
 }  // namespace
 
+namespace {
+
+Status ValidateGrid(const PvlData& data, const TradeoffOptions& options) {
+  if (internal::VarietyGrid::AxisBits(options.variety_grid_bits, data.dim()) * data.dim() > 24) {
+    return Status::InvalidArgument("the variety grid takes at most 24 features",
+                                   "variety_grid_bits");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<Eigen::MatrixXd> TradeoffVarietyGrid(const PvlData& data, const TradeoffOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  if (Status s = ValidateGrid(data, options); !s.ok()) return Unexpected(s);
+  const internal::VarietyGrid grid(data, options.variety_grid_bits, options.seed);
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(grid.size()), data.dim());
+  for (std::size_t p = 0; p < grid.size(); ++p) {
+    for (int k = 0; k < data.dim(); ++k) out(static_cast<Eigen::Index>(p), k) = grid.point(p)[k];
+  }
+  return out;
+}
+
 Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
                                        const TradeoffOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -154,6 +183,7 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
   if (data.size() < 2) {
     return Unexpected(Status::InvalidArgument("hold-one-out needs at least 2 faces", "data"));
   }
+  if (Status s = ValidateGrid(data, options); !s.ok()) return Unexpected(s);
   PvlOptions pvl = options.pvl;
   TradeoffResult res;
   res.level = level;
@@ -189,91 +219,174 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
     }
   }
 
-  // Variety: per fold f and m, the fold classifier's voters are the first min(m, #positives
-  // of the fold) positives in the fold's margin order, then the fold's negatives in data
-  // order; it is built from those faces directly (internal::ClassifierFromVoters, equal to
-  // Train on data.WithoutFace(f)). Two kinds of reuse, both exact (same voters in the same
-  // order give the same cover, cell for cell):
-  //   * once m reaches the fold's positives, the classifier and cover no longer change;
-  //   * a positive fold f that the full data does not keep at m has the full data's voters
-  //     at m: one cover per m serves all of them.
-  // The sample stream still depends on m and f, so every sample is that of a rebuild.
-  // Beyond the level's positives every m keeps them all in every fold: those points of the
-  // curve sample with the stream of m = positives, so they are equal (not sampling noise)
-  // and m = auto does not pick an arbitrary m above the positives.
+  // Variety (tradeoff.h): the exact moments of the grid points inside each fold model's
+  // region. The full-data model at m is kept as per-point witness / vote counts, updated by
+  // one kept positive per m; fold f's model differs from it by a few voters (Changes), so
+  // its moments are the full model's corrected at the grid points within r of those voters.
+  const internal::VarietyGrid grid(data, options.variety_grid_bits, options.seed);
+  const std::size_t cells = grid.size();
+  const double r = *pvl.r;
   const std::vector<int>& full_order = hold.full_order;
   const int positives = static_cast<int>(full_order.size());
-  std::vector<int> negatives_all;
-  for (int i = 0; i < rows; ++i)
-    if (data.label(i) != level) negatives_all.push_back(i);
-  PvlParams params = res.params;
-  std::vector<std::optional<PvlCover>> full_covers(static_cast<std::size_t>(points));
-  auto build = [&](const std::vector<int>& kept, const std::vector<int>& negatives) {
-    return PvlCover::Build(internal::ClassifierFromVoters(data, level, params, kept, negatives),
-                           options.cover);
+  // The grid points within r of each face, stored when they fit the budget, else
+  // enumerated whenever asked.
+  std::size_t candidates = 0;
+  for (int i = 0; i < rows && candidates <= options.stored_ball_points; ++i) {
+    candidates += grid.CandidatesWithin(data.scaled_point(i), r);
+  }
+  const bool stored = candidates <= options.stored_ball_points;
+  std::vector<std::size_t> ball_begin;
+  std::vector<std::uint32_t> ball_points;
+  if (stored) {
+    ball_begin.reserve(static_cast<std::size_t>(rows) + 1);
+    for (int i = 0; i < rows; ++i) {
+      ball_begin.push_back(ball_points.size());
+      grid.ForEachWithin(data.scaled_point(i), r, [&](std::size_t p) {
+        ball_points.push_back(static_cast<std::uint32_t>(p));
+      });
+    }
+    ball_begin.push_back(ball_points.size());
+  }
+  auto for_ball = [&](int face, auto&& f) {
+    if (stored) {
+      const auto fu = static_cast<std::size_t>(face);
+      for (std::size_t k = ball_begin[fu]; k < ball_begin[fu + 1]; ++k) f(ball_points[k]);
+    } else {
+      grid.ForEachWithin(data.scaled_point(face), r, f);
+    }
   };
-  const int dim = data.dim();
-  std::vector<double> variety_sum(static_cast<std::size_t>(points), 0.0);
-  std::vector<int> fold_order, fold_negatives, kept;
+  // PVL as a table: PvlDecide(v, w) iff v >= min_votes[w] (v / w is monotone in v).
+  std::vector<int> min_votes(static_cast<std::size_t>(rows) + 1, kNever);
+  for (int w = 0; w <= rows; ++w) {
+    // v / w <= t - 2 / w fails PvlDecide whatever the rounding: start just below t * w.
+    for (int v = std::max(0, static_cast<int>(pvl.t * w) - 2); v <= w; ++v) {
+      if (PvlDecide(v, w, pvl.n, pvl.t)) {
+        min_votes[static_cast<std::size_t>(w)] = v;
+        break;
+      }
+    }
+  }
+  // Per grid point the full model's witnesses and votes; inside iff votes >= min_votes.
+  struct Count {
+    int witnesses = 0;
+    int votes = 0;
+  };
+  std::vector<Count> count(cells);
+  auto decide = [&](int v, int w) { return v >= min_votes[static_cast<std::size_t>(w)]; };
+  auto inside = [&](std::size_t p) { return decide(count[p].votes, count[p].witnesses); };
+  internal::VarietyGrid::Moments full = grid.EmptyMoments();
+  const int first_kept = std::min(options.m_min, positives);
+  for (int i = 0; i < rows; ++i) {
+    const bool positive = data.label(i) == level;
+    if (positive && hold.full_rank[static_cast<std::size_t>(i)] >= first_kept) continue;
+    for_ball(i, [&](std::size_t p) {
+      ++count[p].witnesses;
+      count[p].votes += positive ? 1 : 0;
+    });
+  }
+  for (std::size_t p = 0; p < cells; ++p) {
+    if (inside(p)) grid.Add(p, &full);
+  }
+  // Negative folds whose held-out face is the nearest negative of some positives reorder
+  // the positives: their margin order, as fold ranks indexed by full rank.
+  std::vector<std::vector<int>> fold_rank(static_cast<std::size_t>(rows));
   for (int f = 0; f < rows; ++f) {
+    if (hold.moved[static_cast<std::size_t>(f)].empty()) continue;
+    const std::vector<int> order = FoldOrder(data, hold, f);
+    std::vector<int>& rank = fold_rank[static_cast<std::size_t>(f)];
+    rank.resize(order.size());
+    for (std::size_t k = 0; k < order.size(); ++k) {
+      rank[static_cast<std::size_t>(hold.full_rank[static_cast<std::size_t>(order[k])])] =
+          static_cast<int>(k);
+    }
+  }
+  struct Change {
+    int face;
+    int sign;  // -1: a voter of the full model only, +1: of the fold model only
+    bool positive;
+  };
+  std::vector<Change> changes;
+  internal::VarietyGrid::Moments fold = grid.EmptyMoments();
+  std::vector<std::uint32_t> mark(cells, 0);
+  std::vector<int> dw(cells, 0), dv(cells, 0);
+  std::vector<std::uint32_t> touched;
+  std::uint32_t stamp = 0;
+  auto flip = [&](std::size_t p, bool now) {
+    if (now == inside(p)) return;
+    if (now) {
+      grid.Add(p, &fold);
+    } else {
+      grid.Remove(p, &fold);
+    }
+  };
+  std::vector<double> variety_sum(static_cast<std::size_t>(points), 0.0);
+  for (int k = 0; k < points; ++k) {
     if (options.cancelled && options.cancelled()) {
       return Unexpected(Status::Unavailable("trade-off computation cancelled (shutting down)"));
     }
-    const bool f_positive = data.label(f) == level;
-    fold_order = FoldOrder(data, hold, f);
-    fold_negatives.clear();
-    for (int i : negatives_all)
-      if (i != f) fold_negatives.push_back(i);
-    const int fold_positives = static_cast<int>(fold_order.size());
-    std::optional<PvlCover> saturated;
-    for (int k = 0; k < points; ++k) {
-      const int m = options.m_min + k;
-      const auto ku = static_cast<std::size_t>(k);
-      const PvlCover* cover = nullptr;
-      std::optional<PvlCover> own;
-      if (f_positive && hold.full_rank[static_cast<std::size_t>(f)] >= m) {
-        if (!full_covers[ku]) {
-          kept.assign(full_order.begin(), full_order.begin() + m);
-          auto built = build(kept, negatives_all);
-          if (!built) return Unexpected(built.error());
-          full_covers[ku] = std::move(*built);
-        }
-        cover = &*full_covers[ku];
-      } else if (m >= fold_positives && saturated) {
-        cover = &*saturated;
-      } else {
-        kept.assign(fold_order.begin(), fold_order.begin() + std::min(m, fold_positives));
-        auto built = build(kept, fold_negatives);
-        if (!built) return Unexpected(built.error());
-        if (m >= fold_positives) {
-          saturated = std::move(*built);
-          cover = &*saturated;
+    const int m = options.m_min + k;
+    if (k > 0 && m - 1 < positives) {  // the full model keeps one more positive
+      for_ball(full_order[static_cast<std::size_t>(m - 1)], [&](std::size_t p) {
+        const bool was = inside(p);
+        ++count[p].witnesses;
+        ++count[p].votes;
+        const bool now = inside(p);
+        if (now == was) return;
+        if (now) {
+          grid.Add(p, &full);
         } else {
-          own = std::move(*built);
-          cover = &*own;
+          grid.Remove(p, &full);
+        }
+      });
+    }
+    TradeoffPoint& pt = res.curve[static_cast<std::size_t>(k)];
+    for (int f = 0; f < rows; ++f) {
+      const auto fu = static_cast<std::size_t>(f);
+      changes.clear();
+      if (data.label(f) == level) {
+        // Fold kept = the first min(m, P - 1) of the full order without f.
+        if (hold.full_rank[fu] < m) {
+          changes.push_back({f, -1, true});
+          if (m < positives) changes.push_back({full_order[static_cast<std::size_t>(m)], 1, true});
+        }
+      } else {
+        changes.push_back({f, -1, false});
+        const std::vector<int>& rank = fold_rank[fu];
+        for (std::size_t j = 0; j < rank.size(); ++j) {
+          const bool in_full = static_cast<int>(j) < m, in_fold = rank[j] < m;
+          if (in_full != in_fold) changes.push_back({full_order[j], in_fold ? 1 : -1, true});
         }
       }
-      TradeoffPoint& pt = res.curve[ku];
-      if (cover->stats().empty) {
+      fold = full;
+      if (changes.size() == 1) {
+        const Change c = changes.front();
+        for_ball(c.face, [&](std::size_t p) {
+          flip(p, decide(count[p].votes + (c.positive ? c.sign : 0), count[p].witnesses + c.sign));
+        });
+      } else if (!changes.empty()) {
+        ++stamp;
+        for (const Change& c : changes) {
+          for_ball(c.face, [&](std::size_t p) {
+            if (mark[p] != stamp) {
+              mark[p] = stamp;
+              dw[p] = dv[p] = 0;
+              touched.push_back(static_cast<std::uint32_t>(p));
+            }
+            dw[p] += c.sign;
+            dv[p] += c.positive ? c.sign : 0;
+          });
+        }
+        for (std::uint32_t p : touched) {
+          flip(p, decide(count[p].votes + dv[p], count[p].witnesses + dw[p]));
+        }
+        touched.clear();
+      }
+      if (fold.count == 0) {
         ++pt.empty_folds;
-        continue;
+      } else if (fold.count >= 2) {
+        variety_sum[static_cast<std::size_t>(k)] += grid.MeanVariance(fold);
+        ++pt.variety_folds;
       }
-      SampleOptions so;
-      so.count = static_cast<std::size_t>(options.samples_per_fold);
-      so.seed = options.seed;
-      const int stream_m = std::max(1, std::min(m, positives));
-      so.stream = (static_cast<std::uint64_t>(stream_m) << 32) | static_cast<std::uint64_t>(f);
-      auto sampled = SampleExact(*cover, so);
-      if (!sampled) return Unexpected(sampled.error());
-      const Eigen::MatrixXd& x = sampled->scaled;
-      if (x.rows() < 2) continue;
-      double mean_var = 0.0;
-      for (int j = 0; j < dim; ++j) {
-        const double mu = x.col(j).mean();
-        mean_var += (x.col(j).array() - mu).square().sum() / static_cast<double>(x.rows() - 1);
-      }
-      variety_sum[ku] += mean_var / dim;
-      ++pt.variety_folds;
     }
   }
   for (int k = 0; k < points; ++k) {

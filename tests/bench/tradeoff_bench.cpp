@@ -2,8 +2,8 @@
 // timing goal, on the seeded surveys of tests/core/survey_fixture.h (level 3, r = auto,
 // n = 6, t = 0.3, seed 1):
 //   BM_TradeoffCorners      the 32-face corner set, m = 1..8          (goal <= 0.5 s)
-//   BM_TradeoffAutoRange/250 250 faces, m = 1..#positives (= m = auto's range, 1..62)
-//                                                                      (goal <= 1 s)
+//   BM_TradeoffAutoRange/250 250 faces, m = 1..#positives (= m = auto's range, 1..62):
+//                            m = auto at 250 faces (counter auto_m)   (goal <= 1 s)
 //   BM_TradeoffRange/2000   2,000 faces, m = 1..100                    (goal <= 5 s)
 //   BM_TradeoffOneM/5000    5,000 faces, one m (m = 8)                 (goal <= 1 s)
 // Run: tradeoff_bench --benchmark_filter=... (each case is one timed iteration).
@@ -30,7 +30,7 @@ void Run(benchmark::State& state, const PvlData& data, int m_min, int m_max) {
   o.m_min = m_min;
   o.m_max = m_max;
   o.seed = 1;
-  int predicted = 0;
+  int predicted = 0, auto_m = 0;
   for (auto _ : state) {
     auto res = ComputeTradeoff(data, 3, o);
     if (!res) {
@@ -38,11 +38,13 @@ void Run(benchmark::State& state, const PvlData& data, int m_min, int m_max) {
       return;
     }
     predicted = res->curve.back().predicted_positive;
+    auto_m = res->auto_m.value_or(0);
     benchmark::DoNotOptimize(res->curve.data());
   }
   state.counters["faces"] = data.size();
   state.counters["m_max"] = m_max;
   state.counters["predicted_positive_at_m_max"] = predicted;
+  state.counters["auto_m"] = auto_m;  // 0 when unset
 }
 
 void BM_TradeoffCorners(benchmark::State& state) { Run(state, Survey(32), 1, 8); }

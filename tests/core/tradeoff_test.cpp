@@ -20,12 +20,13 @@ using smiled::test::Sweep;
 namespace {
 
 // The trade-off by definition (tradeoff.h), with nothing reused: for every m and fold,
-// Train on data.WithoutFace(f), predict the held-out face, build the fold's cover and
-// sample it. The oracle of the incremental computation.
+// Train on data.WithoutFace(f), predict the held-out face, and test every point of the
+// variety grid with the fold classifier; the variance of the points inside is computed
+// directly (two passes in long double over their double coordinates). The oracle of the
+// incremental computation.
 std::vector<TradeoffPoint> BruteForceCurve(const PvlData& data, int level, const TradeoffOptions& o,
                                            double r) {
-  int positives = 0;
-  for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level ? 1 : 0;
+  const Eigen::MatrixXd grid = *TradeoffVarietyGrid(data, o);
   std::vector<TradeoffPoint> out;
   for (int m = o.m_min; m <= o.m_max; ++m) {
     TradeoffPoint pt;
@@ -40,25 +41,25 @@ std::vector<TradeoffPoint> BruteForceCurve(const PvlData& data, int level, const
         ++pt.predicted_positive;
         pt.true_positive += data.label(f) == level ? 1 : 0;
       }
-      const PvlCover cover = *PvlCover::Build(clf, o.cover);
-      if (cover.stats().empty) {
+      std::vector<Eigen::Index> in;
+      for (Eigen::Index p = 0; p < grid.rows(); ++p) {
+        const Eigen::VectorXd x = grid.row(p).transpose();
+        if (clf.Predict(x)) in.push_back(p);
+      }
+      if (in.empty()) {
         ++pt.empty_folds;
         continue;
       }
-      SampleOptions so;
-      so.count = static_cast<std::size_t>(o.samples_per_fold);
-      so.seed = o.seed;
-      so.stream = (static_cast<std::uint64_t>(std::max(1, std::min(m, positives))) << 32) |
-                  static_cast<std::uint64_t>(f);
-      const SampleResult s = *SampleExact(cover, so);
-      if (s.scaled.rows() < 2) continue;
-      double mean_var = 0.0;
+      if (in.size() < 2) continue;
+      long double mean_var = 0.0L;
       for (int k = 0; k < data.dim(); ++k) {
-        const double mu = s.scaled.col(k).mean();
-        mean_var += (s.scaled.col(k).array() - mu).square().sum() /
-                    static_cast<double>(s.scaled.rows() - 1);
+        long double mu = 0.0L, ss = 0.0L;
+        for (Eigen::Index p : in) mu += grid(p, k);
+        mu /= static_cast<long double>(in.size());
+        for (Eigen::Index p : in) ss += (grid(p, k) - mu) * (grid(p, k) - mu);
+        mean_var += ss / static_cast<long double>(in.size() - 1);
       }
-      variety_sum += mean_var / data.dim();
+      variety_sum += static_cast<double>(mean_var / data.dim());
       ++pt.variety_folds;
     }
     pt.precision = pt.predicted_positive == 0
@@ -71,8 +72,21 @@ std::vector<TradeoffPoint> BruteForceCurve(const PvlData& data, int level, const
   return out;
 }
 
+// Options for the structural tests: a 2^12-point variety grid keeps them fast.
+TradeoffOptions CoarseOptions(int m_min, int m_max, std::uint64_t seed) {
+  TradeoffOptions o;
+  o.m_min = m_min;
+  o.m_max = m_max;
+  o.seed = seed;
+  o.variety_grid_bits = 12;
+  return o;
+}
+
 bool SameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
+// Precision exactly; variety to 1e-9 relative: the curve's is exact on the grid's dyadic
+// coordinates, the oracle's sums the doubles they round to (errors of about 1e-16 of a
+// coordinate, amplified by at most 1 / variance <= 1e4).
 void CheckAgainstBruteForce(const PvlData& data, int level, const TradeoffOptions& o) {
   const TradeoffResult res = *ComputeTradeoff(data, level, o);
   const std::vector<TradeoffPoint> want = BruteForceCurve(data, level, o, res.params.r);
@@ -87,17 +101,21 @@ void CheckAgainstBruteForce(const PvlData& data, int level, const TradeoffOption
     CHECK(SameBits(a.precision, b.precision));
     CHECK(a.empty_folds == b.empty_folds);
     CHECK(a.variety_folds == b.variety_folds);
-    CHECK(SameBits(a.variety, b.variety));
+    if (std::isnan(b.variety)) {
+      CHECK(std::isnan(a.variety));
+    } else {
+      CHECK(a.variety == Approx(b.variety).epsilon(1e-9));
+    }
   }
 }
 
 }  // namespace
 
-TEST_CASE("tradeoff: bit for bit the curve of training every fold from scratch", "[tradeoff]") {
+TEST_CASE("tradeoff: the curve of training every fold from scratch", "[tradeoff]") {
   const PvlData sweep = *PvlData::Create(Sweep());
   TradeoffOptions o;
   o.seed = 3;
-  o.samples_per_fold = 10;
+  o.variety_grid_bits = 9;  // 8^3 points: every fold's region is tested point by point
   for (int level : {0, 3}) {
     o.m_min = 13;
     o.m_max = 17;  // past the 16 positives: the saturated folds too
@@ -110,18 +128,95 @@ TEST_CASE("tradeoff: bit for bit the curve of training every fold from scratch",
   ds.features.row(5) = ds.features.row(6);
   ds.features.row(7) = ds.features.row(6);
   const PvlData data = *PvlData::Create(ds);
+  o.variety_grid_bits = 12;
   for (int level : {0, 2}) {
     o.m_min = 1;
     o.m_max = 9;
     CheckAgainstBruteForce(data, level, o);
   }
-  // An explicit r and another n and t.
+  // An explicit r and another n and t, and a grid that does not split evenly (10 bits:
+  // 3 per axis).
   o.pvl.r = 0.3;
   o.pvl.n = 3;
   o.pvl.t = 0.5;
   o.m_min = 1;
   o.m_max = 4;
+  o.variety_grid_bits = 10;
   CheckAgainstBruteForce(sweep, 2, o);
+  // The corner set (issue 19): every vote fraction 0.25 < t, no fold has a region.
+  const PvlData corners = *PvlData::Create(test::CornerSurvey());
+  o = {};
+  o.m_min = 1;
+  o.m_max = 8;
+  o.variety_grid_bits = 9;
+  CheckAgainstBruteForce(corners, 3, o);
+}
+
+TEST_CASE("tradeoff: the grid's variety is the variance the exact sampler estimates",
+          "[tradeoff]") {
+  // The quantity is the variance of the uniform distribution on each fold model's region.
+  // Independent estimate: per fold, 4,000 points of SampleExact on the fold's own cover
+  // (rebuilt by Train on data.WithoutFace(f)); the sample variance of a uniform-like
+  // distribution has a relative standard error of about sqrt(0.8 / 4000) = 1.4 % per
+  // feature and fold, so the mean over 64 folds and 3 features is within about 0.2 %. The
+  // 2^18-point stratified grid errs far less. 2 % is ten standard errors.
+  const PvlData data = *PvlData::Create(Sweep());
+  TradeoffOptions o;
+  o.m_min = o.m_max = 8;
+  o.seed = 2;
+  const TradeoffResult res = *ComputeTradeoff(data, 3, o);
+  REQUIRE(res.curve.size() == 1);
+  double sum = 0.0;
+  int folds = 0, empty = 0;
+  for (int f = 0; f < data.size(); ++f) {
+    PvlOptions po;
+    po.m = 8;
+    po.r = res.params.r;
+    const PvlClassifier clf = *PvlClassifier::Train(data.WithoutFace(f), 3, po);
+    const PvlCover cover = *PvlCover::Build(clf);
+    if (cover.stats().empty) {
+      ++empty;
+      continue;
+    }
+    SampleOptions so;
+    so.count = 4000;
+    so.seed = 17;
+    so.stream = static_cast<std::uint64_t>(f);
+    const SampleResult s = *SampleExact(cover, so);
+    REQUIRE(s.scaled.rows() == 4000);
+    double v = 0.0;
+    for (int k = 0; k < data.dim(); ++k) {
+      const double mu = s.scaled.col(k).mean();
+      v += (s.scaled.col(k).array() - mu).square().sum() / 3999.0;
+    }
+    sum += v / data.dim();
+    ++folds;
+  }
+  const TradeoffPoint& pt = res.curve.front();
+  INFO("grid variety " << pt.variety << " sampled " << sum / folds << " folds " << folds);
+  REQUIRE(folds > 0);
+  CHECK(pt.variety_folds == folds);
+  CHECK(pt.empty_folds == empty);
+  CHECK(pt.variety == Approx(sum / folds).epsilon(0.02));
+}
+
+TEST_CASE("tradeoff: balls found again on every visit give the stored balls' curve", "[tradeoff]") {
+  // stored_ball_points = 0: no list fits, every ball is enumerated from the grid each time.
+  const PvlData data = *PvlData::Create(test::RandomSurvey(40, 2));
+  TradeoffOptions o = CoarseOptions(1, 12, 6);
+  const TradeoffResult stored = *ComputeTradeoff(data, 1, o);
+  o.stored_ball_points = 0;
+  const TradeoffResult found = *ComputeTradeoff(data, 1, o);
+  REQUIRE(stored.curve.size() == found.curve.size());
+  int defined = 0;
+  for (std::size_t i = 0; i < stored.curve.size(); ++i) {
+    INFO("m " << stored.curve[i].m);
+    CHECK(stored.curve[i].variety_folds == found.curve[i].variety_folds);
+    CHECK(stored.curve[i].empty_folds == found.curve[i].empty_folds);
+    CHECK(SameBits(stored.curve[i].variety, found.curve[i].variety));
+    defined += std::isnan(stored.curve[i].variety) ? 0 : 1;
+  }
+  CHECK(defined > 0);
 }
 
 TEST_CASE("tradeoff: a set cancel flag stops the computation", "[tradeoff]") {
@@ -139,16 +234,14 @@ TEST_CASE("tradeoff: a set cancel flag stops the computation", "[tradeoff]") {
   CHECK(asked == 1);
   cancel = false;
   asked = 0;
+  o.variety_grid_bits = 12;
   CHECK(ComputeTradeoff(data, 3, o).has_value());
-  CHECK(asked == data.size());  // once per fold
+  CHECK(asked == o.m_max - o.m_min + 1);  // once per m
 }
 
 TEST_CASE("tradeoff: hold-one-out precision matches a direct computation", "[tradeoff]") {
   const PvlData data = *PvlData::Create(Sweep());
-  TradeoffOptions o;
-  o.m_min = 6;
-  o.m_max = 9;
-  o.seed = 5;
+  const TradeoffOptions o = CoarseOptions(6, 9, 5);
   const TradeoffResult res = *ComputeTradeoff(data, 3, o);
   REQUIRE(res.curve.size() == 4);
   CHECK(res.folds == 64);
@@ -195,10 +288,7 @@ TEST_CASE("tradeoff: hold-one-out precision matches a direct computation", "[tra
 
 TEST_CASE("tradeoff: deterministic for a seed", "[tradeoff]") {
   const PvlData data = *PvlData::Create(Sweep());
-  TradeoffOptions o;
-  o.m_min = 8;
-  o.m_max = 9;
-  o.seed = 11;
+  TradeoffOptions o = CoarseOptions(8, 9, 11);
   const TradeoffResult a = *ComputeTradeoff(data, 0, o);
   const TradeoffResult b = *ComputeTradeoff(data, 0, o);
   REQUIRE(a.curve.size() == b.curve.size());
@@ -236,6 +326,9 @@ TEST_CASE("tradeoff: degenerate curve at r = 0.4 and validation", "[tradeoff]") 
   CHECK(ComputeTradeoff(data, 3, o).error().field() == "precision_floor");
   o = {};
   CHECK(ComputeTradeoff(data, 7, o).error().field() == "level");
+  o = {};
+  o.variety_grid_bits = 25;
+  CHECK(ComputeTradeoff(data, 3, o).error().field() == "variety_grid_bits");
 }
 
 TEST_CASE("tradeoff: m beyond a fold's positives gives what a fresh computation gives",
@@ -246,10 +339,7 @@ TEST_CASE("tradeoff: m beyond a fold's positives gives what a fresh computation 
   for (int level : {1, 3}) {
     int positives = 0;
     for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level ? 1 : 0;
-    TradeoffOptions o;
-    o.m_min = std::max(1, positives - 3);
-    o.m_max = positives + 4;
-    o.seed = 9;
+    const TradeoffOptions o = CoarseOptions(std::max(1, positives - 3), positives + 4, 9);
     const TradeoffResult curve = *ComputeTradeoff(data, level, o);
     REQUIRE(curve.curve.size() == static_cast<std::size_t>(o.m_max - o.m_min + 1));
     for (const TradeoffPoint& pt : curve.curve) {
@@ -274,10 +364,7 @@ TEST_CASE("tradeoff: beyond the positives the curve is flat and m = auto stays a
   for (int level = 0; level < data.num_levels(); ++level) {
     int positives = 0;
     for (int i = 0; i < data.size(); ++i) positives += data.label(i) == level ? 1 : 0;
-    TradeoffOptions o;
-    o.m_min = 1;
-    o.m_max = positives + 6;
-    o.seed = 4;
+    TradeoffOptions o = CoarseOptions(1, positives + 6, 4);
     o.precision_floor = 0.0;  // every m qualifies: auto is the largest variety overall
     const TradeoffResult res = *ComputeTradeoff(data, level, o);
     const TradeoffPoint& at = res.curve[static_cast<std::size_t>(positives - 1)];

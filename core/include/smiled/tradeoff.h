@@ -7,29 +7,53 @@
 //     precision(m) = #correct positive predictions / #positive predictions over all folds
 //     (the precision of the positive predictions on held-out faces). When no fold predicts
 //     positive, precision is NaN and `predicted_positive` is 0 (such an m never qualifies
-//     for m = auto);
-//   * draws `samples_per_fold` points (default 100) from the fold model's positive region
-//     with the exact sampler (seed, stream = (m << 32) | f) and takes the mean over
-//     features of the unbiased sample variance (scaled space). variety(m) = the mean of
-//     that over the folds whose region is non-empty and gave >= 2 points (NaN if none).
+//     for m = auto). Exact: the counts Algorithm 1 makes on data.WithoutFace(f);
+//   * variety of the fold: the mean over features of the variance (scaled space) of the
+//     uniform distribution on the fold model's positive region R_f, estimated on the
+//     variety grid G: 2^variety_grid_bits points (2^18 = 64^3 in 3-D by default), one
+//     uniform point in each cell of a regular grid over the domain, jittered from
+//     MakeRng(seed, a fixed stream). The estimate is the variance of the points of G where
+//     the fold model's PVL is true (the exact point test), computed from their exact integer
+//     moments: coordinates are dyadic rationals (20 bits per axis), so the sums are exact
+//     and the order of summation cannot matter. variety(m) = the mean of that over the folds
+//     whose region holds >= 2 points of G; `empty_folds` counts the folds whose region holds
+//     none (empty, or smaller than one grid cell: 1/2^18 of the domain).
 // r is resolved once on the full data (r = auto uses every face), so all folds and all m
 // share the same r: the curve shows the effect of m only.
+//
+// Why a grid, not 100 sampled points per fold (the report's §6.2 and, until issue 19, this
+// code): both estimate the same quantity, the variance of the uniform distribution on R_f.
+// 100 independent points from the exact sampler have a relative standard error of about
+// sqrt(2/99) = 14 % per fold, and drawing them needed a cover per fold and m: 2,000 faces ×
+// 100 m = 200,000 covers, which did not finish in 590 s. A stratified grid puts about
+// vol(R_f) × 2^18 points in the region (2,600 for a region of 1 % of the domain) and its
+// error falls faster than that of independent points; and every fold model differs from
+// the full-data model at the same m by a few voters (the held-out face, and the kept
+// positive that replaces it or the positives its absence reorders), so a fold's moments are
+// the full model's corrected at the grid points within r of those voters: no cover and no
+// classifier per fold. What a grid cannot see are regions smaller than a cell; they count
+// as empty, and with a variance below a cell's (about 2e-5 in [0, 1]^3) they could never be
+// the most varied anyway. Beyond the level's positives every m keeps them all in every fold,
+// so those points of the curve are equal and m = auto does not pick an m above the
+// positives.
 //
 // m = auto: the m with the largest variety among those with precision >= precision_floor
 // (default 0.9); ties go to the smaller m. Unset when no m qualifies (see `message`).
 //
-// Cost: hold-one-out predictions for every fold and m come from one radius query per face
-// (no classifier per fold); variety needs a cover per fold and m, reused where the voters
-// are the same (see tradeoff.cpp). The result is that of training and building every fold
-// from scratch, bit for bit.
+// Cost: hold-one-out predictions for every fold and m come from one radius query per face;
+// variety from one pass over each changed voter's grid points per fold and m (a few hundred
+// to a few thousand points), plus one pass per m for the kept positive the full model adds.
+// Memory: the grid (about 16 MiB at 2^18 points in 3-D) and the grid points of every face's
+// r-ball while they fit `stored_ball_points` (else they are enumerated when visited).
 //
-// Cancellation: when `cancelled` is set and answers true, the computation stops at the next
-// fold and returns Unavailable ("cancelled").
+// Cancellation: when `cancelled` is set and answers true, the computation stops before the
+// next m and returns Unavailable ("cancelled").
 //
 // Deterministic for a seed. Thread-safety: a pure function of its inputs.
 #ifndef SMILED_TRADEOFF_H_
 #define SMILED_TRADEOFF_H_
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -43,6 +67,7 @@
 namespace smiled {
 
 struct TradeoffOptions {
+  // A coarse cover for estimates from a few hundred samples (the server's estimated curve).
   static CoverOptions FoldCover() {
     CoverOptions c;
     c.target_acceptance = 0.3;
@@ -51,14 +76,20 @@ struct TradeoffOptions {
     return c;
   }
 
-  int m_min = 1;                     // first m of the curve. Range [1, m_max].
-  int m_max = 20;                    // last m of the curve. Range [m_min, m_min + 999].
-  PvlOptions pvl;                    // r, n, t (and r_auto_factor); pvl.m is ignored
-  double precision_floor = 0.9;      // m = auto needs precision >= this. Range [0, 1].
-  int samples_per_fold = 100;        // variety sample size per fold. Range [2, 100000].
-  std::uint64_t seed = 0;            // sampling seed
-  CoverOptions cover = FoldCover();  // cover of each fold model (coarse: 100 samples)
-  // Asked between folds (from the computing thread); true = stop with Unavailable.
+  int m_min = 1;                 // first m of the curve. Range [1, m_max].
+  int m_max = 20;                // last m of the curve. Range [m_min, m_min + 999].
+  PvlOptions pvl;                // r, n, t (and r_auto_factor); pvl.m is ignored
+  double precision_floor = 0.9;  // m = auto needs precision >= this. Range [0, 1].
+  // log2 of the variety grid's points (split evenly over the features, at most 16 bits
+  // each, and bits per feature × features <= 24). Range [1, 24].
+  int variety_grid_bits = 18;
+  std::uint64_t seed = 0;  // variety grid seed
+  // Memory bound: the grid points of every face's r-ball are listed once while the lists
+  // hold at most this many entries (4 bytes each; 2^24 = 64 MiB); past it (a large r on
+  // many faces) they are found again whenever a ball is visited. Same result either way.
+  // Range [0, 2^28].
+  std::size_t stored_ball_points = std::size_t{1} << 24;
+  // Asked before each m (from the computing thread); true = stop with Unavailable.
   // Empty = never cancelled.
   std::function<bool()> cancelled;
 
@@ -70,9 +101,9 @@ struct TradeoffPoint {
   double precision = 0.0;      // NaN when predicted_positive == 0
   int predicted_positive = 0;  // folds whose held-out face was predicted positive
   int true_positive = 0;       // ... and is in the level
-  double variety = 0.0;        // NaN when no fold produced >= 2 samples
+  double variety = 0.0;        // NaN when no fold's region holds >= 2 grid points
   int variety_folds = 0;       // folds that contributed to variety
-  int empty_folds = 0;         // folds whose positive region was empty
+  int empty_folds = 0;         // folds whose positive region holds no grid point
 };
 
 struct TradeoffResult {
@@ -89,6 +120,11 @@ struct TradeoffResult {
 // AutoRadius errors when r is auto.
 Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
                                        const TradeoffOptions& options = {});
+
+// The variety grid of `data` for options.variety_grid_bits and options.seed: one row per
+// point, scaled space, in the order variety uses (for tests and diagnostics). Errors:
+// InvalidArgument ("variety_grid_bits") as ComputeTradeoff.
+Result<Eigen::MatrixXd> TradeoffVarietyGrid(const PvlData& data, const TradeoffOptions& options);
 
 }  // namespace smiled
 
