@@ -300,17 +300,7 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
           static_cast<int>(k);
     }
   }
-  struct Change {
-    int face;
-    int sign;  // -1: a voter of the full model only, +1: of the fold model only
-    bool positive;
-  };
-  std::vector<Change> changes;
   internal::VarietyGrid::Moments fold = grid.EmptyMoments();
-  std::vector<std::uint32_t> mark(cells, 0);
-  std::vector<int> dw(cells, 0), dv(cells, 0);
-  std::vector<std::uint32_t> touched;
-  std::uint32_t stamp = 0;
   auto flip = [&](std::size_t p, bool now) {
     if (now == inside(p)) return;
     if (now) {
@@ -319,74 +309,163 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
       grid.Remove(p, &fold);
     }
   };
-  std::vector<double> variety_sum(static_cast<std::size_t>(points), 0.0);
-  for (int k = 0; k < points; ++k) {
-    if (options.cancelled && options.cancelled()) {
-      return Unexpected(Status::Unavailable("trade-off computation cancelled (shutting down)"));
+  // What removing one voter (positive or not) does at grid point p: +1 it enters the
+  // region, -1 it leaves, 0 no change.
+  auto removal_effect = [&](std::size_t p, bool positive) {
+    const Count& c = count[p];
+    if (c.witnesses == 0) return 0;
+    return static_cast<int>(decide(c.votes - (positive ? 1 : 0), c.witnesses - 1)) -
+           static_cast<int>(decide(c.votes, c.witnesses));
+  };
+  // With stored balls, removal[f] = the moments the full model gains without voter f (the
+  // effects over f's ball), kept up to date as the full model grows: a point's effects
+  // change only when its counts do, and then only for the faces whose ball holds it.
+  std::vector<internal::VarietyGrid::Moments> removal;
+  std::vector<std::size_t> owner_begin;
+  std::vector<std::uint32_t> owners;  // per grid point: the faces whose ball holds it
+  if (stored) {
+    owner_begin.assign(cells + 1, 0);
+    for (std::uint32_t p : ball_points) ++owner_begin[p + 1];
+    for (std::size_t p = 0; p < cells; ++p) owner_begin[p + 1] += owner_begin[p];
+    owners.resize(ball_points.size());
+    std::vector<std::size_t> fill(owner_begin.begin(), owner_begin.end() - 1);
+    removal.assign(static_cast<std::size_t>(rows), grid.EmptyMoments());
+    for (int f = 0; f < rows; ++f) {
+      const bool positive = data.label(f) == level;
+      for_ball(f, [&](std::size_t p) {
+        owners[fill[p]++] = static_cast<std::uint32_t>(f);
+        grid.Accumulate(p, removal_effect(p, positive), &removal[static_cast<std::size_t>(f)]);
+      });
     }
-    const int m = options.m_min + k;
-    if (k > 0 && m - 1 < positives) {  // the full model keeps one more positive
-      for_ball(full_order[static_cast<std::size_t>(m - 1)], [&](std::size_t p) {
-        const bool was = inside(p);
-        ++count[p].witnesses;
-        ++count[p].votes;
-        const bool now = inside(p);
-        if (now == was) return;
+  }
+  auto keep_positive = [&](int g) {  // the full model keeps positive g too
+    for_ball(g, [&](std::size_t p) {
+      const bool was = inside(p);
+      const int negative_before = stored ? removal_effect(p, false) : 0;
+      const int positive_before = stored ? removal_effect(p, true) : 0;
+      ++count[p].witnesses;
+      ++count[p].votes;
+      const bool now = inside(p);
+      if (now != was) {
         if (now) {
           grid.Add(p, &full);
         } else {
           grid.Remove(p, &full);
         }
+      }
+      if (!stored) return;
+      const int dn = removal_effect(p, false) - negative_before;
+      const int dp = removal_effect(p, true) - positive_before;
+      if (dn == 0 && dp == 0) return;
+      for (std::size_t o = owner_begin[p]; o < owner_begin[p + 1]; ++o) {
+        const std::uint32_t f = owners[o];
+        grid.Accumulate(p, data.label(static_cast<int>(f)) == level ? dp : dn, &removal[f]);
+      }
+    });
+  };
+  auto without = [&](int f) {  // fold = the full model without voter f
+    fold = full;
+    if (stored) {
+      grid.Plus(removal[static_cast<std::size_t>(f)], &fold);
+      return;
+    }
+    const int positive = data.label(f) == level ? 1 : 0;
+    for_ball(f, [&](std::size_t p) {
+      flip(p, decide(count[p].votes - positive, count[p].witnesses - 1));
+    });
+  };
+  // Negative folds that reorder the positives differ from the full model by several voters.
+  struct Change {
+    int face;
+    int sign;  // -1: a voter of the full model only, +1: of the fold model only
+    bool positive;
+  };
+  std::vector<Change> changes;
+  std::vector<std::uint32_t> mark(cells, 0);
+  std::vector<int> dw(cells, 0), dv(cells, 0);
+  std::vector<std::uint32_t> touched;
+  std::uint32_t stamp = 0;
+  auto with_changes = [&]() {
+    fold = full;
+    ++stamp;
+    for (const Change& c : changes) {
+      for_ball(c.face, [&](std::size_t p) {
+        if (mark[p] != stamp) {
+          mark[p] = stamp;
+          dw[p] = dv[p] = 0;
+          touched.push_back(static_cast<std::uint32_t>(p));
+        }
+        dw[p] += c.sign;
+        dv[p] += c.positive ? c.sign : 0;
       });
     }
+    for (std::uint32_t p : touched)
+      flip(p, decide(count[p].votes + dv[p], count[p].witnesses + dw[p]));
+    touched.clear();
+  };
+  // Per fold of the curve points k - 1 and k: the fold's variance, kEmptyFold, or NaN (one
+  // grid point); summed in fold order once both are complete.
+  constexpr double kEmptyFold = -1.0;
+  std::vector<std::vector<double>> outcome(2, std::vector<double>(static_cast<std::size_t>(rows)));
+  std::vector<double> variety_sum(static_cast<std::size_t>(points), 0.0);
+  auto record = [&](int k, int f) {
+    outcome[static_cast<std::size_t>(k % 2)][static_cast<std::size_t>(f)] =
+        fold.count == 0   ? kEmptyFold
+        : fold.count == 1 ? nan
+                          : grid.MeanVariance(fold);
+  };
+  auto finish = [&](int k) {
     TradeoffPoint& pt = res.curve[static_cast<std::size_t>(k)];
+    for (double v : outcome[static_cast<std::size_t>(k % 2)]) {
+      if (v == kEmptyFold) {
+        ++pt.empty_folds;
+      } else if (!std::isnan(v)) {
+        variety_sum[static_cast<std::size_t>(k)] += v;
+        ++pt.variety_folds;
+      }
+    }
+  };
+  // Step k holds the full model at m = m_min + k. A positive fold f that the full model
+  // keeps, at an m < P, keeps the next positive instead of f: it is the full model at m + 1
+  // without f, recorded at step k + 1 (hence one step past the curve).
+  for (int k = 0; k <= points; ++k) {
+    if (k < points && options.cancelled && options.cancelled()) {
+      return Unexpected(Status::Unavailable("trade-off computation cancelled (shutting down)"));
+    }
+    const int m = options.m_min + k;
+    if (k > 0 && m - 1 < positives) {
+      keep_positive(full_order[static_cast<std::size_t>(m - 1)]);
+      for (int f = 0; f < rows; ++f) {
+        if (data.label(f) != level || hold.full_rank[static_cast<std::size_t>(f)] >= m - 1)
+          continue;
+        without(f);
+        record(k - 1, f);
+      }
+    }
+    if (k > 0) finish(k - 1);
+    if (k == points) break;
     for (int f = 0; f < rows; ++f) {
       const auto fu = static_cast<std::size_t>(f);
-      changes.clear();
       if (data.label(f) == level) {
-        // Fold kept = the first min(m, P - 1) of the full order without f.
-        if (hold.full_rank[fu] < m) {
-          changes.push_back({f, -1, true});
-          if (m < positives) changes.push_back({full_order[static_cast<std::size_t>(m)], 1, true});
+        if (hold.full_rank[fu] >= m) {
+          fold = full;  // f is not a voter at this m
+        } else if (m >= positives) {
+          without(f);
+        } else {
+          continue;  // recorded at the next step
         }
+      } else if (fold_rank[fu].empty()) {
+        without(f);
       } else {
-        changes.push_back({f, -1, false});
+        changes.assign(1, {f, -1, false});
         const std::vector<int>& rank = fold_rank[fu];
         for (std::size_t j = 0; j < rank.size(); ++j) {
           const bool in_full = static_cast<int>(j) < m, in_fold = rank[j] < m;
           if (in_full != in_fold) changes.push_back({full_order[j], in_fold ? 1 : -1, true});
         }
+        with_changes();
       }
-      fold = full;
-      if (changes.size() == 1) {
-        const Change c = changes.front();
-        for_ball(c.face, [&](std::size_t p) {
-          flip(p, decide(count[p].votes + (c.positive ? c.sign : 0), count[p].witnesses + c.sign));
-        });
-      } else if (!changes.empty()) {
-        ++stamp;
-        for (const Change& c : changes) {
-          for_ball(c.face, [&](std::size_t p) {
-            if (mark[p] != stamp) {
-              mark[p] = stamp;
-              dw[p] = dv[p] = 0;
-              touched.push_back(static_cast<std::uint32_t>(p));
-            }
-            dw[p] += c.sign;
-            dv[p] += c.positive ? c.sign : 0;
-          });
-        }
-        for (std::uint32_t p : touched) {
-          flip(p, decide(count[p].votes + dv[p], count[p].witnesses + dw[p]));
-        }
-        touched.clear();
-      }
-      if (fold.count == 0) {
-        ++pt.empty_folds;
-      } else if (fold.count >= 2) {
-        variety_sum[static_cast<std::size_t>(k)] += grid.MeanVariance(fold);
-        ++pt.variety_folds;
-      }
+      record(k, f);
     }
   }
   for (int k = 0; k < points; ++k) {

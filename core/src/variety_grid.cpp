@@ -101,6 +101,16 @@ void VarietyGrid::Remove(std::size_t p, Moments* m) const {
   }
 }
 
+void VarietyGrid::Accumulate(std::size_t p, int times, Moments* m) const {
+  for (; times > 0; --times) Add(p, m);
+  for (; times < 0; ++times) Remove(p, m);
+}
+
+void VarietyGrid::Plus(const Moments& delta, Moments* m) {
+  m->count += delta.count;
+  for (std::size_t k = 0; k < delta.sums.size(); ++k) m->sums[k] += delta.sums[k];
+}
+
 double VarietyGrid::MeanVariance(const Moments& m) const {
   const auto d = static_cast<std::size_t>(dim_);
   const auto n = static_cast<u128>(m.count);

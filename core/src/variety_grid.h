@@ -70,6 +70,10 @@ class VarietyGrid {
   Moments EmptyMoments() const;
   void Add(std::size_t p, Moments* m) const;
   void Remove(std::size_t p, Moments* m) const;
+  // Adds point p `times` times (negative: removes it).
+  void Accumulate(std::size_t p, int times, Moments* m) const;
+  // *m += delta.
+  static void Plus(const Moments& delta, Moments* m);
   // Mean over axes of the variance, in scaled units, of the uniform distribution on the set's
   // points: (count * S2 - S1^2) / (count * (count - 1)) * (width / 2^kGridFixBits)^2, the
   // integer numerator exact. Precondition: count >= 2.

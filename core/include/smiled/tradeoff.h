@@ -40,11 +40,15 @@
 // m = auto: the m with the largest variety among those with precision >= precision_floor
 // (default 0.9); ties go to the smaller m. Unset when no m qualifies (see `message`).
 //
-// Cost: hold-one-out predictions for every fold and m come from one radius query per face;
-// variety from one pass over each changed voter's grid points per fold and m (a few hundred
-// to a few thousand points), plus one pass per m for the kept positive the full model adds.
-// Memory: the grid (about 16 MiB at 2^18 points in 3-D) and the grid points of every face's
-// r-ball while they fit `stored_ball_points` (else they are enumerated when visited).
+// Cost: hold-one-out predictions for every fold and m come from one radius query per face.
+// Variety: a fold that lacks one voter of the full model (a negative fold, or a positive
+// one: the full model at m + 1 without f) is the full model plus that voter's removal
+// moments, which are kept per face and updated only at the grid points whose counts change
+// when the full model keeps one more positive per m; folds whose held-out negative reorders
+// the positives are corrected at the grid points within r of their changed voters.
+// Memory: the grid (about 16 MiB at 2^18 points in 3-D), and the grid points of every
+// face's r-ball twice (by face and by point) while they fit `stored_ball_points`; past it
+// the removal moments are not kept and each fold is corrected over its voter's ball.
 //
 // Cancellation: when `cancelled` is set and answers true, the computation stops before the
 // next m and returns Unavailable ("cancelled").
