@@ -45,7 +45,7 @@ class ModelRoutes {
     // The body changes with the training status too, so the ETag is of the body itself.
     const std::string etag = fmt::format("\"m{}-{}\"", model->version(), StableHash(body));
     HttpResponse r = HttpResponse::Json(200, std::move(body));
-    if (auto inm = req.Header("if-none-match"); inm && *inm == etag) {
+    if (MatchesIfNoneMatch(req, etag)) {
       r = HttpResponse::Text(304, "application/json", "");
     }
     r.headers.emplace_back("ETag", etag);
@@ -85,7 +85,7 @@ class ModelRoutes {
     // ever (DESIGN §10: replicas fetch snapshots through ordinary HTTP caching).
     const std::string etag =
         SnapshotEtag(record->version, record->fingerprint, c_.store->lineage());
-    if (auto inm = req.Header("if-none-match"); inm && *inm == etag) {
+    if (MatchesIfNoneMatch(req, etag)) {
       HttpResponse r = HttpResponse::Text(304, "application/json", "");
       r.headers.emplace_back("ETag", etag);
       r.headers.emplace_back(kLineageHeader, c_.store->lineage());

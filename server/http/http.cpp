@@ -74,6 +74,23 @@ HttpResponse HttpResponse::Text(int status, std::string content_type, std::strin
   return r;
 }
 
+bool MatchesIfNoneMatch(const HttpRequest& request, std::string_view etag) {
+  const auto header = request.Header("if-none-match");
+  if (!header) return false;
+  std::string_view list = *header;
+  while (!list.empty()) {
+    const auto comma = list.find(',');
+    std::string_view item = list.substr(0, comma);
+    while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.remove_prefix(1);
+    while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.remove_suffix(1);
+    if (item.substr(0, 2) == "W/") item.remove_prefix(2);
+    if (item == "*" || item == etag) return true;
+    if (comma == std::string_view::npos) break;
+    list.remove_prefix(comma + 1);
+  }
+  return false;
+}
+
 HttpResponse& HttpResponse::WithHeader(std::string name, std::string value) {
   headers.emplace_back(std::move(name), std::move(value));
   return *this;

@@ -69,6 +69,10 @@ struct HttpResponse {
   HttpResponse& WithHeader(std::string name, std::string value);
 };
 
+// True when the request's If-None-Match lists `etag` or is "*" (weak comparison, RFC 9110
+// 13.1.2: W/"x" matches "x"). A handler answers 304 then.
+bool MatchesIfNoneMatch(const HttpRequest& request, std::string_view etag);
+
 using Handler = std::function<HttpResponse(const HttpRequest&)>;
 
 struct RouteOptions {

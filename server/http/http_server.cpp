@@ -24,6 +24,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cstring>
 #include <mutex>
@@ -402,6 +403,9 @@ void EdgeCore::Write(const HttpResponse& r, httplib::Response& res) const {
   if (!r.body.empty() || status >= 400) {
     res.set_content(r.body, r.content_type.empty() ? "application/octet-stream" : r.content_type);
   }
+  // Ranges are not served (AdmitHook): say so, or the library answers HEAD with
+  // "Accept-Ranges: bytes".
+  res.set_header("Accept-Ranges", "none");
   RequestState* st = CurrentRequest();
   // The library gzips a non-empty compressible body when the request accepts gzip; a 304
   // stands for the representation the same request would have got.
@@ -440,9 +444,13 @@ void FilterAcceptEncoding(httplib::Request* req) {
       const std::size_t comma = rest.find(',');
       const std::string_view coding = rest.substr(0, comma);
       rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
-      if (coding.find("br") != std::string_view::npos || RefusedCoding(coding)) continue;
+      // Coding names are case-insensitive (RFC 9110 8.4.1); the library matches "gzip" only.
+      std::string lower(coding);
+      std::transform(lower.begin(), lower.end(), lower.begin(),
+                     [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+      if (lower.find("br") != std::string::npos || RefusedCoding(lower)) continue;
       if (!kept.empty()) kept += ',';
-      kept += coding;
+      kept += lower;
     }
     it->second = kept;
   }

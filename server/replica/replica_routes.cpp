@@ -117,9 +117,8 @@ HttpResponse Snapshot(const ReplicaRoutesContext& c, const HttpRequest& req) {
   // answers (a resync drops every version of another lineage, so they all are of this one).
   const std::string lineage = c.replica->lineage();
   const std::string etag = SnapshotEtag((*model)->version(), (*model)->fingerprint(), lineage);
-  HttpResponse r = req.Header("if-none-match") == etag
-                       ? HttpResponse::Text(304, "application/json", "")
-                       : HttpResponse::Json(200, (*model)->json());
+  HttpResponse r = MatchesIfNoneMatch(req, etag) ? HttpResponse::Text(304, "application/json", "")
+                                                 : HttpResponse::Json(200, (*model)->json());
   r.headers.emplace_back("ETag", etag);
   r.headers.emplace_back(kLineageHeader, lineage);
   if (r.status == 200) {

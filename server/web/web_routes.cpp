@@ -49,24 +49,6 @@ std::string ETagOf(std::string_view bytes) {
   return buf;
 }
 
-// True when an If-None-Match header lists `etag` (weak comparison, as RFC 9110 §13.1.2).
-bool MatchesIfNoneMatch(const HttpRequest& request, const std::string& etag) {
-  const auto header = request.Header("if-none-match");
-  if (!header) return false;
-  std::string_view list = *header;
-  while (!list.empty()) {
-    const auto comma = list.find(',');
-    std::string_view item = list.substr(0, comma);
-    while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.remove_prefix(1);
-    while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.remove_suffix(1);
-    if (item.substr(0, 2) == "W/") item.remove_prefix(2);
-    if (item == "*" || item == etag) return true;
-    if (comma == std::string_view::npos) break;
-    list.remove_prefix(comma + 1);
-  }
-  return false;
-}
-
 struct Asset {
   std::string_view bytes;
   std::string etag;
@@ -233,10 +215,10 @@ std::string PlayerCsp() {
 }
 
 // The content type an asset is served with. Third-party modules ("vendor/...", megabytes of
-// JavaScript) are served as application/javascript with a charset: cpp-httplib 0.11
-// compresses text/* bodies (and exactly "application/javascript") with brotli at quality 11
-// whenever a browser offers br, which took 13 s for three.core.js (1.4 MB) on the test
-// machine, for every load (the compressed body is not kept).
+// JavaScript) are served as application/javascript with a charset, a type cpp-httplib 0.11
+// does not compress (it matches exact names): it would compress them again on every load
+// (the compressed body is not kept), at brotli quality 11 13 s for three.core.js (1.4 MB),
+// and even gzip costs more CPU per load than the ETag revalidation repeat loads get.
 std::string_view VendorAwareContentType(std::string_view name) {
   const std::string_view type = ContentTypeFor(name);
   if (name.starts_with("vendor/") && type.starts_with("text/javascript")) {

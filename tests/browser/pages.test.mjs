@@ -26,7 +26,9 @@ test('pages: /survey/ and /dashboard/ and their assets, with ETags', async () =>
     assert.equal(res.status, 200, url);
     assert.ok(res.headers.get('content-type').startsWith(type), url + ': ' + res.headers.get('content-type'));
     const etag = res.headers.get('etag');
-    assert.match(etag, /^"[0-9a-f]{16}"$/, url);
+    // Node's fetch asks for gzip: the gzip'd representation has its own validator.
+    assert.match(etag, /^"[0-9a-f]{16}-gzip"$/, url);
+    assert.equal(res.headers.get('vary'), 'Accept-Encoding', url);
     assert.equal(res.headers.get('x-content-type-options'), 'nosniff');
     const again = await fetch(server.base + url, { headers: { 'If-None-Match': etag } });
     assert.equal(again.status, 304, url + ' revalidation');

@@ -418,6 +418,45 @@ TEST_CASE("http: a gzip'd answer says Vary: Accept-Encoding and has its own ETag
   }
 }
 
+TEST_CASE("http: If-None-Match compares weakly, takes lists and *", "[http]") {
+  auto with = [](std::string value) {
+    HttpRequest r;
+    r.headers.emplace("if-none-match", std::move(value));
+    return r;
+  };
+  const std::string etag = "\"m7-abc\"";
+  CHECK(MatchesIfNoneMatch(with(etag), etag));
+  CHECK(MatchesIfNoneMatch(with("W/" + etag), etag));
+  CHECK(MatchesIfNoneMatch(with("\"x\", " + etag), etag));
+  CHECK(MatchesIfNoneMatch(with("\"x\",W/" + etag + " , \"y\""), etag));
+  CHECK(MatchesIfNoneMatch(with("*"), etag));
+  CHECK_FALSE(MatchesIfNoneMatch(with("\"m7-ab\""), etag));
+  CHECK_FALSE(MatchesIfNoneMatch(with("\"x\", \"y\""), etag));
+  CHECK_FALSE(MatchesIfNoneMatch(HttpRequest{}, etag));
+}
+
+TEST_CASE("http: coding names are case-insensitive; HEAD does not offer ranges", "[http]") {
+  Running srv(MakeServer());
+  auto c = srv.Client();
+  c.set_decompress(false);
+  for (const char* accept : {"GZIP", "Gzip, deflate", "x, GZip;Q=1"}) {
+    CAPTURE(accept);
+    auto res = c.Get("/v1/faces/f1", {{"Accept-Encoding", accept}});
+    REQUIRE(res);
+    CHECK(res->get_header_value("Content-Encoding") == "gzip");
+  }
+  auto refused = c.Get("/v1/faces/f1", {{"Accept-Encoding", "GZIP;Q=0"}});
+  REQUIRE(refused);
+  CHECK(refused->get_header_value("Content-Encoding").empty());
+  // Ranges are ignored, so no answer may advertise them (the library's HEAD said "bytes").
+  auto head = c.Head("/v1/faces/f1");
+  REQUIRE(head);
+  CHECK(head->get_header_value("Accept-Ranges") == "none");
+  auto get = c.Get("/v1/faces/f1");
+  REQUIRE(get);
+  CHECK(get->get_header_value("Accept-Ranges") == "none");
+}
+
 TEST_CASE("http: Range is ignored: the whole answer, as a 200 (never a slice labelled 200)",
           "[http]") {
   Running srv(MakeServer());
