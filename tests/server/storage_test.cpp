@@ -718,7 +718,11 @@ TEST_CASE("storage: a rig's GLB asset: first kept, survives a restart, deleted w
   REQUIRE(store->PutRig({"rig_g", "facecap2", "glb", "{}", ""}));
   CHECK(store->GetRigAsset("rig_g")->has_value());
   CHECK(store->DeleteRig("rig_g").ok());
-  CHECK_FALSE(store->GetRigAsset("rig_g")->has_value());
+  // No rig, no asset: NotFound (not "a rig without a GLB"), so a call racing the delete
+  // answers 404.
+  auto gone = store->GetRigAsset("rig_g");
+  REQUIRE_FALSE(gone);
+  CHECK(gone.error().code() == smiled::StatusCode::kNotFound);
 }
 
 TEST_CASE("storage: the trainer snapshot and fingerprint", "[storage]") {
