@@ -113,15 +113,8 @@ Parsed<bool> WantsGltf(const HttpRequest& req) {
 // docker/nginx.conf expects). Answered before the rig is looked up, so a replica does not
 // fetch a rig from the primary only to refuse the call.
 HttpResponse GltfOnReplica(const ServeConfig* config) {
-  HttpResponse r = Problem(421, "Misdirected Request",
-                           "a replica holds no rig assets: send format=gltf to the primary", {},
-                           "urn:smiled:problem:replica-read-only");
-  nlohmann::json body = nlohmann::json::parse(r.body, nullptr, /*allow_exceptions=*/false);
-  if (body.is_object() && config != nullptr) {
-    body["primary"] = config->replica_of;
-    r.body = body.dump();
-  }
-  return r;
+  return ReplicaReadOnly("a replica holds no rig assets: send format=gltf to the primary",
+                         config != nullptr ? config->replica_of : "");
 }
 
 // format=gltf (DESIGN §13 "glTF"): the GLB the rig was registered from, read before any

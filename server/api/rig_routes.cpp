@@ -94,9 +94,8 @@ class RigRoutes {
                      {{"query.include", "needs an admin token"}});
     }
     if (c_.store == nullptr) {
-      return Problem(421, "Misdirected Request",
-                     "a replica holds no stored rigs: ask the primary for include=content", {},
-                     "urn:smiled:problem:replica-read-only");
+      return ReplicaReadOnly("a replica holds no stored rigs: ask the primary for include=content",
+                             c_.config != nullptr ? c_.config->replica_of : "");
     }
     const std::string& id = req.path_params.at(0);
     if (!ValidRigId(id)) return RigNotFound(id);

@@ -80,6 +80,16 @@ HttpResponse Problem(int status, std::string title, std::string detail,
   return r;
 }
 
+HttpResponse ReplicaReadOnly(std::string detail, std::string_view primary) {
+  HttpResponse r = Problem(421, "Misdirected Request", std::move(detail), {},
+                           "urn:smiled:problem:replica-read-only");
+  if (primary.empty()) return r;
+  nlohmann::json body = nlohmann::json::parse(r.body, nullptr, /*allow_exceptions=*/false);
+  body["primary"] = primary;
+  r.body = body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  return r;
+}
+
 int HttpStatusFor(StatusCode code) {
   switch (code) {
     case StatusCode::kOk:

@@ -25,6 +25,11 @@ struct FieldError {
 HttpResponse Problem(int status, std::string title, std::string detail,
                      std::vector<FieldError> errors = {}, std::string type = "about:blank");
 
+// A replica's refusal of a call that needs the primary's database: 421, type
+// urn:smiled:problem:replica-read-only, and a `primary` member with the primary's base URL
+// (omitted when `primary` is empty), the same on every route that refuses.
+HttpResponse ReplicaReadOnly(std::string detail, std::string_view primary);
+
 // The HTTP status for a Status code: InvalidArgument 422, NotFound 404, AlreadyExists 409,
 // FailedPrecondition 409 (or 503 where the route says so), OutOfRange 422,
 // ResourceExhausted 413, Unavailable 503, Unimplemented 422, DataLoss/Internal 500.

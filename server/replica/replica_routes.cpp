@@ -17,8 +17,6 @@ namespace {
 
 using nlohmann::json;
 
-constexpr const char* kReadOnlyType = "urn:smiled:problem:replica-read-only";
-
 json StatusJson(const ReplicaStatus& s) {
   return {{"primary", s.primary},
           {"state", s.state},
@@ -170,12 +168,10 @@ void RegisterReplicaRoutes(HttpServer& server, const ReplicaRoutesContext& conte
         "this instance is a read-only replica of {}; {} {} needs the primary's database: send "
         "it to the primary",
         c.replica->primary(), route.method, route.path_template);
-    const json members = {{"primary", c.replica->primary()}};
     server.Route(route.method, TemplateRegex(route.path_template),
                  RouteOptions{route.role, body ? c.max_body_bytes : 0, route.path_template},
-                 [detail, members](const HttpRequest&) {
-                   return WithMembers(
-                       Problem(421, "Misdirected Request", detail, {}, kReadOnlyType), members);
+                 [detail, primary = c.replica->primary()](const HttpRequest&) {
+                   return ReplicaReadOnly(detail, primary);
                  });
   }
 }

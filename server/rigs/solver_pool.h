@@ -35,7 +35,8 @@ namespace smiled::server {
 
 class SmileSolverPool : public std::enable_shared_from_this<SmileSolverPool> {
  public:
-  // Idle solvers kept per rig (each ~20 KB for facecap's 52 shapes and four stages).
+  // Idle solvers kept per rig (MaxBytes bounds their memory: about 120 KB each for
+  // facecap's 52 shapes and four stages).
   static constexpr std::size_t kMaxIdle = 8;
 
   // A default smile solver for one feature scale, with each stage's shape names shared by

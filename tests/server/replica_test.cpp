@@ -507,7 +507,9 @@ TEST_CASE("replica: serves rig smiles fetched once from the primary; deletion pr
   CHECK_THAT(r.metrics->Render(), Catch::Contains("smiled_replica_rig_fetches_total 1"));
   // The list and writes stay on the primary.
   CHECK(r.Get("/v1/rigs").status == 421);
-  CHECK(r.Get("/v1/rigs/" + id + "?include=content").status == 421);
+  const FetchedResponse content_on_replica = r.Get("/v1/rigs/" + id + "?include=content");
+  CHECK(content_on_replica.status == 421);
+  CHECK(Json(content_on_replica)["primary"] == p.http.url());
   // An unknown id is the primary's 404.
   CHECK(r.Get("/v1/rigs/rig_" + std::string(60, 'a') + "/smiles?level=High").status == 404);
 
