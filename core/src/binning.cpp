@@ -285,8 +285,20 @@ std::vector<double> NullSe(std::span<const FaceMean> faces, std::span<const std:
 class SelectionState {
  public:
   SelectionState(std::span<const double> sorted, std::vector<double> se,
-                 const std::vector<Partition>& parts, const SelectionOptions& options)
-      : sorted_(sorted), se_(std::move(se)), parts_(parts), options_(options) {}
+                 const std::vector<Partition>& parts, const SelectionOptions& options, double alpha)
+      : sorted_(sorted), se_(std::move(se)), parts_(parts), options_(options) {
+    adjacent_options_ = options.test;
+    adjacent_options_.stop_after = StopAfter(options.test, alpha);
+  }
+
+  // The adjacent tests' h: at least ceil(alpha (B + 1)), so that a test that stops could not
+  // have rejected with all B draws (SelectionTestOptions::stop_after), and at most B.
+  static std::int64_t StopAfter(const SelectionTestOptions& test, double alpha) {
+    if (test.stop_after == 0) return 0;
+    const auto bound =
+        static_cast<std::int64_t>(std::ceil(alpha * static_cast<double>(test.draws + 1)));
+    return std::min(test.draws, std::max(test.stop_after, bound));
+  }
 
   Result<MonteCarloP> Anova(std::int64_t k) {
     if (anova_.empty()) {
@@ -306,14 +318,16 @@ class SelectionState {
 
   Result<AdjacentSelection> Adjacent(std::int64_t k) const {
     return AdjacentSelectionTests({sorted_, se_, parts_[static_cast<std::size_t>(k - 1)].begin},
-                                  options_.test);
+                                  adjacent_options_);
   }
+  std::int64_t stop_after() const { return adjacent_options_.stop_after; }
 
  private:
   std::span<const double> sorted_;
   std::vector<double> se_;
   const std::vector<Partition>& parts_;
   const SelectionOptions& options_;
+  SelectionTestOptions adjacent_options_;
   std::vector<MonteCarloP> anova_;
 };
 
@@ -392,12 +406,20 @@ Result<std::optional<KRejection>> SelectionTests(const KContext& c, const RebinO
   auto adj = state.Adjacent(c.k);
   if (!adj) return Unexpected(adj.error());
   std::string failing;
+  if (!adj->pairs.empty()) rejection.adjacent_draws = adj->pairs.front().draws;
   for (std::size_t i = 0; i < adj->pairs.size(); ++i) {
     rejection.adjacent_p_selection.push_back(adj->pairs[i].p);
     if (adj->pairs[i].p <= options.alpha) continue;
     if (!failing.empty()) failing += "; ";
     failing += c.labels[i] + " vs " + c.labels[i + 1] + " p_selection=" + Num(adj->pairs[i].p) +
                " > " + c.alpha_text + " (classic p_adj=" + Num(adjacent.pairs[i].p_adj) + ")";
+  }
+  const auto stopped = std::find_if(adj->pairs.begin(), adj->pairs.end(),
+                                    [](const MonteCarloP& p) { return p.stopped; });
+  if (stopped != adj->pairs.end()) {
+    failing += "; sequential test: stopped at exceedance " + std::to_string(stopped->exceed) +
+               " after " + std::to_string(stopped->draws) + " of " +
+               std::to_string(options.selection.test.draws) + " draws";
   }
   if (!failing.empty()) {
     rejection.cause = RejectionCause::kSelectionAdjacentNotSignificant;
@@ -450,7 +472,8 @@ Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& o
     out.draws = options.selection.test.draws;
     out.seed = options.selection.test.seed;
   }
-  SelectionState state(sorted, se, partitions, options.selection);
+  SelectionState state(sorted, se, partitions, options.selection, options.alpha);
+  if (selection) out.stop_after = state.stop_after();
 
   const std::string alpha_text = "alpha=" + Num(options.alpha);
   for (std::int64_t k = options.k_max; k >= 2; --k) {

@@ -346,37 +346,57 @@ std::size_t DrawThreads(std::size_t n, std::size_t draws) {
   return std::min({hw, kMaxThreads, draws});
 }
 
-template <class Draw, class Evaluate>
-void ForEachDraw(std::size_t draws, std::size_t n, std::size_t threads, Draw&& draw,
-                 Evaluate&& evaluate) {
-  const std::size_t block = std::clamp<std::size_t>(kBlockValues / std::max<std::size_t>(n, 1), 1,
-                                                    std::max<std::size_t>(draws, 1));
+// stop(done) is called on the calling thread after each block, once draws [0, done) are all
+// evaluated; true ends the loop (a sequential test, SelectionTestOptions::stop_after). Blocks
+// start at `first_block` samples and double up to the memory bound, so a test that stops
+// early evaluates few draws past its stop; the block drawn meanwhile is discarded (draws
+// only, about a third of a sample's cost).
+template <class Draw, class Evaluate, class Stop>
+void ForEachDraw(std::size_t draws, std::size_t n, std::size_t threads, std::size_t first_block,
+                 Draw&& draw, Evaluate&& evaluate, Stop&& stop) {
+  const std::size_t max_block = std::clamp<std::size_t>(kBlockValues / std::max<std::size_t>(n, 1),
+                                                        1, std::max<std::size_t>(draws, 1));
   std::vector<double> buffer[2];
-  const auto fill = [&](std::vector<double>& to, std::size_t first) {
-    to.resize(block * n);
-    for (std::size_t j = 0; j < std::min(block, draws - first); ++j) {
-      draw(std::span<double>(to.data() + j * n, n));
-    }
+  const auto fill = [&](std::vector<double>& to, std::size_t count) {
+    to.resize(count * n);
+    for (std::size_t j = 0; j < count; ++j) draw(std::span<double>(to.data() + j * n, n));
   };
-  if (draws > 0) fill(buffer[0], 0);
-  for (std::size_t first = 0, cur = 0; first < draws; first += block, cur ^= 1) {
-    const std::size_t m = std::min(block, draws - first);
+  std::size_t size = std::clamp<std::size_t>(first_block, 1, max_block);
+  std::size_t m = std::min(size, draws);
+  if (draws > 0) fill(buffer[0], m);
+  for (std::size_t first = 0, cur = 0; first < draws; cur ^= 1) {
     const double* samples = buffer[cur].data();
+    const std::size_t next_first = first + m;
+    size = std::min(max_block, 2 * size);
+    const std::size_t next_m = next_first < draws ? std::min(size, draws - next_first) : 0;
     std::atomic<std::size_t> next{0};
     const auto work = [&](std::size_t worker) {
       for (std::size_t j = next++; j < m; j = next++) {
         evaluate(worker, first + j, std::span<const double>(samples + j * n, n));
       }
     };
-    std::vector<std::jthread> helpers;
-    for (std::size_t w = 1; w < std::min(threads, m); ++w) helpers.emplace_back(work, w);
-    if (first + block < draws) {
-      if (helpers.empty()) work(0);  // one thread: this block first, then the next
-      fill(buffer[cur ^ 1], first + block);
-    }
-    work(0);  // (a no-op when the block is already done)
-  }           // the helpers join here, so the buffer they read is refilled (with block i + 2) only
-              // after they are done
+    {
+      std::vector<std::jthread> helpers;
+      for (std::size_t w = 1; w < std::min(threads, m); ++w) helpers.emplace_back(work, w);
+      if (next_m > 0) {
+        if (helpers.empty()) work(0);  // one thread: this block first, then the next
+        fill(buffer[cur ^ 1], next_m);
+      }
+      work(0);  // (a no-op when the block is already done)
+    }  // the helpers join here, so the buffer they read is refilled (with block i + 2) only
+       // after they are done
+    if (stop(next_first)) return;
+    first = next_first;
+    m = next_m;
+  }
+}
+
+// ForEachDraw without a stop: B draws in blocks of the memory bound.
+template <class Draw, class Evaluate>
+void ForEachDraw(std::size_t draws, std::size_t n, std::size_t threads, Draw&& draw,
+                 Evaluate&& evaluate) {
+  ForEachDraw(draws, n, threads, draws, std::forward<Draw>(draw), std::forward<Evaluate>(evaluate),
+              [](std::size_t) { return false; });
 }
 
 Status CheckSample(std::span<const double> sample, std::size_t n, std::size_t k,
@@ -511,6 +531,11 @@ Status SelectionTestOptions::Validate() const {
   if (draws < 1 || draws > 100000) {
     return Status::InvalidArgument("must be in [1, 100000], got " + std::to_string(draws), "draws");
   }
+  if (stop_after < 0 || stop_after > draws) {
+    return Status::InvalidArgument(
+        "must be in [0, draws = " + std::to_string(draws) + "], got " + std::to_string(stop_after),
+        "stop_after");
+  }
   return Status::Ok();
 }
 
@@ -582,8 +607,9 @@ Result<SelectionTestResult> SelectionTest(const ObservedBins& observed,
   out.anova_null = AnovaNull(observed.se, k, options)[k - 2];
   auto adjacent = AdjacentSelectionTests(observed, options);
   if (!adjacent) return Unexpected(adjacent.error());
+  out.anova = Rank(ObservedSeparation(observed).f_se, out.anova_null);
+  out.adjacent = std::move(adjacent->pairs);  // (a stopped test's p are not plain ranks)
   out.adjacent_null = std::move(adjacent->null);
-  Conclude(ObservedSeparation(observed), out);
   return out;
 }
 
@@ -599,10 +625,17 @@ Result<AdjacentSelection> AdjacentSelectionTests(const ObservedBins& observed,
   const auto draws = static_cast<std::size_t>(options.draws);
   const std::size_t threads = DrawThreads(n, draws);
   std::vector<SampleEvaluator> eval(threads, SampleEvaluator(observed.se, k));
+  const std::vector<double> observed_z2 = ObservedSeparation(observed).adjacent;
+  const double weakest = *std::min_element(observed_z2.begin(), observed_z2.end());
+  // Sequential stopping (SelectionTestOptions::stop_after): the first L at which h draws are
+  // >= the weakest pair's z^2, found in draw order, so L does not depend on the threads.
+  const auto h = static_cast<std::size_t>(options.stop_after);
+  std::size_t scanned = 0, hits = 0, run = draws;
+  bool stopped = false;
   AdjacentSelection out;
   out.null.resize(draws);
   ForEachDraw(
-      draws, n, threads,
+      draws, n, threads, h > 0 ? 4 * h : draws,
       [&](std::span<double> sample) {
         for (std::size_t i = 0; i < n; ++i) {
           sample[i] = (*centres)[i] + observed.se[i] * normal.Next();
@@ -610,8 +643,26 @@ Result<AdjacentSelection> AdjacentSelectionTests(const ObservedBins& observed,
       },
       [&](std::size_t w, std::size_t b, std::span<const double> sample) {
         out.null[b] = eval[w].Full(sample).min_adjacent;
+      },
+      [&](std::size_t done) {
+        for (; h > 0 && scanned < done; ++scanned) {
+          if (out.null[scanned] >= weakest && ++hits == h) {
+            run = scanned + 1;
+            stopped = true;
+            return true;
+          }
+        }
+        return false;
       });
-  for (double z2 : ObservedSeparation(observed).adjacent) out.pairs.push_back(Rank(z2, out.null));
+  out.null.resize(run);
+  for (double z2 : observed_z2) {
+    MonteCarloP p = Rank(z2, out.null);
+    if (stopped && p.exceed == static_cast<std::int64_t>(h)) {  // h at L: the weakest, and ties
+      p.p = static_cast<double>(h) / static_cast<double>(run);
+      p.stopped = true;
+    }
+    out.pairs.push_back(p);
+  }
   return out;
 }
 

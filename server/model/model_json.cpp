@@ -236,6 +236,10 @@ json RejectionToJson(const KRejection& r) {
   }
   if (r.anova_p && std::isfinite(*r.anova_p)) j["p"] = *r.anova_p;
   if (r.anova_p_selection) j["p_selection"] = *r.anova_p_selection;
+  if (!r.adjacent_p_selection.empty()) {
+    j["adjacent_p_selection"] = r.adjacent_p_selection;
+    j["adjacent_draws"] = r.adjacent_draws;
+  }
   return j;
 }
 
@@ -259,6 +263,7 @@ std::string ModelDocumentToJson(const ModelDocument& doc, const ModelReport& r) 
   json k_decision = {{"by", std::string(KDecisionName(r.bins.decided_by))},
                      {"noise", std::string(NoiseModelName(r.rebin.selection.noise))},
                      {"draws", r.bins.draws},
+                     {"stop_after", r.bins.stop_after},
                      {"seed", r.bins.seed}};
   if (!r.bins.selection_note.empty()) k_decision["note"] = r.bins.selection_note;
   const json document = {

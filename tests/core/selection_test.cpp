@@ -225,6 +225,137 @@ TEST_CASE("selection: errors name the field", "[selection]") {
   CHECK(Rebin(faces).error().field() == "faces[1].sd");
 }
 
+// The sequential adjacent test (SelectionTestOptions::stop_after, Besag & Clifford 1991).
+// Oracle: the fixed-B test of the same stream. The stopped test's null is the fixed one's
+// first L values, L is where the fixed null reaches its h-th value >= the weakest pair's z^2
+// (found here by brute force), the p of a pair with h exceedances there is h / L and the
+// others' are their plain rank over those L draws. A test whose data pass never stops and equals
+// the fixed one.
+TEST_CASE("selection: a sequential adjacent test stops at the h-th exceedance", "[selection]") {
+  Rng rng = MakeRng(23);
+  std::vector<double> noise_means, noise_se;
+  for (const auto& f : Survey(std::vector<double>(60, 4.0), 1.5, rng)) {
+    noise_means.push_back(f.mean);
+  }
+  std::sort(noise_means.begin(), noise_means.end());
+  for (std::size_t i = 0; i < noise_means.size(); ++i) {
+    noise_se.push_back(0.4 + 0.002 * static_cast<double>(i));
+  }
+  for (std::int64_t k : {2, 3, 4}) {
+    auto part = OptimalPartition(noise_means, k);
+    REQUIRE(part);
+    const ObservedBins obs{noise_means, noise_se, part->begin};
+    SelectionTestOptions fixed;
+    fixed.draws = 299;
+    auto all = AdjacentSelectionTests(obs, fixed);
+    REQUIRE(all);
+    REQUIRE(all->null.size() == 299);
+    double weakest = all->pairs.front().observed;
+    for (const MonteCarloP& p : all->pairs) weakest = std::min(weakest, p.observed);
+    for (std::int64_t h : {1, 3, 10}) {
+      CAPTURE(k, h);
+      SelectionTestOptions seq = fixed;
+      seq.stop_after = h;
+      auto s = AdjacentSelectionTests(obs, seq);
+      REQUIRE(s);
+      std::size_t l = 0;
+      for (std::int64_t hits = 0; l < all->null.size() && hits < h; ++l) {
+        hits += all->null[l] >= weakest ? 1 : 0;
+      }
+      std::int64_t reached = 0;
+      for (std::size_t b = 0; b < l; ++b) reached += all->null[b] >= weakest ? 1 : 0;
+      REQUIRE(reached == h);  // noise: every k's weakest pair is exceeded often
+      REQUIRE(s->null.size() == l);
+      CHECK(std::equal(s->null.begin(), s->null.end(), all->null.begin()));
+      REQUIRE(s->pairs.size() == all->pairs.size());
+      for (const MonteCarloP& p : s->pairs) {
+        std::int64_t exceed = 0;
+        for (std::size_t b = 0; b < l; ++b) exceed += all->null[b] >= p.observed ? 1 : 0;
+        CHECK(p.exceed == exceed);
+        CHECK(p.draws == static_cast<std::int64_t>(l));
+        // The pairs whose count reached h at L (the weakest, and any other that no draw
+        // separates from it) have the sequential p; the others their rank over L draws.
+        CHECK(p.stopped == (exceed == h));
+        if (p.observed == weakest) CHECK(p.stopped);
+        const double expect = exceed == h
+                                  ? static_cast<double>(h) / static_cast<double>(l)
+                                  : static_cast<double>(1 + exceed) / static_cast<double>(1 + l);
+        CHECK(p.p == expect);
+        CHECK(p.p > 0.001);  // a stopped test never rejects at alpha <= h / B
+      }
+    }
+  }
+  // Well separated: no simulated survey reaches the weakest pair, the test runs all B.
+  std::vector<double> truth(20, 2.0);
+  truth.insert(truth.end(), 20, 6.0);
+  std::vector<double> means, se;
+  for (const auto& f : Survey(truth, 1.0, rng)) means.push_back(f.mean);
+  std::sort(means.begin(), means.end());
+  se.assign(means.size(), 0.3);
+  auto part = OptimalPartition(means, 2);
+  REQUIRE(part);
+  SelectionTestOptions fixed;
+  fixed.draws = 199;
+  SelectionTestOptions seq = fixed;
+  seq.stop_after = 1;
+  auto a = AdjacentSelectionTests({means, se, part->begin}, fixed);
+  auto b = AdjacentSelectionTests({means, se, part->begin}, seq);
+  REQUIRE(a);
+  REQUIRE(b);
+  CHECK(a->null == b->null);
+  REQUIRE(b->pairs.size() == 1);
+  CHECK(b->pairs[0].p == a->pairs[0].p);
+  CHECK(b->pairs[0].p == 1.0 / 200.0);
+  CHECK_FALSE(b->pairs[0].stopped);
+  seq.stop_after = 200;
+  CHECK(seq.Validate().field() == "stop_after");
+  seq.stop_after = -1;
+  CHECK(seq.Validate().field() == "stop_after");
+}
+
+// Rebin's default (sequential adjacent tests) chooses the k of the fixed-B tests on every
+// survey, with the same p-values for that k, and says how far each rejected k's test ran.
+TEST_CASE("selection: the sequential tests choose the k of all B draws", "[selection]") {
+  Rng rng = MakeRng(29);
+  RebinOptions fixed;
+  fixed.selection.test.stop_after = 0;
+  int stopped = 0;
+  for (int s = 0; s < 16; ++s) {
+    std::vector<double> truth;
+    const int levels = 1 + s % 4;
+    for (int c = 0; c < levels; ++c) truth.insert(truth.end(), 64 / levels, 2.0 + 1.2 * c);
+    const auto faces = Survey(truth, 1.5, rng);
+    auto a = Rebin(faces, fixed);
+    auto b = Rebin(faces);
+    REQUIRE(a);
+    REQUIRE(b);
+    CAPTURE(s, a->reason);
+    CHECK(b->k == a->k);
+    CHECK(b->stop_after == 1);
+    CHECK(a->stop_after == 0);
+    if (a->selection) {
+      REQUIRE(b->selection);
+      CHECK(b->selection->anova.p == a->selection->anova.p);
+      REQUIRE(b->selection->adjacent.size() == a->selection->adjacent.size());
+      for (std::size_t i = 0; i < a->selection->adjacent.size(); ++i) {
+        CHECK(b->selection->adjacent[i].p == a->selection->adjacent[i].p);
+      }
+    }
+    REQUIRE(b->rejected.size() == a->rejected.size());
+    for (std::size_t i = 0; i < b->rejected.size(); ++i) {
+      CHECK(b->rejected[i].cause == a->rejected[i].cause);
+      if (a->rejected[i].adjacent_p_selection.empty()) continue;
+      CHECK(a->rejected[i].adjacent_draws == 999);
+      CHECK(b->rejected[i].adjacent_draws <= 999);
+      if (b->rejected[i].adjacent_draws < 999) {
+        ++stopped;
+        CHECK_THAT(b->rejected[i].message, Catch::Contains("sequential test: stopped"));
+      }
+    }
+  }
+  CHECK(stopped > 0);
+}
+
 TEST_CASE("selection: what decides k, and both p-values are reported", "[selection]") {
   Rng rng = MakeRng(7);
   std::vector<double> truth;

@@ -51,6 +51,7 @@ TEST_CASE("rebin_demo: the demo survey still gets k = 4, decided selection-aware
   CHECK(doc["k_decision"]["by"] == "selection-aware");
   CHECK(doc["k_decision"]["noise"] == "pooled-sd");
   CHECK(doc["k_decision"]["draws"] == 999);
+  CHECK(doc["k_decision"]["stop_after"] == 1);  // h = ceil(alpha (B + 1)) = 1
   CHECK(doc["k_decision"]["seed"] == 19);
   CHECK(doc["anova"]["p_selection"].get<double>() == 1.0 / 1000.0);
   CHECK(doc["anova"]["p"].get<double>() < 1e-10);  // the classic p is still reported

@@ -114,8 +114,12 @@ struct SelectionOptions {
   NoiseModel noise = NoiseModel::kPooledSd;
   // B and the seed of the simulation. The decision is "p <= alpha" (exact size alpha when
   // alpha (B + 1) is an integer). With (B + 1) * alpha < 1 no p can pass: every k is
-  // rejected, and the rejection says to raise B.
-  SelectionTestOptions test;
+  // rejected, and the rejection says to raise B. The adjacent tests stop sequentially
+  // (stop_after, smiled/selection_test.h) at h = min(B, max(stop_after, ceil(alpha (B + 1))))
+  // exceedances, which decides every k exactly as B draws would (h = 1 at the defaults: the
+  // first simulated survey as separated as the data ends the test of a k that cannot pass);
+  // a larger stop_after buys a more precise p for rejected k; 0 runs all B.
+  SelectionTestOptions test{.stop_after = 1};
 };
 
 struct RebinOptions {
@@ -171,6 +175,7 @@ struct KRejection {
   // The selection-aware p-values, when computed (ANOVA; adjacent pairs in order).
   std::optional<double> anova_p_selection;
   std::vector<double> adjacent_p_selection;
+  std::int64_t adjacent_draws = 0;  // draws the adjacent test ran: B, or L when it stopped
 };
 
 // A post-hoc pair with the bins' labels.
@@ -198,8 +203,9 @@ struct RebinResult {
   std::string selection_note;
   // The selection-aware tests of the chosen k (selection-aware decision, k > 0).
   std::optional<SelectionTestResult> selection;
-  std::int64_t draws = 0;  // B used (0: no selection-aware test ran)
-  std::uint64_t seed = 0;  // seed used
+  std::int64_t draws = 0;       // B used (0: no selection-aware test ran)
+  std::int64_t stop_after = 0;  // the adjacent tests' h (0: fixed B; see SelectionOptions)
+  std::uint64_t seed = 0;       // seed used
 };
 
 // Chooses the bins for `faces` (the used faces: DESIGN §3) as described at the top of this

@@ -63,6 +63,23 @@ struct SelectionTestOptions {
   // Seed of the simulation: MakeRng(seed, 1) draws the ANOVA's null, MakeRng(seed, 100 + k)
   // the adjacent test's null for k, so each test's draws do not depend on which others ran.
   std::uint64_t seed = 19;
+  // Sequential stopping of the adjacent test (Besag & Clifford 1991, "Sequential Monte Carlo
+  // p-values", Biometrika 78:301-304): the draws stop at the first L at which h = stop_after
+  // simulated statistics are >= the weakest pair's observed z^2 (the largest p, the one that
+  // decides). Its p is then h / L, a valid p-value of its own, and so is that of any pair
+  // with h exceedances too (no draw fell between it and the weakest: its h-th exceedance is
+  // the same draw); a test that reaches B draws first is the fixed-B test, p = (1 + exceed) /
+  // (1 + B), draw for draw. The other pairs' counts are over the same L draws, p = (1 +
+  // exceed) / (1 + L) (indicative: they do not decide). Why: a k that the data do not support (a
+  // two-level survey tried at k = 4 and 3) ran all B draws for tests whose answer was clear after a
+  // few, which was most of the cost of such a rebin (issue 19: 2,000 faces, two levels, 472 ms of
+  // CPU against <= 200 ms). With h >= alpha (B + 1) a stopped test can never reject (h / L >= h / B
+  // > alpha) and the fixed-B test would not have rejected either (it has >= h exceedances), while
+  // an unstopped test is the fixed-B test: "p <= alpha" decides exactly as with all B draws
+  // (smiled/binning.h raises h to that bound). The price is the precision of the p of a test
+  // that does not reject: with h = 1 it is 1 / L. 0: never stop (every test runs B draws).
+  // In [0, draws].
+  std::int64_t stop_after = 0;
 
   Status Validate() const;
 };
@@ -71,8 +88,9 @@ struct SelectionTestOptions {
 struct MonteCarloP {
   double observed = 0.0;    // the observed statistic
   std::int64_t exceed = 0;  // #{simulated >= observed}
-  std::int64_t draws = 0;   // B
-  double p = 1.0;           // (1 + exceed) / (1 + draws)
+  std::int64_t draws = 0;   // B, or L < B when a sequential test stopped (stop_after)
+  double p = 1.0;           // (1 + exceed) / (1 + draws), or exceed / draws where it stopped
+  bool stopped = false;     // the sequential test stopped at this statistic's h-th exceedance
 };
 
 // The statistics of one sample (observed or simulated) partitioned into k bins.
@@ -131,14 +149,16 @@ Result<SelectionTestResult> SelectionTestWithSamples(
     std::span<const std::vector<double>> adjacent_samples);
 
 // The seeded tests: draws B samples of each null (centre_i + se_i z_i, z from the seeded
-// pcg64 stream of SelectionTestOptions) and evaluates them without storing the samples.
+// pcg64 stream of SelectionTestOptions; the adjacent null's first L when stop_after stops it)
+// and evaluates them without storing the samples.
 // Deterministic: same inputs and options => the same result, on every platform.
 // Errors: as SelectionTestWithSamples; invalid options.
 Result<SelectionTestResult> SelectionTest(const ObservedBins& observed,
                                           const SelectionTestOptions& options = {});
 
 // Only the adjacent side of SelectionTest (the same draws): p per adjacent pair and the
-// simulated min_c z_c^2.
+// simulated min_c z_c^2, one per draw run (B, or the L of a stopped sequential test: the
+// first L of the fixed-B test's draws, value for value).
 struct AdjacentSelection {
   std::vector<MonteCarloP> pairs;
   std::vector<double> null;
