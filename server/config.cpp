@@ -133,6 +133,9 @@ Status ServeConfig::Validate() const {
   if (!(survey_sweep_share >= 0.0 && survey_sweep_share <= 1.0)) {
     return Status::InvalidArgument("must be in [0,1]", "--survey-sweep-share");
   }
+  if (!(survey_lease_s > 0.0 && survey_lease_s <= 86400.0)) {
+    return Status::InvalidArgument("must be in (0, 86400] seconds", "--survey-lease");
+  }
   if (adaptive_max_faces < 0 || adaptive_max_faces > 10000) {
     return Status::InvalidArgument("must be 0..10000", "--adaptive-max-faces");
   }

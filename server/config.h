@@ -63,7 +63,10 @@ struct ServeConfig {
   // sweep at 10,000 (its 64 boundary stimuli enter the bins and the PVL training set), so it
   // is opt-in until it measures better.
   std::string survey_policy = "sweep";
-  double survey_sweep_share = 0.2;                  // in [0, 1]
+  double survey_sweep_share = 0.2;  // in [0, 1]
+  // How long a face handed out by survey/next stays out of the participant's other
+  // hand-outs when it is not rated (s, (0, 86400]; server/survey/survey_handouts.h).
+  double survey_lease_s = 600.0;
   int adaptive_max_faces = 64;                      // adaptive stimuli at most, in [0, 10000]
   double adaptive_min_distance = 0.08;              // between any two stimuli, box units, in [0, 1]
   std::string adaptive_rule = "misclassification";  // misclassification | straddle

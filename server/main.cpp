@@ -87,6 +87,10 @@ void AddSurveyFlags(CLI::App& cmd, ServeConfig& c) {
   Opt(cmd, "--survey-sweep-share", c.survey_sweep_share,
       "Adaptive survey: share of picks kept on the sweep's least-rated faces, in [0,1]",
       "SMILED_SURVEY_SWEEP_SHARE");
+  Opt(cmd, "--survey-lease", c.survey_lease_s,
+      "survey/next: seconds a handed-out face stays out of the participant's other hand-outs "
+      "unless rated (a face never rated comes back then)",
+      "SMILED_SURVEY_LEASE");
   Opt(cmd, "--adaptive-max-faces", c.adaptive_max_faces,
       "Adaptive survey: most new stimuli the service creates", "SMILED_ADAPTIVE_MAX_FACES");
   Opt(cmd, "--adaptive-min-distance", c.adaptive_min_distance,

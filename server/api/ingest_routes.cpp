@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <chrono>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -18,6 +19,7 @@
 #include "server/model/model_json.h"
 #include "server/storage/rfc3339.h"
 #include "server/survey/adaptive_survey.h"
+#include "server/survey/survey_handouts.h"
 #include "server/web/web_routes.h"
 
 namespace smiled::server {
@@ -41,6 +43,8 @@ bool IsFaceId(std::string_view id) {
 constexpr std::size_t kParticipantIdMaxLength = 128;
 constexpr const char* kParticipantIdPattern = "^[A-Za-z0-9._:@-]{1,128}$";
 constexpr const char* kParticipantIdMustMatch = "must match ^[A-Za-z0-9._:@-]{1,128}$";
+constexpr const char* kTabletIdMustMatch =
+    "must match ^[A-Za-z0-9._:@-]{1,128}$ (as a participant id)";
 constexpr const char* kParticipantIdRule =
     "1 to 128 characters: letters A-Z and a-z, digits, '.', '_', ':', '@' or '-'";
 
@@ -83,6 +87,13 @@ json FaceJson(const storage::FaceWithAggregate& f, const FaceState& state) {
 
 class IngestRoutes {
  public:
+  // One survey/next request: who asks, from which tablet ("" none), for how many faces.
+  struct Handout {
+    std::string participant;
+    std::string tablet;
+    int count = 1;
+  };
+
   explicit IngestRoutes(const ApiContext& c) : c_(c) {
     // The config was validated at start-up (--adaptive-rule among it).
     if (auto o = AdaptiveSurveyOptions::FromConfig(*c_.config)) adaptive_ = *o;
@@ -166,11 +177,16 @@ class IngestRoutes {
     return JsonReply(200, {{"faces", std::move(list)}});
   }
 
-  // ?participant_id=&count=: the next `count` faces (1..50, default 1) in the store's order;
-  // "face" is the first of "faces". Nothing left: 404 survey-complete, with "faces" (how
-  // many faces the server has: 0 means there is nothing to rate yet).
+  // ?participant_id=&count=&tablet_id=: the next `count` faces (1..50, default 1) in the
+  // store's order; "face" is the first of "faces". Each answer is a hand-out
+  // (survey_handouts.h): its faces are leased to tablet_id (or to this request alone when
+  // absent) for --survey-lease seconds, and no other hand-out of the participant gets them
+  // meanwhile; the same tablet_id asking again gets its faces again. Nothing left: 404
+  // survey-complete, with "faces" (how many faces the server has: 0 means there is nothing
+  // to rate yet). Nothing left but faces out with other hand-outs: 409 survey-handed-out with
+  // Retry-After (the first lease's expiry).
   HttpResponse SurveyNext(const HttpRequest& req) const {
-    if (Status s = CheckQuery(req, {"participant_id", "count"}); !s.ok()) {
+    if (Status s = CheckQuery(req, {"participant_id", "count", "tablet_id"}); !s.ok()) {
       return ProblemFromStatus(s);
     }
     auto participant = req.Query("participant_id");
@@ -192,15 +208,31 @@ class IngestRoutes {
             {{"query.count", fmt::format("must be an integer in [1, {}]", kMaxSurveyCount)}});
       }
     }
+    std::string tablet;
+    if (auto t = req.Query("tablet_id")) {
+      if (!IsParticipantId(*t)) {
+        return ValidationProblem("invalid tablet id",
+                                 {{"query.tablet_id", std::string(kTabletIdMustMatch)}});
+      }
+      tablet = *t;
+    }
+    const Handout h{*participant, tablet, count};
     if (c_.config->survey_policy == "adaptive") {
       auto model = c_.models != nullptr ? c_.models->Current() : nullptr;
-      if (model && model->perception() != nullptr) {
-        return AdaptiveNext(*participant, count, *model);
-      }
+      if (model && model->perception() != nullptr) return AdaptiveNext(h, *model);
     }
-    auto next = c_.store->SurveyNextFaces(*participant, count);
-    if (!next) return ProblemFromStatus(next.error());
-    if (next->empty()) return SurveyComplete(*participant);
+    std::vector<storage::FaceWithAggregate> picked;
+    auto leased = HandOut(h, [&](const SurveyHandouts::HeldElsewhere& held) {
+      auto next = SweepNextFaces(*c_.store, h.participant, h.count, held);
+      if (!next) return Result<std::vector<std::string>>(Unexpected(next.error()));
+      picked = std::move(*next);
+      std::vector<std::string> ids;
+      for (const auto& f : picked) ids.push_back(f.face.id);
+      return Result<std::vector<std::string>>(std::move(ids));
+    });
+    if (!leased) return ProblemFromStatus(leased.error());
+    if (picked.empty()) return NothingFree(h);
+    const auto* next = &picked;
     json faces = json::array();
     for (const auto& n : *next) {
       const auto& f = n.face;
@@ -218,12 +250,20 @@ class IngestRoutes {
   // same shape, each face with "label" and "pick" (sweep: the kept share; acquisition: chosen
   // by the perception model, an existing face or one created for it, so that a replayed
   // request answers byte for byte the same), and the model version that chose them.
-  HttpResponse AdaptiveNext(const std::string& participant, int count, const Model& model) const {
-    auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, participant, count);
-    if (!next) return ProblemFromStatus(next.error());
-    if (next->empty()) return SurveyComplete(participant);
+  HttpResponse AdaptiveNext(const Handout& h, const Model& model) const {
+    std::vector<SurveyPick> picked;
+    auto leased = HandOut(h, [&](const SurveyHandouts::HeldElsewhere& held) {
+      auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, h.participant, h.count, held);
+      if (!next) return Result<std::vector<std::string>>(Unexpected(next.error()));
+      picked = std::move(*next);
+      std::vector<std::string> ids;
+      for (const auto& p : picked) ids.push_back(p.face.face.id);
+      return Result<std::vector<std::string>>(std::move(ids));
+    });
+    if (!leased) return ProblemFromStatus(leased.error());
+    if (picked.empty()) return NothingFree(h);
     json faces = json::array();
-    for (const auto& n : *next) {
+    for (const auto& n : picked) {
       const auto& f = n.face.face;
       faces.push_back({{"id", f.id},
                        {"features", FeaturesToJson(f.features.data())},
@@ -234,9 +274,34 @@ class IngestRoutes {
     json face = faces.front();
     return JsonReply(200, {{"face", std::move(face)},
                            {"faces", std::move(faces)},
-                           {"participant_id", participant},
+                           {"participant_id", h.participant},
                            {"policy", "adaptive"},
                            {"model_version", model.version()}});
+  }
+
+  // Runs `pick` as a hand-out of `h` (the participant's lock held, leases recorded).
+  Result<std::vector<std::string>> HandOut(const Handout& h,
+                                           const SurveyHandouts::Pick& pick) const {
+    return handouts_->HandOut(h.participant, h.tablet,
+                              std::chrono::duration<double>(c_.config->survey_lease_s), pick);
+  }
+
+  // Nothing to hand out: 409 survey-handed-out when faces are out with other hand-outs of
+  // the participant (they come back when rated elsewhere or at the lease's expiry), else the
+  // 404 of SurveyComplete.
+  HttpResponse NothingFree(const Handout& h) const {
+    auto wait = handouts_->SecondsToFirstExpiry(h.participant, h.tablet);
+    if (!wait) return SurveyComplete(h.participant);
+    const auto seconds = static_cast<std::int64_t>(std::ceil(std::max(*wait, 1.0)));
+    HttpResponse r = Problem(
+        409, "Faces handed out",
+        fmt::format("every face participant {} has not rated is out with another hand-out (another "
+                    "tablet or request); ask again in {} s, or when those ratings are sent",
+                    h.participant, seconds),
+        {{"query.participant_id", "every unrated face is handed out to another tablet"}},
+        "urn:smiled:problem:survey-handed-out");
+    r.headers.emplace_back("Retry-After", std::to_string(seconds));
+    return r;
   }
 
   // The 404 of a participant with nothing left to rate; "faces": 0 on an empty server.
@@ -413,7 +478,19 @@ class IngestRoutes {
       const Status& s = result.error();
       if (s.code() == StatusCode::kAlreadyExists) {
         std::vector<FieldError> errors;
+        std::size_t repeats = 0;
         for (const auto& c : conflicts) {
+          if (!c.rated_by.empty()) {
+            ++repeats;
+            errors.push_back({Join(Index("responses", c.index), "face_id"),
+                              c.earlier ? fmt::format("repeats the rating of responses[{}] of "
+                                                      "this batch (same participant and face)",
+                                                      *c.earlier)
+                                        : fmt::format("the participant has already rated this "
+                                                      "face (response '{}')",
+                                                      c.rated_by)});
+            continue;
+          }
           errors.push_back(
               {Join(Index("responses", c.index), "id"),
                c.earlier ? fmt::format("response id '{}' repeats responses[{}] of this batch "
@@ -424,11 +501,21 @@ class IngestRoutes {
                                        c.id, c.differs)});
         }
         if (errors.empty()) errors.push_back({s.field(), s.message()});
-        std::string detail = fmt::format(
-            "{} response id(s) already stored (or earlier in the batch) with different content; "
-            "nothing was stored (a response id can be used once)",
-            errors.size());
-        return Problem(409, "Conflict", std::move(detail), std::move(errors));
+        std::string detail =
+            repeats == errors.size()
+                ? fmt::format(
+                      "{} response(s) rate a face their participant has already rated "
+                      "(one rating per participant and face); nothing was stored",
+                      repeats)
+                : fmt::format(
+                      "{} response(s) conflict: a response id already stored (or "
+                      "earlier in the batch) with different content, or a second rating "
+                      "of a face by its participant; nothing was stored (a response id "
+                      "can be used once, a face rated once per participant)",
+                      errors.size());
+        return Problem(
+            409, "Conflict", std::move(detail), std::move(errors),
+            repeats == errors.size() ? "urn:smiled:problem:already-rated" : "about:blank");
       }
       if (s.code() == StatusCode::kInvalidArgument) {
         return ValidationProblem(s.message() + "; nothing was stored", {{s.field(), s.message()}});
@@ -491,6 +578,7 @@ class IngestRoutes {
 
   ApiContext c_;
   AdaptiveSurveyOptions adaptive_;
+  std::shared_ptr<SurveyHandouts> handouts_ = std::make_shared<SurveyHandouts>();
   Counter* accepted_ = nullptr;
   Counter* duplicates_ = nullptr;
   Counter* batches_ = nullptr;

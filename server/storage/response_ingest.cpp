@@ -152,6 +152,19 @@ Result<std::string> CompareStored(Connection& c, const std::string& id, const Re
   return Difference(**s, r);
 }
 
+// The first response (lowest seq) of r's (participant_id, face_id) other than `id`; empty
+// when there is none. Run after inserting `id`, so earlier items of the batch count too.
+Result<std::string> OtherRatingOfPair(Connection& c, const std::string& id, const Response& r) {
+  auto s = c.Prepare(
+      "SELECT id FROM responses WHERE participant_id = ?1 AND face_id = ?2 AND id <> ?3 "
+      "ORDER BY seq LIMIT 1");
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, r.participant_id).Bind(2, r.face_id).Bind(3, id);
+  auto row = (*s)->Step();
+  if (!row) return Unexpected(row.error());
+  return *row ? (*s)->ColumnText(0) : std::string();
+}
+
 class FaceCache {
  public:
   Result<bool> Exists(Connection& c, const std::string& face_id) {
@@ -171,6 +184,12 @@ Status ConflictError(const std::vector<ResponseConflict>& conflicts) {
   const std::string field = fmt::format("responses[{}]", first.index);
   std::string more;
   if (conflicts.size() > 1) more = fmt::format(" and {} more", conflicts.size() - 1);
+  if (!first.rated_by.empty()) {
+    return Status::AlreadyExists(
+        fmt::format("{}: the participant has already rated this face (response '{}'){}", field,
+                    first.rated_by, more),
+        field + ".face_id");
+  }
   return Status::AlreadyExists(
       fmt::format("{}: response id '{}' is already stored with different content ({} "
                   "differ){}",
@@ -214,12 +233,23 @@ Result<InsertResponsesResult> InsertResponses(Connection& c, const std::vector<R
       if (!diff) return Unexpected(diff.error());
       if (!diff->empty()) {
         const auto first = inserted_at.find(id);
-        conflicts->push_back({i, id, std::move(*diff),
-                              first == inserted_at.end()
-                                  ? std::nullopt
-                                  : std::optional<std::size_t>(first->second)});
+        conflicts->push_back(
+            {i, id, std::move(*diff),
+             first == inserted_at.end() ? std::nullopt : std::optional<std::size_t>(first->second),
+             ""});
       }
       ++result.duplicates;
+      continue;
+    }
+    // Issue 15: one rating per (participant, face); a second under a new id is refused.
+    auto other = OtherRatingOfPair(c, id, r);
+    if (!other) return Unexpected(other.error());
+    if (!other->empty()) {
+      const auto first = inserted_at.find(*other);
+      conflicts->push_back(
+          {i, id, "",
+           first == inserted_at.end() ? std::nullopt : std::optional<std::size_t>(first->second),
+           std::move(*other)});
       continue;
     }
     ++result.accepted;

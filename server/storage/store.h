@@ -149,7 +149,12 @@ class Store {
   // participant_id, quality, intent, created_at as an instant, shown_ms) counts as a
   // duplicate and changes nothing; with different content the whole batch fails with
   // kAlreadyExists naming the first "responses[i].id", and `*conflicts` (if given) lists
-  // every conflicting item. Errors: kInvalidArgument "responses[i].face_id" for an
+  // every conflicting item. One rating per (participant_id, face_id) (issue 15): an item
+  // with a new id for a pair that already has a response (stored, or earlier in the batch)
+  // fails the batch with kAlreadyExists naming "responses[i].face_id", listed in
+  // `*conflicts` with `rated_by` (a replay of the stored id itself stays a duplicate; pairs
+  // rated twice before this rule are kept as they are). Errors: kInvalidArgument
+  // "responses[i].face_id" for an
   // unknown face, "responses[i].id" for an empty id, "responses[i].quality" beyond ±10^6
   // (the exact sums must not overflow), "responses[i].shown_ms" if negative; storage
   // faults (nothing stored). Value ranges (quality scale, intent set, UUID and date

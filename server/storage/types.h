@@ -88,6 +88,10 @@ struct ResponseConflict {
   // The item of this batch that carries the id first, when the id was not stored before
   // the batch (nothing of a conflicting batch is stored, so that item is not stored either).
   std::optional<std::size_t> earlier;
+  // Not empty: the item is a second rating (issue 15), a new id for a (participant_id,
+  // face_id) that already has the response `rated_by` (stored, or the item `earlier` of this
+  // batch); `differs` is then empty.
+  std::string rated_by;
 };
 
 struct UpsertFacesResult {

@@ -46,12 +46,14 @@ Eigen::RowVectorXd ToBox(const Scaling& s, const FeatureVector& raw) {
 class Picker {
  public:
   Picker(storage::Store& store, const Model& model, const AdaptiveSurveyOptions& options,
-         const std::string& participant, storage::SurveyCandidates candidates)
+         const std::string& participant, storage::SurveyCandidates candidates,
+         const std::set<std::string>& held)
       : store_(store),
         model_(model),
         o_(options),
         participant_(participant),
-        c_(std::move(candidates)) {
+        c_(std::move(candidates)),
+        chosen_(held) {
     const Scaling& s = model_.scaling();
     taken_.resize(static_cast<Eigen::Index>(c_.faces.size()), kNumFeatures);
     for (std::size_t i = 0; i < c_.faces.size(); ++i) {
@@ -196,7 +198,7 @@ class Picker {
   Eigen::MatrixXd box_;                 // candidate points, box units
   std::vector<double> new_value_;       // per candidate; -inf once tried
   double offset_ = 0.0;
-  std::set<std::string> chosen_;
+  std::set<std::string> chosen_;  // picked by this call, or held by another hand-out
 };
 
 }  // namespace
@@ -231,9 +233,10 @@ double BoxDistance(const Scaling& scaling, const FeatureVector& a, const Feature
 
 Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
                                                    const AdaptiveSurveyOptions& options,
-                                                   const std::string& participant_id, int count) {
+                                                   const std::string& participant_id, int count,
+                                                   const std::set<std::string>& held) {
   if (model == nullptr || model->perception() == nullptr) {
-    auto faces = store.SurveyNextFaces(participant_id, count);
+    auto faces = SweepNextFaces(store, participant_id, count, held);
     if (!faces) return Unexpected(faces.error());
     std::vector<SurveyPick> picks;
     for (auto& f : *faces) picks.push_back({std::move(f), SurveyPickKind::kSweep, 0.0});
@@ -241,8 +244,23 @@ Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const 
   }
   auto candidates = store.ReadSurveyCandidates(participant_id);
   if (!candidates) return Unexpected(candidates.error());
-  Picker picker(store, *model, options, participant_id, std::move(*candidates));
+  Picker picker(store, *model, options, participant_id, std::move(*candidates), held);
   return picker.Run(count);
+}
+
+Result<std::vector<storage::FaceWithAggregate>> SweepNextFaces(storage::Store& store,
+                                                               const std::string& participant_id,
+                                                               int count,
+                                                               const std::set<std::string>& held) {
+  // Every held face may come first in the order: read that many more.
+  auto faces = store.SurveyNextFaces(participant_id, count + static_cast<int>(held.size()));
+  if (!faces) return Unexpected(faces.error());
+  std::vector<storage::FaceWithAggregate> out;
+  for (auto& f : *faces) {
+    if (static_cast<int>(out.size()) == count) break;
+    if (held.count(f.face.id) == 0) out.push_back(std::move(f));
+  }
+  return out;
 }
 
 }  // namespace smiled::server

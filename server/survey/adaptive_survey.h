@@ -39,6 +39,7 @@
 #define SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
 
 #include <cstdint>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -78,11 +79,19 @@ struct SurveyPick {
 // flat counts 0).
 double BoxDistance(const Scaling& scaling, const FeatureVector& a, const FeatureVector& b);
 
-// Up to `count` distinct faces `participant_id` has not rated (fewer when fewer are left and
-// no more may be created). `model` may be null. Errors: the store's.
+// Up to `count` distinct faces `participant_id` has not rated and that are not in `held`
+// (faces out with another hand-out of the participant, survey_handouts.h); fewer when fewer
+// are left and no more may be created. `model` may be null. Errors: the store's.
 Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
                                                    const AdaptiveSurveyOptions& options,
-                                                   const std::string& participant_id, int count);
+                                                   const std::string& participant_id, int count,
+                                                   const std::set<std::string>& held = {});
+
+// The sweep's order (Store::SurveyNextFaces) without the faces of `held`: up to `count`.
+Result<std::vector<storage::FaceWithAggregate>> SweepNextFaces(storage::Store& store,
+                                                               const std::string& participant_id,
+                                                               int count,
+                                                               const std::set<std::string>& held);
 
 }  // namespace smiled::server
 

@@ -26,17 +26,23 @@ after(async () => {
 });
 
 test('survey next: count=N lists the participant\'s next faces in a stable order', { timeout: 30000 }, async () => {
-  const one = await getJson(server.base + '/v1/survey/next?participant_id=api-p');
+  const one = await getJson(server.base + '/v1/survey/next?participant_id=api-p&tablet_id=t0');
   assert.equal(one.status, 200);
   assert.equal(one.body.faces.length, 1);
   assert.deepEqual(one.body.face, one.body.faces[0]);
-  const many = await getJson(server.base + '/v1/survey/next?participant_id=api-p&count=12');
+  const many = await getJson(server.base + '/v1/survey/next?participant_id=api-p&count=12&tablet_id=t0');
   assert.equal(many.status, 200);
   assert.equal(many.body.faces.length, 12);
   assert.equal(new Set(many.body.faces.map((f) => f.id)).size, 12, 'distinct faces');
   assert.equal(many.body.faces[0].id, one.body.face.id, 'the first is the one count=1 gives');
-  const again = await getJson(server.base + '/v1/survey/next?participant_id=api-p&count=12');
-  assert.deepEqual(again.body.faces.map((f) => f.id), many.body.faces.map((f) => f.id), 'deterministic');
+  // A hand-out is leased to its tablet (issue 15): the same tablet asking again gets the
+  // same faces; another tablet of the participant gets none of them.
+  const mine = await getJson(server.base + '/v1/survey/next?participant_id=api-q&count=12&tablet_id=t1');
+  const again = await getJson(server.base + '/v1/survey/next?participant_id=api-q&count=12&tablet_id=t1');
+  assert.deepEqual(again.body.faces.map((f) => f.id), mine.body.faces.map((f) => f.id), 'deterministic');
+  const other = await getJson(server.base + '/v1/survey/next?participant_id=api-q&count=12&tablet_id=t2');
+  const held = new Set(mine.body.faces.map((f) => f.id));
+  assert.equal(other.body.faces.filter((f) => held.has(f.id)).length, 0, 'another tablet: other faces');
   for (const bad of ['0', '51', 'x', '']) {
     const r = await getJson(server.base + '/v1/survey/next?participant_id=api-p&count=' + bad);
     assert.equal(r.status, 422, 'count=' + bad);

@@ -25,13 +25,15 @@ trap faults_cleanup EXIT
 
 JSON=(-H 'Content-Type: application/json')
 uuid() { "$PY" -c 'import uuid; print(uuid.uuid4())'; }
-# batch N FACE: N fresh responses for FACE as a POST /v1/responses body.
+# batch N FACE: N fresh responses for FACE as a POST /v1/responses body, each by a new
+# participant (a participant rates a face once, issue 15).
 batch() {
   "$PY" - "$1" "$2" <<'PYEOF'
 import json, sys, uuid
 n, face = int(sys.argv[1]), sys.argv[2]
+tag = uuid.uuid4().hex[:8]
 print(json.dumps({"responses": [
-    {"id": str(uuid.uuid4()), "face_id": face, "participant_id": "p-%d" % i,
+    {"id": str(uuid.uuid4()), "face_id": face, "participant_id": "p-%s-%d" % (tag, i),
      "quality": 1 + i % 7, "intent": "happy", "created_at": "2026-12-12T10:15:00Z"}
     for i in range(n)]}))
 PYEOF

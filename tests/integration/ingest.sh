@@ -85,9 +85,10 @@ call POST /v1/responses -H 'Content-Type: text/plain' -d '{"responses":[]}'
 expect_problem 415 "wrong content type"
 # Response ids are UUIDs, compared without case (issue 14).
 post_one() { call POST /v1/responses -H 'Content-Type: application/json' -d "{\"responses\":[$1]}"; }
+# One participant per UUID (in lower case): a participant rates f002 once (issue 15).
 item() {  # item ID CREATED_AT QUALITY [EXTRA_JSON_MEMBERS]
-  printf '{"id":"%s","face_id":"f002","participant_id":"it-case","quality":%s,"intent":"happy","created_at":"%s"%s}' \
-    "$1" "$3" "$2" "${4:+,$4}"
+  printf '{"id":"%s","face_id":"f002","participant_id":"it-case-%s","quality":%s,"intent":"happy","created_at":"%s"%s}' \
+    "$1" "${1,,}" "$3" "$2" "${4:+,$4}"
 }
 call GET /v1/faces/f002
 n_before=$(jqb .n)
@@ -139,6 +140,17 @@ check "409 names the later item" test "$(jqb -c '[.errors[].path]')" = '["respon
 check "409 says it repeats the earlier item" jq -e '.errors[0].message | contains("repeats responses[0] of this batch")' <<<"$BODY" >/dev/null
 post_one "$(item 7acacaca-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 5)"
 check "the in-batch conflict stored nothing" test "$(jqb .accepted)" = 1
+
+# One rating per participant and face (issue 15): a new id for a face the participant has
+# rated is a 409 naming face_id, and nothing of its batch is stored.
+call GET /v1/faces/f002
+n_before=$(jqb .n)
+again=$(item 7dadadad-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 3 | jq -c '.participant_id = "it-case-7ddddddd-2222-4333-8444-555555555555"')
+post_one "$again"
+expect_problem 409 "a second rating of f002 by one participant"
+check "409 already-rated names face_id" test "$(jqb -c '[.type, .errors[0].path]')" = '["urn:smiled:problem:already-rated","responses[0].face_id"]'
+call GET /v1/faces/f002
+check "the second rating is not counted" test "$(jqb .n)" = "$n_before"
 
 # shown_ms: optional, bounded, stored, part of the replay comparison (issue 18).
 post_one "$(item 7fffffff-2222-4333-8444-555555555555 2026-12-12T10:15:00Z 4 '"shown_ms":1500')"
@@ -208,17 +220,21 @@ check "survey next names a face" test "$(jqb .face.id)" != null
 call GET /v1/survey/next
 expect_problem 422 "survey next without participant"
 # Issue 18: ?count=N lists the next N faces (the first is the one count=1 gives), the same
-# for the same data; 1..50, anything else a 422 naming query.count.
-call GET "/v1/survey/next?participant_id=it-new&count=5"
+# for the same data and tablet; 1..50, anything else a 422 naming query.count.
+call GET "/v1/survey/next?participant_id=it-new&count=5&tablet_id=it-tab"
 expect_status 200 "survey next count=5"
 check "count=5: 5 distinct faces" jq -e '(.faces | length) == 5 and ([.faces[].id] | unique | length) == 5' <<<"$BODY" >/dev/null
 check "count=5: face is the first of faces" jq -e '.face == .faces[0]' <<<"$BODY" >/dev/null
 five=$BODY
-call GET "/v1/survey/next?participant_id=it-new&count=5"
+call GET "/v1/survey/next?participant_id=it-new&count=5&tablet_id=it-tab"
 check "count=5 is deterministic" test "$BODY" = "$five"
-call GET "/v1/survey/next?participant_id=it-new"
+call GET "/v1/survey/next?participant_id=it-new&tablet_id=it-tab"
 check "no count: one face, the first of count=5" \
   test "$(jqb '[(.faces | length), .face.id] | @csv')" = "1,$(jq -r '.faces[0].id | @json' <<<"$five")"
+# Issue 15: another tablet of the participant is not handed the faces out with it-tab.
+call GET "/v1/survey/next?participant_id=it-new&count=5&tablet_id=it-tab2"
+check "another tablet: none of it-tab's faces" \
+  jq -e --argjson five "$five" '[.faces[].id] - [$five.faces[].id] | length == 5' <<<"$BODY" >/dev/null
 call GET "/v1/survey/next?participant_id=it-new&count=50"
 check "count=50: 50 faces" test "$(jqb '.faces | length')" = 50
 for bad in 0 51 -1 x 1.5 ""; do

@@ -176,7 +176,8 @@ primary_route() {
 }
 
 "$SMILED_BIN" simulate --seed 77 --participants 30 --responses 300 >"$WORK/more.json"
-jq -c '{responses: .responses}' "$WORK/more.json" >"$WORK/batch.json"
+# New participants (a participant rates a face once, issue 15).
+jq -c '{responses: [.responses[] | .participant_id += "-s77"]}' "$WORK/more.json" >"$WORK/batch.json"
 primary_route POST /v1/responses "ingest through nginx" 200 -- /v1/responses "${A_INGEST[@]}" \
   "${JSON[@]}" --data-binary @"$WORK/batch.json"
 check "the batch was accepted" test "$(jqb .accepted)" -gt 0
@@ -261,7 +262,8 @@ check "nginx retried on the other replica at least once ($retries)" test "$retri
 
 # ---- a new model version reaches both replicas within two polls -----------------------------
 "$SMILED_BIN" simulate --seed 78 --participants 30 --responses 300 >"$WORK/more2.json"
-jq -c '{responses: .responses}' "$WORK/more2.json" >"$WORK/batch2.json"
+# New participants (a participant rates a face once, issue 15).
+jq -c '{responses: [.responses[] | .participant_id += "-s78"]}' "$WORK/more2.json" >"$WORK/batch2.json"
 edge POST /v1/responses "${A_INGEST[@]}" "${JSON[@]}" --data-binary @"$WORK/batch2.json"
 expect_status 200 "more responses through nginx"
 primary_route POST /v1/model/retrain "retrain (admin) through nginx" 200 201 -- \

@@ -237,7 +237,8 @@ check "replica still alive after every route" kill -0 "$REPLICA_PID"
 
 # ---- a new version on the primary reaches the replica within the poll interval ----------
 "$SMILED_BIN" simulate --seed 99 --participants 40 --responses 400 >"$WORK/more.json"
-jq -c '{responses: .responses}' "$WORK/more.json" >"$WORK/more-batch.json"
+# New participants (a participant rates a face once, issue 15).
+jq -c '{responses: [.responses[] | .participant_id += "-s99"]}' "$WORK/more.json" >"$WORK/more-batch.json"
 call POST /v1/responses -H 'Content-Type: application/json' --data-binary @"$WORK/more-batch.json"
 expect_status 200 "more responses on the primary"
 check "new responses accepted" test "$(jqb .accepted)" -gt 0

@@ -61,10 +61,11 @@ TEST_CASE("survey routes: --survey-policy sweep answers as before", "[adaptive]"
 TEST_CASE("survey routes: adaptive stimuli are ordinary faces", "[adaptive]") {
   auto& svc = Service();
   svc.config().survey_policy = "adaptive";
-  const json next = Get("/v1/survey/next?participant_id=route-a&count=10");
+  const std::string ask = "/v1/survey/next?participant_id=route-a&count=10&tablet_id=tab-a";
+  const json next = Get(ask);
   CHECK(next["policy"] == "adaptive");
   CHECK(next["model_version"] == svc.models().CurrentVersion());
-  CHECK(Get("/v1/survey/next?participant_id=route-a&count=10") == next);  // deterministic
+  CHECK(Get(ask) == next);  // deterministic for one tablet (its hand-out, issue 15)
   std::string adaptive_id;
   int sweep = 0;
   for (const auto& f : next["faces"]) {
@@ -109,7 +110,7 @@ TEST_CASE("survey routes: adaptive stimuli are ordinary faces", "[adaptive]") {
   REQUIRE(posted);
   CHECK(posted->status == 200);
   CHECK(Get("/v1/faces/" + adaptive_id)["n"] == 1);
-  const json after = Get("/v1/survey/next?participant_id=route-a&count=50");
+  const json after = Get("/v1/survey/next?participant_id=route-a&count=50&tablet_id=tab-a");
   for (const auto& id : FaceIds(after)) CHECK(id != adaptive_id);
 }
 

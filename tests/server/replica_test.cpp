@@ -29,6 +29,12 @@ using namespace smiled::server;
 
 namespace {
 
+// A second simulated survey's participants renamed apart from the seeded one's: a
+// participant rates a face once (issue 15), and "sim-p0001" of two surveys are two people.
+void NewParticipants(simulate::SimulatedSurvey* survey, std::uint64_t seed) {
+  for (auto& r : survey->responses) r.participant_id += "-s" + std::to_string(seed);
+}
+
 // An HttpServer on 127.0.0.1:<ephemeral> served from a thread until destroyed.
 struct Running {
   explicit Running(HttpServerOptions options = {}) : server(options, std::make_shared<Metrics>()) {}
@@ -175,6 +181,7 @@ TEST_CASE("replica: syncs from a primary, follows it, survives its death", "[rep
   // A new version on the primary is picked up.
   auto more = simulate::Simulate({.seed = 99, .participants = 40, .responses = 300});
   REQUIRE(more);
+  NewParticipants(&*more, 99);
   REQUIRE(primary->store->InsertResponses(more->responses));
   const TrainingAttempt next = primary->trainer->RetrainNow("manual");
   REQUIRE(next.outcome == TrainOutcome::kPublished);
@@ -357,6 +364,7 @@ FetchedResponse GetFrom(const std::string& url, const std::string& path,
 std::int64_t NextVersion(Primary& p, std::uint64_t seed) {
   auto more = simulate::Simulate({.seed = seed, .participants = 40, .responses = 300});
   REQUIRE(more);
+  NewParticipants(&*more, seed);
   REQUIRE(p.store->InsertResponses(more->responses));
   const TrainingAttempt a = p.trainer->RetrainNow("manual");
   REQUIRE(a.outcome == TrainOutcome::kPublished);

@@ -489,7 +489,7 @@ TEST_CASE("storage: concurrent submitters share transactions (group commit)", "[
         for (int i = 0; i < kPerBatch; ++i) {
           batch.push_back(MakeResponse(fmt::format("t{}-b{}-i{}", t, b, i),
                                        fmt::format("f{:03}", (t + b + i) % 16),
-                                       fmt::format("p{}", t), 1 + (b + i) % 7));
+                                       fmt::format("p{}-b{}-i{}", t, b, i), 1 + (b + i) % 7));
         }
         auto r = store->InsertResponses(std::move(batch));
         if (r) {
@@ -523,8 +523,9 @@ TEST_CASE("storage: a failing job in a group does not spoil the others", "[stora
       for (int b = 0; b < 50; ++b) {
         const bool poison = (b % 5 == 0);
         auto r = store->InsertResponses(
-            {MakeResponse(fmt::format("g{}-{}", t, b), "f000", "p", 3),
-             MakeResponse(fmt::format("h{}-{}", t, b), poison ? "missing" : "f001", "p", 4)});
+            {MakeResponse(fmt::format("g{}-{}", t, b), "f000", fmt::format("p{}-{}", t, b), 3),
+             MakeResponse(fmt::format("h{}-{}", t, b), poison ? "missing" : "f001",
+                          fmt::format("p{}-{}", t, b), 4)});
         if (r) {
           ++ok;
         } else {

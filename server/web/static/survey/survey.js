@@ -14,7 +14,7 @@
 //                                              "participant_id":{"pattern","max_length","rule"}}
 //                                            (optional; defaults 1..7, the 8 intents and
 //                                            the server's id rule of DESIGN §6)
-//   GET  /v1/survey/next?participant_id=ID&count=N
+//   GET  /v1/survey/next?participant_id=ID&count=N&tablet_id=T
 //                                          → 200 {"face":{...},"faces":[{"id","features"}...]};
 //                                            when nothing is left: 404 problem+json of type
 //                                            urn:smiled:problem:survey-complete, whose
@@ -41,6 +41,7 @@
   const COUNT_KEY = 'smiled.survey.rated.';
   const QUEUE_KEY = 'smiled.survey.faces.v1.';   // + participant: the prefetched faces
   const SEEN_KEY = 'smiled.survey.seen.v1.';     // + participant: faces rated on this tablet
+  const TABLET_KEY = 'smiled.survey.tablet_id';  // this tablet's name for survey/next hand-outs
   const MAX_PREFETCH = 50;                        // the server's most for ?count=
   const MAX_SEEN = 5000;
   const BATCH = 100;
@@ -104,6 +105,18 @@
     b[8] = (b[8] & 0x3f) | 0x80;
     const h = Array.from(b, (x) => x.toString(16).padStart(2, '0')).join('');
     return h.slice(0, 8) + '-' + h.slice(8, 12) + '-' + h.slice(12, 16) + '-' + h.slice(16, 20) + '-' + h.slice(20);
+  }
+
+  // This tablet's id, made once: survey/next leases the faces it hands out to it, so another
+  // tablet of the same participant is never handed them (issue 15), and this tablet asking
+  // again gets its own faces again.
+  function tabletId() {
+    let id = S.storage.getItem(TABLET_KEY);
+    if (!id || !/^[A-Za-z0-9._:@-]{1,128}$/.test(id)) {
+      id = 'tab-' + uuid();
+      S.storage.setItem(TABLET_KEY, id);
+    }
+    return id;
   }
 
   function enqueue(response) {
@@ -493,7 +506,8 @@
     const count = Math.max(1, state.prefetch);
     let res;
     try {
-      res = await S.api('/v1/survey/next?participant_id=' + encodeURIComponent(participant) + '&count=' + count);
+      res = await S.api('/v1/survey/next?participant_id=' + encodeURIComponent(participant) + '&count=' + count +
+        '&tablet_id=' + encodeURIComponent(tabletId()));
     } catch (e) {
       if (state.participant !== participant) return { kind: 'stale' };
       if (e.status === 404 && e.problem && e.problem.type === 'urn:smiled:problem:survey-complete') {

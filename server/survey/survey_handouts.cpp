@@ -1,0 +1,114 @@
+// The survey's hand-out leases (survey_handouts.h, issue 15).
+#include "server/survey/survey_handouts.h"
+
+#include <algorithm>
+#include <utility>
+
+#include <fmt/format.h>
+
+namespace smiled::server {
+namespace {
+
+// Forget idle participants after this many hand-outs (a bound on memory, not on behaviour:
+// an idle participant holds nothing).
+constexpr std::uint64_t kSweepEvery = 1024;
+
+}  // namespace
+
+SurveyHandouts::SurveyHandouts(Clock clock) : clock_(std::move(clock)) {}
+
+std::chrono::steady_clock::time_point SurveyHandouts::Now() const {
+  return clock_ ? clock_() : std::chrono::steady_clock::now();
+}
+
+std::shared_ptr<SurveyHandouts::Participant> SurveyHandouts::Find(const std::string& participant) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto& p = participants_[participant];
+  if (!p) p = std::make_shared<Participant>();
+  return p;
+}
+
+void SurveyHandouts::Expire(Participant& p, std::chrono::steady_clock::time_point now) const {
+  for (auto it = p.faces.begin(); it != p.faces.end();) {
+    it = it->second.expires <= now ? p.faces.erase(it) : std::next(it);
+  }
+}
+
+void SurveyHandouts::Sweep() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (++calls_ % kSweepEvery != 0) return;
+  const auto now = Now();
+  for (auto it = participants_.begin(); it != participants_.end();) {
+    Participant& p = *it->second;
+    std::unique_lock<std::mutex> busy(p.mu, std::try_to_lock);
+    if (busy.owns_lock()) Expire(p, now);
+    // Only the map holds an idle entry (use_count 1): no hand-out can be using it.
+    const bool idle = busy.owns_lock() && p.faces.empty() && it->second.use_count() == 1;
+    if (busy.owns_lock()) busy.unlock();
+    it = idle ? participants_.erase(it) : std::next(it);
+  }
+}
+
+Result<std::vector<std::string>> SurveyHandouts::HandOut(const std::string& participant,
+                                                         const std::string& holder,
+                                                         std::chrono::duration<double> lease,
+                                                         const Pick& pick) {
+  std::string who = holder;
+  if (who.empty()) {
+    // This call alone: a name no tablet_id can have ('#' is not in its pattern).
+    std::lock_guard<std::mutex> lock(mu_);
+    who = fmt::format("#{}", ++anonymous_);
+  }
+  Result<std::vector<std::string>> picked{std::vector<std::string>{}};
+  {
+    std::shared_ptr<Participant> p = Find(participant);
+    std::lock_guard<std::mutex> lock(p->mu);
+    const auto now = Now();
+    Expire(*p, now);
+    HeldElsewhere held;
+    for (const auto& [face, l] : p->faces) {
+      if (l.holder != who) held.insert(face);
+    }
+    picked = pick(held);
+    if (picked) {
+      const auto expires =
+          now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(lease);
+      for (const auto& face : *picked) p->faces[face] = Lease{who, expires};
+    }
+  }
+  Sweep();
+  return picked;
+}
+
+std::optional<double> SurveyHandouts::SecondsToFirstExpiry(const std::string& participant,
+                                                           const std::string& holder) {
+  std::shared_ptr<Participant> p = Find(participant);
+  std::lock_guard<std::mutex> lock(p->mu);
+  const auto now = Now();
+  Expire(*p, now);
+  std::optional<std::chrono::steady_clock::time_point> first;
+  for (const auto& [face, l] : p->faces) {
+    if (!holder.empty() && l.holder == holder) continue;
+    if (!first || l.expires < *first) first = l.expires;
+  }
+  if (!first) return std::nullopt;
+  return std::chrono::duration<double>(*first - now).count();
+}
+
+std::size_t SurveyHandouts::LiveLeases() {
+  std::vector<std::shared_ptr<Participant>> all;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, p] : participants_) all.push_back(p);
+  }
+  const auto now = Now();
+  std::size_t n = 0;
+  for (const auto& p : all) {
+    std::lock_guard<std::mutex> lock(p->mu);
+    n += static_cast<std::size_t>(std::count_if(
+        p->faces.begin(), p->faces.end(), [&](const auto& f) { return f.second.expires > now; }));
+  }
+  return n;
+}
+
+}  // namespace smiled::server

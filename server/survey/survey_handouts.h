@@ -1,0 +1,100 @@
+// server/survey/survey_handouts.h — the faces GET /v1/survey/next has handed out and not yet
+// seen rated (issue 15): one participant on two tablets, or one tablet whose request is
+// retried while a rating is in flight, is never handed a face that is out with another
+// hand-out of that participant.
+//
+// A hand-out is a lease of (participant, face) held by a holder: the `tablet_id` a request
+// names (the survey page sends one per tablet), or, for a request without one, that request
+// alone. A face leased to one holder is not handed to any other holder of the participant
+// until the lease expires (--survey-lease seconds after the hand-out, default 600: a face
+// handed out and never rated comes back then); the same holder asking again gets its faces
+// again (the same answer to a replayed request) and its leases renewed. A rating stored for
+// the face ends the question for good (the store never hands out a rated face), whether or
+// not the lease has expired.
+//
+// Leases live in this process's memory: a restart forgets them (a face out on a tablet may
+// then be handed out again), which is why POST /v1/responses refuses a second rating of one
+// (participant, face) by itself (store.h InsertResponses): a participant's ratings count
+// once per face whatever the hand-outs were.
+//
+// Usage:
+//   SurveyHandouts handouts;
+//   auto faces = handouts.HandOut(participant, tablet_id, lease, [&](const auto& held) {
+//     return PickFacesNotIn(held);  // under the participant's lock
+//   });
+//
+// Thread-safety: every method may be called from any thread. HandOut runs `pick` while
+// holding the participant's lock (other participants are not blocked), so the pick and its
+// leases are one step: two concurrent hand-outs of one participant never share a face.
+#ifndef SMILED_SERVER_SURVEY_SURVEY_HANDOUTS_H_
+#define SMILED_SERVER_SURVEY_SURVEY_HANDOUTS_H_
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "smiled/status.h"
+
+namespace smiled::server {
+
+class SurveyHandouts {
+ public:
+  using Clock = std::function<std::chrono::steady_clock::time_point()>;
+  // The faces held by the participant's other holders (unexpired); the pick must not
+  // return any of them.
+  using HeldElsewhere = std::set<std::string>;
+  using Pick = std::function<Result<std::vector<std::string>>(const HeldElsewhere&)>;
+
+  // `clock` empty: the steady clock.
+  explicit SurveyHandouts(Clock clock = {});
+
+  // Runs `pick` under the participant's lock with the faces other holders hold, then
+  // leases the faces it returned to `holder` for `lease` (renewing them when `holder` held
+  // them already). `holder` empty: this call alone. Returns pick's answer, or its error
+  // (then nothing is leased).
+  Result<std::vector<std::string>> HandOut(const std::string& participant,
+                                           const std::string& holder,
+                                           std::chrono::duration<double> lease, const Pick& pick);
+
+  // Seconds until the first lease of `participant` held by another holder than `holder`
+  // expires (`holder` empty: any); nullopt when there is none.
+  std::optional<double> SecondsToFirstExpiry(const std::string& participant,
+                                             const std::string& holder);
+
+  // Leases not yet expired, over all participants (for tests and metrics).
+  std::size_t LiveLeases();
+
+ private:
+  struct Lease {
+    std::string holder;
+    std::chrono::steady_clock::time_point expires;
+  };
+  struct Participant {
+    std::mutex mu;                       // held for a whole hand-out
+    std::map<std::string, Lease> faces;  // GUARDED_BY(mu): face id -> its lease
+  };
+
+  std::chrono::steady_clock::time_point Now() const;
+  std::shared_ptr<Participant> Find(const std::string& participant);
+  // Drops expired leases of `p` (its mu held).
+  void Expire(Participant& p, std::chrono::steady_clock::time_point now) const;
+  // Every so often: forgets participants whose leases have all expired.
+  void Sweep();
+
+  Clock clock_;
+  std::mutex mu_;
+  std::map<std::string, std::shared_ptr<Participant>> participants_;  // GUARDED_BY(mu_)
+  std::uint64_t calls_ = 0;                                           // GUARDED_BY(mu_)
+  std::uint64_t anonymous_ = 0;                                       // GUARDED_BY(mu_)
+};
+
+}  // namespace smiled::server
+
+#endif  // SMILED_SERVER_SURVEY_SURVEY_HANDOUTS_H_

@@ -1,0 +1,318 @@
+// Issue 15: one participant on two tablets never rates a face twice. The hand-out leases of
+// GET /v1/survey/next (server/survey/survey_handouts.h) on a fake clock, then over HTTP:
+// 8 tablets of one participant asking at once under both policies, the lease's expiry,
+// the refusal of a second rating of one (participant, face) and the replay of a response id.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "server/survey/survey_handouts.h"
+
+#include "route_test_service.h"
+
+using nlohmann::json;
+using namespace smiled;
+using server::SurveyHandouts;
+
+namespace {
+
+// A pick over faces f0..f9 in order: the first `count` not held elsewhere.
+SurveyHandouts::Pick FirstFree(int count, std::set<std::string>* saw = nullptr) {
+  return [count, saw](const SurveyHandouts::HeldElsewhere& held) {
+    if (saw != nullptr) *saw = held;
+    std::vector<std::string> out;
+    for (int i = 0; i < 10 && static_cast<int>(out.size()) < count; ++i) {
+      const std::string id = "f" + std::to_string(i);
+      if (held.count(id) == 0) out.push_back(id);
+    }
+    return Result<std::vector<std::string>>(out);
+  };
+}
+
+std::vector<std::string> Ids(std::initializer_list<const char*> ids) {
+  return std::vector<std::string>(ids.begin(), ids.end());
+}
+
+}  // namespace
+
+TEST_CASE("survey handouts: a face out with one tablet is not handed to another", "[handouts]") {
+  auto now = std::chrono::steady_clock::time_point{};
+  SurveyHandouts h([&] { return now; });
+  const std::chrono::seconds lease(60);
+  auto a = h.HandOut("p", "tab-a", lease, FirstFree(3));
+  REQUIRE(a);
+  CHECK(*a == Ids({"f0", "f1", "f2"}));
+  std::set<std::string> held;
+  auto b = h.HandOut("p", "tab-b", lease, FirstFree(3, &held));
+  REQUIRE(b);
+  CHECK(held == std::set<std::string>{"f0", "f1", "f2"});
+  CHECK(*b == Ids({"f3", "f4", "f5"}));
+  // The same tablet again: its own faces are not held from it (a replay answers the same).
+  auto again = h.HandOut("p", "tab-a", lease, FirstFree(3, &held));
+  REQUIRE(again);
+  CHECK(held == std::set<std::string>{"f3", "f4", "f5"});
+  CHECK(*again == *a);
+  // Another participant is not affected.
+  auto q = h.HandOut("q", "tab-b", lease, FirstFree(1, &held));
+  REQUIRE(q);
+  CHECK(held.empty());
+  CHECK(*q == Ids({"f0"}));
+  // A request without a tablet holds its faces alone: the next such request gets others.
+  auto anon1 = h.HandOut("q", "", lease, FirstFree(2));
+  auto anon2 = h.HandOut("q", "", lease, FirstFree(2));
+  REQUIRE(anon1);
+  REQUIRE(anon2);
+  CHECK(*anon1 == Ids({"f1", "f2"}));
+  CHECK(*anon2 == Ids({"f3", "f4"}));
+  CHECK(h.LiveLeases() == 6 + 5);
+}
+
+TEST_CASE("survey handouts: leases expire, a renewal extends them, errors lease nothing",
+          "[handouts]") {
+  auto now = std::chrono::steady_clock::time_point{};
+  SurveyHandouts h([&] { return now; });
+  const std::chrono::seconds lease(60);
+  REQUIRE(h.HandOut("p", "tab-a", lease, FirstFree(2)));
+  CHECK(h.SecondsToFirstExpiry("p", "tab-b").value_or(-1.0) == Approx(60.0));
+  CHECK_FALSE(h.SecondsToFirstExpiry("p", "tab-a"));  // its own leases do not make it wait
+  now += std::chrono::seconds(59);
+  std::set<std::string> held;
+  REQUIRE(h.HandOut("p", "tab-b", lease, FirstFree(1, &held)));
+  CHECK(held == std::set<std::string>{"f0", "f1"});
+  // tab-a renews f0 only (it asks for one face): f1 expires at 60 s, f0 at 59 + 60.
+  REQUIRE(h.HandOut("p", "tab-a", lease, FirstFree(1)));
+  now += std::chrono::seconds(2);
+  REQUIRE(h.HandOut("p", "tab-c", lease, FirstFree(0, &held)));
+  CHECK(held == std::set<std::string>{"f0", "f2"});  // f1 came back; tab-b holds f2
+  CHECK(h.SecondsToFirstExpiry("p", "tab-c").value_or(-1.0) == Approx(58.0));  // f0 and f2 at 119 s
+  now += std::chrono::seconds(600);
+  CHECK_FALSE(h.SecondsToFirstExpiry("p", ""));
+  CHECK(h.LiveLeases() == 0);
+  // A failed pick leases nothing.
+  auto failed = h.HandOut("p", "tab-a", lease, [](const SurveyHandouts::HeldElsewhere&) {
+    return Result<std::vector<std::string>>(Unexpected(Status::Unavailable("disk")));
+  });
+  CHECK_FALSE(failed);
+  CHECK(h.LiveLeases() == 0);
+}
+
+namespace {
+
+test::RouteTestService& Service() {
+  static test::RouteTestService service([] {
+    test::RouteTestServiceOptions o;
+    o.dir_template = "smiled-handouts-XXXXXX";
+    o.ingest_routes = true;
+    return o;
+  }());
+  return service;
+}
+
+struct Reply {
+  int status = 0;
+  json body;
+  std::string retry_after;
+};
+
+Reply Call(const std::string& method, const std::string& path, const json& body = nullptr) {
+  auto c = Service().Client();
+  auto r = method == "GET" ? c.Get(path) : c.Post(path, body.dump(), "application/json");
+  REQUIRE(r);
+  INFO(method << " " << path << " -> " << r->status << " " << r->body);
+  Reply out{r->status, json::parse(r->body, nullptr, false), r->get_header_value("Retry-After")};
+  REQUIRE_FALSE(out.body.is_discarded());
+  return out;
+}
+
+std::vector<std::string> FaceIds(const json& next) {
+  std::vector<std::string> ids;
+  for (const auto& f : next["faces"]) ids.push_back(f["id"].get<std::string>());
+  return ids;
+}
+
+// A UUID of the test: 8-4-4-4-12 hex digits from two numbers.
+std::string Uuid(int a, int b) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%08x-0000-4000-8000-%012x", static_cast<unsigned>(a),
+                static_cast<unsigned>(b));
+  return buf;
+}
+
+json Rating(const std::string& id, const std::string& face, const std::string& participant,
+            int quality = 5) {
+  return {{"id", id},           {"face_id", face},   {"participant_id", participant},
+          {"quality", quality}, {"intent", "happy"}, {"created_at", "2026-12-20T07:00:00Z"}};
+}
+
+// 8 tablets of `participant` ask for `count` faces at the same moment, then each rates what
+// it got: no face is handed out twice, and every rating is stored.
+void EightTablets(const std::string& participant, int count, int run) {
+  auto rated = Service().store().ReadSurveyCandidates(participant);
+  REQUIRE(rated);
+  const std::int64_t rated_before = rated->rated;
+  std::vector<std::vector<std::string>> got(8);
+  std::vector<int> asked(8, 0), posted(8, 0);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&, t] {
+      auto c = Service().Client();
+      auto r = c.Get("/v1/survey/next?participant_id=" + participant +
+                     "&count=" + std::to_string(count) + "&tablet_id=tab-" + std::to_string(t));
+      if (!r) return;
+      asked[t] = r->status;
+      if (r->status != 200) return;
+      got[t] = FaceIds(json::parse(r->body));
+      json batch = {{"responses", json::array()}};
+      for (std::size_t i = 0; i < got[t].size(); ++i) {
+        batch["responses"].push_back(Rating(Uuid(run * 100 + t, static_cast<int>(i)), got[t][i],
+                                            participant, 1 + static_cast<int>(i % 7)));
+      }
+      auto p = c.Post("/v1/responses", batch.dump(), "application/json");
+      if (p) posted[t] = p->status;
+    });
+  }
+  for (auto& th : threads) th.join();
+  std::map<std::string, int> handed;
+  for (int t = 0; t < 8; ++t) {
+    INFO("tablet " << t);
+    CHECK(asked[t] == 200);
+    CHECK(posted[t] == 200);
+    CHECK(static_cast<int>(got[t].size()) == count);
+    for (const auto& id : got[t]) ++handed[id];
+  }
+  for (const auto& [id, n] : handed) {
+    INFO("face " << id);
+    CHECK(n == 1);
+  }
+  CHECK(handed.size() == static_cast<std::size_t>(8 * count));
+  // The store agrees: the participant has exactly one rating of each face handed out.
+  auto candidates = Service().store().ReadSurveyCandidates(participant);
+  REQUIRE(candidates);
+  CHECK(candidates->rated == rated_before + 8 * count);
+}
+
+}  // namespace
+
+TEST_CASE("survey handouts: 8 tablets of one participant never get one face (sweep)",
+          "[handouts]") {
+  Service().config().survey_policy = "sweep";
+  EightTablets("tabs-sweep", 3, 1);
+  // A second round: the rated faces are gone for good, the rest are shared out again.
+  EightTablets("tabs-sweep", 3, 2);
+}
+
+TEST_CASE("survey handouts: 8 tablets of one participant never get one face (adaptive)",
+          "[handouts]") {
+  auto& svc = Service();
+  svc.config().survey_policy = "adaptive";
+  REQUIRE(svc.models().Current());
+  REQUIRE(svc.models().Current()->perception() != nullptr);
+  EightTablets("tabs-adaptive", 4, 3);
+  svc.config().survey_policy = "sweep";
+}
+
+TEST_CASE("survey handouts: a tablet asking again gets its faces again; others wait for expiry",
+          "[handouts]") {
+  auto& svc = Service();
+  svc.config().survey_policy = "sweep";
+  svc.config().survey_lease_s = 0.5;
+  const std::string p = "/v1/survey/next?participant_id=tabs-lease&count=50";
+  const Reply a = Call("GET", p + "&tablet_id=tab-a");
+  REQUIRE(a.status == 200);
+  CHECK(Call("GET", p + "&tablet_id=tab-a").body == a.body);  // a replay answers the same
+  const Reply b = Call("GET", p + "&tablet_id=tab-b");
+  REQUIRE(b.status == 200);
+  auto faces = svc.store().ListFaces();
+  REQUIRE(faces);
+  const std::size_t total = faces->size();
+  REQUIRE(total > 50);
+  CHECK(FaceIds(b.body).size() == total - 50);  // only what tab-a does not hold
+  for (const auto& id : FaceIds(b.body)) {
+    const auto mine = FaceIds(a.body);
+    CHECK(std::find(mine.begin(), mine.end(), id) == mine.end());
+  }
+  // Every unrated face is out: a third tablet (or a request without one) is told to wait,
+  // not that the survey is complete.
+  for (const std::string& who : {std::string("&tablet_id=tab-c"), std::string()}) {
+    const Reply c = Call("GET", p + who);
+    CHECK(c.status == 409);
+    CHECK(c.body["type"] == "urn:smiled:problem:survey-handed-out");
+    CHECK(c.body["errors"][0]["path"] == "query.participant_id");
+    CHECK(c.retry_after == "1");
+  }
+  // The leases expire: the faces come back.
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  const Reply c = Call("GET", p + "&tablet_id=tab-c");
+  CHECK(c.status == 200);
+  CHECK(FaceIds(c.body) == FaceIds(a.body));  // the sweep's order, all free again
+  svc.config().survey_lease_s = 600.0;
+  // A bad tablet id is a 422 naming it.
+  const Reply bad = Call("GET", p + "&tablet_id=a%20b");
+  CHECK(bad.status == 422);
+  CHECK(bad.body["errors"][0]["path"] == "query.tablet_id");
+}
+
+TEST_CASE("survey handouts: a second rating of one face is a 409; a replay is a duplicate",
+          "[handouts]") {
+  auto& svc = Service();
+  svc.config().survey_policy = "sweep";
+  const std::string participant = "tabs-twice";
+  const Reply next = Call("GET", "/v1/survey/next?participant_id=" + participant + "&count=2");
+  REQUIRE(next.status == 200);
+  const auto ids = FaceIds(next.body);
+  REQUIRE(ids.size() == 2);
+  auto before = svc.store().GetFace(ids[0]);
+  REQUIRE(before);
+  const json first = {{"responses", {Rating(Uuid(900, 1), ids[0], participant, 6)}}};
+  const Reply stored = Call("POST", "/v1/responses", first);
+  CHECK(stored.status == 200);
+  CHECK(stored.body == json({{"accepted", 1}, {"duplicates", 0}}));
+  // The same id and body again (a retried upload): a duplicate, as ever.
+  const Reply replay = Call("POST", "/v1/responses", first);
+  CHECK(replay.status == 200);
+  CHECK(replay.body == json({{"accepted", 0}, {"duplicates", 1}}));
+  // Another tablet's rating of the same face under a new id: refused, naming the field.
+  const json second = {{"responses",
+                        {Rating(Uuid(900, 2), ids[1], participant, 3),
+                         Rating(Uuid(900, 3), ids[0], participant, 2)}}};
+  const Reply twice = Call("POST", "/v1/responses", second);
+  CHECK(twice.status == 409);
+  CHECK(twice.body["type"] == "urn:smiled:problem:already-rated");
+  REQUIRE(twice.body["errors"].size() == 1);
+  CHECK(twice.body["errors"][0]["path"] == "responses[1].face_id");
+  CHECK(twice.body["errors"][0]["message"].get<std::string>().find(Uuid(900, 1)) !=
+        std::string::npos);
+  // Nothing of that batch was stored: the face counts the first rating once, the other
+  // face of the batch has no rating of this participant.
+  auto after = svc.store().GetFace(ids[0]);
+  REQUIRE(after);
+  CHECK(after->aggregate.n == before->aggregate.n + 1);
+  auto candidates = svc.store().ReadSurveyCandidates(participant);
+  REQUIRE(candidates);
+  CHECK(candidates->rated == 1);
+  // Twice in one batch: the second item is named, pointing at the first.
+  const json inner = {{"responses",
+                       {Rating(Uuid(900, 4), ids[1], participant, 3),
+                        Rating(Uuid(900, 5), ids[1], participant, 4)}}};
+  const Reply in_batch = Call("POST", "/v1/responses", inner);
+  CHECK(in_batch.status == 409);
+  REQUIRE(in_batch.body["errors"].size() == 1);
+  CHECK(in_batch.body["errors"][0]["path"] == "responses[1].face_id");
+  CHECK(in_batch.body["errors"][0]["message"].get<std::string>().find("responses[0]") !=
+        std::string::npos);
+  // The first alone is stored; the first rating replayed is still a duplicate.
+  const json one = {{"responses", {Rating(Uuid(900, 4), ids[1], participant, 3)}}};
+  CHECK(Call("POST", "/v1/responses", one).status == 200);
+  CHECK(Call("POST", "/v1/responses", first).body == json({{"accepted", 0}, {"duplicates", 1}}));
+  candidates = svc.store().ReadSurveyCandidates(participant);
+  REQUIRE(candidates);
+  CHECK(candidates->rated == 2);
+}
