@@ -179,9 +179,9 @@ class IngestRoutes {
 
   // ?participant_id=&count=&tablet_id=: the next `count` faces (1..50, default 1) in the
   // store's order; "face" is the first of "faces". Each answer is a hand-out
-  // (survey_handouts.h): its faces are leased to tablet_id (or to this request alone when
-  // absent) for --survey-lease seconds, and no other hand-out of the participant gets them
-  // meanwhile; the same tablet_id asking again gets its faces again. Nothing left: 404
+  // (survey_handouts.h): its faces are leased to tablet_id (or to the participant's untagged
+  // holder when absent) for --survey-lease seconds, and no other hand-out of the participant gets
+  // them meanwhile; the same tablet_id asking again gets its faces again. Nothing left: 404
   // survey-complete, with "faces" (how many faces the server has: 0 means there is nothing
   // to rate yet). Nothing left but faces out with other hand-outs: 409 survey-handed-out with
   // Retry-After (the first lease's expiry).
@@ -472,6 +472,9 @@ class IngestRoutes {
   // Stores a valid batch: 200 with the counts, 409 listing every conflicting id (the same
   // id twice in one batch with different content is a conflict too), or the store's error.
   HttpResponse StoreBatch(std::vector<storage::Response> batch) const {
+    std::vector<std::pair<std::string, std::string>> rated;  // (participant, face)
+    rated.reserve(batch.size());
+    for (const auto& r : batch) rated.emplace_back(r.participant_id, r.face_id);
     std::vector<storage::ResponseConflict> conflicts;
     auto result = c_.store->InsertResponses(std::move(batch), &conflicts);
     if (!result) {
@@ -522,6 +525,7 @@ class IngestRoutes {
       }
       return ProblemFromStatus(s);
     }
+    for (const auto& [participant, face] : rated) handouts_->Release(participant, face);
     if (result->accepted > 0) {
       accepted_->Inc(static_cast<double>(result->accepted));
       c_.trainer->NotifyIngest();

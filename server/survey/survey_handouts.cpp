@@ -4,8 +4,6 @@
 #include <algorithm>
 #include <utility>
 
-#include <fmt/format.h>
-
 namespace smiled::server {
 namespace {
 
@@ -26,6 +24,18 @@ std::shared_ptr<SurveyHandouts::Participant> SurveyHandouts::Find(const std::str
   auto& p = participants_[participant];
   if (!p) p = std::make_shared<Participant>();
   return p;
+}
+
+void SurveyHandouts::Release(const std::string& participant, const std::string& face) {
+  std::shared_ptr<Participant> p;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = participants_.find(participant);
+    if (it == participants_.end()) return;
+    p = it->second;
+  }
+  std::lock_guard<std::mutex> lock(p->mu);
+  p->faces.erase(face);
 }
 
 void SurveyHandouts::Expire(Participant& p, std::chrono::steady_clock::time_point now) const {
@@ -53,12 +63,7 @@ Result<std::vector<std::string>> SurveyHandouts::HandOut(const std::string& part
                                                          const std::string& holder,
                                                          std::chrono::duration<double> lease,
                                                          const Pick& pick) {
-  std::string who = holder;
-  if (who.empty()) {
-    // This call alone: a name no tablet_id can have ('#' is not in its pattern).
-    std::lock_guard<std::mutex> lock(mu_);
-    who = fmt::format("#{}", ++anonymous_);
-  }
+  const std::string who = HolderName(holder);
   Result<std::vector<std::string>> picked{std::vector<std::string>{}};
   {
     std::shared_ptr<Participant> p = Find(participant);
@@ -88,7 +93,7 @@ std::optional<double> SurveyHandouts::SecondsToFirstExpiry(const std::string& pa
   Expire(*p, now);
   std::optional<std::chrono::steady_clock::time_point> first;
   for (const auto& [face, l] : p->faces) {
-    if (!holder.empty() && l.holder == holder) continue;
+    if (l.holder == HolderName(holder)) continue;
     if (!first || l.expires < *first) first = l.expires;
   }
   if (!first) return std::nullopt;

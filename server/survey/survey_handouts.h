@@ -4,13 +4,15 @@
 // hand-out of that participant.
 //
 // A hand-out is a lease of (participant, face) held by a holder: the `tablet_id` a request
-// names (the survey page sends one per tablet), or, for a request without one, that request
-// alone. A face leased to one holder is not handed to any other holder of the participant
-// until the lease expires (--survey-lease seconds after the hand-out, default 600: a face
-// handed out and never rated comes back then); the same holder asking again gets its faces
-// again (the same answer to a replayed request) and its leases renewed. A rating stored for
-// the face ends the question for good (the store never hands out a rated face), whether or
-// not the lease has expired.
+// names (the survey page sends one per tablet), or, for requests without one, the
+// participant's one untagged holder: a client that names no tablet (curl, an older tablet
+// app) gets the same faces when it asks again, as before leases, and two such clients of one
+// participant share them (the store's second-rating refusal keeps their ratings single). A face
+// leased to one holder is not handed to any other holder of the participant until the lease expires
+// (--survey-lease seconds after the hand-out, default 600: a face handed out and never rated comes
+// back then); the same holder asking again gets its faces again (the same answer to a replayed
+// request) and its leases renewed. A rating stored for the face ends the question for good (the
+// store never hands out a rated face), whether or not the lease has expired.
 //
 // Leases live in this process's memory: a restart forgets them (a face out on a tablet may
 // then be handed out again), which is why POST /v1/responses refuses a second rating of one
@@ -57,16 +59,20 @@ class SurveyHandouts {
 
   // Runs `pick` under the participant's lock with the faces other holders hold, then
   // leases the faces it returned to `holder` for `lease` (renewing them when `holder` held
-  // them already). `holder` empty: this call alone. Returns pick's answer, or its error
-  // (then nothing is leased).
+  // them already). `holder` empty: the participant's untagged holder. Returns pick's
+  // answer, or its error (then nothing is leased).
   Result<std::vector<std::string>> HandOut(const std::string& participant,
                                            const std::string& holder,
                                            std::chrono::duration<double> lease, const Pick& pick);
 
   // Seconds until the first lease of `participant` held by another holder than `holder`
-  // expires (`holder` empty: any); nullopt when there is none.
+  // expires (`holder` empty: the untagged holder); nullopt when there is none.
   std::optional<double> SecondsToFirstExpiry(const std::string& participant,
                                              const std::string& holder);
+
+  // The participant has rated `face` (a stored response): its lease, if any, ends. Then a
+  // participant whose every face is rated is told the survey is complete, not to wait.
+  void Release(const std::string& participant, const std::string& face);
 
   // Leases not yet expired, over all participants (for tests and metrics).
   std::size_t LiveLeases();
@@ -82,6 +88,8 @@ class SurveyHandouts {
   };
 
   std::chrono::steady_clock::time_point Now() const;
+  // The lease holder of a request: its tablet id, or "#" (not a valid tablet id) for none.
+  static std::string HolderName(const std::string& tablet) { return tablet.empty() ? "#" : tablet; }
   std::shared_ptr<Participant> Find(const std::string& participant);
   // Drops expired leases of `p` (its mu held).
   void Expire(Participant& p, std::chrono::steady_clock::time_point now) const;
@@ -92,7 +100,6 @@ class SurveyHandouts {
   std::mutex mu_;
   std::map<std::string, std::shared_ptr<Participant>> participants_;  // GUARDED_BY(mu_)
   std::uint64_t calls_ = 0;                                           // GUARDED_BY(mu_)
-  std::uint64_t anonymous_ = 0;                                       // GUARDED_BY(mu_)
 };
 
 }  // namespace smiled::server

@@ -65,14 +65,23 @@ TEST_CASE("survey handouts: a face out with one tablet is not handed to another"
   REQUIRE(q);
   CHECK(held.empty());
   CHECK(*q == Ids({"f0"}));
-  // A request without a tablet holds its faces alone: the next such request gets others.
-  auto anon1 = h.HandOut("q", "", lease, FirstFree(2));
-  auto anon2 = h.HandOut("q", "", lease, FirstFree(2));
+  // Requests without a tablet share the participant's untagged holder: the same faces again
+  // (a client that names no tablet keeps its answer), none of a named tablet's.
+  std::set<std::string> anon_held;
+  auto anon1 = h.HandOut("q", "", lease, FirstFree(2, &anon_held));
   REQUIRE(anon1);
-  REQUIRE(anon2);
+  CHECK(anon_held == std::set<std::string>{"f0"});
   CHECK(*anon1 == Ids({"f1", "f2"}));
-  CHECK(*anon2 == Ids({"f3", "f4"}));
-  CHECK(h.LiveLeases() == 6 + 5);
+  auto anon2 = h.HandOut("q", "", lease, FirstFree(2, &anon_held));
+  REQUIRE(anon2);
+  CHECK(anon_held == std::set<std::string>{"f0"});
+  CHECK(*anon2 == *anon1);
+  CHECK(h.LiveLeases() == 6 + 3);
+  // A rating ends its lease (and releasing what is not leased is a no-op).
+  h.Release("q", "f1");
+  h.Release("q", "f9");
+  h.Release("nobody", "f0");
+  CHECK(h.LiveLeases() == 6 + 2);
 }
 
 TEST_CASE("survey handouts: leases expire, a renewal extends them, errors lease nothing",
