@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cctype>
 
+#include "smiled/heap_bytes.h"
+
 namespace smiled {
 namespace {
 
@@ -163,6 +165,14 @@ Result<SmileSolver> SmileSolver::Create(const Rig& rig, const Eigen::Vector3d& f
   out.scratch_ = out.MakeSummary();
   out.last_ = out.MakeSummary();
   return out;
+}
+
+std::size_t SmileSolver::HeapBytes() const {
+  using smiled::HeapBytes;
+  std::size_t bytes = stages_.capacity() * sizeof(Stage);
+  for (const Stage& s : stages_) bytes += s.solver.HeapBytes() + HeapBytes(s.shapes);
+  for (const SolverSummary* s : {&scratch_, &last_}) bytes += HeapBytes(s->weights);
+  return bytes;
 }
 
 std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& sides,

@@ -18,6 +18,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "smiled/heap_bytes.h"
+
 namespace smiled {
 namespace {
 
@@ -324,6 +326,24 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
   for (std::size_t b = 0; b < num_shapes; ++b)
     solver.rest_shape_(static_cast<Eigen::Index>(b)) = rest[b];
   return solver;
+}
+
+std::size_t BlendshapeSolver::HeapBytes() const {
+  using smiled::HeapBytes;
+  const SolverOptions& o = options_;
+  std::size_t bytes = HeapBytes(o.blendshapes) + HeapBytes(o.symmetric) +
+                      HeapBytes(o.rest_weights) + HeapBytes(o.rest_costs) + HeapBytes(o.coupled) +
+                      o.bounds.capacity() * sizeof(ShapeBounds);
+  for (const ShapeBounds& b : o.bounds) bytes += HeapBytes(b.name);
+  bytes += HeapBytes(d_) + correctives_.capacity() * sizeof(Corrective);
+  for (const Eigen::VectorXd* v : {&lower_, &upper_, &z0_, &metric_, &z_, &z_best_, &z_trial_,
+                                   &z_clamp_, &step_, &gradient_, &dir_, &hinv_g_, &rest_shape_}) {
+    bytes += HeapBytes(*v);
+  }
+  bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_);
+  bytes += HeapBytes(coupled_variable_) + HeapBytes(shape_variable_) + HeapBytes(shape_names_) +
+           HeapBytes(variable_names_) + HeapBytes(free_) + HeapBytes(free_fit_);
+  return bytes;
 }
 
 SolverSummary BlendshapeSolver::MakeSummary() const {

@@ -16,15 +16,6 @@
 namespace smiled::server {
 namespace {
 
-std::size_t EstimateBytes(const Rig& rig) {
-  const std::size_t columns = rig.blendshapes.size() + rig.correctives.size() + 1;
-  std::size_t names = 0;
-  for (const Blendshape& b : rig.blendshapes) names += b.name.size() + b.source_name.size();
-  for (const std::string& p : rig.points) names += p.size();
-  return rig.points.size() * columns * 3 * sizeof(double) + names + 256 +
-         SmileSolverPool::MaxBytes(rig);
-}
-
 Status NoStore() {
   return Status::FailedPrecondition("a replica's rig cache has no store: the primary owns rigs");
 }
@@ -52,6 +43,7 @@ RigCache::RigCache(storage::Store* store, RigFetcher fetch, std::shared_ptr<Metr
       options_(options),
       boot_id_(RandomBootId()),
       metrics_(std::move(metrics)),
+      mu_(std::make_shared<std::mutex>()),
       cached_(std::make_shared<std::atomic<std::size_t>>(0)) {
   if (!metrics_) return;
   metrics_->SetGaugeCallback("smiled_rigs_cached", "Rigs parsed and held in the rig cache", {},
@@ -63,6 +55,20 @@ RigCache::RigCache(storage::Store* store, RigFetcher fetch, std::shared_ptr<Metr
         "smiled_replica_rig_fetches_refused_total",
         "Rigs fetched from the primary whose content did not hash to the id asked for");
   }
+}
+
+RigCache::~RigCache() {
+  SmileSolverPool::Dropped dropped;  // destroyed after the lock is released
+  std::lock_guard<std::mutex> lock(*mu_);
+  for (auto& [id, slot] : slots_) slot.rig->solvers->DetachLocked(&dropped);
+}
+
+std::size_t RigCache::RigBytes(const Rig& rig) {
+  const std::size_t columns = rig.blendshapes.size() + rig.correctives.size() + 1;
+  std::size_t names = 0;
+  for (const Blendshape& b : rig.blendshapes) names += b.name.size() + b.source_name.size();
+  for (const std::string& p : rig.points) names += p.size();
+  return rig.points.size() * columns * 3 * sizeof(double) + names + 256;
 }
 
 namespace {
@@ -118,7 +124,7 @@ Status RigCache::CheckContentId(const storage::Rig& record) {
                                       record.id, expected));
 }
 
-Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig& record) {
+Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig& record) const {
   Result<Rig> parsed = ParseCompactRig(record.data);
   if (!parsed) {
     return Unexpected(Status::DataLoss(
@@ -129,7 +135,7 @@ Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig&
   out->name = record.name;
   out->format = record.format;
   out->created_at = record.created_at;
-  out->solvers = std::make_shared<SmileSolverPool>();
+  out->solvers = std::make_shared<SmileSolverPool>(mu_);
   const Eigen::VectorXd zero =
       Eigen::VectorXd::Zero(static_cast<Eigen::Index>(parsed->blendshapes.size()));
   Result<FeatureVector> neutral = RigFeatures(*parsed, zero);
@@ -143,7 +149,7 @@ Result<std::shared_ptr<const RegisteredRig>> RigCache::Build(const storage::Rig&
 }
 
 std::shared_ptr<const RegisteredRig> RigCache::Lookup(const std::string& id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  std::lock_guard<std::mutex> lock(*mu_);
   auto it = slots_.find(id);
   if (it == slots_.end()) return nullptr;
   lru_.splice(lru_.begin(), lru_, it->second.lru);
@@ -151,25 +157,57 @@ std::shared_ptr<const RegisteredRig> RigCache::Lookup(const std::string& id) {
 }
 
 void RigCache::Insert(const std::shared_ptr<const RegisteredRig>& rig, std::uint64_t epoch) {
-  const std::size_t bytes = EstimateBytes(*rig->rig);
-  std::lock_guard<std::mutex> lock(mu_);
+  const std::size_t bytes = RigBytes(*rig->rig);
+  SmileSolverPool::Dropped dropped;  // destroyed after the lock is released
+  std::vector<std::shared_ptr<const RegisteredRig>> evicted;  // likewise
+  std::lock_guard<std::mutex> lock(*mu_);
   if (epoch != epoch_) return;  // a delete ran meanwhile: do not resurrect anything
   if (bytes > options_.max_bytes || options_.max_entries == 0) return;  // served, not kept
   if (auto it = slots_.find(rig->id); it != slots_.end()) {
     lru_.splice(lru_.begin(), lru_, it->second.lru);
     return;  // a concurrent miss got here first; both hold the same content
   }
+  TrimIdleLocked(bytes, &dropped);  // idle solvers go before any rig
   while (!lru_.empty() &&
          (slots_.size() + 1 > options_.max_entries || bytes_ + bytes > options_.max_bytes)) {
     auto victim = slots_.find(lru_.back());
-    bytes_ -= victim->second.bytes;
-    slots_.erase(victim);
-    lru_.pop_back();
+    evicted.push_back(victim->second.rig);
+    RemoveLocked(victim, &dropped);
   }
+  rig->solvers->AttachLocked(this);
   lru_.push_front(rig->id);
   slots_.emplace(rig->id, Slot{rig, bytes, lru_.begin()});
   bytes_ += bytes;
   cached_->store(slots_.size());
+}
+
+void RigCache::RemoveLocked(Slots::iterator slot, SmileSolverPool::Dropped* dropped) {
+  slot->second.rig->solvers->DetachLocked(dropped);  // refunds its idle solvers
+  bytes_ -= slot->second.bytes;
+  lru_.erase(slot->second.lru);
+  slots_.erase(slot);
+}
+
+void RigCache::TrimIdleLocked(std::size_t more, SmileSolverPool::Dropped* dropped) {
+  for (auto id = lru_.rbegin();
+       id != lru_.rend() && solver_bytes_ > 0 && bytes_ + more > options_.max_bytes; ++id) {
+    SmileSolverPool& pool = *slots_.at(*id).rig->solvers;
+    while (bytes_ + more > options_.max_bytes && pool.DropOldestIdleLocked(dropped)) {
+    }
+  }
+}
+
+bool RigCache::ChargeLocked(std::size_t bytes, SmileSolverPool::Dropped* dropped) {
+  TrimIdleLocked(bytes, dropped);
+  if (bytes_ + bytes > options_.max_bytes) return false;  // rigs come first
+  bytes_ += bytes;
+  solver_bytes_ += bytes;
+  return true;
+}
+
+void RigCache::RefundLocked(std::size_t bytes) {
+  bytes_ -= bytes;
+  solver_bytes_ -= bytes;
 }
 
 namespace {
@@ -192,7 +230,7 @@ Result<std::shared_ptr<const RegisteredRig>> RigCache::Get(const std::string& id
     return Unexpected(Status::NotFound(fmt::format("no rig '{}'", id), "id"));
   }
   std::promise<Loaded> promise;
-  std::unique_lock<std::mutex> lock(mu_);
+  std::unique_lock<std::mutex> lock(*mu_);
   if (auto it = slots_.find(id); it != slots_.end()) return it->second.rig;
   if (auto flight = flights_.find(id); flight != flights_.end()) {
     const std::shared_future<Loaded> pending = flight->second;
@@ -284,7 +322,7 @@ Result<RigCache::Registered> RigCache::Register(const Rig& rig, std::string_view
   }
   std::uint64_t epoch = 0;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::lock_guard<std::mutex> lock(*mu_);
     epoch = epoch_;
   }
   // Insert-or-find and read back in one store transaction: a DELETE racing this upload
@@ -321,12 +359,13 @@ Result<std::vector<std::shared_ptr<const RegisteredRig>>> RigCache::List() {
 }
 
 void RigCache::Evict(const std::string& id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  SmileSolverPool::Dropped dropped;              // destroyed after the lock is released
+  std::shared_ptr<const RegisteredRig> evicted;  // likewise
+  std::lock_guard<std::mutex> lock(*mu_);
   ++epoch_;  // loads under way do not insert what they read
   if (auto it = slots_.find(id); it != slots_.end()) {
-    bytes_ -= it->second.bytes;
-    lru_.erase(it->second.lru);
-    slots_.erase(it);
+    evicted = it->second.rig;
+    RemoveLocked(it, &dropped);
     cached_->store(slots_.size());
   }
 }
@@ -344,12 +383,15 @@ Status RigCache::Delete(const std::string& id) {
 }
 
 void RigCache::Clear() {
-  std::lock_guard<std::mutex> lock(mu_);
+  SmileSolverPool::Dropped dropped;  // destroyed after the lock is released
+  std::vector<std::shared_ptr<const RegisteredRig>> evicted;  // likewise
+  std::lock_guard<std::mutex> lock(*mu_);
   ++epoch_;
-  slots_.clear();
-  lru_.clear();
-  bytes_ = 0;
-  cached_->store(0);
+  while (!slots_.empty()) {
+    evicted.push_back(slots_.begin()->second.rig);
+    RemoveLocked(slots_.begin(), &dropped);
+  }
+  cached_->store(0);  // bytes_ is back to 0 when every charge was refunded
 }
 
 std::string RigCache::set_version() const {
@@ -357,12 +399,17 @@ std::string RigCache::set_version() const {
 }
 
 std::size_t RigCache::bytes() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  std::lock_guard<std::mutex> lock(*mu_);
   return bytes_;
 }
 
+std::size_t RigCache::solver_bytes() const {
+  std::lock_guard<std::mutex> lock(*mu_);
+  return solver_bytes_;
+}
+
 std::size_t RigCache::size() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  std::lock_guard<std::mutex> lock(*mu_);
   return slots_.size();
 }
 

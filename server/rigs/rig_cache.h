@@ -23,12 +23,21 @@
 // listing and deleting stay with the primary (FailedPrecondition here). The primary's
 // set_version() changes on every delete; a replica that sees it change calls Clear().
 //
+// Memory: the byte bound (RigCacheOptions::max_bytes) is charged for what is held: each
+// cached rig's estimate (RigBytes) and each idle smile solver its pool keeps (issue 17;
+// solver_pool.h: the cache is the Budget of its rigs' pools). When a rig or a returned
+// solver would take the total past the bound, idle solvers of the least recently used rigs
+// are dropped first; then, for a rig, rigs are evicted, least recently used first (a
+// returned solver never evicts a rig: it is dropped when idle solvers cannot make room).
+// bytes() never exceeds the bound. A rig in use by a request stays valid after eviction
+// (shared_ptr), its pool detached: it keeps no solver again.
+//
 // Thread-safety: every member function may be called concurrently from any thread. The
-// cache map and LRU list are guarded by mu_; loads from the store (or the primary) and
-// parsing run outside the lock. Concurrent misses of one id make one load (single flight:
-// the first caller loads, the others wait for its result). A Delete() or Clear() that
-// races a concurrent miss never lets the rig back in (an epoch counter, bumped on every
-// delete and clear, invalidates loads that started before it).
+// cache map and LRU list are guarded by *mu_, a lock the cache shares with its rigs'
+// solver pools; loads from the store (or the primary) and parsing run outside the lock. Concurrent
+// misses of one id make one load (single flight: the first caller loads, the others wait for its
+// result). A Delete() or Clear() that races a concurrent miss never lets the rig back in (an epoch
+// counter, bumped on every delete and clear, invalidates loads that started before it).
 #ifndef SMILED_SERVER_RIGS_RIG_CACHE_H_
 #define SMILED_SERVER_RIGS_RIG_CACHE_H_
 
@@ -46,6 +55,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "server/rigs/solver_pool.h"
 #include "server/storage/store.h"
 #include "server/storage/types.h"
 #include "smiled/features.h"
@@ -56,7 +66,6 @@ namespace smiled::server {
 
 class Counter;
 class Metrics;
-class SmileSolverPool;
 
 // The 64 lower-case hex digits of the SHA-256 of `bytes` (OpenSSL EVP). Errors: Internal
 // when libcrypto fails (out of memory).
@@ -77,14 +86,13 @@ struct RegisteredRig {
 };
 
 struct RigCacheOptions {
-  // Bounds of the cache (the store holds any number of rigs): entries, and an estimate of
-  // their memory (control points × (blendshapes + correctives + 1) × 24 bytes, plus the
-  // most the rig's idle solvers take, SmileSolverPool::MaxBytes).
+  // Bounds of the cache (the store holds any number of rigs): entries, and their memory
+  // (each rig's RigCache::RigBytes plus the idle solvers its pool holds, measured).
   std::size_t max_entries = 256;
   std::size_t max_bytes = std::size_t{256} << 20;
 };
 
-class RigCache {
+class RigCache final : private SmileSolverPool::Budget {
  public:
   // The stored record of rig `id` from elsewhere (a replica's primary). Errors: NotFound
   // when it has no such rig; Unavailable (or another code) when it cannot answer now.
@@ -96,6 +104,8 @@ class RigCache {
   RigCache(RigFetcher fetch, std::shared_ptr<Metrics> metrics, RigCacheOptions options = {});
   RigCache(const RigCache&) = delete;
   RigCache& operator=(const RigCache&) = delete;
+  // Detaches the pools of the rigs it holds (requests may still hold those rigs).
+  ~RigCache() override;
 
   // Hex digits of SHA-256 in a rig id.
   static constexpr std::size_t kRigIdHexDigits = 60;
@@ -139,24 +149,31 @@ class RigCache {
   // Changes whenever a rig is deleted (and with every process start): "<boot id>-<deletes>".
   std::string set_version() const;
 
-  // Rigs currently cached, and the estimated bytes they take (bounded by the options).
+  // Rigs currently cached, and the bytes charged for them: their RigBytes and their pools'
+  // idle solvers (bounded by max_bytes); solver_bytes() is the second part.
   std::size_t size() const;
   std::size_t bytes() const;
+  std::size_t solver_bytes() const;
+
+  // The estimate a cached rig is charged (before any solver): control points ×
+  // (blendshapes + correctives + 1) × 24 bytes, its names and 256.
+  static std::size_t RigBytes(const Rig& rig);
 
  private:
   struct Slot {
     std::shared_ptr<const RegisteredRig> rig;
-    std::size_t bytes = 0;
+    std::size_t bytes = 0;                 // RigBytes (its pool's solvers in solver_bytes_)
     std::list<std::string>::iterator lru;  // position in lru_
   };
+  using Slots = std::unordered_map<std::string, Slot>;
 
   RigCache(storage::Store* store, RigFetcher fetch, std::shared_ptr<Metrics> metrics,
            RigCacheOptions options);
   // The rig of this content already registered (under `id` or its legacy id), if any.
   Result<std::optional<Registered>> FindExisting(std::string_view format, const std::string& text,
                                                  const std::string& id);
-  // Parses a stored record into a RegisteredRig.
-  static Result<std::shared_ptr<const RegisteredRig>> Build(const storage::Rig& record);
+  // Parses a stored record into a RegisteredRig (its solver pool on this cache's lock).
+  Result<std::shared_ptr<const RegisteredRig>> Build(const storage::Rig& record) const;
   using Loaded = Result<std::shared_ptr<const RegisteredRig>>;
   // Loads, checks, builds and inserts one rig (the leader of a single flight).
   Loaded Load(const std::string& id, std::uint64_t epoch);
@@ -165,6 +182,15 @@ class RigCache {
   std::shared_ptr<const RegisteredRig> Lookup(const std::string& id);
   // Drops `id` from the cache and bumps the epoch.
   void Evict(const std::string& id);
+
+  // With *mu_ held. Removes a slot: detaches its pool (its idle solvers into `dropped`)
+  // and subtracts its bytes. Drops idle solvers, least recently used rigs first, until
+  // `more` bytes fit under the bound or none is left.
+  void RemoveLocked(Slots::iterator slot, SmileSolverPool::Dropped* dropped);
+  void TrimIdleLocked(std::size_t more, SmileSolverPool::Dropped* dropped);
+  // SmileSolverPool::Budget, with *mu_ held (the pools' lock).
+  bool ChargeLocked(std::size_t bytes, SmileSolverPool::Dropped* dropped) override;
+  void RefundLocked(std::size_t bytes) override;
 
   storage::Store* const store_;  // null on a replica
   const RigFetcher fetch_;       // empty on a primary
@@ -175,12 +201,14 @@ class RigCache {
   Counter* refused_ = nullptr;        // ... whose content did not hash to the id
   std::shared_ptr<Metrics> metrics_;  // keeps the counters alive
 
-  mutable std::mutex mu_;
-  std::unordered_map<std::string, Slot> slots_;  // GUARDED_BY(mu_)
-  std::list<std::string> lru_;                   // GUARDED_BY(mu_), most recent first
-  std::size_t bytes_ = 0;                        // GUARDED_BY(mu_)
-  std::uint64_t epoch_ = 0;                      // GUARDED_BY(mu_), bumped by Delete/Clear
-  std::unordered_map<std::string, std::shared_future<Loaded>> flights_;  // GUARDED_BY(mu_)
+  // Shared with the solver pools of the rigs this cache builds (they may outlive it).
+  const std::shared_ptr<std::mutex> mu_;
+  Slots slots_;                   // GUARDED_BY(*mu_)
+  std::list<std::string> lru_;    // GUARDED_BY(*mu_), most recent first
+  std::size_t bytes_ = 0;         // GUARDED_BY(*mu_): Σ slot bytes + solver_bytes_
+  std::size_t solver_bytes_ = 0;  // GUARDED_BY(*mu_): idle solvers of attached pools
+  std::uint64_t epoch_ = 0;       // GUARDED_BY(*mu_), bumped by Delete/Clear
+  std::unordered_map<std::string, std::shared_future<Loaded>> flights_;  // GUARDED_BY(*mu_)
   // slots_.size(), shared with the metrics gauge callback (which may outlive the cache).
   std::shared_ptr<std::atomic<std::size_t>> cached_;
 };

@@ -14,8 +14,20 @@
 // scaling); a solver returned to a full pool replaces the least recently returned one.
 // Concurrent requests on one rig each get their own solver (built when none is idle).
 //
-// Thread-safety: Acquire() may be called from any thread, concurrently; a Lease (and the
-// Entry it holds) is used by one thread at a time.
+// Memory (issue 17, "charge what is held"): a pool of a cached rig is attached to a Budget
+// (the rig cache's byte bound). Each solver it keeps idle is charged to the budget with its
+// measured size (Entry::bytes: its vectors' capacities), and refunded when it is taken out
+// or dropped; a solver in use is charged to nothing (as the request's own memory), and one
+// the budget has no room for is dropped on return. A pool detached from its budget (the
+// rig left the cache) keeps no solver again: requests still holding the rig go on working,
+// building solvers as they need them. A pool made on its own (SmileSolverPool()) has no
+// budget and keeps up to kMaxIdle.
+//
+// Thread-safety: Acquire(), idle() and held_bytes() may be called from any thread,
+// concurrently; a Lease (and the Entry it holds) is used by one thread at a time. The
+// pool's state is guarded by its lock, which a budget shares with all its pools (the
+// constructor's `lock`) so that it can drop idle solvers of any of them while it decides
+// on a charge; the ...Locked members are for the budget and need that lock held.
 #ifndef SMILED_SERVER_RIGS_SOLVER_POOL_H_
 #define SMILED_SERVER_RIGS_SOLVER_POOL_H_
 
@@ -35,8 +47,7 @@ namespace smiled::server {
 
 class SmileSolverPool : public std::enable_shared_from_this<SmileSolverPool> {
  public:
-  // Idle solvers kept per rig (MaxBytes bounds their memory: about 120 KB each for
-  // facecap's 52 shapes and four stages).
+  // Idle solvers kept per rig (each about 120 KB for facecap's 52 shapes and four stages).
   static constexpr std::size_t kMaxIdle = 8;
 
   // A default smile solver for one feature scale, with each stage's shape names shared by
@@ -45,6 +56,22 @@ class SmileSolverPool : public std::enable_shared_from_this<SmileSolverPool> {
     Eigen::Vector3d scale;
     SmileSolver solver;
     std::vector<std::shared_ptr<const std::vector<std::string>>> stage_shapes;
+    std::size_t bytes = 0;  // the memory it takes (MeasureBytes), set when it is built
+  };
+  // Solvers let go while the lock is held, destroyed by the caller after releasing it.
+  using Dropped = std::vector<std::unique_ptr<Entry>>;
+
+  // What an attached pool's idle solvers are charged to (the rig cache). Called with the
+  // pool's lock held, which is the budget's own lock.
+  class Budget {
+   public:
+    // Room for `bytes` more to be held idle; the budget may make it by dropping idle
+    // solvers of its pools (DropOldestIdleLocked, this pool's too) into `dropped`. False:
+    // no room, nothing charged.
+    virtual bool ChargeLocked(std::size_t bytes, Dropped* dropped) = 0;
+    // `bytes` charged before are held no longer.
+    virtual void RefundLocked(std::size_t bytes) = 0;
+    virtual ~Budget() = default;
   };
 
   // Exclusive use of one Entry; returns it to its pool when destroyed.
@@ -66,23 +93,44 @@ class SmileSolverPool : public std::enable_shared_from_this<SmileSolverPool> {
     std::unique_ptr<Entry> entry_;
   };
 
-  // An estimate of the most memory kMaxIdle idle solvers of `rig` take (every stage moving
-  // every shape), for the rig cache's byte bound.
-  static std::size_t MaxBytes(const Rig& rig);
+  // A pool on its own lock and no budget: keeps up to kMaxIdle idle solvers.
+  SmileSolverPool();
+  // A pool on `lock` (a budget's), keeping solvers only while attached to that budget.
+  explicit SmileSolverPool(std::shared_ptr<std::mutex> lock);
+
+  // What `entry` takes in memory: the Entry, its solver's heap (SmileSolver::HeapBytes)
+  // and its shared shape lists.
+  static std::size_t MeasureBytes(const Entry& entry);
 
   // An idle solver of `rig` for `scale` (exactly equal), else a new one built by
   // SmileSolver::Create (and its errors). `rig` must be the rig this pool belongs to. The
   // pool must be owned by a shared_ptr.
   Result<Lease> Acquire(const Rig& rig, const Eigen::Vector3d& scale);
 
-  // Idle solvers now (for tests).
+  // Idle solvers now, and the bytes they take (for tests and the budget's checks).
   std::size_t idle() const;
+  std::size_t held_bytes() const;
+
+  // The lock this pool's state is guarded by.
+  const std::shared_ptr<std::mutex>& lock() const { return mu_; }
+
+  // With lock() held, by its budget. Attach: charge every solver kept from now on to
+  // `budget` (a pool holding none, attached at most once). Detach: refunds and drops
+  // (into `dropped`) every idle solver; none is kept again. DropOldestIdle: refunds and
+  // drops the least recently returned idle solver; false when there is none.
+  void AttachLocked(Budget* budget);
+  void DetachLocked(Dropped* dropped);
+  bool DropOldestIdleLocked(Dropped* dropped);
 
  private:
   void Release(std::unique_ptr<Entry> entry);
 
-  mutable std::mutex mu_;
-  std::vector<std::unique_ptr<Entry>> idle_;  // GUARDED_BY(mu_), least recently returned first
+  const std::shared_ptr<std::mutex> mu_;
+  const bool budgeted_;       // made on a budget's lock: keeps solvers only while attached
+  Budget* budget_ = nullptr;  // GUARDED_BY(*mu_); set while attached
+  bool detached_ = false;     // GUARDED_BY(*mu_)
+  std::vector<std::unique_ptr<Entry>> idle_;  // GUARDED_BY(*mu_), least recently returned first
+  std::size_t held_ = 0;                      // GUARDED_BY(*mu_), Σ idle_[i]->bytes
 };
 
 }  // namespace smiled::server

@@ -1,6 +1,7 @@
 // A replica's rig cache (server/rigs/rig_cache.h, DESIGN §14): rigs fetched from the
 // primary through a RigFetcher (here a counting fake), checked against their id, bounded by
-// the LRU, one fetch for concurrent misses, dropped by Clear().
+// the LRU, one fetch for concurrent misses, dropped by Clear(); the byte bound charged for
+// the idle solvers held (issue 17).
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -16,6 +17,7 @@
 #include "server/metrics/metrics.h"
 #include "server/rigs/rig_cache.h"
 #include "smiled/rig_io.h"
+#include "smiled/smile_defaults.h"
 
 using namespace smiled;
 using namespace smiled::server;
@@ -237,4 +239,215 @@ TEST_CASE("rig fetch: Clear() drops every rig, and a deleted one is not found ag
   REQUIRE_FALSE(gone);
   CHECK(gone.error().code() == StatusCode::kNotFound);
   CHECK(cache.Get(primary.rigs[0].id));
+}
+
+// Issue 17, "charge what is held": the byte bound counts each cached rig's RigBytes and the
+// idle solvers its pool keeps (measured), not the most the pool could keep.
+namespace {
+
+// One request's solve on `rig` at `scale` through its pool: the lease is returned on exit.
+// Returns the size of the solver used.
+std::size_t SolveOnce(const RegisteredRig& rig, const Eigen::Vector3d& scale) {
+  auto lease = rig.solvers->Acquire(*rig.rig, scale);
+  REQUIRE(lease);
+  SolverSummary s = (*lease)->solver.MakeSummary();
+  (*lease)->solver.Solve(FeatureVector(6.0, 0.4, 0.02), &s);
+  return (*lease)->bytes;
+}
+
+Eigen::Vector3d Scale(int k) { return kDefaultFeatureScale * (1.0 + 0.25 * k); }
+
+// The bytes one idle solver of Record(k)'s rig is charged (a cache holding only it).
+std::size_t SolverBytes(FakePrimary& primary, const std::string& id) {
+  RigCache cache(primary.Fetcher(), std::make_shared<Metrics>());
+  auto rig = cache.Get(id);
+  REQUIRE(rig);
+  SolveOnce(**rig, kDefaultFeatureScale);
+  REQUIRE(cache.solver_bytes() > 0);
+  return cache.solver_bytes();
+}
+
+}  // namespace
+
+TEST_CASE("rig cache: a rig is charged its RigBytes until solvers are held (issue 17)",
+          "[rig_fetch]") {
+  FakePrimary primary;
+  primary.rigs = {Record(30), Record(31)};
+  RigCache cache(primary.Fetcher(), std::make_shared<Metrics>());
+  auto a = cache.Get(primary.rigs[0].id);
+  REQUIRE(a);
+  const std::size_t rig_a = RigCache::RigBytes(*(*a)->rig);
+  CHECK(cache.bytes() == rig_a);  // no solver exists yet: nothing more is charged
+  CHECK(cache.solver_bytes() == 0);
+  auto b = cache.Get(primary.rigs[1].id);
+  REQUIRE(b);
+  const std::size_t rigs = rig_a + RigCache::RigBytes(*(*b)->rig);
+  CHECK(cache.bytes() == rigs);
+
+  // A solver in use is the request's; returned, it is charged what it measured.
+  std::size_t one = 0;
+  {
+    auto lease = (*a)->solvers->Acquire(*(*a)->rig, kDefaultFeatureScale);
+    REQUIRE(lease);
+    CHECK(cache.bytes() == rigs);
+    one = (*lease)->bytes;
+  }
+  CHECK(cache.solver_bytes() == one);
+  CHECK(cache.bytes() == rigs + one);
+  // Sanity of the measure: at least each stage's stacked deltas (18 doubles per variable)
+  // and the Entry itself; this three-shape rig's solver is a few KB, not facecap's ~120 KB.
+  {
+    auto lease = (*a)->solvers->Acquire(*(*a)->rig, kDefaultFeatureScale);
+    REQUIRE(lease);
+    std::size_t floor = sizeof(SmileSolverPool::Entry);
+    for (const SmileSolver::Stage& s : (*lease)->solver.stages()) {
+      floor += 18 * sizeof(double) * static_cast<std::size_t>(s.solver.num_variables());
+    }
+    CHECK(one > floor);
+    CHECK(one < 64 * 1024);
+    CHECK(cache.bytes() == rigs);  // taken out: refunded
+  }
+
+  // After k calls at k feature scales, k solvers are held and charged, one size each.
+  for (int k = 1; k < 4; ++k) CHECK(SolveOnce(**a, Scale(k)) == one);
+  CHECK((*a)->solvers->idle() == 4);
+  CHECK((*a)->solvers->held_bytes() == 4 * one);
+  CHECK(cache.solver_bytes() == 4 * one);
+  CHECK(cache.bytes() == rigs + 4 * one);
+  SolveOnce(**b, kDefaultFeatureScale);
+  CHECK(cache.bytes() == rigs + 4 * one + (*b)->solvers->held_bytes());
+  cache.Clear();
+  CHECK(cache.bytes() == 0);  // every charge was refunded
+  CHECK(cache.solver_bytes() == 0);
+  CHECK((*a)->solvers->idle() == 0);
+}
+
+TEST_CASE("rig cache: idle solvers go before rigs; a solver never evicts a rig (issue 17)",
+          "[rig_fetch]") {
+  FakePrimary primary;
+  for (int k = 40; k < 70; ++k) primary.rigs.push_back(Record(k));
+  const std::size_t solver = SolverBytes(primary, primary.rigs[0].id);
+  RigCache probe(primary.Fetcher(), std::make_shared<Metrics>());
+  REQUIRE(probe.Get(primary.rigs[0].id));
+  const std::size_t rig = probe.bytes();
+  REQUIRE(solver >= rig);  // so one rig and its solver hold room for two rigs
+  primary.fetches = 0;
+
+  RigCacheOptions options;
+  options.max_bytes = rig + solver;  // one rig and its solver, or `fit` rigs alone
+  const std::size_t fit = options.max_bytes / rig;
+  REQUIRE(fit < primary.rigs.size());
+  RigCache cache(primary.Fetcher(), std::make_shared<Metrics>(), options);
+  auto a = cache.Get(primary.rigs[0].id);
+  REQUIRE(a);
+  SolveOnce(**a, kDefaultFeatureScale);
+  CHECK((*a)->solvers->idle() == 1);
+  CHECK(cache.bytes() == rig + solver);
+  // A second rig: a's idle solver is dropped, no rig is evicted.
+  auto b = cache.Get(primary.rigs[1].id);
+  REQUIRE(b);
+  CHECK(cache.size() == 2);
+  CHECK((*a)->solvers->idle() == 0);
+  CHECK(cache.bytes() == 2 * rig);
+  // b's solver does not fit beside both rigs: dropped on return, both rigs stay.
+  SolveOnce(**b, kDefaultFeatureScale);
+  CHECK((*b)->solvers->idle() == 0);
+  CHECK(cache.size() == 2);
+  CHECK(cache.bytes() == 2 * rig);
+  // Rigs fill the bound; none is evicted before it is full.
+  for (std::size_t k = 2; k < fit; ++k) REQUIRE(cache.Get(primary.rigs[k].id));
+  CHECK(cache.size() == fit);
+  CHECK(primary.fetches == static_cast<int>(fit));
+  REQUIRE(cache.Get(primary.rigs[1].id));  // b is used again: a is the least recent
+  CHECK(primary.fetches == static_cast<int>(fit));
+  // One more evicts the least recently used (a), which stays valid for its holder; its
+  // pool, detached, keeps nothing again and charges nothing.
+  REQUIRE(cache.Get(primary.rigs[fit].id));
+  CHECK(cache.size() == fit);
+  CHECK(cache.bytes() == fit * rig);
+  SolveOnce(**a, kDefaultFeatureScale);
+  CHECK((*a)->solvers->idle() == 0);
+  CHECK(cache.bytes() == fit * rig);
+  REQUIRE(cache.Get(primary.rigs[1].id));
+  CHECK(primary.fetches == static_cast<int>(fit) + 1);
+  REQUIRE(cache.Get(primary.rigs[0].id));  // fetched again
+  CHECK(primary.fetches == static_cast<int>(fit) + 2);
+}
+
+TEST_CASE("rig cache: the byte bound holds under 4 threads calling many rigs (issue 17)",
+          "[rig_fetch]") {
+  FakePrimary primary;
+  primary.rigs.push_back(Record(10));
+  const std::size_t solver = SolverBytes(primary, primary.rigs[0].id);
+  RigCache probe(primary.Fetcher(), std::make_shared<Metrics>());
+  REQUIRE(probe.Get(primary.rigs[0].id));
+  const std::size_t rig = probe.bytes();
+
+  RigCacheOptions options;
+  options.max_bytes = 3 * rig + 2 * solver;  // rigs and solvers compete for the room
+  const std::size_t fit = options.max_bytes / rig;
+  for (int k = 11; primary.rigs.size() < 2 * fit + 2 && k < 100; ++k) {
+    primary.rigs.push_back(Record(k));
+  }
+  REQUIRE(primary.rigs.size() > fit);
+  primary.fetches = 0;
+  auto cache = std::make_unique<RigCache>(primary.Fetcher(), std::make_shared<Metrics>(), options);
+  std::atomic<int> failed{0}, over{0};
+  std::atomic<std::size_t> most{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int i = 0; i < 150; ++i) {
+        // Rigs and scales in a per-thread order; every 7th call holds a solver of one rig
+        // while another is fetched (evictions under a lease).
+        const std::size_t r = static_cast<std::size_t>(t * 5 + i * (t + 1)) % primary.rigs.size();
+        auto got = cache->Get(primary.rigs[r].id);
+        if (!got) {
+          ++failed;
+          continue;
+        }
+        {
+          auto lease = (*got)->solvers->Acquire(*(*got)->rig, Scale((i + t) % 3));
+          if (!lease) {
+            ++failed;
+            continue;
+          }
+          SolverSummary s = (*lease)->solver.MakeSummary();
+          (*lease)->solver.Solve(FeatureVector(6.0, 0.4, 0.02), &s);
+          if (i % 7 == 0 && !cache->Get(primary.rigs[(r + 6) % primary.rigs.size()].id)) {
+            ++failed;
+          }
+        }  // the solver goes back
+        const std::size_t now = cache->bytes();
+        std::size_t seen = most.load();
+        while (now > seen && !most.compare_exchange_weak(seen, now)) {
+        }
+        if (now > options.max_bytes) ++over;  // Catch2 2 is not thread-safe: count, check after
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  CHECK(failed == 0);
+  CHECK(over == 0);
+  CHECK(most.load() <= options.max_bytes);
+  CHECK(most.load() > 0);
+  CHECK(cache->size() <= fit);
+  CHECK(cache->bytes() <= options.max_bytes);
+  CHECK(cache->bytes() == cache->size() * rig + cache->solver_bytes());
+  CHECK(primary.fetches > static_cast<int>(primary.rigs.size()));  // evicted, fetched again
+
+  // A rig held across the cache's end keeps working; its solver is dropped on return.
+  auto held = cache->Get(primary.rigs[0].id);
+  REQUIRE(held);
+  {
+    auto lease = (*held)->solvers->Acquire(*(*held)->rig, kDefaultFeatureScale);
+    REQUIRE(lease);
+    cache->Clear();
+    CHECK(cache->bytes() == 0);  // every charge was refunded
+    REQUIRE(cache->Get(primary.rigs[1].id));
+    cache.reset();
+    SolverSummary s = (*lease)->solver.MakeSummary();
+    (*lease)->solver.Solve(FeatureVector(6.0, 0.4, 0.02), &s);
+  }
+  CHECK((*held)->solvers->idle() == 0);
 }

@@ -134,6 +134,10 @@ class SmileSolver {
   };
   const std::vector<Stage>& stages() const { return stages_; }
 
+  // Bytes this solver holds on the heap: its stages' solvers and shape names, and its
+  // summaries (smiled/heap_bytes.h; sizeof(SmileSolver) not included).
+  std::size_t HeapBytes() const;
+
  private:
   SmileSolver() = default;
   std::vector<Stage> stages_;

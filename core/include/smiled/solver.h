@@ -191,6 +191,10 @@ class BlendshapeSolver {
   // Active shape name → weight (the shapes of the subset, tied ones listed each).
   std::vector<std::pair<std::string, double>> NamedWeights(const SolverSummary& summary) const;
 
+  // Bytes this solver holds on the heap (smiled/heap_bytes.h: its vectors', matrices' and
+  // names' capacities; sizeof(BlendshapeSolver) not included).
+  std::size_t HeapBytes() const;
+
  private:
   BlendshapeSolver() = default;
 
