@@ -5,6 +5,10 @@
 #include <cstdlib>
 #include <string>
 
+#include <fmt/format.h>
+
+#include "smiled/selection_test.h"
+
 namespace smiled::server {
 namespace {
 
@@ -103,6 +107,18 @@ Status ServeConfig::Validate() const {
   if (auto fence = ParseSeFence(se_fence); !fence) return fence.error();
   if (auto labels = ParseBinLabels(bin_labels); !labels) return labels.error();
   if (!(alpha > 0.0 && alpha < 1.0)) return Status::InvalidArgument("must be in (0,1)", "--alpha");
+  // k is chosen by selection-aware Monte Carlo tests of B draws (smiled/selection_test.h),
+  // whose smallest p-value is 1 / (B + 1): below that no k could ever be significant, and the
+  // service would start and never publish a model (issue 19).
+  if (const std::int64_t draws = SelectionTestOptions{}.draws;
+      alpha * static_cast<double>(draws + 1) < 1.0) {
+    return Status::InvalidArgument(
+        fmt::format("must be at least 1/(B + 1) = {:g}: k is chosen by Monte Carlo tests of "
+                    "B = {} draws, whose smallest p-value is 1/(B + 1), so a smaller alpha "
+                    "makes every k insignificant and no model is ever published",
+                    1.0 / static_cast<double>(draws + 1), draws),
+        "--alpha");
+  }
   if (k_max < 2 || k_max > 16) return Status::InvalidArgument("must be 2..16", "--k-max");
   if (auto m = ParsePvlM(pvl_m); !m) return m.error();
   if (pvl_n < 1) return Status::InvalidArgument("must be at least 1", "--pvl-n");

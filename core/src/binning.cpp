@@ -405,18 +405,22 @@ Result<std::optional<KRejection>> SelectionTests(const KContext& c, const RebinO
   }
   auto adj = state.Adjacent(c.k);
   if (!adj) return Unexpected(adj.error());
+  // A stopped sequential test is decided by the pair(s) that reached h exceedances (the
+  // weakest); the other pairs' p over the same L draws are indicative only, so the detail
+  // names the deciding pair(s), not every pair above alpha.
+  const auto stopped = std::find_if(adj->pairs.begin(), adj->pairs.end(),
+                                    [](const MonteCarloP& p) { return p.stopped; });
+  const bool sequential = stopped != adj->pairs.end();
   std::string failing;
   if (!adj->pairs.empty()) rejection.adjacent_draws = adj->pairs.front().draws;
   for (std::size_t i = 0; i < adj->pairs.size(); ++i) {
     rejection.adjacent_p_selection.push_back(adj->pairs[i].p);
-    if (adj->pairs[i].p <= options.alpha) continue;
+    if (adj->pairs[i].p <= options.alpha || (sequential && !adj->pairs[i].stopped)) continue;
     if (!failing.empty()) failing += "; ";
     failing += c.labels[i] + " vs " + c.labels[i + 1] + " p_selection=" + Num(adj->pairs[i].p) +
                " > " + c.alpha_text + " (classic p_adj=" + Num(adjacent.pairs[i].p_adj) + ")";
   }
-  const auto stopped = std::find_if(adj->pairs.begin(), adj->pairs.end(),
-                                    [](const MonteCarloP& p) { return p.stopped; });
-  if (stopped != adj->pairs.end()) {
+  if (sequential) {
     failing += "; sequential test: stopped at exceedance " + std::to_string(stopped->exceed) +
                " after " + std::to_string(stopped->draws) + " of " +
                std::to_string(options.selection.test.draws) + " draws";
@@ -547,8 +551,8 @@ Result<RebinResult> Rebin(std::span<const FaceMean> faces, const RebinOptions& o
   if (faces.empty()) {
     out.reason = "no used faces";
   } else {
-    out.reason = "no k in [2, " + std::to_string(options.k_max) + "] qualifies at " + alpha_text +
-                 " (" + std::to_string(faces.size()) + " used face" +
+    out.reason = "no k in [2, " + std::to_string(options.k_max) + "] is significant at " +
+                 alpha_text + " (" + std::to_string(faces.size()) + " used face" +
                  (faces.size() == 1 ? "" : "s") + "): ";
     for (std::size_t i = 0; i < out.rejected.size(); ++i) {
       if (i > 0) out.reason += " | ";

@@ -207,11 +207,6 @@ Status CheckFeatureBounds(const double features[3], const std::string& field) {
   return Status::Ok();
 }
 
-Status FaceFeaturesFromJson(const json& j, const std::string& field, double out[3]) {
-  if (Status s = FeaturesFromJson(j, field, out); !s.ok()) return s;
-  return CheckFeatureBounds(out, field);
-}
-
 json RejectionToJson(const KRejection& r) {
   json j = {{"k", r.k}, {"detail", r.message}};
   switch (r.cause) {
@@ -319,7 +314,19 @@ json FeaturesToJson(const double features[3]) {
   return j;
 }
 
-Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) {
+namespace {
+
+// The ranges of proto/openapi.json Features (an angle in degrees, lengths >= 0), for points
+// that need not be faces (predictions, scaling bounds).
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr FeatureBound kAnyFeatures[3] = {
+    {-180.0, 180.0, " degrees"}, {0.0, kInf, ""}, {0.0, kInf, ""}};
+
+// Reads the three features of `j`, each a finite number inside `bounds`; the first error
+// names its feature and the range that applies (a face's angle is refused as outside
+// [-90, 90], not [-180, 180]).
+Status ReadFeatures(const json& j, const std::string& field, const FeatureBound (&bounds)[3],
+                    double out[3]) {
   if (!j.is_object()) return Status::InvalidArgument("must be an object", field);
   for (int i = 0; i < 3; ++i) {
     const std::string name(kFeatureNames[static_cast<std::size_t>(i)]);
@@ -330,12 +337,12 @@ Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) 
     if (!std::isfinite(out[i])) {
       return Status::InvalidArgument("must be finite", field + "." + name);
     }
-    // The ranges of proto/openapi.json Features: an angle in degrees, lengths >= 0.
-    if (i == 0 && (out[i] < -180.0 || out[i] > 180.0)) {
-      return Status::InvalidArgument("must be in [-180, 180] degrees", field + "." + name);
-    }
-    if (i > 0 && out[i] < 0.0) {
-      return Status::InvalidArgument("must be at least 0", field + "." + name);
+    const FeatureBound& b = bounds[i];
+    if (!(out[i] >= b.lower && out[i] <= b.upper)) {
+      return Status::InvalidArgument(
+          b.upper == kInf ? fmt::format("must be at least {}{}", b.lower, b.unit)
+                          : fmt::format("must be in [{}, {}]{}", b.lower, b.upper, b.unit),
+          field + "." + name);
     }
   }
   for (auto it = j.begin(); it != j.end(); ++it) {
@@ -344,6 +351,16 @@ Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) 
     if (!known) return Status::InvalidArgument("is not a feature", field + "." + it.key());
   }
   return Status::Ok();
+}
+
+}  // namespace
+
+Status FeaturesFromJson(const json& j, const std::string& field, double out[3]) {
+  return ReadFeatures(j, field, kAnyFeatures, out);
+}
+
+Status FaceFeaturesFromJson(const json& j, const std::string& field, double out[3]) {
+  return ReadFeatures(j, field, kFeatureBounds, out);
 }
 
 json ScalingToJson(const Scaling& scaling) {

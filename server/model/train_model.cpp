@@ -76,8 +76,9 @@ std::optional<ModelVersion> FacesOutOfBounds(const storage::TrainingSnapshot& sn
 // would be trained on as if it were a survey. "One point" is relative to each feature's
 // scale: every feature's range is at most kNearlyCoincident x max(|lower|, |upper|, its
 // unit), the unit being 1 (degrees, IPD). Faces exactly at one point (every range 0) are
-// left to AutoRadiusProblem, which groups them by point; fewer than two faces are not a
-// survey of anything.
+// the same problem, whatever r: with r = auto the radius would be 0, and with an explicit r
+// every face would be every other's neighbour (a probe trained four "levels" on one point).
+// Fewer than two faces are not a survey of anything.
 constexpr double kNearlyCoincident = 1e-9;
 std::optional<ModelVersion> FacesNearlyCoincide(const storage::TrainingSnapshot& snapshot) {
   if (snapshot.faces.size() < 2) return std::nullopt;
@@ -94,16 +95,22 @@ std::optional<ModelVersion> FacesNearlyCoincide(const storage::TrainingSnapshot&
     if (!(spread <= kNearlyCoincident)) return std::nullopt;
     widest = std::max(widest, upper(j) - lower(j));
   }
-  if (widest == 0.0) return std::nullopt;
   std::vector<std::string> ids;
   for (const auto& f : snapshot.faces) ids.push_back(f.face.id);
+  const std::string how =
+      widest == 0.0
+          ? std::string("every feature is exactly equal")
+          : fmt::format(
+                "every feature's range is at most {:g} of its magnitude; the widest is {:g}",
+                kNearlyCoincident, widest);
   return DataProblem(  // sorts the ids
-      fmt::format("all {} stored faces lie at one point of facial space (every feature's range "
-                  "is at most {:g} of its magnitude; the widest is {:g}), so there is no "
-                  "survey to learn from: scaling would stretch rounding noise over the whole "
-                  "space. Give the faces distinct features (PUT /v1/faces/{{id}}), then "
-                  "retrain. Faces: {}",
-                  ids.size(), kNearlyCoincident, widest, IdList(ids)),
+      fmt::format("all {} stored faces lie at one point of facial space ({}), so there is no "
+                  "survey to learn from: {}. Give the faces distinct features (PUT "
+                  "/v1/faces/{{id}}), then retrain. Faces: {}",
+                  ids.size(), how,
+                  widest == 0.0 ? "no scaling or neighbourhood can separate them"
+                                : "scaling would stretch rounding noise over the whole space",
+                  IdList(ids)),
       ids);
 }
 
@@ -301,8 +308,7 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
     ModelVersion out;
     out.outcome = TrainOutcome::kInsignificant;
     out.rejected_k = rebin->rejected;
-    out.reason = fmt::format("no k in [2, {}] is significant at alpha={}: {}", options.rebin.k_max,
-                             options.rebin.alpha, rebin->reason);
+    out.reason = rebin->reason;  // "no k in [2, k_max] is significant at alpha=...: k=4: ..."
     return out;
   }
 

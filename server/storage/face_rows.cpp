@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <set>
+#include <tuple>
 
 #include <fmt/format.h>
 
@@ -54,10 +55,17 @@ FaceWithAggregate FaceFromRow(const Statement& s) {
   f.face.created_at = s.ColumnText(5);
   f.face.updated_at = s.ColumnText(6);
   f.aggregate.n = s.ColumnInt(7);
-  f.aggregate.mean = s.ColumnDouble(8);
-  f.aggregate.m2 = s.ColumnDouble(9);
   f.aggregate.sum_quality = s.ColumnInt(10);
   f.aggregate.sum_quality_sq = s.ColumnInt(11);
+  // The moments of the exact sums, not the stored running ones (QualityAggregate::
+  // MomentsFromSums): the same responses give the same means in any arrival order. A row
+  // whose stored moments are corrupt (m2 < 0, NaN) is still refused by ToAggregate.
+  f.aggregate.mean = s.ColumnDouble(8);
+  f.aggregate.m2 = s.ColumnDouble(9);
+  if (f.aggregate.n > 0 && std::isfinite(f.aggregate.mean) && f.aggregate.m2 >= 0.0) {
+    std::tie(f.aggregate.mean, f.aggregate.m2) = QualityAggregate::MomentsFromSums(
+        f.aggregate.n, f.aggregate.sum_quality, f.aggregate.sum_quality_sq);
+  }
   return f;
 }
 

@@ -53,6 +53,9 @@ Status ApplyDelta(Connection& c, const std::string& face_id, const FaceDelta& d)
   auto current = ReadAggregate(c, face_id);
   if (!current) return current.error();
   current->moments.Merge(d.moments);  // Chan, Golub & LeVeque (1979), see smiled/stats.h
+  // The stored moments are those of the exact sums, in any arrival order (MomentsFromSums).
+  const auto [mean, m2] = QualityAggregate::MomentsFromSums(
+      current->moments.n(), current->sum + d.sum, current->sum_sq + d.sum_sq);
   auto s = c.Prepare(
       "INSERT INTO face_aggregates (face_id, n, mean, m2, sum_quality, sum_quality_sq) "
       "VALUES (?1, ?2, ?3, ?4, ?5, ?6) ON CONFLICT (face_id) DO UPDATE SET n = excluded.n, "
@@ -61,8 +64,8 @@ Status ApplyDelta(Connection& c, const std::string& face_id, const FaceDelta& d)
   if (!s) return s.error();
   (*s)->Bind(1, face_id)
       .Bind(2, current->moments.n())
-      .Bind(3, current->moments.mean())
-      .Bind(4, current->moments.m2())
+      .Bind(3, mean)
+      .Bind(4, m2)
       .Bind(5, current->sum + d.sum)
       .Bind(6, current->sum_sq + d.sum_sq);
   if (Status st = (*s)->Run(); !st.ok()) return st;

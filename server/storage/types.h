@@ -14,6 +14,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "smiled/features.h"
@@ -52,6 +53,21 @@ struct QualityAggregate {
   // The moments as core's aggregate. Errors: as smiled::Aggregate::FromMoments (a corrupt
   // row: negative n or m2, non-finite values).
   Result<Aggregate> ToAggregate() const { return Aggregate::FromMoments(n, mean, m2); }
+
+  // The mean and m2 of n scores from their exact sums S and SS (issue 19). Running
+  // (Welford, Chan et al.) moments depend on the order the responses arrived in, so two
+  // stores holding the same responses (a primary restored from a backup, a replay in
+  // another order) could train on means that differ in the last bit and cut the bins
+  // differently. From the integer sums they are a function of the responses alone: mean =
+  // S / n and m2 = (n SS - S^2) / n, with the numerator exact in 128 bits. n <= 0: {0, 0}.
+  static std::pair<double, double> MomentsFromSums(std::int64_t n, std::int64_t sum,
+                                                   std::int64_t sum_sq) {
+    if (n <= 0) return {0.0, 0.0};
+    __extension__ typedef __int128 Int128;  // GCC and Clang; n SS needs more than 64 bits
+    const Int128 numerator = static_cast<Int128>(n) * sum_sq - static_cast<Int128>(sum) * sum;
+    const double dn = static_cast<double>(n);
+    return {static_cast<double>(sum) / dn, static_cast<double>(numerator) / dn};
+  }
 };
 
 // A face with its aggregate, as listed by the store and read by the trainer.

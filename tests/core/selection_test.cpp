@@ -350,6 +350,17 @@ TEST_CASE("selection: the sequential tests choose the k of all B draws", "[selec
       if (b->rejected[i].adjacent_draws < 999) {
         ++stopped;
         CHECK_THAT(b->rejected[i].message, Catch::Contains("sequential test: stopped"));
+        // The detail names the deciding pair(s) only: those at h exceedances, whose p = h / L
+        // is the largest (every other pair has fewer exceedances, p <= h / (1 + L)).
+        const auto& ps = b->rejected[i].adjacent_p_selection;
+        const double top = *std::max_element(ps.begin(), ps.end());
+        const auto deciding = std::count(ps.begin(), ps.end(), top);
+        std::size_t named = 0;
+        for (std::size_t at = b->rejected[i].message.find(" vs "); at != std::string::npos;
+             at = b->rejected[i].message.find(" vs ", at + 1)) {
+          ++named;
+        }
+        CHECK(named == static_cast<std::size_t>(deciding));
       }
     }
   }

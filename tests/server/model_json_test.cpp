@@ -125,6 +125,12 @@ TEST_CASE("model_json: a face's features are bounded, naming the field", "[model
         "features.lip_corner_angle: must be in [-90, 90] degrees");
   CHECK(field_of(R"({"lip_corner_angle": 0, "lip_corner_extension": 1, "dental_show": 2.01})") ==
         "features.dental_show: must be in [0, 2]");
+  // Regression: an angle past 180 was refused as "must be in [-180, 180] degrees", the range
+  // of the structural check, not the face's.
+  CHECK(field_of(R"({"lip_corner_angle": 200, "lip_corner_extension": 1, "dental_show": 0})") ==
+        "features.lip_corner_angle: must be in [-90, 90] degrees");
+  CHECK(field_of(R"({"lip_corner_angle": 0, "lip_corner_extension": -1, "dental_show": 0})") ==
+        "features.lip_corner_extension: must be in [0, 2]");
   // The facecap readings of DESIGN §2 and the sweep corners fit.
   const double readings[][3] = {
       {-1.66, 0.3525, 0.0027}, {11.38, 0.4667, 0.2004}, {16.0, 0.52, 0.24}};

@@ -13,6 +13,7 @@
 #include <map>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -470,6 +471,28 @@ TEST_CASE("storage: aggregates equal a recomputation from the raw responses", "[
   std::vector<Response> reversed(sim->responses.rbegin(), sim->responses.rend());
   REQUIRE(other->InsertResponses(reversed));
   CHECK(other->DataFingerprint().value() == snap->fingerprint);
+  // ... and bit for bit the same moments (issue 19: the running moments differed in the last
+  // bit with the arrival order, so the same fingerprint could train different bins). The
+  // oracle is the exact rational mean S / n and m2 = (n SS - S^2) / n, rounded once each.
+  auto snap2 = other->ReadTrainingSnapshot();
+  REQUIRE(snap2);
+  REQUIRE(snap2->faces.size() == snap->faces.size());
+  for (std::size_t i = 0; i < snap->faces.size(); ++i) {
+    const auto& a = snap->faces[i].aggregate;
+    const auto& b = snap2->faces[i].aggregate;
+    INFO(snap->faces[i].face.id);
+    CHECK(a.mean == b.mean);
+    CHECK(a.m2 == b.m2);
+    const auto& xs = scores[snap->faces[i].face.id];
+    std::int64_t s1 = 0, s2 = 0;
+    for (auto x : xs) {
+      s1 += x;
+      s2 += x * x;
+    }
+    const auto n = static_cast<std::int64_t>(xs.size());
+    CHECK(a.mean == static_cast<double>(s1) / static_cast<double>(n));
+    CHECK(a.m2 == static_cast<double>(n * s2 - s1 * s1) / static_cast<double>(n));
+  }
 }
 
 TEST_CASE("storage: concurrent submitters share transactions (group commit)", "[storage]") {
@@ -1037,4 +1060,18 @@ TEST_CASE("storage: migration 0002 merges response ids that differ by case (issu
   CHECK(store->InsertResponses({kept})->duplicates == 1);
   Response dropped = MakeResponse("aaaaaaaa-2222-4333-8444-555555555555", "f1", "p1", 7, "sad");
   CHECK_FALSE(store->InsertResponses({dropped}));
+}
+
+TEST_CASE("storage: moments from the exact sums need no 64-bit product (issue 19)", "[storage]") {
+  using smiled::server::storage::QualityAggregate;
+  CHECK(QualityAggregate::MomentsFromSums(0, 0, 0) == std::pair<double, double>{0.0, 0.0});
+  CHECK(QualityAggregate::MomentsFromSums(3, 6, 14) == std::pair<double, double>{2.0, 2.0});
+  // 10^6 scores: half 10^6, half -10^6 (the storable bound). n SS = 10^24 overflows 64 bits;
+  // the mean is 0 and m2 = sum of squared deviations = 10^6 x 10^12.
+  const std::int64_t n = 1'000'000, q = 1'000'000;
+  const auto [mean, m2] = QualityAggregate::MomentsFromSums(n, 0, n * q * q);
+  CHECK(mean == 0.0);
+  CHECK(m2 == 1e18);
+  // All equal: m2 is exactly 0, never a tiny negative.
+  CHECK(QualityAggregate::MomentsFromSums(n, n * 7, n * 49).second == 0.0);
 }

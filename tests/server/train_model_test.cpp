@@ -79,7 +79,10 @@ TEST_CASE("train_model: equal means are insignificant, with every rejected k", "
   const ModelVersion v = TrainModel(Survey(1, 12, 0.0, 0.8, /*jitter=*/0.0), {}, Stamp());
   CHECK(v.outcome == TrainOutcome::kInsignificant);
   CHECK_FALSE(v.model);
-  CHECK_THAT(v.reason, Catch::Contains("no k in [2, 4] is significant"));
+  CHECK_THAT(v.reason, Catch::Contains("no k in [2, 4] is significant at alpha=0.001 (12 used "
+                                       "faces): k=4: "));
+  // Said once (regression: the trainer wrapped the core's sentence in one like it).
+  CHECK(v.reason.find("no k in") == v.reason.rfind("no k in"));
   CHECK(v.rejected_k.size() == 3);  // k = 4, 3, 2
   CHECK(TrainOutcomeName(v.outcome) == "insignificant");
 }
@@ -112,22 +115,48 @@ TEST_CASE("train_model: failures are outcomes, never crashes", "[train]") {
       CHECK_FALSE(v.model);
     }
   }
-  SECTION("every face at one point: r = auto is 0") {
+  SECTION("every face exactly at one point: a data problem, whatever r") {
+    // Regression: with an explicit r the faces at one point trained four "levels".
+    for (ScalingMethod m : {ScalingMethod::kNone, ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
+      for (bool explicit_r : {false, true}) {
+        auto snapshot = Survey(4, 8, 1.0);
+        for (auto& f : snapshot.faces) f.face.features = {4.0, 0.43, 0.12};
+        TrainModelOptions o;
+        o.scaling = m;
+        if (explicit_r) o.pvl.r = 0.4;
+        INFO("scaling " << static_cast<int>(m) << " explicit r " << explicit_r);
+        const ModelVersion v = TrainModel(snapshot, o, Stamp());
+        CHECK(v.outcome == TrainOutcome::kDataProblem);
+        CHECK_THAT(v.reason, Catch::Contains("all 32 stored faces lie at one point") &&
+                                 Catch::Contains("every feature is exactly equal") &&
+                                 Catch::Contains("f000, f001, f002, f003, f004, ... (32 in all)"));
+        CHECK(v.faces_total == 32);
+        REQUIRE(v.faces.size() == kMaxProblemFaces);
+        CHECK(v.faces.front() == "f000");
+        CHECK(v.faces.back() == "f019");
+        CHECK_FALSE(v.model);
+      }
+    }
+  }
+  SECTION("most faces at one point: r = auto is 0") {
     for (ScalingMethod m : {ScalingMethod::kMinMax, ScalingMethod::kZScore}) {
       auto snapshot = Survey(4, 8, 1.0);
-      for (auto& f : snapshot.faces) f.face.features = {4.0, 0.43, 0.12};
+      for (std::size_t i = 0; i < snapshot.faces.size(); ++i) {
+        snapshot.faces[i].face.features = {4.0, 0.43, 0.12};
+        if (i % 16 == 15)
+          snapshot.faces[i].face.features = {20.0 + static_cast<double>(i), 0.6, 0.3};
+      }
       TrainModelOptions o;
       o.scaling = m;
       const ModelVersion v = TrainModel(snapshot, o, Stamp());
       CHECK(v.outcome == TrainOutcome::kDataProblem);
-      CHECK_THAT(v.reason, Catch::Contains("32 of the 32 used faces share their point") &&
-                               Catch::Contains("1 distinct point") &&
-                               Catch::Contains("f000, f001, f002, f003, f004, ... (32 in all)"));
-      CHECK(v.faces_total == 32);
+      CHECK_THAT(v.reason, Catch::Contains("30 of the 32 used faces share their point") &&
+                               Catch::Contains("1 distinct point") && Catch::Contains("r = auto"));
+      CHECK(v.faces_total == 30);
       REQUIRE(v.faces.size() == kMaxProblemFaces);
       CHECK(v.faces.front() == "f000");
-      CHECK(v.faces.back() == "f019");
       CHECK(v.rejected_k.empty());  // k = 4 was found; the faces are the problem
+      CHECK_FALSE(v.model);
     }
   }
   SECTION("faces within 1e-12 of one point: the same data problem, whatever r") {

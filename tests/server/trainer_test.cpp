@@ -400,13 +400,17 @@ TEST_CASE(
   const json body = json::parse(res->body);
   CHECK(body["type"] == "urn:smiled:problem:data");
   const std::string detail = body["detail"].get<std::string>();
-  CHECK_THAT(detail,
-             Catch::Contains("share their point of facial space") && Catch::Contains("r = auto"));
+  CHECK_THAT(detail, Catch::Contains("stored faces lie at one point of facial space") &&
+                         Catch::Contains("every feature is exactly equal"));
   CHECK_THAT(detail, !Catch::Contains("OUT_OF_RANGE") && !Catch::Contains("r: "));
-  const std::int64_t used = static_cast<std::int64_t>(served->document().faces.size());
-  CHECK(body["face_count"] == used);
-  REQUIRE(body["face_ids"].size() == std::min<std::size_t>(kMaxProblemFaces, used));
-  CHECK(body["face_ids"][0] == served->document().faces.front().id);  // sorted by id
+  auto stored = f.store->ListFaces();
+  REQUIRE(stored);
+  const auto all = static_cast<std::int64_t>(stored->size());
+  CHECK(body["face_count"] == all);
+  REQUIRE(body["face_ids"].size() == std::min<std::size_t>(kMaxProblemFaces, all));
+  std::vector<std::string> ids;
+  for (const auto& s : *stored) ids.push_back(s.face.id);
+  CHECK(body["face_ids"][0] == *std::min_element(ids.begin(), ids.end()));  // sorted by id
   CHECK(body["training"]["last_attempt"]["outcome"] == "data_problem");
   CHECK(body["training"]["last_attempt"]["face_ids"] == body["face_ids"]);
   CHECK(log.LevelOf("published nothing (data_problem)") == spdlog::level::warn);
