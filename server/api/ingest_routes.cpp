@@ -222,28 +222,31 @@ class IngestRoutes {
       if (model && model->perception() != nullptr) return AdaptiveNext(h, *model);
     }
     std::vector<storage::FaceWithAggregate> picked;
-    auto leased = HandOut(h, [&](const SurveyHandouts::HeldElsewhere& held) {
-      auto next = SweepNextFaces(*c_.store, h.participant, h.count, held);
+    std::int64_t remaining = 0;
+    auto leased = HandOut(h, [&](const SurveyHandouts::Held& held) {
+      // The holder's own unrated faces first (a retry gets the same faces), then the order.
+      auto next = c_.store->SurveyNextFor(h.participant, h.count, held.mine, held.elsewhere);
       if (!next) return Result<std::vector<std::string>>(Unexpected(next.error()));
-      picked = std::move(*next);
+      picked = std::move(next->faces);
+      remaining = next->remaining;
       std::vector<std::string> ids;
       for (const auto& f : picked) ids.push_back(f.face.id);
       return Result<std::vector<std::string>>(std::move(ids));
     });
     if (!leased) return ProblemFromStatus(leased.error());
     if (picked.empty()) return NothingFree(h);
-    const auto* next = &picked;
     json faces = json::array();
-    for (const auto& n : *next) {
+    for (const auto& n : picked) {
       const auto& f = n.face;
       faces.push_back({{"id", f.id},
                        {"features", FeaturesToJson(f.features.data())},
                        {"svg", "/v1/faces/" + f.id + ".svg"}});
     }
     json face = faces.front();
-    return JsonReply(
-        200,
-        {{"face", std::move(face)}, {"faces", std::move(faces)}, {"participant_id", *participant}});
+    return JsonReply(200, {{"face", std::move(face)},
+                           {"faces", std::move(faces)},
+                           {"participant_id", *participant},
+                           {"remaining", remaining}});
   }
 
   // survey/next of the adaptive policy (DESIGN §12, server/survey/adaptive_survey.h): the
@@ -252,8 +255,10 @@ class IngestRoutes {
   // request answers byte for byte the same), and the model version that chose them.
   HttpResponse AdaptiveNext(const Handout& h, const Model& model) const {
     std::vector<SurveyPick> picked;
-    auto leased = HandOut(h, [&](const SurveyHandouts::HeldElsewhere& held) {
-      auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, h.participant, h.count, held);
+    std::int64_t remaining = 0;
+    auto leased = HandOut(h, [&](const SurveyHandouts::Held& held) {
+      auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, h.participant, h.count,
+                                     held.elsewhere, &remaining);
       if (!next) return Result<std::vector<std::string>>(Unexpected(next.error()));
       picked = std::move(*next);
       std::vector<std::string> ids;
@@ -275,6 +280,7 @@ class IngestRoutes {
     return JsonReply(200, {{"face", std::move(face)},
                            {"faces", std::move(faces)},
                            {"participant_id", h.participant},
+                           {"remaining", remaining},
                            {"policy", "adaptive"},
                            {"model_version", model.version()}});
   }
@@ -547,6 +553,9 @@ class IngestRoutes {
     duplicates_ =
         &c_.metrics->GetCounter("smiled_ingest_responses_total", help, {{"result", "duplicate"}});
     batches_ = &c_.metrics->GetCounter("smiled_ingest_batches_total", "Accepted ingest batches");
+    c_.metrics->SetGaugeCallback(
+        "smiled_survey_leases", "Survey faces handed out and leased, not yet rated or expired", {},
+        [handouts = handouts_] { return static_cast<double>(handouts->LiveLeases()); });
     auto route = [&](const char* method, const char* pattern, const char* name, Role role,
                      std::size_t body, HttpResponse (IngestRoutes::*fn)(const HttpRequest&) const) {
       server.Route(method, pattern, RouteOptions{role, body, name},

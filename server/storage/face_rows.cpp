@@ -224,6 +224,32 @@ Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
   return faces;
 }
 
+Result<SurveyNextResult> LoadSurveyNextFor(Connection& c, const std::string& participant_id,
+                                           int limit, const std::vector<std::string>& first,
+                                           const std::set<std::string>& excluded) {
+  auto ids = LoadSurveyNextIds(c, participant_id, -1);
+  if (!ids) return Unexpected(ids.error());
+  SurveyNextResult out;
+  out.remaining = static_cast<std::int64_t>(ids->size());
+  const std::set<std::string> unrated(ids->begin(), ids->end());
+  std::vector<std::string> chosen;
+  std::set<std::string> taken;
+  auto take = [&](const std::string& id) {
+    if (static_cast<int>(chosen.size()) < limit && unrated.count(id) != 0 &&
+        excluded.count(id) == 0 && taken.insert(id).second) {
+      chosen.push_back(id);
+    }
+  };
+  for (const std::string& id : first) take(id);
+  for (const std::string& id : *ids) take(id);
+  for (const std::string& id : chosen) {
+    auto face = LoadFace(c, id);
+    if (!face) return Unexpected(face.error());
+    if (*face) out.faces.push_back(std::move(**face));
+  }
+  return out;
+}
+
 Result<SurveyCandidates> LoadSurveyCandidates(Connection& c, const std::string& participant_id) {
   SurveyCandidates out;
   auto faces = LoadFaces(c);

@@ -389,6 +389,15 @@ Result<std::vector<FaceWithAggregate>> Store::SurveyNextFaces(const std::string&
       [&](Connection& c) { return jobs::LoadSurveyNext(c, participant_id, limit); });
 }
 
+Result<SurveyNextResult> Store::SurveyNextFor(const std::string& participant_id, int limit,
+                                              const std::vector<std::string>& first,
+                                              const std::set<std::string>& excluded) {
+  if (limit < 1) return Unexpected(Status::InvalidArgument("must be at least 1", "limit"));
+  return Read<SurveyNextResult>([&](Connection& c) {
+    return jobs::LoadSurveyNextFor(c, participant_id, limit, first, excluded);
+  });
+}
+
 Result<SurveyCandidates> Store::ReadSurveyCandidates(const std::string& participant_id) {
   return Read<SurveyCandidates>(
       [&](Connection& c) { return jobs::LoadSurveyCandidates(c, participant_id); });

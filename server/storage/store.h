@@ -171,6 +171,14 @@ class Store {
   Result<std::vector<FaceWithAggregate>> SurveyNextFaces(const std::string& participant_id,
                                                          int limit);
 
+  // The faces of one survey hand-out, read in one transaction: those of `first` that
+  // `participant_id` has not rated (in that order), then SurveyNextFaces' order, skipping
+  // `excluded`, `limit` (>= 1) faces at most; and how many faces the participant has not
+  // rated (`remaining`, handed out or not). Cost: O(unrated faces) ids, then `limit` faces.
+  Result<SurveyNextResult> SurveyNextFor(const std::string& participant_id, int limit,
+                                         const std::vector<std::string>& first,
+                                         const std::set<std::string>& excluded);
+
   // Every face, which of them `participant_id` has not rated (in SurveyNextFaces' order)
   // and how many responses the participant has, read in one transaction (the adaptive
   // survey, DESIGN §12).

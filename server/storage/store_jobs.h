@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -36,6 +37,10 @@ Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::stri
 // that order; empty if none.
 Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
                                                       const std::string& participant_id, int limit);
+// Store::SurveyNextFor's read (see store.h).
+Result<SurveyNextResult> LoadSurveyNextFor(Connection& c, const std::string& participant_id,
+                                           int limit, const std::vector<std::string>& first,
+                                           const std::set<std::string>& excluded);
 // Every face, the participant's unrated ones in LoadSurveyNext's order, and its count.
 Result<SurveyCandidates> LoadSurveyCandidates(Connection& c, const std::string& participant_id);
 // See Store::CreateAdaptiveFace (inside the writer's transaction).

@@ -13,6 +13,7 @@
 #include <functional>
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -128,6 +129,13 @@ struct SurveyCandidates {
   // smallest id): the order of Store::SurveyNextFaces.
   std::vector<std::size_t> unrated;
   std::int64_t rated = 0;  // responses stored for the participant
+};
+
+// Store::SurveyNextFor: the faces of one hand-out and how many faces the participant has
+// not rated yet (handed out or not).
+struct SurveyNextResult {
+  std::vector<FaceWithAggregate> faces;
+  std::int64_t remaining = 0;
 };
 
 // Store::CreateAdaptiveFace: `face` is created unless a stored face lies closer than

@@ -234,33 +234,27 @@ double BoxDistance(const Scaling& scaling, const FeatureVector& a, const Feature
 Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
                                                    const AdaptiveSurveyOptions& options,
                                                    const std::string& participant_id, int count,
-                                                   const std::set<std::string>& held) {
+                                                   const std::set<std::string>& held,
+                                                   std::int64_t* remaining) {
   if (model == nullptr || model->perception() == nullptr) {
-    auto faces = SweepNextFaces(store, participant_id, count, held);
-    if (!faces) return Unexpected(faces.error());
+    auto next = store.SurveyNextFor(participant_id, count, {}, held);
+    if (!next) return Unexpected(next.error());
+    if (remaining != nullptr) *remaining = next->remaining;
     std::vector<SurveyPick> picks;
-    for (auto& f : *faces) picks.push_back({std::move(f), SurveyPickKind::kSweep, 0.0});
+    for (auto& f : next->faces) picks.push_back({std::move(f), SurveyPickKind::kSweep, 0.0});
     return picks;
   }
   auto candidates = store.ReadSurveyCandidates(participant_id);
   if (!candidates) return Unexpected(candidates.error());
+  const auto unrated = static_cast<std::int64_t>(candidates->unrated.size());
   Picker picker(store, *model, options, participant_id, std::move(*candidates), held);
-  return picker.Run(count);
-}
-
-Result<std::vector<storage::FaceWithAggregate>> SweepNextFaces(storage::Store& store,
-                                                               const std::string& participant_id,
-                                                               int count,
-                                                               const std::set<std::string>& held) {
-  // Every held face may come first in the order: read that many more.
-  auto faces = store.SurveyNextFaces(participant_id, count + static_cast<int>(held.size()));
-  if (!faces) return Unexpected(faces.error());
-  std::vector<storage::FaceWithAggregate> out;
-  for (auto& f : *faces) {
-    if (static_cast<int>(out.size()) == count) break;
-    if (held.count(f.face.id) == 0) out.push_back(std::move(f));
+  auto picks = picker.Run(count);
+  if (picks && remaining != nullptr) {
+    *remaining = unrated + std::count_if(picks->begin(), picks->end(), [](const SurveyPick& p) {
+                   return p.kind == SurveyPickKind::kCreated;
+                 });
   }
-  return out;
+  return picks;
 }
 
 }  // namespace smiled::server

@@ -81,17 +81,14 @@ double BoxDistance(const Scaling& scaling, const FeatureVector& a, const Feature
 
 // Up to `count` distinct faces `participant_id` has not rated and that are not in `held`
 // (faces out with another hand-out of the participant, survey_handouts.h); fewer when fewer
-// are left and no more may be created. `model` may be null. Errors: the store's.
+// are left and no more may be created. `model` may be null (then the sweep's order,
+// Store::SurveyNextFor). `remaining` (if not null): the faces the participant has not rated,
+// those created for this answer included. Errors: the store's.
 Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
                                                    const AdaptiveSurveyOptions& options,
                                                    const std::string& participant_id, int count,
-                                                   const std::set<std::string>& held = {});
-
-// The sweep's order (Store::SurveyNextFaces) without the faces of `held`: up to `count`.
-Result<std::vector<storage::FaceWithAggregate>> SweepNextFaces(storage::Store& store,
-                                                               const std::string& participant_id,
-                                                               int count,
-                                                               const std::set<std::string>& held);
+                                                   const std::set<std::string>& held = {},
+                                                   std::int64_t* remaining = nullptr);
 
 }  // namespace smiled::server
 

@@ -2,6 +2,7 @@
 #include "server/survey/survey_handouts.h"
 
 #include <algorithm>
+#include <map>
 #include <utility>
 
 namespace smiled::server {
@@ -44,6 +45,25 @@ void SurveyHandouts::Expire(Participant& p, std::chrono::steady_clock::time_poin
   }
 }
 
+void SurveyHandouts::CapHolders(Participant& p, const std::string& who) {
+  // Each other holder's last hand-out: the latest expiry of its leases (every lease of one
+  // answer expires at once, and a newer answer expires later).
+  std::map<std::string, std::chrono::steady_clock::time_point> last;
+  for (const auto& [face, l] : p.faces) {
+    if (l.holder == who) continue;
+    auto [it, fresh] = last.emplace(l.holder, l.expires);
+    if (!fresh) it->second = std::max(it->second, l.expires);
+  }
+  while (last.size() >= kMaxHolders) {
+    const auto oldest =
+        std::min_element(last.begin(), last.end(), [](const auto& a, const auto& b) {
+          return a.second < b.second;  // ties: the smaller name (the map's order)
+        });
+    std::erase_if(p.faces, [&](const auto& f) { return f.second.holder == oldest->first; });
+    last.erase(oldest);
+  }
+}
+
 void SurveyHandouts::Sweep() {
   std::lock_guard<std::mutex> lock(mu_);
   if (++calls_ % kSweepEvery != 0) return;
@@ -70,15 +90,27 @@ Result<std::vector<std::string>> SurveyHandouts::HandOut(const std::string& part
     std::lock_guard<std::mutex> lock(p->mu);
     const auto now = Now();
     Expire(*p, now);
-    HeldElsewhere held;
+    CapHolders(*p, who);
+    Held held;
+    std::vector<std::pair<std::size_t, std::string>> mine;
     for (const auto& [face, l] : p->faces) {
-      if (l.holder != who) held.insert(face);
+      if (l.holder != who) {
+        held.elsewhere.insert(face);
+      } else {
+        mine.emplace_back(l.rank, face);
+      }
     }
+    std::sort(mine.begin(), mine.end());
+    for (auto& [rank, face] : mine) held.mine.push_back(std::move(face));
     picked = pick(held);
     if (picked) {
+      // The holder holds its latest answer only.
+      std::erase_if(p->faces, [&](const auto& f) { return f.second.holder == who; });
       const auto expires =
           now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(lease);
-      for (const auto& face : *picked) p->faces[face] = Lease{who, expires};
+      for (std::size_t i = 0; i < picked->size(); ++i) {
+        p->faces[(*picked)[i]] = Lease{who, expires, i};
+      }
     }
   }
   Sweep();

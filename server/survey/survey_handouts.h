@@ -14,6 +14,15 @@
 // request) and its leases renewed. A rating stored for the face ends the question for good (the
 // store never hands out a rated face), whether or not the lease has expired.
 //
+// A holder holds only its latest answer: the leases of faces it was handed before and not in
+// its new answer end at once, and its faces still leased and unrated are offered to it first
+// (Held::mine, in the order it was handed them), so a tablet asking again gets the same faces
+// even when the store's order has changed meanwhile (other participants' ratings, new faces)
+// and never gathers more than one answer's worth (a probe saw one tablet hold all 64 faces
+// after 12 polls, and the participant's other tablet refused). At most kMaxHolders holders
+// per participant hold leases: a new one ends the leases of the one whose last hand-out is
+// the oldest (survey/next is public, so the number of tablet ids is the client's to choose).
+//
 // Leases live in this process's memory: a restart forgets them (a face out on a tablet may
 // then be handed out again), which is why POST /v1/responses refuses a second rating of one
 // (participant, face) by itself (store.h InsertResponses): a participant's ratings count
@@ -22,7 +31,7 @@
 // Usage:
 //   SurveyHandouts handouts;
 //   auto faces = handouts.HandOut(participant, tablet_id, lease, [&](const auto& held) {
-//     return PickFacesNotIn(held);  // under the participant's lock
+//     return PickFaces(held.mine, held.elsewhere);  // under the participant's lock
 //   });
 //
 // Thread-safety: every method may be called from any thread. HandOut runs `pick` while
@@ -49,18 +58,26 @@ namespace smiled::server {
 class SurveyHandouts {
  public:
   using Clock = std::function<std::chrono::steady_clock::time_point()>;
-  // The faces held by the participant's other holders (unexpired); the pick must not
-  // return any of them.
-  using HeldElsewhere = std::set<std::string>;
-  using Pick = std::function<Result<std::vector<std::string>>(const HeldElsewhere&)>;
+  // What a pick is told, the participant's unexpired leases: `elsewhere`, the faces held by
+  // its other holders (the pick must not return any of them), and `mine`, the faces this
+  // holder holds, in the order of the answer that handed them out (the pick offers those
+  // still unrated first).
+  struct Held {
+    std::set<std::string> elsewhere;
+    std::vector<std::string> mine;
+  };
+  using Pick = std::function<Result<std::vector<std::string>>(const Held&)>;
+  // Holders of one participant that hold leases at once (see above).
+  static constexpr std::size_t kMaxHolders = 8;
 
   // `clock` empty: the steady clock.
   explicit SurveyHandouts(Clock clock = {});
 
-  // Runs `pick` under the participant's lock with the faces other holders hold, then
-  // leases the faces it returned to `holder` for `lease` (renewing them when `holder` held
-  // them already). `holder` empty: the participant's untagged holder. Returns pick's
-  // answer, or its error (then nothing is leased).
+  // Runs `pick` under the participant's lock with the participant's leases, then leases the
+  // faces it returned to `holder` for `lease` (renewing them when `holder` held them
+  // already) and ends `holder`'s other leases. A holder beyond kMaxHolders first ends the
+  // leases of the least recently served other holder. `holder` empty: the participant's
+  // untagged holder. Returns pick's answer, or its error (then `holder`'s leases stay).
   Result<std::vector<std::string>> HandOut(const std::string& participant,
                                            const std::string& holder,
                                            std::chrono::duration<double> lease, const Pick& pick);
@@ -81,6 +98,7 @@ class SurveyHandouts {
   struct Lease {
     std::string holder;
     std::chrono::steady_clock::time_point expires;
+    std::size_t rank = 0;  // the face's place in the answer that handed it out
   };
   struct Participant {
     std::mutex mu;                       // held for a whole hand-out
@@ -93,6 +111,9 @@ class SurveyHandouts {
   std::shared_ptr<Participant> Find(const std::string& participant);
   // Drops expired leases of `p` (its mu held).
   void Expire(Participant& p, std::chrono::steady_clock::time_point now) const;
+  // Ends the leases of the least recently served holders of `p` other than `who` until at
+  // most kMaxHolders - 1 others hold any (its mu held).
+  static void CapHolders(Participant& p, const std::string& who);
   // Every so often: forgets participants whose leases have all expired.
   void Sweep();
 

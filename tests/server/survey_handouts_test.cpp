@@ -26,12 +26,12 @@ namespace {
 
 // A pick over faces f0..f9 in order: the first `count` not held elsewhere.
 SurveyHandouts::Pick FirstFree(int count, std::set<std::string>* saw = nullptr) {
-  return [count, saw](const SurveyHandouts::HeldElsewhere& held) {
-    if (saw != nullptr) *saw = held;
+  return [count, saw](const SurveyHandouts::Held& held) {
+    if (saw != nullptr) *saw = held.elsewhere;
     std::vector<std::string> out;
     for (int i = 0; i < 10 && static_cast<int>(out.size()) < count; ++i) {
       const std::string id = "f" + std::to_string(i);
-      if (held.count(id) == 0) out.push_back(id);
+      if (held.elsewhere.count(id) == 0) out.push_back(id);
     }
     return Result<std::vector<std::string>>(out);
   };
@@ -96,8 +96,10 @@ TEST_CASE("survey handouts: leases expire, a renewal extends them, errors lease 
   std::set<std::string> held;
   REQUIRE(h.HandOut("p", "tab-b", lease, FirstFree(1, &held)));
   CHECK(held == std::set<std::string>{"f0", "f1"});
-  // tab-a renews f0 only (it asks for one face): f1 expires at 60 s, f0 at 59 + 60.
+  // tab-a asks for one face: f0 is renewed (to 59 + 60 s), and f1, not in its latest answer,
+  // is free at once.
   REQUIRE(h.HandOut("p", "tab-a", lease, FirstFree(1)));
+  CHECK(h.LiveLeases() == 2);
   now += std::chrono::seconds(2);
   REQUIRE(h.HandOut("p", "tab-c", lease, FirstFree(0, &held)));
   CHECK(held == std::set<std::string>{"f0", "f2"});  // f1 came back; tab-b holds f2
@@ -106,11 +108,89 @@ TEST_CASE("survey handouts: leases expire, a renewal extends them, errors lease 
   CHECK_FALSE(h.SecondsToFirstExpiry("p", ""));
   CHECK(h.LiveLeases() == 0);
   // A failed pick leases nothing.
-  auto failed = h.HandOut("p", "tab-a", lease, [](const SurveyHandouts::HeldElsewhere&) {
+  auto failed = h.HandOut("p", "tab-a", lease, [](const SurveyHandouts::Held&) {
     return Result<std::vector<std::string>>(Unexpected(Status::Unavailable("disk")));
   });
   CHECK_FALSE(failed);
   CHECK(h.LiveLeases() == 0);
+}
+
+TEST_CASE("survey handouts: a holder holds its latest answer only, its own faces offered first",
+          "[handouts]") {
+  // Regression (issue 15 probe): when the order changed between polls, each poll leased a new
+  // set and the old leases stayed, so after 12 polls one tablet held every face and the
+  // participant's other tablet was refused.
+  auto now = std::chrono::steady_clock::time_point{};
+  SurveyHandouts h([&] { return now; });
+  const std::chrono::seconds lease(600);
+  std::vector<std::string> mine_seen;
+  for (int poll = 0; poll < 12; ++poll) {
+    // A pick that ignores what the holder held: the order rotates by 3 each poll.
+    auto got = h.HandOut("p", "tab-a", lease, [&](const SurveyHandouts::Held& held) {
+      mine_seen = held.mine;
+      std::vector<std::string> out;
+      for (int i = 0; i < 3; ++i) out.push_back("f" + std::to_string((3 * poll + i) % 40));
+      return Result<std::vector<std::string>>(out);
+    });
+    REQUIRE(got);
+    INFO("poll " << poll);
+    CHECK(h.LiveLeases() == 3);
+    if (poll > 0) {  // the previous answer, in its order
+      const int q = poll - 1;
+      CHECK(mine_seen == std::vector<std::string>{"f" + std::to_string((3 * q) % 40),
+                                                  "f" + std::to_string((3 * q + 1) % 40),
+                                                  "f" + std::to_string((3 * q + 2) % 40)});
+    }
+  }
+  std::set<std::string> held;
+  auto b = h.HandOut("p", "tab-b", lease, FirstFree(5, &held));
+  REQUIRE(b);
+  CHECK(held == std::set<std::string>{"f33", "f34", "f35"});  // tab-a's last answer only
+  CHECK(b->size() == 5);
+  // The order of `mine` is that of the answer, not of the face ids.
+  REQUIRE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held&) {
+    return Result<std::vector<std::string>>(Ids({"f9", "f8", "f7"}));
+  }));
+  REQUIRE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held& held) {
+    CHECK(held.mine == Ids({"f9", "f8", "f7"}));
+    return Result<std::vector<std::string>>(held.mine);
+  }));
+  // A failed pick keeps the holder's leases.
+  CHECK_FALSE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held&) {
+    return Result<std::vector<std::string>>(Unexpected(Status::Unavailable("disk")));
+  }));
+  CHECK(h.LiveLeases() == 3 + 5 + 3);
+}
+
+TEST_CASE("survey handouts: at most 8 holders per participant; a ninth ends the oldest's leases",
+          "[handouts]") {
+  auto now = std::chrono::steady_clock::time_point{};
+  SurveyHandouts h([&] { return now; });
+  const std::chrono::seconds lease(600);
+  for (int t = 0; t < 8; ++t) {
+    now += std::chrono::seconds(1);
+    REQUIRE(h.HandOut("p", "tab-" + std::to_string(t), lease, FirstFree(1)));
+  }
+  CHECK(h.LiveLeases() == 8);  // f0 .. f7, tab-0 served first
+  now += std::chrono::seconds(1);
+  REQUIRE(h.HandOut("p", "tab-1", lease, FirstFree(1)));  // tab-1 is now the most recent
+  now += std::chrono::seconds(1);
+  std::set<std::string> held;
+  auto ninth = h.HandOut("p", "tab-8", lease, FirstFree(1, &held));
+  REQUIRE(ninth);
+  CHECK(*ninth == Ids({"f0"}));  // tab-0's face, free again
+  CHECK(held.size() == 7);
+  CHECK(held.count("f0") == 0);
+  CHECK(h.LiveLeases() == 8);
+  now += std::chrono::seconds(1);
+  auto tenth = h.HandOut("p", "tab-9", lease, FirstFree(1, &held));  // ends tab-2's (f2)
+  REQUIRE(tenth);
+  CHECK(*tenth == Ids({"f2"}));
+  CHECK(held.count("f1") == 1);  // tab-1, served again, kept its lease
+  CHECK(SurveyHandouts::kMaxHolders == 8);
+  // Other participants are not counted.
+  REQUIRE(h.HandOut("q", "tab-0", lease, FirstFree(1, &held)));
+  CHECK(held.empty());
 }
 
 namespace {
@@ -324,4 +404,56 @@ TEST_CASE("survey handouts: a second rating of one face is a 409; a replay is a 
   candidates = svc.store().ReadSurveyCandidates(participant);
   REQUIRE(candidates);
   CHECK(candidates->rated == 2);
+}
+
+TEST_CASE("survey handouts: a tablet keeps its faces when the order changes; remaining is sent",
+          "[handouts]") {
+  auto& svc = Service();
+  svc.config().survey_policy = "sweep";
+  const std::string participant = "tabs-order";
+  const std::string p = "/v1/survey/next?participant_id=" + participant + "&count=5";
+  auto faces = svc.store().ListFaces();
+  REQUIRE(faces);
+  const auto total = static_cast<std::int64_t>(faces->size());
+  const Reply first = Call("GET", p + "&tablet_id=tab-a");
+  REQUIRE(first.status == 200);
+  const auto a = FaceIds(first.body);
+  CHECK(first.body["remaining"] == total);  // nothing rated yet
+  // Other participants rate faces between the polls, which reorders the least-rated sweep.
+  for (int poll = 0; poll < 12; ++poll) {
+    json batch = {{"responses", json::array()}};
+    for (int i = 0; i < 4; ++i) {
+      const std::string face = (*faces)[static_cast<std::size_t>((poll * 4 + i) % total)].face.id;
+      batch["responses"].push_back(
+          Rating(Uuid(9000 + poll, i), face, "reorder-" + std::to_string(poll)));
+    }
+    REQUIRE(Call("POST", "/v1/responses", batch).status == 200);
+    const Reply again = Call("GET", p + "&tablet_id=tab-a");
+    REQUIRE(again.status == 200);
+    INFO("poll " << poll);
+    CHECK(FaceIds(again.body) == a);  // its own faces first, in their order
+  }
+  // The other tablet gets other faces, and tab-a never held more than one answer.
+  const Reply b = Call("GET", p + "&tablet_id=tab-b");
+  REQUIRE(b.status == 200);
+  for (const auto& id : FaceIds(b.body)) CHECK(std::find(a.begin(), a.end(), id) == a.end());
+  // remaining: the participant's unrated faces (brute force over the store), handed out or not.
+  json batch = {{"responses", json::array()}};
+  for (int i = 0; i < 2; ++i)
+    batch["responses"].push_back(Rating(Uuid(9100, i), a[i], participant));
+  REQUIRE(Call("POST", "/v1/responses", batch).status == 200);
+  auto candidates = svc.store().ReadSurveyCandidates(participant);
+  REQUIRE(candidates);
+  const Reply c = Call("GET", p + "&tablet_id=tab-a");
+  REQUIRE(c.status == 200);
+  CHECK(c.body["remaining"] == static_cast<std::int64_t>(candidates->unrated.size()));
+  CHECK(c.body["remaining"] == total - 2);
+  const auto now_a = FaceIds(c.body);
+  CHECK(std::vector<std::string>(now_a.begin(), now_a.begin() + 3) ==
+        std::vector<std::string>(a.begin() + 2, a.end()));  // the unrated three still first
+  // The lease gauge counts what is out: tab-a's 5 and tab-b's 5 (at least; other cases' too).
+  const std::string metrics = svc.metrics().Render();
+  const auto at = metrics.find("\nsmiled_survey_leases ");
+  REQUIRE(at != std::string::npos);
+  CHECK(std::stod(metrics.substr(at + 22)) >= 10.0);
 }
