@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -190,6 +191,86 @@ TEST_CASE("selection: the ANOVA's early exit changes no count", "[selection]") {
       CHECK(fast->back().p == static_cast<double>(1 + exceed) / 200.0);
     }
   }
+}
+
+// The optimal k-partition of a sample by the O(k n^2) recurrence over every start, with each
+// segment's within SS summed two-pass (no prefix sums), ties to the smallest start.
+std::vector<std::size_t> BruteForcePartition(const std::vector<double>& x, std::size_t k) {
+  const std::size_t n = x.size();
+  std::vector<std::vector<double>> ss(n, std::vector<double>(n, 0.0));
+  for (std::size_t j = 0; j < n; ++j) {
+    for (std::size_t i = j; i < n; ++i) {
+      double mean = 0.0;
+      for (std::size_t t = j; t <= i; ++t) mean += x[t];
+      mean /= static_cast<double>(i - j + 1);
+      for (std::size_t t = j; t <= i; ++t) ss[j][i] += (x[t] - mean) * (x[t] - mean);
+    }
+  }
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<std::vector<double>> d(k, std::vector<double>(n, inf));
+  std::vector<std::vector<std::size_t>> arg(k, std::vector<std::size_t>(n, 0));
+  for (std::size_t i = 0; i < n; ++i) d[0][i] = ss[0][i];
+  for (std::size_t q = 1; q < k; ++q) {
+    for (std::size_t i = q; i < n; ++i) {
+      for (std::size_t j = q; j <= i; ++j) {
+        const double c = d[q - 1][j - 1] + ss[j][i];
+        if (c < d[q][i]) {
+          d[q][i] = c;
+          arg[q][i] = j;
+        }
+      }
+    }
+  }
+  std::vector<std::size_t> begin(k + 1, 0);
+  begin[k] = n;
+  for (std::size_t q = k - 1, i = n - 1; q >= 1; --q) {
+    begin[q] = arg[q][i];
+    i = begin[q] - 1;
+  }
+  return begin;
+}
+
+// The per-draw partition stops its scans early (PartitionWorkspace::Scan). Oracle: the brute
+// force above on the same samples, with and without ties, on clustered and on flat data (wide
+// scan ranges), through the statistics the partition feeds.
+TEST_CASE("selection: the null partition equals the brute-force optimum", "[selection]") {
+  Rng rng = MakeRng(19);
+  int compared = 0;
+  for (int trial = 0; trial < 240; ++trial) {
+    const auto k = static_cast<std::size_t>(2 + trial % 5);
+    const std::size_t n = k + UniformIndex(rng, trial % 8 == 0 ? 150 : 40);
+    const bool ties = trial % 3 == 0;
+    const double spread = trial % 2 == 0 ? 4.0 : 0.0;  // clustered or flat
+    std::vector<double> sample(n), se(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      double v = spread * static_cast<double>(UniformIndex(rng, k)) + Normal(rng);
+      if (ties) v = std::round(v * 2.0) / 2.0;
+      sample[i] = v;
+      se[i] = 0.5 + Uniform01(rng);
+    }
+    INFO("trial " << trial << ", n " << n << ", k " << k << (ties ? ", ties" : ""));
+    auto got = NullStatisticsOf(std::vector<std::vector<double>>{sample}, se, k);
+    REQUIRE(got);
+    // Sorted by (value, position), as the sample's evaluation orders it.
+    std::vector<std::size_t> order(n);
+    for (std::size_t i = 0; i < n; ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return sample[a] < sample[b]; });
+    std::vector<double> x(n), sx(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      x[i] = sample[order[i]];
+      sx[i] = se[order[i]];
+    }
+    const std::vector<std::size_t> begin = BruteForcePartition(x, k);
+    auto want = SeparationOf(x, sx, begin);
+    REQUIRE(want);
+    CHECK(Close(got->f_se[0], want->f_se, 1e-7));
+    if (!ties) {  // with ties several partitions can share the optimum
+      CHECK(Close(got->min_adjacent[0], want->min_adjacent, 1e-7));
+      ++compared;
+    }
+  }
+  CHECK(compared >= 150);
 }
 
 TEST_CASE("selection: errors name the field", "[selection]") {
