@@ -89,7 +89,7 @@ class PartitionWorkspace {
       within_[0] = dp_[n_ - 1];
     } else {  // the last row's one cell: D[k-1][n-1]
       const std::size_t q = k - 1;
-      const Best best = Scan(&dp_[(q - 1) * n_], n_ - 1, q, n_ - 1);
+      const Best best = Scan(&dp_[(q - 1) * n_], n_ - 1, Floor(q, n_ - 1), n_ - 1);
       within_[q] = best.value;
       last_arg_ = best.j;
     }
@@ -130,6 +130,12 @@ class PartitionWorkspace {
     }
     return best;
   }
+  // The least start row q's cell i can have: q, and the row above's start at i, since with
+  // one cluster more the last one starts no earlier (Knuth's monotonicity, which holds with
+  // the quadrangle inequality that the divide and conquer already rests on).
+  std::size_t Floor(std::size_t q, std::size_t i) const {
+    return q >= 2 ? std::max<std::size_t>(q, arg_[(q - 1) * n_ + i]) : q;
+  }
   // Row q for i in [ilo, ihi], the optimal last start in [jlo, jhi] (monotone in i):
   // Ckmeans.1d.dp's fill_row_q_log_linear, as binning.cpp's FillRow.
   // One start left (jlo == jhi, and jlo <= ilo always) fixes every cell of [ilo, ihi], with
@@ -147,7 +153,8 @@ class PartitionWorkspace {
         return;
       }
       const std::size_t mid = ilo + (ihi - ilo) / 2;
-      const Best best = Scan(&dp_[(q - 1) * n_], mid, std::max(jlo, q), std::min(jhi, mid));
+      const Best best =
+          Scan(&dp_[(q - 1) * n_], mid, std::max(jlo, Floor(q, mid)), std::min(jhi, mid));
       const std::size_t best_j = best.j;
       dp_[q * n_ + mid] = best.value;
       arg_[q * n_ + mid] = static_cast<std::uint32_t>(best_j);
