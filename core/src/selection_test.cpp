@@ -234,14 +234,34 @@ BinSeparation Separation(std::span<const double> x, std::span<const double> var,
 // perf profile of 2,000 faces had it at 36 %), and under H0 a sort of the simulated means
 // cannot be avoided. Keys are the IEEE-754 bits made order-preserving (sign bit flipped for
 // positives, all bits for negatives); -0.0 is keyed as +0.0, so equal values keep their
-// positions' order, as in the comparator. Eight passes of 8 bits (faster than six of 11 bits
-// at n = 2,000 in the profile: the counts fit in L1); a pass whose digit is the same in
-// every key is skipped. Values must not be NaN.
+// positions' order, as in the comparator. Passes of 8 bits (faster than 11 bits at n = 2,000
+// in the profile: the counts fit in L1) over the keys' high 32 bits only; a pass whose digit
+// is the same in every key is skipped. The order is then (high half, position), and an
+// insertion pass over each run of equal high halves sorts it by the low half, stably: the
+// order of the full keys. Why: simulated means share a high half (about 20 bits of mantissa)
+// rarely (a few pairs among 2,000), so the four low passes cost more than the runs (the sort
+// was 14 % of the 4-level Rebin's instructions at 2,000 faces). Values must not be NaN.
 class RadixSorter {
  public:
   // Afterwards Position(i) is the original position of the i-th smallest value (ties in
   // position order).
   void Sort(std::span<const double> x) {
+    if (!Passes(x, kPasses / 2)) Passes(x, 0);
+  }
+  std::size_t Position(std::size_t i) const { return pos_[i]; }
+
+ private:
+  static constexpr std::size_t kBits = 8;
+  static constexpr std::size_t kBuckets = std::size_t{1} << kBits;
+  static constexpr std::size_t kPasses = 64 / kBits;
+  static std::size_t Digit(std::uint64_t key, std::size_t pass) {
+    return static_cast<std::size_t>(key >> (pass * kBits)) & (kBuckets - 1);
+  }
+  // Keys and positions of x sorted by the passes first..kPasses-1; with first > 0, then the
+  // runs of equal high halves by the low half, by insertion, unless that moves more than
+  // 4 n entries (false: e.g. a sample within 2^-20 relative of one value; Sort then runs
+  // every pass, so the order is the same either way).
+  bool Passes(std::span<const double> x, std::size_t first) {
     const std::size_t n = x.size();
     key_.resize(n);
     pos_.resize(n);
@@ -252,9 +272,9 @@ class RadixSorter {
       const auto bits = std::bit_cast<std::uint64_t>(x[i] + 0.0);  // -0.0 + 0.0 == +0.0
       key_[i] = (bits >> 63) != 0 ? ~bits : bits | (std::uint64_t{1} << 63);
       pos_[i] = static_cast<std::uint32_t>(i);
-      for (std::size_t d = 0; d < kPasses; ++d) ++count_[d * kBuckets + Digit(key_[i], d)];
+      for (std::size_t d = first; d < kPasses; ++d) ++count_[d * kBuckets + Digit(key_[i], d)];
     }
-    for (std::size_t d = 0; d < kPasses; ++d) {
+    for (std::size_t d = first; d < kPasses; ++d) {
       std::uint32_t* count = &count_[d * kBuckets];
       if (n == 0 || count[Digit(key_[0], d)] == n) continue;  // one digit: the pass is a no-op
       std::uint32_t sum = 0;
@@ -267,15 +287,21 @@ class RadixSorter {
       key_.swap(key_tmp_);
       pos_.swap(pos_tmp_);
     }
-  }
-  std::size_t Position(std::size_t i) const { return pos_[i]; }
-
- private:
-  static constexpr std::size_t kBits = 8;
-  static constexpr std::size_t kBuckets = std::size_t{1} << kBits;
-  static constexpr std::size_t kPasses = (64 + kBits - 1) / kBits;
-  static std::size_t Digit(std::uint64_t key, std::size_t pass) {
-    return static_cast<std::size_t>(key >> (pass * kBits)) & (kBuckets - 1);
+    if (first == 0) return true;
+    std::size_t budget = 4 * n;
+    for (std::size_t i = 1; i < n; ++i) {
+      const std::uint64_t key = key_[i];
+      const std::uint32_t pos = pos_[i];
+      std::size_t j = i;
+      for (; j > 0 && key < key_[j - 1] && (key_[j - 1] >> 32) == (key >> 32); --j) {
+        if (budget-- == 0) return false;
+        key_[j] = key_[j - 1];
+        pos_[j] = pos_[j - 1];
+      }
+      key_[j] = key;
+      pos_[j] = pos;
+    }
+    return true;
   }
   std::vector<std::uint64_t> key_, key_tmp_;
   std::vector<std::uint32_t> pos_, pos_tmp_;

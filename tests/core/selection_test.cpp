@@ -232,7 +232,8 @@ std::vector<std::size_t> BruteForcePartition(const std::vector<double>& x, std::
 
 // The per-draw partition stops its scans early (PartitionWorkspace::Scan). Oracle: the brute
 // force above on the same samples, with and without ties, on clustered and on flat data (wide
-// scan ranges), through the statistics the partition feeds.
+// scan ranges) and within 1e-8 of one value (RadixSorter's fallback), through the statistics
+// the partition feeds.
 TEST_CASE("selection: the null partition equals the brute-force optimum", "[selection]") {
   Rng rng = MakeRng(19);
   int compared = 0;
@@ -241,10 +242,12 @@ TEST_CASE("selection: the null partition equals the brute-force optimum", "[sele
     const std::size_t n = k + UniformIndex(rng, trial % 8 == 0 ? 150 : 40);
     const bool ties = trial % 3 == 0;
     const double spread = trial % 2 == 0 ? 4.0 : 0.0;  // clustered or flat
+    const bool narrow = trial % 7 == 3;
     std::vector<double> sample(n), se(n);
     for (std::size_t i = 0; i < n; ++i) {
       double v = spread * static_cast<double>(UniformIndex(rng, k)) + Normal(rng);
       if (ties) v = std::round(v * 2.0) / 2.0;
+      if (narrow) v = 4.0 + 1e-9 * v;  // one high half of the keys: the sort's full passes
       sample[i] = v;
       se[i] = 0.5 + Uniform01(rng);
     }
