@@ -70,6 +70,9 @@ class PartitionWorkspace {
       s1_[i + 1] = s1_[i] + d;
       s2_[i + 1] = s2_[i] + d * d;
     }
+    const double n1 = static_cast<double>(n_ + 1);
+    margin_ = 16.0 * static_cast<double>(k + 1) * n1 * std::sqrt(n1) *
+              std::numeric_limits<double>::epsilon() * s2_[n_];
     if (inv_.size() < n_ + 1) {
       inv_.resize(n_ + 1);
       inv_[0] = 0.0;
@@ -86,17 +89,9 @@ class PartitionWorkspace {
       within_[0] = dp_[n_ - 1];
     } else {  // the last row's one cell: D[k-1][n-1]
       const std::size_t q = k - 1;
-      double best = std::numeric_limits<double>::infinity();
-      std::size_t best_j = q;
-      for (std::size_t j = q; j < n_; ++j) {
-        const double c = dp_[(q - 1) * n_ + j - 1] + Cost(j, n_ - 1);
-        if (c < best) {
-          best = c;
-          best_j = j;
-        }
-      }
-      within_[q] = best;
-      last_arg_ = best_j;
+      const Best best = Scan(&dp_[(q - 1) * n_], n_ - 1, Floor(q, n_ - 1), n_ - 1);
+      within_[q] = best.value;
+      last_arg_ = best.j;
     }
     if (bounds) Backtrack();
   }
@@ -108,23 +103,60 @@ class PartitionWorkspace {
     const double s = s1_[i + 1] - s1_[j];
     return std::max(0.0, (s2_[i + 1] - s2_[j]) - s * s * inv_[i + 1 - j]);
   }
+  struct Best {
+    double value;
+    std::size_t j;
+  };
+  // min over j in [a, b] of prev[j - 1] + Cost(j, i), and the smallest j attaining it (the
+  // first strict improvement of a scan from a up), where prev is the row above.
+  // The scan stops before j once prev[j - 1] - margin_ > best. Why this changes no value: in
+  // exact arithmetic the row above is nondecreasing (the optimal cost of a prefix cannot drop
+  // when it gains a point) and a Cost is >= 0, so every j' >= j has a candidate >= prev[j -
+  // 1]. The computed DP values are off the exact ones (of the same choices, which the divide
+  // and conquer already takes as exact) by less than margin_ / 2: the prefix sums of d = x -
+  // shift carry |error| <= n u T in s2 and <= n u sqrt(n T) in s1 (T = s2_[n], u = eps / 2,
+  // |s1| <= sqrt(n T)), so a Cost is off by <= (2 n + 4 n sqrt(n) + 8) u T <= 4 (n + 1)^1.5
+  // eps T, and a value of row q sums q + 1 <= k of them. So each j' >= j is > best when
+  // computed too (adding a Cost >= 0 rounds to no less than prev[j' - 1]), and can neither
+  // win nor tie. Why: the last row's one cell scans every start; on clustered samples most
+  // lie far above the optimum, where the prefix before j alone costs more than the best
+  // (the partition was 60 % of the 4-level Rebin at 2,000 faces under callgrind; this stop
+  // took 6 % of the Rebin's instructions off).
+  Best Scan(const double* prev, std::size_t i, std::size_t a, std::size_t b) const {
+    Best best{std::numeric_limits<double>::infinity(), a};
+    for (std::size_t j = a; j <= b && !(prev[j - 1] - margin_ > best.value); ++j) {
+      const double c = prev[j - 1] + Cost(j, i);
+      if (c < best.value) best = {c, j};
+    }
+    return best;
+  }
+  // The least start row q's cell i can have: q, and the row above's start at i, since with
+  // one cluster more the last one starts no earlier (Knuth's monotonicity, which holds with
+  // the quadrangle inequality that the divide and conquer already rests on).
+  std::size_t Floor(std::size_t q, std::size_t i) const {
+    return q >= 2 ? std::max<std::size_t>(q, arg_[(q - 1) * n_ + i]) : q;
+  }
   // Row q for i in [ilo, ihi], the optimal last start in [jlo, jhi] (monotone in i):
   // Ckmeans.1d.dp's fill_row_q_log_linear, as binning.cpp's FillRow.
+  // One start left (jlo == jhi, and jlo <= ilo always) fixes every cell of [ilo, ihi], with
+  // the value the scan of that one candidate gives: clustered samples have long runs of one
+  // optimal start, filled here without the recursion (10 % of the 4-level Rebin's
+  // instructions at 2,000 faces).
   void Fill(std::size_t q, std::size_t ilo, std::size_t ihi, std::size_t jlo, std::size_t jhi) {
     while (ilo <= ihi) {
-      const std::size_t mid = ilo + (ihi - ilo) / 2;
-      double best = std::numeric_limits<double>::infinity();
-      std::size_t best_j = std::max(jlo, q);
-      const std::size_t j_end = std::min(jhi, mid);
-      const double* prev = &dp_[(q - 1) * n_];
-      for (std::size_t j = std::max(jlo, q); j <= j_end; ++j) {
-        const double c = prev[j - 1] + Cost(j, mid);
-        if (c < best) {
-          best = c;
-          best_j = j;
+      if (jlo == jhi) {
+        const double prev = dp_[(q - 1) * n_ + jlo - 1];
+        for (std::size_t i = ilo; i <= ihi; ++i) {
+          dp_[q * n_ + i] = prev + Cost(jlo, i);
+          arg_[q * n_ + i] = static_cast<std::uint32_t>(jlo);
         }
+        return;
       }
-      dp_[q * n_ + mid] = best;
+      const std::size_t mid = ilo + (ihi - ilo) / 2;
+      const Best best =
+          Scan(&dp_[(q - 1) * n_], mid, std::max(jlo, Floor(q, mid)), std::min(jhi, mid));
+      const std::size_t best_j = best.j;
+      dp_[q * n_ + mid] = best.value;
       arg_[q * n_ + mid] = static_cast<std::uint32_t>(best_j);
       if (mid > ilo) Fill(q, ilo, mid - 1, jlo, best_j);
       ilo = mid + 1;  // the right half iteratively
@@ -144,6 +176,7 @@ class PartitionWorkspace {
   }
 
   std::size_t n_ = 0, k_ = 0, last_arg_ = 0;
+  double margin_ = 0.0;  // bounds twice the rounding error of a DP value (Scan)
   std::vector<double> s1_, s2_, inv_, dp_, within_;
   std::vector<std::uint32_t> arg_;
   std::vector<std::size_t> begin_;
@@ -201,14 +234,34 @@ BinSeparation Separation(std::span<const double> x, std::span<const double> var,
 // perf profile of 2,000 faces had it at 36 %), and under H0 a sort of the simulated means
 // cannot be avoided. Keys are the IEEE-754 bits made order-preserving (sign bit flipped for
 // positives, all bits for negatives); -0.0 is keyed as +0.0, so equal values keep their
-// positions' order, as in the comparator. Eight passes of 8 bits (faster than six of 11 bits
-// at n = 2,000 in the profile: the counts fit in L1); a pass whose digit is the same in
-// every key is skipped. Values must not be NaN.
+// positions' order, as in the comparator. Passes of 8 bits (faster than 11 bits at n = 2,000
+// in the profile: the counts fit in L1) over the keys' high 32 bits only; a pass whose digit
+// is the same in every key is skipped. The order is then (high half, position), and an
+// insertion pass over each run of equal high halves sorts it by the low half, stably: the
+// order of the full keys. Why: simulated means share a high half (about 20 bits of mantissa)
+// rarely (a few pairs among 2,000), so the four low passes cost more than the runs (the sort
+// was 14 % of the 4-level Rebin's instructions at 2,000 faces). Values must not be NaN.
 class RadixSorter {
  public:
   // Afterwards Position(i) is the original position of the i-th smallest value (ties in
   // position order).
   void Sort(std::span<const double> x) {
+    if (!Passes(x, kPasses / 2)) Passes(x, 0);
+  }
+  std::size_t Position(std::size_t i) const { return pos_[i]; }
+
+ private:
+  static constexpr std::size_t kBits = 8;
+  static constexpr std::size_t kBuckets = std::size_t{1} << kBits;
+  static constexpr std::size_t kPasses = 64 / kBits;
+  static std::size_t Digit(std::uint64_t key, std::size_t pass) {
+    return static_cast<std::size_t>(key >> (pass * kBits)) & (kBuckets - 1);
+  }
+  // Keys and positions of x sorted by the passes first..kPasses-1; with first > 0, then the
+  // runs of equal high halves by the low half, by insertion, unless that moves more than
+  // 4 n entries (false: e.g. a sample within 2^-20 relative of one value; Sort then runs
+  // every pass, so the order is the same either way).
+  bool Passes(std::span<const double> x, std::size_t first) {
     const std::size_t n = x.size();
     key_.resize(n);
     pos_.resize(n);
@@ -219,9 +272,9 @@ class RadixSorter {
       const auto bits = std::bit_cast<std::uint64_t>(x[i] + 0.0);  // -0.0 + 0.0 == +0.0
       key_[i] = (bits >> 63) != 0 ? ~bits : bits | (std::uint64_t{1} << 63);
       pos_[i] = static_cast<std::uint32_t>(i);
-      for (std::size_t d = 0; d < kPasses; ++d) ++count_[d * kBuckets + Digit(key_[i], d)];
+      for (std::size_t d = first; d < kPasses; ++d) ++count_[d * kBuckets + Digit(key_[i], d)];
     }
-    for (std::size_t d = 0; d < kPasses; ++d) {
+    for (std::size_t d = first; d < kPasses; ++d) {
       std::uint32_t* count = &count_[d * kBuckets];
       if (n == 0 || count[Digit(key_[0], d)] == n) continue;  // one digit: the pass is a no-op
       std::uint32_t sum = 0;
@@ -234,15 +287,21 @@ class RadixSorter {
       key_.swap(key_tmp_);
       pos_.swap(pos_tmp_);
     }
-  }
-  std::size_t Position(std::size_t i) const { return pos_[i]; }
-
- private:
-  static constexpr std::size_t kBits = 8;
-  static constexpr std::size_t kBuckets = std::size_t{1} << kBits;
-  static constexpr std::size_t kPasses = (64 + kBits - 1) / kBits;
-  static std::size_t Digit(std::uint64_t key, std::size_t pass) {
-    return static_cast<std::size_t>(key >> (pass * kBits)) & (kBuckets - 1);
+    if (first == 0) return true;
+    std::size_t budget = 4 * n;
+    for (std::size_t i = 1; i < n; ++i) {
+      const std::uint64_t key = key_[i];
+      const std::uint32_t pos = pos_[i];
+      std::size_t j = i;
+      for (; j > 0 && key < key_[j - 1] && (key_[j - 1] >> 32) == (key >> 32); --j) {
+        if (budget-- == 0) return false;
+        key_[j] = key_[j - 1];
+        pos_[j] = pos_[j - 1];
+      }
+      key_[j] = key;
+      pos_[j] = pos;
+    }
+    return true;
   }
   std::vector<std::uint64_t> key_, key_tmp_;
   std::vector<std::uint32_t> pos_, pos_tmp_;
