@@ -236,7 +236,7 @@ TEST_CASE("binning: rebin with no qualifying k says why for every k", "[binning]
   REQUIRE(r->rejected.size() == 3);
   CHECK(r->rejected[0].k == 4);
   CHECK(r->rejected[2].k == 2);
-  CHECK(r->reason.find("no k in [2, 4] qualifies") != std::string::npos);
+  CHECK(r->reason.find("no k in [2, 4] is significant") != std::string::npos);
 
   // Too few distinct means.
   std::vector<FaceMean> two = {{"a", 1.0}, {"b", 1.0}, {"c", 5.0}};
