@@ -231,7 +231,14 @@ check "count=5 is deterministic" test "$BODY" = "$five"
 call GET "/v1/survey/next?participant_id=it-new&tablet_id=it-tab"
 check "no count: one face, the first of count=5" \
   test "$(jqb '[(.faces | length), .face.id] | @csv')" = "1,$(jq -r '.faces[0].id | @json' <<<"$five")"
-# Issue 15: another tablet of the participant is not handed the faces out with it-tab.
+# Issue 15: a tablet holds its latest answer only (the count=1 above freed four faces); asked
+# again it gets its own face first and the same five. Another tablet of the participant is
+# not handed the faces out with it-tab.
+call GET /v1/faces
+nfaces=$(jqb '.faces | length')
+call GET "/v1/survey/next?participant_id=it-new&count=5&tablet_id=it-tab"
+check "count=5 again after count=1: the same five" test "$BODY" = "$five"
+check "remaining: every face is unrated" test "$(jqb .remaining)" = "$nfaces"
 call GET "/v1/survey/next?participant_id=it-new&count=5&tablet_id=it-tab2"
 check "another tablet: none of it-tab's faces" \
   jq -e --argjson five "$five" '[.faces[].id] - [$five.faces[].id] | length == 5' <<<"$BODY" >/dev/null

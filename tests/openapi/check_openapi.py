@@ -1005,7 +1005,7 @@ def good_captures():
         cap("GET", "/v1/faces/nope", 404, problem(404, "Not Found", "no face 'nope'"),
             ct="application/problem+json"),
         cap("GET", "/v1/survey/next?participant_id=p-0042", 200,
-            {"face": {"id": "f017", "features": F1}}),
+            {"face": {"id": "f017", "features": F1}, "remaining": 3}),
         cap("GET", "/v1/survey/next?participant_id=p-0042", 404,
             problem(404, "Survey complete", "all faces rated",
                     type="urn:smiled:problem:survey-complete"), ct="application/problem+json"),
