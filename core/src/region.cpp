@@ -132,26 +132,28 @@ struct RegionCover::Impl {
     return c <= 0.0 || conf >= c;
   }
 
-  bool BoundaryTest(const Boundary& b, const double* x, double* confidence) const {
+  // A boundary proposal's test as far as it goes without σ(x): 1 accepted, 0 rejected, -1
+  // open (then *mu = μ(x), and AcceptWithSd decides). The expansion first (O(d)), then μ(x)
+  // (O(n)), each only when the cheaper one leaves the answer open.
+  int BoundaryTestWithoutSd(const Boundary& b, const double* x, double* mu) const {
     if (!b.pvl_in && !pvl->Predict(b.w_in, b.v_in, list.data() + b.begin, list.data() + b.end, x)) {
-      return false;
+      return 0;
     }
-    if (b.conf_in && confidence == nullptr) return true;
-    if (confidence != nullptr) return ConfidenceTest(x, b.sd, confidence);
-    // The expansion first (O(d)), then μ(x) (O(n)), then σ(x) (O(n²)), each only when the
-    // cheaper one leaves the answer open.
+    if (b.conf_in) return 1;
     double mh = b.mean.mean;
     for (int k = 0; k < dim; ++k) mh += b.mean.grad[k] * (x[k] - b.mean.centre[k]);
     const Interval& in = b.bands.in;
     const Interval& out = b.bands.out;
-    if (mh - b.reach >= in.lo && mh + b.reach <= in.hi) return true;
-    if (mh + b.reach <= out.lo || mh - b.reach >= out.hi) return false;
-    const double mu = model().PredictMean(x);
-    if (mu >= in.lo && mu <= in.hi) return true;
-    if (mu <= out.lo || mu >= out.hi) return false;
-    const double conf = LevelConfidence(PerceptionPrediction{mu, model().Predict(x).sd},
-                                        spec.boundaries, spec.level);
-    return conf >= c;
+    if (mh - b.reach >= in.lo && mh + b.reach <= in.hi) return 1;
+    if (mh + b.reach <= out.lo || mh - b.reach >= out.hi) return 0;
+    *mu = model().PredictMean(x);
+    if (*mu >= in.lo && *mu <= in.hi) return 1;
+    if (*mu <= out.lo || *mu >= out.hi) return 0;
+    return -1;
+  }
+
+  bool AcceptWithSd(double mu, double sd) const {
+    return LevelConfidence(PerceptionPrediction{mu, sd}, spec.boundaries, spec.level) >= c;
   }
 
   bool Contains(const double* x, double* confidence) const {
@@ -167,7 +169,8 @@ struct RegionCover::Impl {
     return i;
   }
 
-  bool Propose(Rng& rng, double* x) const {
+  // A uniform point of a cell picked by volume into x; returns the cell's record.
+  int Draw(Rng& rng, double* x) const {
     const std::size_t i = Pick(rng);
     const auto d = static_cast<std::size_t>(dim);
     const double* lo = box.data() + 2 * d * i;
@@ -175,8 +178,45 @@ struct RegionCover::Impl {
     for (std::size_t k = 0; k < d; ++k) {
       x[k] = std::min(lo[k] + (hi[k] - lo[k]) * Uniform01(rng), hi[k]);
     }
-    const int r = record[i];
-    return r < 0 || BoundaryTest(boundaries[static_cast<std::size_t>(r)], x, nullptr);
+    return record[i];
+  }
+
+  bool Propose(Rng& rng, double* x) const {
+    const int r = Draw(rng, x);
+    if (r < 0) return true;
+    double mu = 0.0;
+    const int t = BoundaryTestWithoutSd(boundaries[static_cast<std::size_t>(r)], x, &mu);
+    return t >= 0 ? t > 0 : AcceptWithSd(mu, model().Predict(x).sd);
+  }
+
+  void ProposeMany(Rng& rng, std::size_t count, double* points, bool* accepted) const {
+    const auto d = static_cast<std::size_t>(dim);
+    std::vector<std::size_t> open;
+    std::vector<double> mus;
+    for (std::size_t j = 0; j < count; ++j) {
+      double* x = points + j * d;
+      const int r = Draw(rng, x);
+      double mu = 0.0;
+      const int t =
+          r < 0 ? 1 : BoundaryTestWithoutSd(boundaries[static_cast<std::size_t>(r)], x, &mu);
+      accepted[j] = t > 0;
+      if (t < 0) {
+        open.push_back(j);
+        mus.push_back(mu);
+      }
+    }
+    if (open.empty()) return;
+    Eigen::MatrixXd q(static_cast<Eigen::Index>(open.size()), dim);
+    for (std::size_t k = 0; k < open.size(); ++k) {
+      for (std::size_t c2 = 0; c2 < d; ++c2) {
+        q(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(c2)) = points[open[k] * d + c2];
+      }
+    }
+    Eigen::VectorXd sd;
+    model().PredictBatch(q, nullptr, &sd);
+    for (std::size_t k = 0; k < open.size(); ++k) {
+      accepted[open[k]] = AcceptWithSd(mus[k], sd(static_cast<Eigen::Index>(k)));
+    }
   }
 };
 
@@ -212,12 +252,36 @@ class CoverBuilder {
   u128 Weight(int depth) const {
     return u128{1} << (d_ * static_cast<std::size_t>(max_depth_ - depth));
   }
+  // A child cell classified up to its σ expansion (Classify), finished in Flush. The cells
+  // of one depth are finished in the order they were classified, so the cover is the one a
+  // cell-by-cell build gives; only the σ expansions are computed together (SdMany).
+  struct Pending {
+    RegionCover::Impl::Boundary rec;  // begin/end into scratch_
+    Interval mean;                    // μ over the cell (state kWantsSd)
+    int state = 0;                    // -1 out, 1 in, 0 undecided, kWantsSd, kFinal
+    std::size_t final_cell = 0;       // kFinal: the frontier cell (of cur_) to finalize
+  };
+  static constexpr int kWantsSd = 2;
+  // A frontier cell that becomes a final boundary leaf: queued too, so that the leaves of a
+  // depth are emitted in the order of the frontier (that order decides which point a seed
+  // gives, so it is the one-cell-at-a-time build's).
+  static constexpr int kFinal = 3;
+
   void CellBox(const u64* c, int depth);
+  // Classifies the child box at (c, depth) of a frontier cell `parent` (its crossing list
+  // in parent_list) as far as it can without a σ expansion, and queues it for Flush (PVL
+  // out: dropped at once).
   void Classify(const u64* c, int depth, const RegionCover::Impl::Boundary& parent,
                 const std::vector<std::uint32_t>& parent_list);
-  // Confidence state of the box in lo_/hi_: -1 out, 1 in, 0 undecided; narrows *sd.
-  int ClassifyConfidence(Interval* sd, bool pvl_in, RegionCover::Impl::Boundary& rec,
-                         const std::uint32_t* list);
+  // Confidence state of the box in lo_/hi_ from μ alone: -1 out, 1 in, 0 undecided, or
+  // kWantsSd (with *mean set) when a σ expansion is due.
+  int ConfidenceFromMean(const Interval& sd, bool pvl_in, RegionCover::Impl::Boundary& rec,
+                         Interval* mean);
+  int DecideConfidence(const Interval& mean, const Interval& sd, bool pvl_in);
+  // The σ expansions of the queued cells (in batches), then each cell in queue order:
+  // emitted when in, dropped when out, else appended to next_.
+  void Flush(int depth);
+  void Finish(Pending& p, const u64* c, int depth, const Interval* around, double sd_centre);
   double Probe(std::size_t i);
   void Finalize(std::size_t i, int depth);
   void Emit(int depth, int record);
@@ -234,6 +298,10 @@ class CoverBuilder {
   int max_depth_ = 0;
   std::vector<double> lo_, hi_, x_;
   Frontier cur_, next_;
+  std::vector<Pending> pending_;
+  std::vector<u64> pending_coords_;
+  std::vector<std::uint32_t> scratch_;  // crossing lists of the queued cells
+  std::vector<double> sd_boxes_;        // lower, upper corner of each kWantsSd cell
   u128 in_w_ = 0;
   double sd_flops_ = 0.0;  // spent on σ expansions
   // Budget of the σ expansions of one build: ~2.5 k cells at 2,000 faces, unbounded in
@@ -261,90 +329,136 @@ void CoverBuilder::Emit(int depth, int record) {
   im_.record.push_back(record);
 }
 
-int CoverBuilder::ClassifyConfidence(Interval* sd, bool pvl_in, RegionCover::Impl::Boundary& rec,
-                                     const std::uint32_t* list) {
+int CoverBuilder::DecideConfidence(const Interval& mean, const Interval& sd, bool pvl_in) {
   const double c = im_.c;
-  auto decide = [&](const Interval& mean) {
-    const Interval b = BoundLevelConfidence(mean, *sd, im_.spec.boundaries, im_.spec.level);
-    if (b.hi < c) return -1;
-    if (b.lo >= c) {
-      NoteInConfidence(pvl_in, b.lo);
-      return 1;
-    }
-    return 0;
-  };
+  const Interval b = BoundLevelConfidence(mean, sd, im_.spec.boundaries, im_.spec.level);
+  if (b.hi < c) return -1;
+  if (b.lo >= c) {
+    NoteInConfidence(pvl_in, b.lo);
+    return 1;
+  }
+  return 0;
+}
+
+int CoverBuilder::ConfidenceFromMean(const Interval& sd, bool pvl_in,
+                                     RegionCover::Impl::Boundary& rec, Interval* mean) {
+  const double c = im_.c;
   // 1. The ancestor's expansion of μ and σ interval (free).
   if (rec.has_mean) {
-    if (const int s = decide(im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data())); s != 0) {
-      return s;
-    }
+    const Interval inherited = im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data());
+    if (const int s = DecideConfidence(inherited, sd, pvl_in); s != 0) return s;
   }
   // 2. A fresh expansion of μ at this cell's centre (O(n d)).
   rec.mean = im_.bounds.ExpandMean(lo_.data(), hi_.data());
   rec.has_mean = true;
-  const Interval mean = im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data());
-  if (const int s = decide(mean); s != 0) return s;
-  // 3. σ and its gradient at the centre (O(n²)): the second-order interval, intersected
-  // with the ancestor's. Within a budget of solves (kSdFlops, deterministic), past which
-  // cells keep the ancestor's interval: the cover stays exact, only looser.
+  *mean = im_.bounds.MeanOver(rec.mean, lo_.data(), hi_.data());
+  if (const int s = DecideConfidence(*mean, sd, pvl_in); s != 0) return s;
+  // 3. σ and its gradient at the centre (O(n²), in Flush): the second-order interval,
+  // intersected with the ancestor's. Within a budget of solves (kSdFlops, deterministic:
+  // charged here, in classification order), past which cells keep the ancestor's
+  // interval: the cover stays exact, only looser.
   // With many faces (an expansion over ~1 M flops), only where it can make the cell "in":
   // μ wholly inside the level (for c ≥ 0.5 a cell whose μ interval leaves the level is
   // never in). With few faces, everywhere: a σ lower bound also proves cells out.
   const auto lv = static_cast<std::size_t>(im_.spec.level);
   const std::vector<double>& bs = im_.spec.boundaries;
-  const bool inside = (lv == 0 || mean.lo > bs[lv - 1]) && (lv == bs.size() || mean.hi < bs[lv]);
+  const bool inside = (lv == 0 || mean->lo > bs[lv - 1]) && (lv == bs.size() || mean->hi < bs[lv]);
   const double n = static_cast<double>(im_.model().size());
   if ((c >= 0.5 && !inside && 2.0 * n * n > 1e6) || sd_flops_ + 2.0 * n * n > kSdFlops) {
-    return decide(mean);
+    return 0;
   }
   sd_flops_ += 2.0 * n * n;
-  PerceptionPrediction p{rec.mean.mean, 0.0};
-  const Interval around = im_.bounds.Sd(lo_.data(), hi_.data(), &p.sd);
-  sd->lo = std::max(sd->lo, around.lo);
-  sd->hi = std::min(sd->hi, around.hi);
-  if (sd->lo > sd->hi) *sd = around;  // impossible in exact arithmetic
-  if (pvl_in ||
-      im_.pvl->Predict(rec.w_in, rec.v_in, list + rec.begin, list + rec.end, rec.mean.centre)) {
-    im_.stats.best_confidence = std::max(im_.stats.best_confidence,
-                                         LevelConfidence(p, im_.spec.boundaries, im_.spec.level));
-  }
-  return decide(mean);
+  return kWantsSd;
 }
 
-// Classifies the child box at (c, depth) of a frontier cell `parent` (its crossing list in
-// parent_list); emits it when in, drops it when out, else appends it to next_.
 void CoverBuilder::Classify(const u64* c, int depth, const RegionCover::Impl::Boundary& parent,
                             const std::vector<std::uint32_t>& parent_list) {
   CellBox(c, depth);
-  RegionCover::Impl::Boundary rec = parent;
-  const std::size_t mark = next_.list.size();
-  rec.begin = static_cast<std::uint32_t>(mark);
-  rec.end = rec.begin;
-  if (!rec.pvl_in) {
+  Pending p;
+  p.rec = parent;
+  const std::size_t mark = scratch_.size();
+  p.rec.begin = static_cast<std::uint32_t>(mark);
+  p.rec.end = p.rec.begin;
+  if (!p.rec.pvl_in) {
     const CellState s =
         im_.pvl->Classify(lo_.data(), hi_.data(), parent_list.data() + parent.begin,
-                          parent_list.data() + parent.end, &rec.w_in, &rec.v_in, &next_.list);
-    if (s == CellState::kOut) return;
-    rec.pvl_in = s == CellState::kIn;
-    rec.end = static_cast<std::uint32_t>(next_.list.size());
-  }
-  if (!rec.conf_in) {
-    Interval sd = rec.sd;
-    const int cs = ClassifyConfidence(&sd, rec.pvl_in, rec, next_.list.data());
-    rec.sd = sd;
-    if (cs < 0) {
-      next_.list.resize(mark);
+                          parent_list.data() + parent.end, &p.rec.w_in, &p.rec.v_in, &scratch_);
+    if (s == CellState::kOut) {
+      scratch_.resize(mark);
       return;
     }
-    rec.conf_in = cs > 0;
+    p.rec.pvl_in = s == CellState::kIn;
+    p.rec.end = static_cast<std::uint32_t>(scratch_.size());
   }
+  p.state = p.rec.conf_in ? 1 : ConfidenceFromMean(p.rec.sd, p.rec.pvl_in, p.rec, &p.mean);
+  if (p.state == kWantsSd) {
+    sd_boxes_.insert(sd_boxes_.end(), lo_.begin(), lo_.end());
+    sd_boxes_.insert(sd_boxes_.end(), hi_.begin(), hi_.end());
+  }
+  pending_.push_back(p);
+  pending_coords_.insert(pending_coords_.end(), c, c + d_);
+}
+
+void CoverBuilder::Finish(Pending& p, const u64* c, int depth, const Interval* around,
+                          double sd_centre) {
+  RegionCover::Impl::Boundary& rec = p.rec;
+  const std::uint32_t* list = scratch_.data();
+  if (p.state == kWantsSd) {
+    rec.sd.lo = std::max(rec.sd.lo, around->lo);
+    rec.sd.hi = std::min(rec.sd.hi, around->hi);
+    if (rec.sd.lo > rec.sd.hi) rec.sd = *around;  // impossible in exact arithmetic
+    if (rec.pvl_in ||
+        im_.pvl->Predict(rec.w_in, rec.v_in, list + rec.begin, list + rec.end, rec.mean.centre)) {
+      im_.stats.best_confidence = std::max(
+          im_.stats.best_confidence, LevelConfidence(PerceptionPrediction{rec.mean.mean, sd_centre},
+                                                     im_.spec.boundaries, im_.spec.level));
+    }
+    p.state = DecideConfidence(p.mean, rec.sd, rec.pvl_in);
+  }
+  if (p.state < 0) return;
+  rec.conf_in = p.state > 0;
   if (rec.pvl_in && rec.conf_in) {
+    CellBox(c, depth);
     Emit(depth, -1);
     in_w_ += Weight(depth);
     return;
   }
+  const auto begin = static_cast<std::uint32_t>(next_.list.size());
+  next_.list.insert(next_.list.end(), scratch_.begin() + rec.begin, scratch_.begin() + rec.end);
+  rec.begin = begin;
+  rec.end = static_cast<std::uint32_t>(next_.list.size());
   next_.coords.insert(next_.coords.end(), c, c + d_);
   next_.rec.push_back(rec);
+}
+
+void CoverBuilder::Flush(int depth) {
+  // Batches of σ expansions: K_c is n × batch, so the batch bounds the memory (~12 MB at
+  // 2,000 faces) while keeping the matrix solve at BLAS-3 speed.
+  constexpr std::size_t kSdBatch = 256;
+  const std::size_t wants = sd_boxes_.size() / (2 * d_);
+  std::vector<Interval> around(wants);
+  std::vector<double> centre_sd(wants);
+  for (std::size_t start = 0; start < wants; start += kSdBatch) {
+    const std::size_t b = std::min(kSdBatch, wants - start);
+    im_.bounds.SdMany(b, sd_boxes_.data() + 2 * d_ * start, around.data() + start,
+                      centre_sd.data() + start);
+  }
+  std::size_t next_sd = 0;
+  for (std::size_t i = 0; i < pending_.size(); ++i) {
+    Pending& p = pending_[i];
+    if (p.state == kFinal) {
+      Finalize(p.final_cell, depth - 1);
+      continue;
+    }
+    const bool wants_sd = p.state == kWantsSd;
+    Finish(p, pending_coords_.data() + i * d_, depth, wants_sd ? &around[next_sd] : nullptr,
+           wants_sd ? centre_sd[next_sd] : 0.0);
+    if (wants_sd) ++next_sd;
+  }
+  pending_.clear();
+  pending_coords_.clear();
+  scratch_.clear();
+  sd_boxes_.clear();
 }
 
 // The share of frontier cell i's 2^d child centres that pass the test, with the cell's
@@ -408,6 +522,7 @@ void CoverBuilder::Run() {
     root.end = static_cast<std::uint32_t>(all.size());
     const std::vector<u64> zero(d_, 0);
     Classify(zero.data(), 0, root, all);
+    Flush(0);
   }
   // Breadth-first refinement, as PvlCover: probe, then stop when the guaranteed bound or
   // the estimate reaches its target (past min_depth), or at the depth / cell limits; cells
@@ -443,7 +558,11 @@ void CoverBuilder::Run() {
     }
     for (std::size_t i = 0; i < cur_.size(); ++i) {
       if (depth_ >= opt_.min_depth && probes[i] >= 1.0) {
-        Finalize(i, depth_);
+        Pending final;
+        final.state = kFinal;
+        final.final_cell = i;
+        pending_.push_back(final);
+        pending_coords_.insert(pending_coords_.end(), d_, u64{0});
         final_w += w;
         final_hit += static_cast<double>(w);
         continue;
@@ -454,6 +573,7 @@ void CoverBuilder::Run() {
         Classify(child.data(), depth_ + 1, cur_.rec[i], cur_.list);
       }
     }
+    Flush(depth_ + 1);
     ++depth_;
   }
   for (std::size_t i = 0; i < cur_.size(); ++i) Finalize(i, depth_);
@@ -551,148 +671,8 @@ bool RegionCover::Contains(const double* scaled, double* confidence) const {
 
 bool RegionCover::ProposeOne(Rng& rng, double* out) const { return impl_->Propose(rng, out); }
 
-// -------------------------------------------------------------------------------- Sampling
-
-namespace {
-
-std::string RegionText(const RegionCover& cover) {
-  const RegionSpec& s = cover.spec();
-  std::string t = "level " + std::to_string(s.level) +
-                  " with region=" + std::string(RegionKindName(s.kind)) +
-                  ", min_confidence=" + FormatRoundTrip(s.min_confidence);
-  if (s.kind == RegionKind::kPvl) {
-    const PvlParams& p = s.classifier->params();
-    t += ", m=" + std::to_string(p.m) + ", r=" + FormatRoundTrip(p.r) +
-         ", n=" + std::to_string(p.n) + ", t=" + FormatRoundTrip(p.t);
-  }
-  return t;
-}
-
-SampleResult Finish(const RegionCover& cover, std::vector<double>& pts, std::size_t proposals,
-                    SampleTermination termination, std::string message) {
-  const int dim = cover.dim();
-  const std::size_t rows = pts.size() / static_cast<std::size_t>(dim);
-  SampleResult res;
-  res.scaled.resize(static_cast<Eigen::Index>(rows), dim);
-  for (std::size_t i = 0; i < rows; ++i) {
-    for (int k = 0; k < dim; ++k) {
-      res.scaled(static_cast<Eigen::Index>(i), k) =
-          pts[i * static_cast<std::size_t>(dim) + static_cast<std::size_t>(k)];
-    }
-  }
-  const auto& clf = cover.spec().classifier;
-  res.points = clf ? clf->data().scaling().InverseRows(res.scaled) : res.scaled;
-  res.proposals = proposals;
-  res.accepted = rows;
-  res.acceptance_rate =
-      proposals == 0 ? 0.0 : static_cast<double>(rows) / static_cast<double>(proposals);
-  res.termination = termination;
-  res.message = std::move(message);
-  return res;
-}
-
-std::string CapMessage(const RegionCover& cover, std::size_t cap, std::size_t got,
-                       std::size_t want) {
-  return "attempt cap of " + std::to_string(cap) + " proposals reached with " +
-         std::to_string(got) + " of " + std::to_string(want) + " points: the region of " +
-         RegionText(cover) + " is empty or very small";
-}
-
-template <typename Propose>
-Result<SampleResult> SampleLoop(const RegionCover& cover, const SampleOptions& options,
-                                std::size_t cap, Propose propose) {
-  const auto d = static_cast<std::size_t>(cover.dim());
-  std::vector<double> pts(options.count * d);
-  Rng rng = MakeRng(options.seed, options.stream);
-  std::size_t got = 0, proposals = 0;
-  while (got < options.count && proposals < cap) {
-    ++proposals;
-    if (propose(rng, pts.data() + got * d)) ++got;
-  }
-  pts.resize(got * d);
-  if (got < options.count) {
-    return Finish(cover, pts, proposals, SampleTermination::kAttemptCapReached,
-                  CapMessage(cover, cap, got, options.count));
-  }
-  return Finish(cover, pts, proposals, SampleTermination::kCompleted, {});
-}
-
-}  // namespace
-
-Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions& options) {
-  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
-  if (cover.stats().cover.empty) {
-    std::vector<double> none;
-    if (options.count == 0) return Finish(cover, none, 0, SampleTermination::kCompleted, {});
-    return Finish(cover, none, 0, SampleTermination::kEmptyRegion,
-                  "empty region: no point of the domain has confidence >= " +
-                      FormatRoundTrip(cover.spec().min_confidence) + " for " + RegionText(cover) +
-                      "; the best confidence found there is " +
-                      FormatRoundTrip(cover.stats().best_confidence));
-  }
-  const std::size_t cap =
-      options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 1000 * options.count;
-  return SampleLoop(cover, options, cap,
-                    [&](Rng& rng, double* x) { return cover.ProposeOne(rng, x); });
-}
-
-Result<SampleResult> SampleRegionNaive(const RegionCover& cover, const SampleOptions& options) {
-  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
-  const std::size_t cap =
-      options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 10'000 * options.count;
-  const int dim = cover.dim();
-  Eigen::VectorXd lo(dim), hi(dim);
-  const RegionSpec& s = cover.spec();
-  if (s.domain_lower.size() > 0) {
-    lo = s.domain_lower;
-    hi = s.domain_upper;
-  } else {
-    lo = s.classifier->data().domain_lower();
-    hi = s.classifier->data().domain_upper();
-  }
-  return SampleLoop(cover, options, cap, [&](Rng& rng, double* x) {
-    for (int k = 0; k < dim; ++k) x[k] = std::min(lo(k) + (hi(k) - lo(k)) * Uniform01(rng), hi(k));
-    return cover.Contains(x);
-  });
-}
-
-Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
-                                      std::uint64_t seed) {
-  if (samples < 2 || samples > 10'000'000) {
-    return Unexpected(Status::InvalidArgument("samples must be in [2, 1e7]", "samples"));
-  }
-  SampleOptions so;
-  so.count = samples;
-  so.seed = seed;
-  so.max_attempts = kEstimateMaxProposalsPerSample * samples;
-  auto drawn = SampleRegion(cover, so);
-  if (!drawn) return Unexpected(drawn.error());
-  RegionEstimate est;
-  const Eigen::MatrixXd& x = drawn->scaled;
-  est.samples = static_cast<std::size_t>(x.rows());
-  if (est.samples < 2) {
-    const double nan = std::numeric_limits<double>::quiet_NaN();
-    est.precision = est.precision_se = est.variety = nan;
-    est.samples = 0;
-    return est;
-  }
-  const double n = static_cast<double>(est.samples);
-  double sum = 0.0, sum2 = 0.0;
-  Eigen::VectorXd row(cover.dim());
-  for (Eigen::Index i = 0; i < x.rows(); ++i) {
-    row = x.row(i).transpose();
-    double conf = 0.0;
-    (void)cover.Contains(row.data(), &conf);
-    sum += conf;
-    sum2 += conf * conf;
-  }
-  est.precision = sum / n;
-  const double var = std::max(0.0, (sum2 - n * est.precision * est.precision) / (n - 1.0));
-  est.precision_se = std::sqrt(var / n);
-  // §4: mean over features of the unbiased sample variance, scaled space.
-  const Eigen::RowVectorXd mean = x.colwise().mean();
-  est.variety = ((x.rowwise() - mean).array().square().colwise().sum() / (n - 1.0)).mean();
-  return est;
+void RegionCover::ProposeMany(Rng& rng, std::size_t count, double* points, bool* accepted) const {
+  impl_->ProposeMany(rng, count, points, accepted);
 }
 
 }  // namespace smiled

@@ -210,54 +210,81 @@ Interval PosteriorBoxBounds::SdAround(double sd_centre, const double* lo, const 
 }
 
 Interval PosteriorBoxBounds::Sd(const double* lo, const double* hi, double* sd_centre) const {
+  double box[16];
+  std::copy(lo, lo + dim_, box);
+  std::copy(hi, hi + dim_, box + dim_);
+  Interval r;
+  SdMany(1, box, &r, sd_centre);
+  return r;
+}
+
+void PosteriorBoxBounds::SdMany(std::size_t count, const double* boxes, Interval* out,
+                                double* sd_centre) const {
   const PerceptionModel& m = *model_;
   const auto d = static_cast<std::size_t>(dim_);
-  double centre[8], cs[8], grad[8] = {0}, gnorm2[8] = {0};
-  const double h = HalfDiagonal(lo, hi, centre);
-  for (std::size_t k = 0; k < d; ++k) cs[k] = centre[k] * inv_length_[k];
-  Eigen::VectorXd kc(n_), dk(n_);
-  for (int i = 0; i < n_; ++i) {
-    const double* p = points_.data() + static_cast<std::size_t>(i) * d;
-    double r2 = 0.0;
-    for (std::size_t k = 0; k < d; ++k) r2 += Square(cs[k] - p[k]);
-    kc(i) = m.KernelOfDistance(std::sqrt(r2));
-    dk(i) = signal_var_ * PhiPrimeOverR(std::sqrt(r2));
-  }
-  // σ²(c) = σ_f² − ‖v‖², v = L⁻¹ k_c; w = L⁻ᵀ v = K_y⁻¹ k_c;
-  // ∂σ²/∂x_k (c) = −2 Σ_i w_i ∂k(c, x_i)/∂x_k.
-  const Eigen::MatrixXd& l = m.cholesky_lower();
-  const Eigen::VectorXd v = l.triangularView<Eigen::Lower>().solve(kc);
-  const Eigen::VectorXd w = l.transpose().triangularView<Eigen::Upper>().solve(v);
-  const double var_c = std::max(signal_var_ - v.squaredNorm(), 0.0);
-  for (int i = 0; i < n_; ++i) {
-    const double* p = points_.data() + static_cast<std::size_t>(i) * d;
+  const auto cols = static_cast<Eigen::Index>(count);
+  // Centres in ARD units, one column per box; K_c and the kernel's radial derivative.
+  Eigen::MatrixXd cs(dim_, cols), kc(n_, cols), dk(n_, cols);
+  Eigen::VectorXd half_diagonal(cols);
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    const double* lo = boxes + 2 * d * static_cast<std::size_t>(j);
+    double centre[8];
+    half_diagonal(j) = HalfDiagonal(lo, lo + d, centre);
     for (std::size_t k = 0; k < d; ++k) {
-      const double dki = dk(i) * (cs[k] - p[k]) * inv_length_[k];
-      grad[k] += -2.0 * w(i) * dki;
-      gnorm2[k] += Square(dki);
+      cs(static_cast<Eigen::Index>(k), j) = centre[k] * inv_length_[k];
+    }
+    for (int i = 0; i < n_; ++i) {
+      const double* p = points_.data() + static_cast<std::size_t>(i) * d;
+      double r2 = 0.0;
+      for (std::size_t k = 0; k < d; ++k) r2 += Square(cs(static_cast<Eigen::Index>(k), j) - p[k]);
+      kc(i, j) = m.KernelOfDistance(std::sqrt(r2));
+      dk(i, j) = signal_var_ * PhiPrimeOverR(std::sqrt(r2));
     }
   }
-  // Rounding of the gradient: ‖δw‖ ≤ solve_rel_ ‖w‖, so |δ grad_k| ≤ 2 solve_rel_ ‖w‖ ‖∂_k k‖.
-  double gerr[8];
-  for (std::size_t k = 0; k < d; ++k) gerr[k] = 2.0 * solve_rel_ * w.norm() * std::sqrt(gnorm2[k]);
-  const double span = LinearSpan(grad, lo, hi) + LinearSpan(gerr, lo, hi);
-  // σ²(c) + ∇σ²(c)·δ + δᵀΣ∇δ with 0 ≤ δᵀΣ∇δ ≤ (5/3) σ_f² r²; computed σ²(c) ± var_margin_.
-  const double q_lo = var_c - var_margin_ - span;
-  const double q_hi = var_c + var_margin_ + span + (5.0 / 3.0) * signal_var_ * Square(h);
-  const double signal_sd = std::sqrt(signal_var_);
-  const double rem = signal_sd * RemainderNorm(h);
-  const double exact_lo = std::max(std::sqrt(std::max(q_lo, 0.0)) - rem, 0.0);
-  const double exact_hi = std::sqrt(q_hi) + rem;
-  // The computed σ(x) is within var_margin_ of the exact one, in σ².
-  Interval r;
-  r.lo = std::sqrt(std::max(Square(exact_lo) - var_margin_, 0.0)) * (1.0 - kWiden);
-  r.hi = std::min(std::sqrt(Square(exact_hi) + var_margin_), signal_sd) * (1.0 + kWiden);
-  const double sdc = std::sqrt(var_c);
-  const Interval first = SdAround(sdc, lo, hi);
-  r.lo = std::max(r.lo, first.lo);
-  r.hi = std::min(r.hi, first.hi);
-  if (sd_centre != nullptr) *sd_centre = sdc;
-  return r;
+  // σ²(c) = σ_f² − ‖v‖², V = L⁻¹ K_c; W = L⁻ᵀ V = K_y⁻¹ K_c (two matrix solves: the same
+  // backward-error bound per column as two vector solves, Higham §8.3, at BLAS-3 speed);
+  // ∂σ²/∂x_k (c) = −2 Σ_i w_i ∂k(c, x_i)/∂x_k.
+  const Eigen::MatrixXd& l = m.cholesky_lower();
+  l.triangularView<Eigen::Lower>().solveInPlace(kc);  // kc is now V
+  Eigen::MatrixXd w = kc;
+  l.transpose().triangularView<Eigen::Upper>().solveInPlace(w);
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    const double* lo = boxes + 2 * d * static_cast<std::size_t>(j);
+    const double* hi = lo + d;
+    double grad[8] = {0}, gnorm2[8] = {0};
+    const double var_c = std::max(signal_var_ - kc.col(j).squaredNorm(), 0.0);
+    for (int i = 0; i < n_; ++i) {
+      const double* p = points_.data() + static_cast<std::size_t>(i) * d;
+      for (std::size_t k = 0; k < d; ++k) {
+        const double dki = dk(i, j) * (cs(static_cast<Eigen::Index>(k), j) - p[k]) * inv_length_[k];
+        grad[k] += -2.0 * w(i, j) * dki;
+        gnorm2[k] += Square(dki);
+      }
+    }
+    // Rounding of the gradient: ‖δw‖ ≤ solve_rel_ ‖w‖, so |δ grad_k| ≤ 2 solve_rel_ ‖w‖ ‖∂_k k‖.
+    double gerr[8];
+    const double wnorm = w.col(j).norm();
+    for (std::size_t k = 0; k < d; ++k) gerr[k] = 2.0 * solve_rel_ * wnorm * std::sqrt(gnorm2[k]);
+    const double span = LinearSpan(grad, lo, hi) + LinearSpan(gerr, lo, hi);
+    const double h = half_diagonal(j);
+    // σ²(c) + ∇σ²(c)·δ + δᵀΣ∇δ with 0 ≤ δᵀΣ∇δ ≤ (5/3) σ_f² r²; computed σ²(c) ± var_margin_.
+    const double q_lo = var_c - var_margin_ - span;
+    const double q_hi = var_c + var_margin_ + span + (5.0 / 3.0) * signal_var_ * Square(h);
+    const double signal_sd = std::sqrt(signal_var_);
+    const double rem = signal_sd * RemainderNorm(h);
+    const double exact_lo = std::max(std::sqrt(std::max(q_lo, 0.0)) - rem, 0.0);
+    const double exact_hi = std::sqrt(q_hi) + rem;
+    // The computed σ(x) is within var_margin_ of the exact one, in σ².
+    Interval r;
+    r.lo = std::sqrt(std::max(Square(exact_lo) - var_margin_, 0.0)) * (1.0 - kWiden);
+    r.hi = std::min(std::sqrt(Square(exact_hi) + var_margin_), signal_sd) * (1.0 + kWiden);
+    const double sdc = std::sqrt(var_c);
+    const Interval first = SdAround(sdc, lo, hi);
+    r.lo = std::max(r.lo, first.lo);
+    r.hi = std::min(r.hi, first.hi);
+    out[j] = r;
+    if (sd_centre != nullptr) sd_centre[j] = sdc;
+  }
 }
 
 namespace {

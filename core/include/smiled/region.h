@@ -113,6 +113,12 @@ class PosteriorBoxBounds {
   Interval SdAround(double sd_centre, const double* lo, const double* hi) const;
   // σ over [lo, hi], second order: O(n²). *sd_centre (if not null) receives σ at the centre.
   Interval Sd(const double* lo, const double* hi, double* sd_centre = nullptr) const;
+  // Sd over `count` boxes at once: box j is boxes[2 dim() j ..] (its lower corner, then its
+  // upper corner); writes out[j] and, when not null, sd_centre[j]. The same bound as Sd
+  // per box, with one matrix triangular solve for all the centres (several times faster
+  // per box than `count` calls of Sd at many faces). Allocates O(n · count).
+  void SdMany(std::size_t count, const double* boxes, Interval* out,
+              double* sd_centre = nullptr) const;
   // ‖μ − μ0‖ in the kernel's RKHS (with its rounding margin).
   double mean_rkhs_norm() const { return rkhs_norm_; }
   const PerceptionModel& model() const { return *model_; }
@@ -192,6 +198,11 @@ class RegionCover {
   // One proposal from the in ∪ boundary cells into `out` (dim() doubles, scaled); true
   // iff accepted. Precondition: !stats().cover.empty.
   bool ProposeOne(Rng& rng, double* out) const;
+  // `count` proposals, the ones `count` calls of ProposeOne would make from the same rng
+  // state, into points (count × dim() doubles, row-major), with accepted[i] = whether
+  // proposal i is accepted. The proposals whose test needs σ(x) get it from one batch of
+  // PredictBatch (BLAS-3) instead of one triangular solve each. Precondition as ProposeOne.
+  void ProposeMany(Rng& rng, std::size_t count, double* points, bool* accepted) const;
 
   struct Impl;
 

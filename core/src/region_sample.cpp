@@ -1,0 +1,201 @@
+// Sampling a calibrated region (DESIGN §11, smiled/region.h): the exact sampler over a
+// RegionCover's proposals, the naive reference, and the estimated precision of a region.
+// Proposals go in blocks through RegionCover::ProposeMany, so that the σ(x) the boundary
+// tests need comes from one matrix triangular solve per block; the points, their order and
+// the proposal count are those of one ProposeOne call at a time.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "format.h"
+#include "smiled/region.h"
+
+namespace smiled {
+
+// -------------------------------------------------------------------------------- Sampling
+
+namespace {
+
+std::string RegionText(const RegionCover& cover) {
+  const RegionSpec& s = cover.spec();
+  std::string t = "level " + std::to_string(s.level) +
+                  " with region=" + std::string(RegionKindName(s.kind)) +
+                  ", min_confidence=" + FormatRoundTrip(s.min_confidence);
+  if (s.kind == RegionKind::kPvl) {
+    const PvlParams& p = s.classifier->params();
+    t += ", m=" + std::to_string(p.m) + ", r=" + FormatRoundTrip(p.r) +
+         ", n=" + std::to_string(p.n) + ", t=" + FormatRoundTrip(p.t);
+  }
+  return t;
+}
+
+SampleResult Finish(const RegionCover& cover, std::vector<double>& pts, std::size_t proposals,
+                    SampleTermination termination, std::string message) {
+  const int dim = cover.dim();
+  const std::size_t rows = pts.size() / static_cast<std::size_t>(dim);
+  SampleResult res;
+  res.scaled.resize(static_cast<Eigen::Index>(rows), dim);
+  for (std::size_t i = 0; i < rows; ++i) {
+    for (int k = 0; k < dim; ++k) {
+      res.scaled(static_cast<Eigen::Index>(i), k) =
+          pts[i * static_cast<std::size_t>(dim) + static_cast<std::size_t>(k)];
+    }
+  }
+  const auto& clf = cover.spec().classifier;
+  res.points = clf ? clf->data().scaling().InverseRows(res.scaled) : res.scaled;
+  res.proposals = proposals;
+  res.accepted = rows;
+  res.acceptance_rate =
+      proposals == 0 ? 0.0 : static_cast<double>(rows) / static_cast<double>(proposals);
+  res.termination = termination;
+  res.message = std::move(message);
+  return res;
+}
+
+std::string CapMessage(const RegionCover& cover, std::size_t cap, std::size_t got,
+                       std::size_t want) {
+  return "attempt cap of " + std::to_string(cap) + " proposals reached with " +
+         std::to_string(got) + " of " + std::to_string(want) + " points: the region of " +
+         RegionText(cover) + " is empty or very small";
+}
+
+// The result of a loop that stopped with `proposals` made and pts.size() / dim() points.
+Result<SampleResult> Done(const RegionCover& cover, const SampleOptions& options, std::size_t cap,
+                          std::size_t proposals, std::vector<double>& pts) {
+  const std::size_t got = pts.size() / static_cast<std::size_t>(cover.dim());
+  if (got < options.count) {
+    return Finish(cover, pts, proposals, SampleTermination::kAttemptCapReached,
+                  CapMessage(cover, cap, got, options.count));
+  }
+  return Finish(cover, pts, proposals, SampleTermination::kCompleted, {});
+}
+
+template <typename Propose>
+Result<SampleResult> SampleLoop(const RegionCover& cover, const SampleOptions& options,
+                                std::size_t cap, Propose propose) {
+  const auto d = static_cast<std::size_t>(cover.dim());
+  std::vector<double> pts(options.count * d);
+  Rng rng = MakeRng(options.seed, options.stream);
+  std::size_t got = 0, proposals = 0;
+  while (got < options.count && proposals < cap) {
+    ++proposals;
+    if (propose(rng, pts.data() + got * d)) ++got;
+  }
+  pts.resize(got * d);
+  return Done(cover, options, cap, proposals, pts);
+}
+
+}  // namespace
+
+Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  if (cover.stats().cover.empty) {
+    std::vector<double> none;
+    if (options.count == 0) return Finish(cover, none, 0, SampleTermination::kCompleted, {});
+    return Finish(cover, none, 0, SampleTermination::kEmptyRegion,
+                  "empty region: no point of the domain has confidence >= " +
+                      FormatRoundTrip(cover.spec().min_confidence) + " for " + RegionText(cover) +
+                      "; the best confidence found there is " +
+                      FormatRoundTrip(cover.stats().best_confidence));
+  }
+  const std::size_t cap =
+      options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 1000 * options.count;
+  // The loop of SampleLoop, a block of proposals at a time. A block is about what the
+  // points still missing need at the cover's estimated acceptance (at most kBlock), so a
+  // small request does not pay for proposals it never uses; proposals past the last
+  // point needed are dropped, so the count is that of the one-at-a-time loop.
+  constexpr std::size_t kBlock = 256;
+  const auto d = static_cast<std::size_t>(cover.dim());
+  const double acceptance = std::max(cover.stats().cover.acceptance_estimate, 0.01);
+  std::vector<double> pts(options.count * d), block(kBlock * d);
+  std::unique_ptr<bool[]> accepted(new bool[kBlock]);
+  Rng rng = MakeRng(options.seed, options.stream);
+  std::size_t got = 0, proposals = 0;
+  while (got < options.count && proposals < cap) {
+    const double want = std::ceil(1.25 * static_cast<double>(options.count - got) / acceptance);
+    const std::size_t b =
+        std::min({kBlock, cap - proposals, static_cast<std::size_t>(std::max(want, 1.0))});
+    cover.ProposeMany(rng, b, block.data(), accepted.get());
+    for (std::size_t j = 0; j < b && got < options.count; ++j) {
+      ++proposals;
+      if (!accepted[j]) continue;
+      std::copy(block.begin() + static_cast<std::ptrdiff_t>(j * d),
+                block.begin() + static_cast<std::ptrdiff_t>((j + 1) * d),
+                pts.begin() + static_cast<std::ptrdiff_t>(got * d));
+      ++got;
+    }
+  }
+  pts.resize(got * d);
+  return Done(cover, options, cap, proposals, pts);
+}
+
+Result<SampleResult> SampleRegionNaive(const RegionCover& cover, const SampleOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
+  const std::size_t cap =
+      options.max_attempts != 0 ? options.max_attempts : 1'000'000 + 10'000 * options.count;
+  const int dim = cover.dim();
+  Eigen::VectorXd lo(dim), hi(dim);
+  const RegionSpec& s = cover.spec();
+  if (s.domain_lower.size() > 0) {
+    lo = s.domain_lower;
+    hi = s.domain_upper;
+  } else {
+    lo = s.classifier->data().domain_lower();
+    hi = s.classifier->data().domain_upper();
+  }
+  return SampleLoop(cover, options, cap, [&](Rng& rng, double* x) {
+    for (int k = 0; k < dim; ++k) x[k] = std::min(lo(k) + (hi(k) - lo(k)) * Uniform01(rng), hi(k));
+    return cover.Contains(x);
+  });
+}
+
+Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
+                                      std::uint64_t seed) {
+  if (samples < 2 || samples > 10'000'000) {
+    return Unexpected(Status::InvalidArgument("samples must be in [2, 1e7]", "samples"));
+  }
+  SampleOptions so;
+  so.count = samples;
+  so.seed = seed;
+  so.max_attempts = kEstimateMaxProposalsPerSample * samples;
+  auto drawn = SampleRegion(cover, so);
+  if (!drawn) return Unexpected(drawn.error());
+  RegionEstimate est;
+  const Eigen::MatrixXd& x = drawn->scaled;
+  est.samples = static_cast<std::size_t>(x.rows());
+  if (est.samples < 2) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    est.precision = est.precision_se = est.variety = nan;
+    est.samples = 0;
+    return est;
+  }
+  const double n = static_cast<double>(est.samples);
+  // The confidence Contains(x, &conf) reports, with μ and σ of all the points from one
+  // PredictBatch (BLAS-3) instead of a triangular solve per point.
+  const RegionSpec& spec = cover.spec();
+  Eigen::VectorXd mu, sd;
+  spec.perception->PredictBatch(x, &mu, &sd);
+  double sum = 0.0, sum2 = 0.0;
+  Eigen::VectorXd row(cover.dim());
+  for (Eigen::Index i = 0; i < x.rows(); ++i) {
+    row = x.row(i).transpose();
+    double conf = 0.0;
+    if (spec.kind != RegionKind::kPvl || spec.classifier->Predict(row.data())) {
+      conf = LevelConfidence(PerceptionPrediction{mu(i), sd(i)}, spec.boundaries, spec.level);
+    }
+    sum += conf;
+    sum2 += conf * conf;
+  }
+  est.precision = sum / n;
+  const double var = std::max(0.0, (sum2 - n * est.precision * est.precision) / (n - 1.0));
+  est.precision_se = std::sqrt(var / n);
+  // §4: mean over features of the unbiased sample variance, scaled space.
+  const Eigen::RowVectorXd mean = x.colwise().mean();
+  est.variety = ((x.rowwise() - mean).array().square().colwise().sum() / (n - 1.0)).mean();
+  return est;
+}
+
+}  // namespace smiled
