@@ -44,9 +44,9 @@
 // ancestor's σ interval (still certified, only looser). Each final boundary cell stores
 // its μ expansion and the μ bands of its σ interval (ConfidenceBands below), so most
 // boundary proposals are decided in O(d) without evaluating the GP.
-// Measured (region_bench, one core, CPU time): 64 faces 1.3–2.7 M accepted samples/s,
-// builds 7–870 ms; 2,000 faces with region=perception ~1 k/s (σ(x) needs an O(n²)
-// triangular solve for most boundary proposals) and builds of ~20 s: not yet fast there.
+// Measured (region_bench, one core): 64 faces 2.6–4.3 M accepted samples/s, builds 10–600 ms;
+// 2,000 faces, level 1, c = 0.9: 2.2 k/s (pvl), 1.6 k/s (perception), builds 8–12 s (σ of
+// open proposals and of cells in batched matrix solves): still far from the 100 k/s goal.
 //
 // A cell is in iff PVL is constant true on it (kPvl only; PvlCellTest of smiled/sampler.h)
 // and confidence ≥ c is certain; out iff either is certainly false; else boundary. In a
