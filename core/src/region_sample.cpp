@@ -109,15 +109,17 @@ Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions&
   // point needed are dropped, so the count is that of the one-at-a-time loop.
   constexpr std::size_t kBlock = 256;
   const auto d = static_cast<std::size_t>(cover.dim());
-  const double acceptance = std::max(cover.stats().cover.acceptance_estimate, 0.01);
+  const double estimate = cover.stats().cover.acceptance_estimate;
+  const double acceptance = estimate > 0.01 ? estimate : 0.01;  // NaN too
   std::vector<double> pts(options.count * d), block(kBlock * d);
   std::unique_ptr<bool[]> accepted(new bool[kBlock]);
   Rng rng = MakeRng(options.seed, options.stream);
   std::size_t got = 0, proposals = 0;
   while (got < options.count && proposals < cap) {
     const double want = std::ceil(1.25 * static_cast<double>(options.count - got) / acceptance);
-    const std::size_t b =
-        std::min({kBlock, cap - proposals, static_cast<std::size_t>(std::max(want, 1.0))});
+    const auto b =
+        std::min(cap - proposals,
+                 static_cast<std::size_t>(std::clamp(want, 1.0, static_cast<double>(kBlock))));
     cover.ProposeMany(rng, b, block.data(), accepted.get());
     for (std::size_t j = 0; j < b && got < options.count; ++j) {
       ++proposals;
