@@ -187,7 +187,11 @@ class ModelRoutes {
                  {"auto_m", optional_m(holdout.auto_m)},
                  {"auto_m_estimated", optional_m((*result)->auto_m_estimated)},
                  {"estimate_samples", kTradeoffEstimateSamples},
-                 {"seconds", holdout.seconds}};
+                 // The whole computation (regression: only the hold-one-out part was
+                 // reported, under 1 s of a 40 s curve), then its two parts.
+                 {"seconds", holdout.seconds + (*result)->estimated_seconds},
+                 {"holdout_seconds", holdout.seconds},
+                 {"estimated_seconds", (*result)->estimated_seconds}};
     if (!(*result)->estimated_message.empty())
       body["estimated_note"] = (*result)->estimated_message;
     return JsonReply(200, body);

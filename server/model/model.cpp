@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cctype>
 #include <charconv>
+#include <chrono>
 #include <cmath>
 #include <utility>
 
@@ -295,7 +296,10 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::ComputeCurve(int level,
   ModelTradeoff curve;
   curve.holdout = std::move(*result);
   if (perception_) {
+    const auto start = std::chrono::steady_clock::now();
     curve.estimated = EstimateCurve(level, overrides, curve.holdout);
+    curve.estimated_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (t.cancelled()) return Unexpected(Status::Unavailable("trade-off computation cancelled"));
     ChooseEstimatedM(t.precision_floor, &curve);
   } else {

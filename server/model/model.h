@@ -175,6 +175,7 @@ struct ModelTradeoff {
   // estimated precision ≥ the floor (ties: the smaller m); unset when none (see message).
   std::optional<int> auto_m_estimated;
   std::string estimated_message;
+  double estimated_seconds = 0.0;  // wall time of `estimated` (holdout.seconds is the rest)
 };
 
 // What GET /v1/model reports per level for the default setting (DESIGN §11).

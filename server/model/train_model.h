@@ -64,8 +64,9 @@ struct TrainModelOptions {
   PerceptionFitOptions perception;  // the GP fit (DESIGN §11)
   // Off: no perception model is fitted, and the version publishes without one, as when the
   // fit fails (its document says why). For tools and tests that measure PVL alone: measured
-  // at 2,000 simulated faces, the perception model's region covers and estimates take
-  // ~75 s of a 77 s training (Release, server.trainer's 2,000-face case with it on).
+  // at 2,000 simulated faces, the perception model's region covers and estimates are nearly
+  // all of a training (Release, retrain_bench BM_TrainPerception/2000/4: 19-35 s with it on,
+  // on 2 cores; 63.7 s before their posterior sd was batched, issue 13).
   bool fit_perception = true;
   double min_confidence = kDefaultMinConfidence;  // c of the report's defaults, in [0, 1)
 

@@ -97,6 +97,11 @@ expect_problem 422 "predict 1001 points"
 call GET "/v1/model/tradeoff?level=High&m_min=4&m_max=8"
 expect_status 200 "tradeoff"
 check "an estimate per m" jq -e '[.points[] | .estimated.estimated_precision.value >= 0] | all' <<<"$BODY" >/dev/null
+# seconds is the whole computation: hold-one-out plus the estimates (regression: it was the
+# hold-one-out part only, under 1 s of a 40 s curve at 2,000 faces).
+check "seconds = holdout_seconds + estimated_seconds, both timed" \
+  jq -e '.estimated_seconds > 0 and .holdout_seconds > 0 and
+         ((.seconds - .holdout_seconds - .estimated_seconds) | fabs) < 1e-9' <<<"$BODY" >/dev/null
 call GET "/v1/smiles?level=High&count=2&seed=1&m=auto&m_auto_by=estimated&min_confidence=0"
 expect_status 200 "m = auto by estimated precision"
 check "params say which" test "$(jqb .params.m_auto_by)" = estimated
