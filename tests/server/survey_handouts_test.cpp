@@ -151,9 +151,9 @@ TEST_CASE("survey handouts: a holder holds its latest answer only, its own faces
   REQUIRE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held&) {
     return Result<std::vector<std::string>>(Ids({"f9", "f8", "f7"}));
   }));
-  REQUIRE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held& held) {
-    CHECK(held.mine == Ids({"f9", "f8", "f7"}));
-    return Result<std::vector<std::string>>(held.mine);
+  REQUIRE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held& own) {
+    CHECK(own.mine == Ids({"f9", "f8", "f7"}));
+    return Result<std::vector<std::string>>(own.mine);
   }));
   // A failed pick keeps the holder's leases.
   CHECK_FALSE(h.HandOut("p", "tab-c", lease, [](const SurveyHandouts::Held&) {
