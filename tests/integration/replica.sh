@@ -112,10 +112,10 @@ for q in "/v1/predict?lip_corner_angle=8&lip_corner_extension=0.46&dental_show=0
   check "identical on the replica: $q" test "$BODY" = "$P4"
 done
 call GET "/v1/model/tradeoff?level=High&m_min=2&m_max=6"
-P3=$(jq -c 'del(.seconds)' <<<"$BODY")
+P3=$(jq -c 'del(.seconds, .holdout_seconds, .estimated_seconds)' <<<"$BODY")
 on_replica GET "/v1/model/tradeoff?level=High&m_min=2&m_max=6"
 expect_status 200 "replica tradeoff"
-check "identical trade-off curve" test "$(jq -c 'del(.seconds)' <<<"$BODY")" = "$P3"
+check "identical trade-off curve" test "$(jq -c 'del(.seconds, .holdout_seconds, .estimated_seconds)' <<<"$BODY")" = "$P3"
 
 call GET "/v1/model/versions/$V1"
 P_DOC=$BODY
