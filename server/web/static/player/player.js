@@ -101,6 +101,8 @@ function setPlaying(on) {
   P.playing = on && !!P.mixer;
   $('play').textContent = P.playing ? 'Pause' : 'Play';
   if (P.playing && P.action.time >= P.clip.duration) seek(0);
+  // A LoopOnce action that reached either end is paused (clampWhenFinished): playing resumes it.
+  if (P.playing) P.action.paused = false;
   timer.update();
 }
 
@@ -162,7 +164,10 @@ async function levels() {
 function animate(timestamp) {
   requestAnimationFrame(animate);
   timer.update(timestamp);
-  const dt = timer.getDelta();
+  // Never backwards: a frame's timestamp can precede the performance.now() of a click handled
+  // in that frame (setPlaying's timer.update()), and a negative step took the LoopOnce action
+  // below 0, where three.js pauses it for good: Play then did nothing.
+  const dt = Math.max(0, timer.getDelta());
   if (P.playing && P.mixer) {
     P.mixer.update(dt);
     showTime(P.action.time);
