@@ -9,6 +9,10 @@
 // BM_Snapshot/<responses>: ReadTrainingSnapshot() on a database holding that many
 // responses over the 64 faces of the default sweep.
 // BM_OpenQuickCheck/<responses>: Store::Open (identity check + PRAGMA quick_check) of it.
+// BM_SurveyNextFor/<faces>: the store call of one GET /v1/survey/next?count=5 under the sweep
+// (Store::SurveyNextFor) for a participant who has rated a quarter of `faces` faces, each
+// face rated 1..20 times by others, with the tablet's 5 faces of its last answer offered
+// first and 7 other tablets' 5 faces each excluded.
 // Databases live in a temporary directory under /tmp, removed at exit.
 #include <stdlib.h>
 
@@ -16,6 +20,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -174,6 +179,66 @@ BENCHMARK(BM_OpenQuickCheck)
     ->Arg(10000)
     ->Arg(1000000)
     ->Unit(benchmark::kMillisecond);
+
+// A database of `faces` faces: the participant "bench-survey" has rated every fourth one, and
+// face i has 1 + i % 20 ratings of other participants. Built once per size.
+const std::string& SurveyDatabase(int faces) {
+  static std::map<int, std::string> paths;
+  auto it = paths.find(faces);
+  if (it != paths.end()) return it->second;
+  const std::string path = Dir().File(fmt::format("survey-{}.db", faces));
+  {
+    auto store = OpenOrDie(path, storage::Synchronous::kNormal);
+    std::vector<storage::Face> fs;
+    for (int i = 0; i < faces; ++i) {
+      storage::Face f;
+      f.id = fmt::format("s{:05}", i);
+      f.label = "bench";
+      f.features << 0.01 * (i % 100), 0.1 + 0.001 * (i / 100), 0.0;
+      fs.push_back(std::move(f));
+    }
+    if (!store->UpsertFaces(fs)) std::abort();
+    std::vector<storage::Response> rs;
+    std::uint64_t n = 0;
+    for (int i = 0; i < faces; ++i) {
+      for (int k = 0; k < 1 + i % 20; ++k) {
+        storage::Response r = MakeResponse(n++, 0);
+        r.face_id = fs[static_cast<std::size_t>(i)].id;
+        r.participant_id = fmt::format("other-{}", k);
+        rs.push_back(std::move(r));
+      }
+      if (i % 4 == 0) {
+        storage::Response r = MakeResponse(n++, 0);
+        r.face_id = fs[static_cast<std::size_t>(i)].id;
+        r.participant_id = "bench-survey";
+        rs.push_back(std::move(r));
+      }
+    }
+    if (!store->InsertResponses(std::move(rs))) std::abort();
+  }
+  return paths.emplace(faces, path).first->second;
+}
+
+void BM_SurveyNextFor(benchmark::State& state) {
+  const int faces = static_cast<int>(state.range(0));
+  auto store = OpenOrDie(SurveyDatabase(faces), storage::Synchronous::kFull);
+  // The tablet's last answer (unrated faces of the middle of the order), and 7 other tablets'.
+  std::vector<std::string> first;
+  std::set<std::string> excluded;
+  for (int i = 1; i < faces && first.size() < 5; i += 7) {
+    if (i % 4 != 0) first.push_back(fmt::format("s{:05}", i));
+  }
+  for (int i = 2; i < faces && excluded.size() < 35; i += 3) {
+    if (i % 4 != 0) excluded.insert(fmt::format("s{:05}", i));
+  }
+  const std::int64_t unrated = faces - (faces + 3) / 4;
+  for (auto _ : state) {
+    auto next = store->SurveyNextFor("bench-survey", 5, first, excluded);
+    if (!next || next->faces.size() != 5 || next->remaining != unrated) std::abort();
+    benchmark::DoNotOptimize(next->faces.data());
+  }
+}
+BENCHMARK(BM_SurveyNextFor)->ArgName("faces")->Arg(64)->Arg(2000)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
