@@ -188,14 +188,15 @@ Result<std::optional<FaceWithAggregate>> LoadFace(Connection& c, const std::stri
 
 namespace {
 
-// The ids of LoadSurveyNext's order; limit < 0: all of them.
+// The ids of LoadSurveyNext's order; limit < 0: all of them. Every face has its aggregate
+// row (UpsertFace, migration 0005), so the order is a walk of the index face_aggregates_by_n
+// that stops after `limit` unrated faces: no sort, no read of the faces beyond them.
 Result<std::vector<std::string>> LoadSurveyNextIds(Connection& c, const std::string& participant_id,
                                                    std::int64_t limit) {
   std::vector<std::string> ids;
   auto s = c.Prepare(
-      "SELECT f.id FROM faces f LEFT JOIN face_aggregates a ON a.face_id = f.id "
-      "WHERE NOT EXISTS (SELECT 1 FROM responses r WHERE r.participant_id = ?1 "
-      "AND r.face_id = f.id) ORDER BY COALESCE(a.n, 0), f.id LIMIT ?2");
+      "SELECT a.face_id FROM face_aggregates a WHERE NOT EXISTS (SELECT 1 FROM responses r "
+      "WHERE r.participant_id = ?1 AND r.face_id = a.face_id) ORDER BY a.n, a.face_id LIMIT ?2");
   if (!s) return Unexpected(s.error());
   (*s)->Bind(1, participant_id);
   (*s)->Bind(2, limit);
@@ -206,6 +207,17 @@ Result<std::vector<std::string>> LoadSurveyNextIds(Connection& c, const std::str
     ids.push_back((*s)->ColumnText(0));
   }
   return ids;
+}
+
+// The integer that `sql` (one row, one column, ?1 = the participant) answers.
+Result<std::int64_t> CountFor(Connection& c, std::string_view sql,
+                              const std::string& participant_id) {
+  auto s = c.Prepare(sql);
+  if (!s) return Unexpected(s.error());
+  (*s)->Bind(1, participant_id);
+  auto row = (*s)->Step();
+  if (!row) return Unexpected(row.error());
+  return *row ? (*s)->ColumnInt(0) : 0;
 }
 
 }  // namespace
@@ -224,24 +236,55 @@ Result<std::vector<FaceWithAggregate>> LoadSurveyNext(Connection& c,
   return faces;
 }
 
+// Counting and membership are the database's: `remaining` is a COUNT, each face of `first`
+// one indexed membership test, and the rest of the answer the head of the order, bounded by
+// `limit` plus the faces it may have to skip (those excluded or already taken). It read
+// every unrated id in order and built a std::set of them per call before.
 Result<SurveyNextResult> LoadSurveyNextFor(Connection& c, const std::string& participant_id,
                                            int limit, const std::vector<std::string>& first,
                                            const std::set<std::string>& excluded) {
-  auto ids = LoadSurveyNextIds(c, participant_id, -1);
-  if (!ids) return Unexpected(ids.error());
   SurveyNextResult out;
-  out.remaining = static_cast<std::int64_t>(ids->size());
-  const std::set<std::string> unrated(ids->begin(), ids->end());
+  // The faces, less the distinct faces the participant rated (a pair rated twice before the
+  // one-rating rule counts once): the participant's responses only, by their index.
+  auto remaining = CountFor(c,
+                            "SELECT (SELECT count(*) FROM faces) - (SELECT count(DISTINCT "
+                            "r.face_id) FROM responses r JOIN faces f ON f.id = r.face_id "
+                            "WHERE r.participant_id = ?1)",
+                            participant_id);
+  if (!remaining) return Unexpected(remaining.error());
+  out.remaining = *remaining;
+  const auto wanted = static_cast<std::size_t>(std::max(limit, 0));
   std::vector<std::string> chosen;
-  std::set<std::string> taken;
-  auto take = [&](const std::string& id) {
-    if (static_cast<int>(chosen.size()) < limit && unrated.count(id) != 0 &&
-        excluded.count(id) == 0 && taken.insert(id).second) {
-      chosen.push_back(id);
-    }
+  auto free = [&](const std::string& id) {
+    return excluded.count(id) == 0 && std::find(chosen.begin(), chosen.end(), id) == chosen.end();
   };
-  for (const std::string& id : first) take(id);
-  for (const std::string& id : *ids) take(id);
+  if (!first.empty()) {
+    auto s = c.Prepare(
+        "SELECT 1 FROM faces f WHERE f.id = ?1 AND NOT EXISTS (SELECT 1 FROM responses r "
+        "WHERE r.participant_id = ?2 AND r.face_id = f.id)");
+    if (!s) return Unexpected(s.error());
+    for (const std::string& id : first) {
+      if (chosen.size() >= wanted) break;
+      if (!free(id)) continue;
+      (*s)->Reset();
+      (*s)->Bind(1, id);
+      (*s)->Bind(2, participant_id);
+      auto row = (*s)->Step();
+      if (!row) return Unexpected(row.error());
+      if (*row) chosen.push_back(id);
+    }
+  }
+  if (chosen.size() < wanted) {
+    // The order's rows skipped are the excluded ones and the k already taken from `first`:
+    // wanted - k more are needed, so wanted + |excluded| rows of it are enough.
+    auto ids =
+        LoadSurveyNextIds(c, participant_id, static_cast<std::int64_t>(wanted + excluded.size()));
+    if (!ids) return Unexpected(ids.error());
+    for (const std::string& id : *ids) {
+      if (chosen.size() >= wanted) break;
+      if (free(id)) chosen.push_back(id);
+    }
+  }
   for (const std::string& id : chosen) {
     auto face = LoadFace(c, id);
     if (!face) return Unexpected(face.error());
@@ -265,12 +308,10 @@ Result<SurveyCandidates> LoadSurveyCandidates(Connection& c, const std::string& 
       out.unrated.push_back(static_cast<std::size_t>(it - out.faces.begin()));
     }
   }
-  auto s = c.Prepare("SELECT count(*) FROM responses WHERE participant_id = ?1");
-  if (!s) return Unexpected(s.error());
-  (*s)->Bind(1, participant_id);
-  auto row = (*s)->Step();
-  if (!row) return Unexpected(row.error());
-  if (*row) out.rated = (*s)->ColumnInt(0);
+  auto rated =
+      CountFor(c, "SELECT count(*) FROM responses WHERE participant_id = ?1", participant_id);
+  if (!rated) return Unexpected(rated.error());
+  out.rated = *rated;
   return out;
 }
 

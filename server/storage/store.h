@@ -174,7 +174,8 @@ class Store {
   // The faces of one survey hand-out, read in one transaction: those of `first` that
   // `participant_id` has not rated (in that order), then SurveyNextFaces' order, skipping
   // `excluded`, `limit` (>= 1) faces at most; and how many faces the participant has not
-  // rated (`remaining`, handed out or not). Cost: O(unrated faces) ids, then `limit` faces.
+  // rated (`remaining`, handed out or not). Cost: a COUNT in SQLite, one indexed lookup per
+  // id of `first`, the order's first `limit` + |excluded| ids, then `limit` faces.
   Result<SurveyNextResult> SurveyNextFor(const std::string& participant_id, int limit,
                                          const std::vector<std::string>& first,
                                          const std::set<std::string>& excluded);

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include <future>
 #include <iterator>
 #include <map>
+#include <set>
 #include <string>
 #include <thread>
 #include <utility>
@@ -644,6 +646,69 @@ TEST_CASE("storage: survey next faces lists the next N in the same order (issue 
   CHECK(ids("p9", 10) == std::vector<std::string>{"f002", "f000", "f003", "f001"});
   CHECK(store->SurveyNextFaces("p1", 10).value()[1].aggregate.n == 1);
   CHECK_FALSE(store->SurveyNextFaces("p1", 0));
+}
+
+TEST_CASE("storage: survey next for a hand-out matches a brute-force oracle (issue 15)",
+          "[storage]") {
+  // SurveyNextFor against an oracle kept by the test: which faces each participant rated,
+  // each face's n, the order (n, id), then `first` unrated and not excluded, then that order
+  // skipping `excluded`, `limit` at most; `remaining` = the participant's unrated faces.
+  TempDir dir;
+  auto store = MustOpen(Options(dir.File("smiled.db")));
+  constexpr int kFaces = 60;
+  SeedFaces(*store, kFaces);
+  const auto face = [](std::uint64_t i) { return fmt::format("f{:03}", i); };
+  smiled::Rng rng = smiled::MakeRng(15);
+  std::map<std::string, std::set<std::string>> rated;  // participant -> faces
+  std::map<std::string, std::int64_t> n;               // face -> ratings
+  std::vector<Response> batch;
+  for (int k = 0; k < 400; ++k) {
+    const std::string who = fmt::format("p{}", smiled::UniformIndex(rng, 12));
+    const std::string f = face(smiled::UniformIndex(rng, kFaces - 4));  // f056..f059: never
+    if (!rated[who].insert(f).second) continue;
+    ++n[f];
+    batch.push_back(MakeResponse(fmt::format("r{}", k), f, who, 4));
+  }
+  REQUIRE(store->InsertResponses(std::move(batch)));
+  for (int round = 0; round < 200; ++round) {
+    const std::string who = fmt::format("p{}", smiled::UniformIndex(rng, 13));  // p12: none
+    const int limit = 1 + static_cast<int>(smiled::UniformIndex(rng, 12));
+    std::vector<std::string> first;
+    std::set<std::string> excluded;
+    for (std::uint64_t i = smiled::UniformIndex(rng, 8); i > 0; --i) {
+      first.push_back(face(smiled::UniformIndex(rng, kFaces + 2)));  // f060, f061: unknown
+    }
+    for (std::uint64_t i = smiled::UniformIndex(rng, 3) * smiled::UniformIndex(rng, 20); i > 0;
+         --i) {
+      excluded.insert(face(smiled::UniformIndex(rng, kFaces)));
+    }
+    std::vector<std::pair<std::int64_t, std::string>> order;
+    for (std::uint64_t i = 0; i < kFaces; ++i) {
+      if (rated[who].count(face(i)) == 0) order.emplace_back(n[face(i)], face(i));
+    }
+    std::sort(order.begin(), order.end());
+    std::set<std::string> unrated;
+    for (const auto& o : order) unrated.insert(o.second);
+    std::vector<std::string> want;
+    auto take = [&](const std::string& id) {
+      if (static_cast<int>(want.size()) < limit && unrated.count(id) != 0 &&
+          excluded.count(id) == 0 && std::find(want.begin(), want.end(), id) == want.end()) {
+        want.push_back(id);
+      }
+    };
+    for (const auto& id : first) take(id);
+    for (const auto& o : order) take(o.second);
+    auto got = store->SurveyNextFor(who, limit, first, excluded);
+    REQUIRE(got);
+    std::vector<std::string> ids;
+    for (const auto& f : got->faces) {
+      ids.push_back(f.face.id);
+      CHECK(f.aggregate.n == n[f.face.id]);
+    }
+    INFO("round " << round << ", participant " << who << ", limit " << limit);
+    CHECK(ids == want);
+    CHECK(got->remaining == static_cast<std::int64_t>(order.size()));
+  }
 }
 
 TEST_CASE("storage: models round trip and survive a reopen", "[storage]") {
