@@ -569,7 +569,20 @@ class IngestRoutes {
           &IngestRoutes::FaceSvg);
     route("GET", R"(/v1/faces/([^/]+))", "/v1/faces/{id}", Role::kNone, 0, &IngestRoutes::GetFace);
     route("GET", R"(/v1/faces)", "/v1/faces", Role::kNone, 0, &IngestRoutes::ListFaces);
-    route("GET", R"(/v1/survey/next)", "/v1/survey/next", Role::kNone, 0,
+    // GET /v1/survey/next needs the ingest role (admin passes too) whenever tokens are
+    // configured, as POST /v1/responses does; the open development mode (loopback, no
+    // tokens) stays open like every route. Why: it is the tablet's call (DESIGN §6) and every
+    // answer is a hand-out that leases faces (survey_handouts.h). Public, it let any client
+    // cycle 9+ tablet_ids for a participant and end a real tablet's leases (at most
+    // kMaxHolders holders per participant, the least recently served dropped), or hold every
+    // unrated face of a participant for --survey-lease seconds so that the real tablet is
+    // told 409 survey-handed-out. The tablet holds the ingest token already (it posts its
+    // ratings with it) and the survey page sends its token on every call, so this costs
+    // the tablet nothing (GET /v1/survey/config and the faces' SVGs stay public). Not chosen:
+    // a public route that leases only for token holders (one route with two behaviours, and
+    // faces handed to anonymous callers would not be kept from the tablets), or a cap per
+    // client address (an attacker has many addresses).
+    route("GET", R"(/v1/survey/next)", "/v1/survey/next", Role::kIngest, 0,
           &IngestRoutes::SurveyNext);
     route("GET", R"(/v1/survey/config)", "/v1/survey/config", Role::kNone, 0,
           &IngestRoutes::SurveyConfig);

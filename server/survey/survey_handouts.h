@@ -21,7 +21,9 @@
 // and never gathers more than one answer's worth (a probe saw one tablet hold all 64 faces
 // after 12 polls, and the participant's other tablet refused). At most kMaxHolders holders
 // per participant hold leases: a new one ends the leases of the one whose last hand-out is
-// the oldest (survey/next is public, so the number of tablet ids is the client's to choose).
+// the oldest (the number of tablet ids is the client's to choose). That is why survey/next
+// needs the ingest token whenever tokens are configured (ingest_routes.cpp): only the
+// survey's own tablets can name holders, so no outside client can end a tablet's leases.
 //
 // Leases live in this process's memory: a restart forgets them (a face out on a tablet may
 // then be handed out again), which is why POST /v1/responses refuses a second rating of one

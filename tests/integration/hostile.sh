@@ -769,6 +769,12 @@ auth_case 403 "ingest token on an admin route" PUT /v1/faces/fa "${JSON[@]}" \
 auth_case 403 "client token on an ingest route" POST /v1/responses "${JSON[@]}" \
   -H "Authorization: Bearer $CLIENT" --data-binary @"$WORK/one.json"
 auth_case 403 "ingest token on a client route" GET /v1/rigs -H "Authorization: Bearer $INGEST"
+# survey/next is the tablet's call (it leases faces): the ingest role, as POST /v1/responses.
+NEXT='/v1/survey/next?participant_id=it-auth&count=3&tablet_id=it-tab'
+auth_case 401 "survey/next without a token" GET "$NEXT"
+auth_case 403 "client token on survey/next" GET "$NEXT" -H "Authorization: Bearer $CLIENT"
+auth_case 200 "ingest token on survey/next" GET "$NEXT" -H "Authorization: Bearer $INGEST"
+auth_case 200 "admin token on survey/next" GET "$NEXT" -H "Authorization: Bearer $ADMIN"
 auth_case 401 "no token on an admin route" POST /v1/model/retrain
 auth_case 401 "a bad token before the body is checked" POST /v1/responses "${JSON[@]}" \
   -H "Authorization: Bearer nope" --data-binary @"$WORK/big.json"

@@ -29,6 +29,7 @@
 
 #include "server/api/api.h"
 #include "server/config.h"
+#include "server/http/auth.h"
 #include "server/http/http_server.h"
 #include "server/metrics/metrics.h"
 #include "server/rigs/rig_cache.h"
@@ -47,6 +48,8 @@ struct RouteTestServiceOptions {
   std::time_t read_timeout_s = 60;
   // Also register the ingest routes (faces, survey, responses).
   bool ingest_routes = false;
+  // Bearer tokens, "role:token[,role:token...]" (auth.h); empty: the open development mode.
+  std::string tokens = {};
 };
 
 class RouteTestService {
@@ -86,6 +89,11 @@ class RouteTestService {
     server::RegisterModelRoutes(*server_, context_);
     server::RegisterRigRoutes(*server_, context_);
     if (options.ingest_routes) server::RegisterIngestRoutes(*server_, context_);
+    if (!options.tokens.empty()) {
+      auto tokens = std::make_shared<server::TokenStore>();
+      REQUIRE(tokens->AddFromSpec(options.tokens).ok());
+      server_->SetTokens(std::move(tokens));
+    }
     REQUIRE(server_->Bind("127.0.0.1", 0).ok());
     thread_ = std::thread([this] { (void)server_->Listen(); });
   }

@@ -1,7 +1,8 @@
 // Issue 15: one participant on two tablets never rates a face twice. The hand-out leases of
 // GET /v1/survey/next (server/survey/survey_handouts.h) on a fake clock, then over HTTP:
 // 8 tablets of one participant asking at once under both policies, the lease's expiry,
-// the refusal of a second rating of one (participant, face) and the replay of a response id.
+// the refusal of a second rating of one (participant, face) and the replay of a response id
+// (open development mode), and with tokens the ingest role survey/next needs.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -9,6 +10,7 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -456,4 +458,75 @@ TEST_CASE("survey handouts: a tablet keeps its faces when the order changes; rem
   const auto at = metrics.find("\nsmiled_survey_leases ");
   REQUIRE(at != std::string::npos);
   CHECK(std::stod(metrics.substr(at + 22)) >= 10.0);
+}
+
+namespace {
+
+constexpr const char* kIngestToken = "handouts-ingest-token-0001";
+constexpr const char* kClientToken = "handouts-client-token-0001";
+constexpr const char* kAdminToken = "handouts-admin-token-00001";
+
+// The same routes with tokens configured, as every non-loopback deployment runs.
+test::RouteTestService& TokenService() {
+  static test::RouteTestService service([] {
+    test::RouteTestServiceOptions o;
+    o.dir_template = "smiled-handouts-tokens-XXXXXX";
+    o.ingest_routes = true;
+    o.tokens =
+        std::string("ingest:") + kIngestToken + ",client:" + kClientToken + ",admin:" + kAdminToken;
+    return o;
+  }());
+  return service;
+}
+
+// GET `path` on TokenService() with `token` ("" none): the status and, for a 200, the ids.
+std::pair<int, std::vector<std::string>> GetWithToken(const std::string& path,
+                                                      const std::string& token) {
+  auto c = TokenService().Client();
+  httplib::Headers headers;
+  if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
+  auto r = c.Get(path, headers);
+  REQUIRE(r);
+  INFO("GET " << path << " -> " << r->status << " " << r->body);
+  if (r->status == 401) CHECK(r->get_header_value("WWW-Authenticate").rfind("Bearer", 0) == 0);
+  if (r->status != 200) return {r->status, {}};
+  return {200, FaceIds(json::parse(r->body))};
+}
+
+}  // namespace
+
+TEST_CASE(
+    "survey handouts: with tokens survey/next needs the ingest role, so no other client "
+    "ends a tablet's leases",
+    "[handouts]") {
+  // Regression (issue 15 probe): survey/next was public, and at most 8 holders per
+  // participant hold leases, so any client cycling 9 tablet_ids for a participant ended a
+  // real tablet's leases and was handed its faces.
+  const std::string p = "/v1/survey/next?participant_id=tabs-auth&count=5&tablet_id=";
+  const auto real = GetWithToken(p + "tab-real", kIngestToken);
+  REQUIRE(real.first == 200);
+  REQUIRE(real.second.size() == 5);
+  for (int t = 0; t < 9; ++t) {
+    const std::string cycled = p + "cycle-" + std::to_string(t);
+    CHECK(GetWithToken(cycled, "").first == 401);
+    CHECK(GetWithToken(cycled, "not-a-configured-token").first == 401);
+    CHECK(GetWithToken(cycled, kClientToken).first == 403);  // the game's role is not enough
+  }
+  // The real tablet still holds its faces: another tablet (admin passes every ingest route)
+  // is handed none of them, and the real tablet asking again gets them again.
+  const auto other = GetWithToken(p + "tab-other", kAdminToken);
+  REQUIRE(other.first == 200);
+  CHECK(other.second.size() == 5);
+  for (const auto& id : other.second) {
+    CHECK(std::find(real.second.begin(), real.second.end(), id) == real.second.end());
+  }
+  CHECK(GetWithToken(p + "tab-real", kIngestToken) == real);
+  // The rest of the survey stays as it was: the config and the faces' drawings are public.
+  auto c = TokenService().Client();
+  auto config = c.Get("/v1/survey/config");
+  REQUIRE(config);
+  CHECK(config->status == 200);
+  auto svg = c.Get("/v1/faces/" + real.second[0] + ".svg");
+  REQUIRE(svg);
+  CHECK(svg->status == 200);
 }

@@ -14,7 +14,8 @@
 //                                              "participant_id":{"pattern","max_length","rule"}}
 //                                            (optional; defaults 1..7, the 8 intents and
 //                                            the server's id rule of DESIGN §6)
-//   GET  /v1/survey/next?participant_id=ID&count=N&tablet_id=T
+//   GET  /v1/survey/next?participant_id=ID&count=N&tablet_id=T  (ingest token when the
+//                                            server has tokens, as POST /v1/responses)
 //                                          → 200 {"face":{...},"faces":[{"id","features"}...]};
 //                                            when nothing is left: 404 problem+json of type
 //                                            urn:smiled:problem:survey-complete, whose
@@ -23,9 +24,11 @@
 //                                     shown_ms}]}
 //   GET  /v1/render.svg?...                 → the face image (fetched once per queued face)
 //
-// URL parameters: ?participant_id= (checked against the server's rule: an invalid one is
-// shown as an error, never replaced by the previous participant), ?prefetch=N (0..50,
-// default 50: how many faces to keep queued; 0 asks the server for each face).
+// URL parameters: ?token= (an ingest token, kept by smiled.js and sent with every call;
+// survey/next and POST /v1/responses need it on a server with tokens), ?participant_id=
+// (checked against the server's rule: an invalid one is shown as an error, never replaced
+// by the previous participant), ?prefetch=N (0..50, default 50: how many faces to keep
+// queued; 0 asks the server for each face).
 //
 // A rating belongs to the face on screen: input is closed (choices cleared, buttons
 // disabled, taps ignored) from a submit until the next face's image has loaded and been
@@ -242,7 +245,7 @@
     let text;
     if (state.online === false && state.authError) {
       dot.className = 'dot bad';
-      text = 'Not authorised to send ratings (open the page with ?token=…) — ratings are kept on this tablet';
+      text = 'Not authorised (open the page with ?token=… with an ingest token) — ratings are kept on this tablet';
     } else if (state.online === false) {
       dot.className = 'dot bad';
       text = 'Offline — ratings are kept on this tablet and sent when the server is back';
@@ -518,10 +521,17 @@
         const empty = typeof e.problem.faces === 'number' ? e.problem.faces === 0 : rated === 0;
         return { kind: 'complete', empty: empty };
       }
+      if (e.status === 401 || e.status === 403) {
+        // With tokens configured survey/next needs the ingest token, as POST /v1/responses.
+        state.authError = true;
+        setOnline(false, e.message);
+        return { kind: 'error', message: 'Not authorised to ask for faces: open the page with ?token=… (an ingest token) — retrying…' };
+      }
       if (e.status === 0 || e.status >= 500 || e.status === 429) setOnline(false, e.message);
       return { kind: 'error', message: e.status === 0 ? 'Cannot reach the server — retrying…' : 'The server answered ' + e.message + ' — retrying…' };
     }
     if (state.participant !== participant) return { kind: 'stale' };
+    state.authError = false;
     if (outbox().length === 0) setOnline(true);
     const body = res.status === 204 || !res.body ? {} : res.body;
     const offered = Array.isArray(body.faces) ? body.faces : (body.face ? [body.face] : []);
