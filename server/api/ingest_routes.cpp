@@ -257,8 +257,8 @@ class IngestRoutes {
     std::vector<SurveyPick> picked;
     std::int64_t remaining = 0;
     auto leased = HandOut(h, [&](const SurveyHandouts::Held& held) {
-      auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, h.participant, h.count,
-                                     held.elsewhere, &remaining);
+      auto next = AdaptiveSurveyNext(*c_.store, &model, adaptive_, h.participant, h.count, held,
+                                     &remaining);
       if (!next) return Result<std::vector<std::string>>(Unexpected(next.error()));
       picked = std::move(*next);
       std::vector<std::string> ids;

@@ -47,13 +47,14 @@ class Picker {
  public:
   Picker(storage::Store& store, const Model& model, const AdaptiveSurveyOptions& options,
          const std::string& participant, storage::SurveyCandidates candidates,
-         const std::set<std::string>& held)
+         const SurveyHandouts::Held& held)
       : store_(store),
         model_(model),
         o_(options),
         participant_(participant),
         c_(std::move(candidates)),
-        chosen_(held) {
+        mine_(held.mine),
+        chosen_(held.elsewhere) {
     const Scaling& s = model_.scaling();
     taken_.resize(static_cast<Eigen::Index>(c_.faces.size()), kNumFeatures);
     for (std::size_t i = 0; i < c_.faces.size(); ++i) {
@@ -89,8 +90,8 @@ class Picker {
     std::vector<SurveyPick> picks;
     for (int i = 0; i < count; ++i) {
       const std::int64_t j = c_.rated + i;
-      std::optional<SurveyPick> pick;
-      if (IsSweepPick(j, o_.sweep_share, offset_)) pick = SweepPick(/*sweep_only=*/true);
+      std::optional<SurveyPick> pick = MinePick(j);
+      if (!pick && IsSweepPick(j, o_.sweep_share, offset_)) pick = SweepPick(/*sweep_only=*/true);
       if (!pick) {
         auto adaptive = AdaptivePick(j);
         if (!adaptive) return Unexpected(adaptive.error());
@@ -111,6 +112,26 @@ class Picker {
   }
 
   bool Free(const storage::FaceWithAggregate& f) const { return chosen_.count(f.face.id) == 0; }
+
+  // Pick j from the holder's own faces (Held::mine, in their order) that the participant has
+  // not rated, as the sweep policy does (a tablet asking again gets its faces again, even when
+  // other ratings changed the values meanwhile). Its kind is that of pick j's place, so that
+  // the answer repeats the one that handed the faces out: sweep where IsSweepPick(j) (an
+  // adaptive face excepted), else an existing face with its value.
+  std::optional<SurveyPick> MinePick(std::int64_t j) const {
+    for (const std::string& id : mine_) {
+      for (std::size_t u = 0; u < c_.unrated.size(); ++u) {
+        const auto& f = c_.faces[c_.unrated[u]];
+        if (f.face.id != id) continue;
+        if (!Free(f)) break;
+        if (IsSweepPick(j, o_.sweep_share, offset_) && !storage::IsAdaptiveLabel(f.face.label)) {
+          return SurveyPick{f, SurveyPickKind::kSweep, 0.0};
+        }
+        return SurveyPick{f, SurveyPickKind::kExisting, existing_value_[u]};
+      }
+    }
+    return std::nullopt;
+  }
 
   // The first unrated face in least-rated order (non-adaptive only when sweep_only).
   std::optional<SurveyPick> SweepPick(bool sweep_only) const {
@@ -192,7 +213,8 @@ class Picker {
   const AdaptiveSurveyOptions& o_;
   const std::string& participant_;
   storage::SurveyCandidates c_;
-  Eigen::MatrixXd taken_;  // box points of every face known (+ created here)
+  const std::vector<std::string>& mine_;  // the holder's faces, offered first
+  Eigen::MatrixXd taken_;                 // box points of every face known (+ created here)
   std::int64_t adaptive_ = 0;
   std::vector<double> existing_value_;  // per c_.unrated entry
   Eigen::MatrixXd box_;                 // candidate points, box units
@@ -234,10 +256,10 @@ double BoxDistance(const Scaling& scaling, const FeatureVector& a, const Feature
 Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
                                                    const AdaptiveSurveyOptions& options,
                                                    const std::string& participant_id, int count,
-                                                   const std::set<std::string>& held,
+                                                   const SurveyHandouts::Held& held,
                                                    std::int64_t* remaining) {
   if (model == nullptr || model->perception() == nullptr) {
-    auto next = store.SurveyNextFor(participant_id, count, {}, held);
+    auto next = store.SurveyNextFor(participant_id, count, held.mine, held.elsewhere);
     if (!next) return Unexpected(next.error());
     if (remaining != nullptr) *remaining = next->remaining;
     std::vector<SurveyPick> picks;

@@ -21,6 +21,10 @@
 //   - deterministic per (model version, participant, responses stored): the candidate points
 //     are drawn from a seed of those three, so a replayed request gives the same faces (a
 //     face it created the first time is then found at its spot and handed out again);
+//   - a lease holder's own unrated faces (SurveyHandouts::Held::mine) come first, as under
+//     the sweep: a tablet asking again gets its faces again even when other participants'
+//     ratings changed the values (or a face it was handed took a spot) meanwhile, and its
+//     answer stays a function of the same three plus what it holds;
 //   - without a served model with a perception model, the sweep's order (the same faces as
 //     --survey-policy sweep).
 //
@@ -46,6 +50,7 @@
 #include "server/config.h"
 #include "server/model/model.h"
 #include "server/storage/store.h"
+#include "server/survey/survey_handouts.h"
 #include "smiled/acquisition.h"
 #include "smiled/status.h"
 
@@ -79,15 +84,17 @@ struct SurveyPick {
 // flat counts 0).
 double BoxDistance(const Scaling& scaling, const FeatureVector& a, const FeatureVector& b);
 
-// Up to `count` distinct faces `participant_id` has not rated and that are not in `held`
-// (faces out with another hand-out of the participant, survey_handouts.h); fewer when fewer
-// are left and no more may be created. `model` may be null (then the sweep's order,
-// Store::SurveyNextFor). `remaining` (if not null): the faces the participant has not rated,
-// those created for this answer included. Errors: the store's.
+// Up to `count` distinct faces `participant_id` has not rated and that are not in
+// `held.elsewhere` (faces out with another hand-out of the participant, survey_handouts.h);
+// fewer when fewer are left and no more may be created. The faces of `held.mine` (the
+// holder's own, in the order they were handed out) that the participant has not rated come
+// first, as under the sweep; then the picks above. `model` may be null (then the sweep's
+// order, Store::SurveyNextFor with `held.mine` first). `remaining` (if not null): the faces
+// the participant has not rated, those created for this answer included. Errors: the store's.
 Result<std::vector<SurveyPick>> AdaptiveSurveyNext(storage::Store& store, const Model* model,
                                                    const AdaptiveSurveyOptions& options,
                                                    const std::string& participant_id, int count,
-                                                   const std::set<std::string>& held = {},
+                                                   const SurveyHandouts::Held& held = {},
                                                    std::int64_t* remaining = nullptr);
 
 }  // namespace smiled::server

@@ -1,6 +1,7 @@
 // The adaptive survey (server/survey/adaptive_survey.h, DESIGN §12): its safeguards (share
 // of sweep picks, bound, minimum distance, box, determinism), no face twice per participant,
-// no duplicate stimuli under 8 concurrent threads, and the sweep order without a model.
+// no duplicate stimuli under 8 concurrent threads, the sweep order without a model, and a
+// lease holder's own faces first.
 #include "server/survey/adaptive_survey.h"
 
 #include <unistd.h>
@@ -280,4 +281,51 @@ TEST_CASE("adaptive survey: share 1 is the sweep order, bound 0 creates nothing"
   o.max_faces = 0;
   for (const auto& p : Next(*store, o, "p-s", 30)) CHECK(p.kind != SurveyPickKind::kCreated);
   CHECK(CheckStimuli(*store, o.min_distance) == 0);
+}
+
+TEST_CASE("adaptive survey: a holder's own unrated faces come first, whatever others rated",
+          "[adaptive]") {
+  // Regression (issue 15 probe): the sweep offered a lease holder its own unrated faces
+  // first (Store::SurveyNextFor with `first`), the adaptive policy did not, so a tablet
+  // asking again was handed other faces once other participants' ratings changed the values.
+  SweepStore store;
+  AdaptiveSurveyOptions o;
+  const auto first = Next(*store, o, "p-mine", 6);
+  REQUIRE(first.size() == 6);
+  for (int k = 0; k < 3; ++k) {
+    for (const auto& p : first) Rate(*store, fmt::format("p-other-{}", k), p.face.face.id);
+  }
+  // Without its holdings the participant is now asked about other faces (the rated ones
+  // are no longer least rated, and a(x)/(n+1) fell for each).
+  REQUIRE(Ids(Next(*store, o, "p-mine", 6)) != Ids(first));
+  SurveyHandouts::Held held;
+  held.mine = Ids(first);
+  auto again = AdaptiveSurveyNext(*store, &SurveyModel(), o, "p-mine", 6, held);
+  REQUIRE(again);
+  CHECK(Ids(*again) == Ids(first));
+  for (std::size_t i = 0; i < first.size(); ++i) {
+    INFO("pick " << i);
+    // The same kind of pick (a face created then is an existing one now).
+    CHECK(((*again)[i].kind == SurveyPickKind::kSweep) ==
+          (first[i].kind == SurveyPickKind::kSweep));
+  }
+  auto replay = AdaptiveSurveyNext(*store, &SurveyModel(), o, "p-mine", 6, held);
+  REQUIRE(replay);
+  CHECK(Ids(*replay) == Ids(first));  // deterministic with what it holds
+  // A face of its own it has rated is not offered again, nor one held by another holder;
+  // the rest of its faces still lead, in their order.
+  Rate(*store, "p-mine", first[0].face.face.id);
+  held.elsewhere = {first[2].face.face.id};
+  auto later = AdaptiveSurveyNext(*store, &SurveyModel(), o, "p-mine", 6, held);
+  REQUIRE(later);
+  REQUIRE(later->size() == 6);
+  const std::vector<std::string> lead = {first[1].face.face.id, first[3].face.face.id,
+                                         first[4].face.face.id, first[5].face.face.id};
+  const auto later_ids = Ids(*later);
+  CHECK(std::vector<std::string>(later_ids.begin(), later_ids.begin() + 4) == lead);
+  for (std::size_t i = 4; i < later->size(); ++i) {
+    const std::string& id = (*later)[i].face.face.id;
+    CHECK(id != first[0].face.face.id);
+    CHECK(id != first[2].face.face.id);
+  }
 }

@@ -460,6 +460,36 @@ TEST_CASE("survey handouts: a tablet keeps its faces when the order changes; rem
   CHECK(std::stod(metrics.substr(at + 22)) >= 10.0);
 }
 
+TEST_CASE(
+    "survey handouts: under the adaptive policy a tablet keeps its faces when others rate "
+    "them",
+    "[handouts]") {
+  auto& svc = Service();
+  svc.config().survey_policy = "adaptive";
+  REQUIRE(svc.models().Current());
+  REQUIRE(svc.models().Current()->perception() != nullptr);
+  const std::string p = "/v1/survey/next?participant_id=tabs-adaptive-own&count=6";
+  const Reply first = Call("GET", p + "&tablet_id=tab-a");
+  REQUIRE(first.status == 200);
+  const auto a = FaceIds(first.body);
+  REQUIRE(a.size() == 6);
+  // Other participants rate each of tab-a's faces three times: the values a(x)/(n+1) and the
+  // sweep's least-rated order both move away from them.
+  for (int k = 0; k < 3; ++k) {
+    json batch = {{"responses", json::array()}};
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      batch["responses"].push_back(
+          Rating(Uuid(9500 + k, static_cast<int>(i)), a[i], "adaptive-other-" + std::to_string(k)));
+    }
+    REQUIRE(Call("POST", "/v1/responses", batch).status == 200);
+  }
+  // tab-a asking again gets its own faces again: the same answer, pick kinds included.
+  const Reply again = Call("GET", p + "&tablet_id=tab-a");
+  REQUIRE(again.status == 200);
+  CHECK(again.body == first.body);
+  svc.config().survey_policy = "sweep";
+}
+
 namespace {
 
 constexpr const char* kIngestToken = "handouts-ingest-token-0001";
