@@ -12,6 +12,8 @@
 #   browser.survey_ids      participant ids: URL errors, the server's rule, own messages
 #   browser.survey_empty    an empty server says there is nothing to rate yet
 #   browser.survey_a11y     radio groups, focus, axe-core scans, the page's screenshots
+#   browser.survey_token    with tokens: the page sends its ingest token on survey/next and
+#                           posts a rating; without one it says it is not authorised
 #   browser.rig_render facecap.glb in three.js (WebGL on SwiftShader): default rig smiles
 #                      per level rendered to artifacts/rig_render.png; both corners rise at
 #                      High, mouths about as mirror-symmetric as the neutral (issue 20).
@@ -31,7 +33,7 @@ if(NOT SMILED_CHROMIUM)
 endif()
 
 set(_browser_tests pages survey dashboard survey_layout survey_offline survey_ids survey_empty
-                   survey_a11y rig_render)
+                   survey_a11y survey_token rig_render)
 list(APPEND _browser_tests dashboard_nomodel dashboard_views gltf_clip player)
 if(NOT SMILED_NODE OR NOT SMILED_NPM OR NOT SMILED_CHROMIUM)
   message(STATUS "browser tests: node, npm or chromium missing (Debian: nodejs npm chromium); "
