@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <set>
 #include <utility>
 
@@ -53,7 +54,6 @@ class Picker {
         o_(options),
         participant_(participant),
         c_(std::move(candidates)),
-        mine_(held.mine),
         chosen_(held.elsewhere) {
     const Scaling& s = model_.scaling();
     taken_.resize(static_cast<Eigen::Index>(c_.faces.size()), kNumFeatures);
@@ -61,11 +61,18 @@ class Picker {
       taken_.row(static_cast<Eigen::Index>(i)) = ToBox(s, c_.faces[i].face.features);
       if (storage::IsAdaptiveLabel(c_.faces[i].face.label)) ++adaptive_;
     }
-    // The faces the participant may get, valued by a(x)/(n+1).
-    for (std::size_t idx : c_.unrated) {
-      const auto& f = c_.faces[idx];
+    // The faces the participant may get, valued by a(x)/(n+1); those the holder holds, in
+    // the order it was handed them.
+    std::map<std::string, std::size_t> rank;
+    for (std::size_t r = 0; r < held.mine.size(); ++r) rank.emplace(held.mine[r], r);
+    std::vector<std::pair<std::size_t, std::size_t>> mine;  // (rank, unrated entry)
+    for (std::size_t u = 0; u < c_.unrated.size(); ++u) {
+      const auto& f = c_.faces[c_.unrated[u]];
       existing_value_.push_back(RatingValue(Value(f.face.features), f.aggregate.n));
+      if (auto it = rank.find(f.face.id); it != rank.end()) mine.emplace_back(it->second, u);
     }
+    std::sort(mine.begin(), mine.end());
+    for (const auto& [r, u] : mine) mine_.push_back(u);
     const std::uint64_t seed =
         HashText(Mix(Mix(0x5e1ed, static_cast<std::uint64_t>(model_.version())),
                      static_cast<std::uint64_t>(c_.rated)),
@@ -119,16 +126,13 @@ class Picker {
   // the answer repeats the one that handed the faces out: sweep where IsSweepPick(j) (an
   // adaptive face excepted), else an existing face with its value.
   std::optional<SurveyPick> MinePick(std::int64_t j) const {
-    for (const std::string& id : mine_) {
-      for (std::size_t u = 0; u < c_.unrated.size(); ++u) {
-        const auto& f = c_.faces[c_.unrated[u]];
-        if (f.face.id != id) continue;
-        if (!Free(f)) break;
-        if (IsSweepPick(j, o_.sweep_share, offset_) && !storage::IsAdaptiveLabel(f.face.label)) {
-          return SurveyPick{f, SurveyPickKind::kSweep, 0.0};
-        }
-        return SurveyPick{f, SurveyPickKind::kExisting, existing_value_[u]};
+    for (std::size_t u : mine_) {
+      const auto& f = c_.faces[c_.unrated[u]];
+      if (!Free(f)) continue;
+      if (IsSweepPick(j, o_.sweep_share, offset_) && !storage::IsAdaptiveLabel(f.face.label)) {
+        return SurveyPick{f, SurveyPickKind::kSweep, 0.0};
       }
+      return SurveyPick{f, SurveyPickKind::kExisting, existing_value_[u]};
     }
     return std::nullopt;
   }
@@ -213,8 +217,8 @@ class Picker {
   const AdaptiveSurveyOptions& o_;
   const std::string& participant_;
   storage::SurveyCandidates c_;
-  const std::vector<std::string>& mine_;  // the holder's faces, offered first
-  Eigen::MatrixXd taken_;                 // box points of every face known (+ created here)
+  std::vector<std::size_t> mine_;  // c_.unrated entries the holder holds, in its order
+  Eigen::MatrixXd taken_;          // box points of every face known (+ created here)
   std::int64_t adaptive_ = 0;
   std::vector<double> existing_value_;  // per c_.unrated entry
   Eigen::MatrixXd box_;                 // candidate points, box units
