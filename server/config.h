@@ -93,12 +93,13 @@ struct ServeConfig {
   // points of PVL whose confidence of the requested level is at least c.
   double min_confidence = 0.9;
   // Trade-off curves not yet cached that are computed at once, over the whole process (each
-  // costs up to seconds of CPU); beyond that GET /v1/model/tradeoff and m = auto get 503.
+  // costs about a second of CPU at 2,000 faces); beyond that GET /v1/model/tradeoff and
+  // m = auto wait for a slot (at most 2 per slot, 15 s), then get 503 (server/model/model.cpp).
   int tradeoff_concurrency = 1;
   // Each published (or restored) model computes its default curves in the background, so
-  // GET /v1/model/tradeoff?level= and m = auto find them cached. Off by default: a default
-  // curve still costs seconds to tens of seconds of CPU per level (issue 19 §3 is not met),
-  // and the warm-up holds one of the tradeoff_concurrency slots while it runs.
+  // GET /v1/model/tradeoff?level= and m = auto find them cached. Off by default: each
+  // publish then spends about 1.5 s of CPU per level at 2,000 faces (retrain_bench
+  // BM_ServedTradeoff), and the warm-up holds one of the tradeoff_concurrency slots.
   bool tradeoff_warm_up = false;
 
   // --- logging

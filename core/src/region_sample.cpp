@@ -154,19 +154,12 @@ Result<SampleResult> SampleRegionNaive(const RegionCover& cover, const SampleOpt
   });
 }
 
-Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
-                                      std::uint64_t seed) {
-  if (samples < 2 || samples > 10'000'000) {
-    return Unexpected(Status::InvalidArgument("samples must be in [2, 1e7]", "samples"));
-  }
-  SampleOptions so;
-  so.count = samples;
-  so.seed = seed;
-  so.max_attempts = kEstimateMaxProposalsPerSample * samples;
-  auto drawn = SampleRegion(cover, so);
-  if (!drawn) return Unexpected(drawn.error());
+namespace {
+
+// Mean confidence, its se and the variety (§4: mean over features of the unbiased sample
+// variance, scaled space) of the rows of `x` with confidences `conf`.
+RegionEstimate Summarise(const Eigen::MatrixXd& x, const std::vector<double>& conf) {
   RegionEstimate est;
-  const Eigen::MatrixXd& x = drawn->scaled;
   est.samples = static_cast<std::size_t>(x.rows());
   if (est.samples < 2) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -175,28 +168,133 @@ Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samp
     return est;
   }
   const double n = static_cast<double>(est.samples);
+  double sum = 0.0, sum2 = 0.0;
+  for (const double c : conf) {
+    sum += c;
+    sum2 += c * c;
+  }
+  est.precision = sum / n;
+  const double var = std::max(0.0, (sum2 - n * est.precision * est.precision) / (n - 1.0));
+  est.precision_se = std::sqrt(var / n);
+  const Eigen::RowVectorXd mean = x.colwise().mean();
+  est.variety = ((x.rowwise() - mean).array().square().colwise().sum() / (n - 1.0)).mean();
+  return est;
+}
+
+Status ValidateSamples(std::size_t samples) {
+  if (samples < 2 || samples > 10'000'000) {
+    return Status::InvalidArgument("samples must be in [2, 1e7]", "samples");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
+                                      std::uint64_t seed) {
+  if (Status s = ValidateSamples(samples); !s.ok()) return Unexpected(s);
+  SampleOptions so;
+  so.count = samples;
+  so.seed = seed;
+  so.max_attempts = kEstimateMaxProposalsPerSample * samples;
+  auto drawn = SampleRegion(cover, so);
+  if (!drawn) return Unexpected(drawn.error());
+  const Eigen::MatrixXd& x = drawn->scaled;
   // The confidence Contains(x, &conf) reports, with μ and σ of all the points from one
   // PredictBatch (BLAS-3) instead of a triangular solve per point.
   const RegionSpec& spec = cover.spec();
   Eigen::VectorXd mu, sd;
   spec.perception->PredictBatch(x, &mu, &sd);
-  double sum = 0.0, sum2 = 0.0;
+  std::vector<double> conf(static_cast<std::size_t>(x.rows()), 0.0);
   Eigen::VectorXd row(cover.dim());
   for (Eigen::Index i = 0; i < x.rows(); ++i) {
     row = x.row(i).transpose();
-    double conf = 0.0;
     if (spec.kind != RegionKind::kPvl || spec.classifier->Predict(row.data())) {
-      conf = LevelConfidence(PerceptionPrediction{mu(i), sd(i)}, spec.boundaries, spec.level);
+      conf[static_cast<std::size_t>(i)] =
+          LevelConfidence(PerceptionPrediction{mu(i), sd(i)}, spec.boundaries, spec.level);
     }
-    sum += conf;
-    sum2 += conf * conf;
   }
-  est.precision = sum / n;
-  const double var = std::max(0.0, (sum2 - n * est.precision * est.precision) / (n - 1.0));
-  est.precision_se = std::sqrt(var / n);
-  // §4: mean over features of the unbiased sample variance, scaled space.
-  const Eigen::RowVectorXd mean = x.colwise().mean();
-  est.variety = ((x.rowwise() - mean).array().square().colwise().sum() / (n - 1.0)).mean();
+  return Summarise(x, conf);
+}
+
+// ---------------------------------------------------------------- PvlRegionEstimator
+
+PvlRegionEstimator::PvlRegionEstimator(std::shared_ptr<const PerceptionModel> perception,
+                                       std::vector<double> boundaries, int level,
+                                       std::size_t samples, std::uint64_t seed, CoverOptions cover)
+    : perception_(std::move(perception)),
+      boundaries_(std::move(boundaries)),
+      level_(level),
+      samples_(samples),
+      seed_(seed),
+      cover_(cover) {}
+
+Result<RegionEstimate> PvlRegionEstimator::Next(std::shared_ptr<const PvlClassifier> classifier) {
+  if (Status s = ValidateSamples(samples_); !s.ok()) return Unexpected(s);
+  if (!perception_ || !classifier) {
+    return Unexpected(Status::InvalidArgument("a perception model and a classifier are needed",
+                                              perception_ ? "classifier" : "perception"));
+  }
+  if (level_ < 0 || level_ > static_cast<int>(boundaries_.size())) {
+    return Unexpected(Status::InvalidArgument("level out of range", "level"));
+  }
+  auto cover = PvlCover::Build(*classifier, cover_);
+  if (!cover) return Unexpected(cover.error());
+  ++calls_;
+  if (cover->stats().empty) return Summarise(Eigen::MatrixXd(0, classifier->data().dim()), {});
+  SampleOptions so;
+  so.count = samples_;
+  so.seed = seed_;
+  so.stream = calls_;  // independent of every earlier draw, hence of points_
+  so.max_attempts = kEstimateMaxProposalsPerSample * samples_;
+  auto drawn = SampleExact(*cover, so);
+  if (!drawn) return Unexpected(drawn.error());
+  const Eigen::MatrixXd& y = drawn->scaled;
+  const Eigen::Index rows = y.rows();
+  Eigen::MatrixXd x(rows, y.cols());
+  std::vector<double> conf(static_cast<std::size_t>(rows), 0.0);
+  std::vector<Eigen::Index> fresh;
+  Eigen::Index next = 0;  // the next unused row of points_
+  Eigen::VectorXd point(y.cols());
+  for (Eigen::Index i = 0; i < rows; ++i) {
+    point = y.row(i).transpose();
+    bool reused = false;
+    if (previous_ && previous_->Predict(point)) {
+      while (!reused && next < points_.rows()) {
+        point = points_.row(next).transpose();
+        if (classifier->Predict(point)) {
+          x.row(i) = points_.row(next);
+          conf[static_cast<std::size_t>(i)] = confidence_[static_cast<std::size_t>(next)];
+          reused = true;
+        }
+        ++next;
+      }
+    }
+    if (!reused) {
+      x.row(i) = y.row(i);
+      fresh.push_back(i);
+    }
+  }
+  if (!fresh.empty()) {
+    Eigen::MatrixXd batch(static_cast<Eigen::Index>(fresh.size()), y.cols());
+    for (std::size_t j = 0; j < fresh.size(); ++j) {
+      batch.row(static_cast<Eigen::Index>(j)) = x.row(fresh[j]);
+    }
+    Eigen::VectorXd mu, sd;
+    perception_->PredictBatch(batch, &mu, &sd);
+    for (std::size_t j = 0; j < fresh.size(); ++j) {
+      const auto k = static_cast<Eigen::Index>(j);
+      conf[static_cast<std::size_t>(fresh[j])] =
+          LevelConfidence(PerceptionPrediction{mu(k), sd(k)}, boundaries_, level_);
+    }
+    evaluated_ += fresh.size();
+  }
+  RegionEstimate est = Summarise(x, conf);
+  if (est.samples > 0) {
+    previous_ = std::move(classifier);
+    points_ = std::move(x);
+    confidence_ = std::move(conf);
+  }
   return est;
 }
 

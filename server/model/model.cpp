@@ -6,6 +6,8 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <mutex>
 #include <utility>
 
 #include <fmt/format.h>
@@ -222,12 +224,71 @@ Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& 
 }
 
 namespace {
-// Process-wide (over every Model): distinct curves being computed, the bound on them, the
-// shutdown flag, and whether Create precomputes the default curves.
-std::atomic<int> running_tradeoffs{0};
+// Process-wide (over every Model): the slots of distinct curves being computed and the
+// requests that wait for one, the bound on them, the shutdown flag, and whether Create
+// precomputes the default curves.
+//
+// A request that finds every slot taken waits for one, at most kTradeoffWait and at most
+// kTradeoffWaitersPerSlot of them per slot, before it answers 503: a curve costs about a
+// second of CPU at 2,000 faces (issue 19 §3), so a short queue serves a few concurrent
+// callers (two researchers, m = auto beside the warm-up) where an immediate 503 refused
+// them all, while a flood still holds no more than (1 + 2) workers per slot of the 8.
+constexpr auto kTradeoffWait = std::chrono::seconds(15);
+constexpr int kTradeoffWaitersPerSlot = 2;
+struct TradeoffSlots {
+  std::mutex mu;
+  std::condition_variable cv;
+  int running = 0;  // GUARDED_BY(mu)
+  int waiting = 0;  // GUARDED_BY(mu)
+};
+TradeoffSlots& Slots() {
+  static TradeoffSlots slots;
+  return slots;
+}
 std::atomic<int> max_concurrent_tradeoffs{1};
 std::atomic<bool> tradeoffs_cancelled{false};
 std::atomic<bool> warm_up_tradeoffs{false};
+
+// Takes a slot, waiting as above; Unavailable when none came, or on shutdown (`stopping`:
+// the Model's own flag, polled, since its destructor does not notify).
+Status AcquireTradeoffSlot(const std::atomic<bool>& stopping) {
+  TradeoffSlots& s = Slots();
+  std::unique_lock lock(s.mu);
+  const auto stopped = [&] { return tradeoffs_cancelled.load() || stopping.load(); };
+  const int slots = max_concurrent_tradeoffs.load();
+  if (s.running >= slots && !stopped()) {
+    if (s.waiting >= kTradeoffWaitersPerSlot * slots) {
+      return Status::Unavailable(fmt::format(
+          "{} trade-off curves are being computed and {} requests wait for them; retry later",
+          s.running, s.waiting));
+    }
+    ++s.waiting;
+    const auto deadline = std::chrono::steady_clock::now() + kTradeoffWait;
+    while (s.running >= max_concurrent_tradeoffs.load() && !stopped()) {
+      const auto now = std::chrono::steady_clock::now();
+      if (now >= deadline) break;
+      s.cv.wait_until(lock, std::min(deadline, now + std::chrono::milliseconds(100)));
+    }
+    --s.waiting;
+    if (s.running >= max_concurrent_tradeoffs.load() && !stopped()) {
+      return Status::Unavailable(
+          fmt::format("{} other trade-off curves were still being computed after {} s; retry later",
+                      s.running, kTradeoffWait.count()));
+    }
+  }
+  if (stopped()) return Status::Unavailable("shutting down: no new trade-off curves");
+  ++s.running;
+  return Status::Ok();
+}
+
+void ReleaseTradeoffSlot() {
+  TradeoffSlots& s = Slots();
+  {
+    std::lock_guard lock(s.mu);
+    --s.running;
+  }
+  s.cv.notify_one();
+}
 }  // namespace
 
 Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_min, int m_max,
@@ -257,10 +318,6 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_mi
       flight = it->second;
     } else if (TradeoffsCancelled() || stopping_.load()) {
       return Unexpected(Status::Unavailable("shutting down: no new trade-off curves"));
-    } else if (running_tradeoffs.fetch_add(1) >= MaxConcurrentTradeoffs()) {
-      running_tradeoffs.fetch_sub(1);
-      return Unexpected(Status::Unavailable(fmt::format(
-          "{} other trade-off curves are being computed; retry later", MaxConcurrentTradeoffs())));
     } else {
       tradeoff_flights_.emplace(key, std::make_shared<TradeoffFlight>());
     }
@@ -270,8 +327,16 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_mi
     flight->cv.wait(lock, [&] { return flight->result.has_value(); });
     return *flight->result;
   }
-  Result<std::shared_ptr<const ModelTradeoff>> result = ComputeCurve(level, overrides, t);
-  running_tradeoffs.fetch_sub(1);
+  // This request owns the flight: it waits for a slot (outside cache_mu_), computes, and
+  // hands the result (or the 503) to every request that joined meanwhile.
+  Result<std::shared_ptr<const ModelTradeoff>> result =
+      Unexpected(Status::Internal("trade-off curve not computed"));
+  if (Status slot = AcquireTradeoffSlot(stopping_); !slot.ok()) {
+    result = Unexpected(slot);
+  } else {
+    result = ComputeCurve(level, overrides, t);
+    ReleaseTradeoffSlot();
+  }
   std::lock_guard lock(cache_mu_);
   if (result) {
     if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
@@ -315,7 +380,10 @@ void Model::SetMaxConcurrentTradeoffs(int n) {
 
 int Model::MaxConcurrentTradeoffs() { return max_concurrent_tradeoffs.load(); }
 
-void Model::CancelTradeoffs(bool cancel) { tradeoffs_cancelled.store(cancel); }
+void Model::CancelTradeoffs(bool cancel) {
+  tradeoffs_cancelled.store(cancel);
+  Slots().cv.notify_all();  // waiting requests answer 503 now
+}
 
 std::size_t Model::CachedTradeoffs() const {
   std::lock_guard lock(cache_mu_);

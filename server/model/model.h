@@ -313,7 +313,6 @@ class Model {
   Status FillPerception(const PvlOverrides& overrides, SmilesResult* out) const;
   Result<SmilesResult> SampleCalibrated(int level, std::size_t count, std::uint64_t seed,
                                         const PvlOverrides& overrides, SmilesResult out) const;
-  RegionEstimate EstimateAtM(int level, const PvlOverrides& overrides) const;
   std::vector<RegionEstimate> EstimateCurve(int level, const PvlOverrides& overrides,
                                             const TradeoffResult& curve) const;
   static void ChooseEstimatedM(double precision_floor, ModelTradeoff* curve);

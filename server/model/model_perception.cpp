@@ -309,30 +309,32 @@ Result<SmilesResult> Model::SampleCalibrated(int level, std::size_t count, std::
 }
 
 // DESIGN §11: per m, region = pvl at c = 0 of the full-data classifier at that m, estimated
-// from kTradeoffEstimateSamples points on a coarse cover (the cost of one curve stays
-// bounded: one classifier, one cover and 500 posterior evaluations per m).
-RegionEstimate Model::EstimateAtM(int level, const PvlOverrides& overrides) const {
-  auto options = Resolve(overrides);
-  if (!options) return EmptyEstimate();
-  auto classifier = PvlClassifier::Train(data_, level, *options);
-  if (!classifier) return EmptyEstimate();
-  auto cover =
-      BuildRegion(*classifier, level, {0.0, RegionKind::kPvl}, TradeoffOptions::FoldCover());
-  if (!cover || (*cover)->stats().cover.empty) return EmptyEstimate();
-  auto e = EstimateRegion(**cover, kTradeoffEstimateSamples, kEstimateSeed);
-  return e ? *e : EmptyEstimate();
-}
-
+// from kTradeoffEstimateSamples points. The m go up the curve through one
+// PvlRegionEstimator (smiled/region.h), which draws each m's points on the PVL cover and
+// evaluates the posterior only at those not already known from the m before: the regions
+// are nested in m, so a curve of 100 m costs a few times one estimate's 500 posterior
+// evaluations, not 100 times (issue 19 §3).
 std::vector<RegionEstimate> Model::EstimateCurve(int level, const PvlOverrides& overrides,
                                                  const TradeoffResult& curve) const {
   std::vector<RegionEstimate> out;
   out.reserve(curve.curve.size());
+  PvlRegionEstimator chain(perception_, boundaries_, level, kTradeoffEstimateSamples, kEstimateSeed,
+                           TradeoffOptions::FoldCover());
+  auto options = Resolve(overrides);
+  if (options && !options->r) {  // r = auto does not depend on m: resolve it once
+    auto r = data_.AutoRadius(options->n, options->r_auto_factor);
+    if (r) options->r = *r;
+  }
   for (const TradeoffPoint& point : curve.curve) {
     if (stopping_.load() || TradeoffsCancelled()) break;  // ComputeCurve reports it
-    PvlOverrides o = overrides;
-    o.m = point.m;
-    o.m_auto = false;
-    out.push_back(EstimateAtM(level, o));
+    Result<RegionEstimate> e = Unexpected(Status::Internal("no estimate"));
+    if (options) {
+      PvlOptions o = *options;
+      o.m = point.m;
+      auto classifier = PvlClassifier::Train(data_, level, o);
+      if (classifier) e = chain.Next(std::make_shared<const PvlClassifier>(std::move(*classifier)));
+    }
+    out.push_back(e ? *e : EmptyEstimate());
   }
   return out;
 }

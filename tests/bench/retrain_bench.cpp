@@ -23,6 +23,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include "server/model/model.h"
 #include "server/model/train_model.h"
 #include "server/simulate/random_survey.h"
 #include "smiled/random.h"
@@ -48,16 +49,21 @@ storage::TrainingSnapshot ClusterSurvey(int faces, int clusters) {
   return *simulate::SnapshotOf(survey);
 }
 
-void BM_TrainPerception(benchmark::State& state) {
+// TrainModel with the default options on ClusterSurvey(state.range(0), state.range(1)).
+ModelVersion TrainCluster(const benchmark::State& state) {
   const storage::TrainingSnapshot snapshot =
       ClusterSurvey(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   const TrainModelOptions options;
   ModelStamp stamp;
   stamp.created_at = "2026-12-24T00:00:00Z";
   stamp.fingerprint = ModelFingerprint(snapshot, options);
+  return TrainModel(snapshot, options, stamp);
+}
+
+void BM_TrainPerception(benchmark::State& state) {
   int k = 0, perception = 0;
   for (auto _ : state) {
-    const ModelVersion v = TrainModel(snapshot, options, stamp);
+    const ModelVersion v = TrainCluster(state);
     if (v.outcome == TrainOutcome::kPublished) {
       k = static_cast<int>(v.model->labels().size());
       perception = v.model->perception() ? 1 : 0;
@@ -79,6 +85,48 @@ BENCHMARK(BM_TrainPerception)
     ->Args({2000, 2})
     ->Args({2000, 1})
     ->Args({500, 4})
+    ->Iterations(1)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime();
+
+// The served trade-off curve (issue 19 §3 at the service: GET /v1/model/tradeoff and
+// m = auto): Model::Tradeoff of one level over m = 1..min(positives, 100), the hold-one-out
+// curve and the estimated precision per m, on a model trained (untimed) from ClusterSurvey.
+// args: faces, clusters, level.
+//   build/dev/tests/bench/retrain_bench --benchmark_filter='BM_ServedTradeoff/2000'
+// Counters: m_max, auto_m (hold-one-out), auto_m_estimated (0 when unset), holdout_s and
+// estimated_s (the two parts of the time).
+void BM_ServedTradeoff(benchmark::State& state) {
+  const ModelVersion v = TrainCluster(state);
+  const int level = static_cast<int>(state.range(2));
+  if (v.outcome != TrainOutcome::kPublished ||
+      level >= static_cast<int>(v.model->labels().size())) {
+    state.SkipWithError("no model with that level");
+    return;
+  }
+  int positives = 0;
+  for (const PvlLevelReport& report : v.levels) {
+    if (report.level == level) positives = static_cast<int>(report.positives.size());
+  }
+  const int m_max = std::clamp(positives, 1, Model::kAutoMMax);
+  std::shared_ptr<const ModelTradeoff> curve;
+  for (auto _ : state) {
+    auto result = v.model->Tradeoff(level, 1, m_max, PvlOverrides{}, kDefaultPrecisionFloor);
+    if (!result) {
+      state.SkipWithError(result.error().ToString().c_str());
+      return;
+    }
+    curve = *result;
+  }
+  state.counters["m_max"] = m_max;
+  state.counters["auto_m"] = curve->holdout.auto_m.value_or(0);
+  state.counters["auto_m_estimated"] = curve->auto_m_estimated.value_or(0);
+  state.counters["holdout_s"] = curve->holdout.seconds;
+  state.counters["estimated_s"] = curve->estimated_seconds;
+}
+BENCHMARK(BM_ServedTradeoff)
+    ->Args({2000, 4, 1})
+    ->Args({250, 4, 1})
     ->Iterations(1)
     ->Unit(benchmark::kSecond)
     ->UseRealTime();

@@ -6,10 +6,13 @@
 //                            m = auto at 250 faces (counter auto_m)   (goal <= 1 s)
 //   BM_TradeoffRange/2000   2,000 faces, m = 1..100                    (goal <= 5 s)
 //   BM_TradeoffOneM/5000    5,000 faces, one m (m = 8)                 (goal <= 1 s)
+//   BM_EstimatedCurve/...   the estimated precision per m of the same curves (below)
 // Run: tradeoff_bench --benchmark_filter=... (each case is one timed iteration).
 #include <benchmark/benchmark.h>
 
+#include "core/region_fixture.h"
 #include "core/survey_fixture.h"
+#include "smiled/region.h"
 #include "smiled/tradeoff.h"
 
 using namespace smiled;
@@ -71,6 +74,44 @@ void BM_TradeoffOneM(benchmark::State& state) {
   Run(state, Survey(static_cast<int>(state.range(0))), 8, 8);
 }
 BENCHMARK(BM_TradeoffOneM)->Arg(5000)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+// The served curve's other half (server/model/model_perception.cpp EstimateCurve): the
+// estimated precision per m through one PvlRegionEstimator, on the region fixture's survey
+// of `faces` faces (a GP conditioned at fixed hyperparameters, untimed), level 1, over
+// m = m_min..m_max. Counters: evaluated (posterior evaluations; 500 per m without reuse).
+//   BM_EstimatedCurve/2000/1/100   the curve of BM_TradeoffRange/2000 (goal: both <= 5 s)
+//   BM_EstimatedCurve/5000/313/313 one m at 5,000 faces (the default m, ceil(P / 4) of about
+//                                  1,250 positives; m = 8's region is empty)  (goal <= 1 s)
+void BM_EstimatedCurve(benchmark::State& state) {
+  test::SurveyOptions so;
+  so.faces = static_cast<int>(state.range(0));
+  so.se = 0.2;
+  so.length_scale = 0.3;
+  const test::RegionSurvey s = test::MakeSurvey(so);
+  const int level = 1;
+  std::size_t evaluated = 0;
+  for (auto _ : state) {
+    PvlRegionEstimator chain(s.gp, s.boundaries, level, 500, 17002, TradeoffOptions::FoldCover());
+    for (int m = static_cast<int>(state.range(1)); m <= state.range(2); ++m) {
+      PvlOptions o;
+      o.m = m;
+      auto classifier = PvlClassifier::Train(*s.data, level, o);
+      if (!classifier) {
+        state.SkipWithError(classifier.error().message().c_str());
+        return;
+      }
+      auto e = chain.Next(std::make_shared<const PvlClassifier>(std::move(*classifier)));
+      benchmark::DoNotOptimize(e);
+    }
+    evaluated = chain.evaluated();
+  }
+  state.counters["evaluated"] = static_cast<double>(evaluated);
+}
+BENCHMARK(BM_EstimatedCurve)
+    ->Args({2000, 1, 100})
+    ->Args({5000, 313, 313})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 

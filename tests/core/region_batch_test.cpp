@@ -20,18 +20,7 @@ using smiled::test::SurveyOptions;
 
 namespace {
 
-// 300 noisy faces with a short length scale: most boundary proposals need σ(x), as at
-// 2,000 faces, at a cost a test can pay.
-const RegionSurvey& Survey300() {
-  static const RegionSurvey s = [] {
-    SurveyOptions o;
-    o.faces = 300;
-    o.se = 0.2;
-    o.length_scale = 0.3;
-    return MakeSurvey(o);
-  }();
-  return s;
-}
+const RegionSurvey& Survey300() { return test::NoisySurvey300(); }
 
 const RegionSurvey& Survey64() {
   static const RegionSurvey s = MakeSurvey();

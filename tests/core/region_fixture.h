@@ -103,6 +103,19 @@ inline RegionSurvey MakeSurvey(const SurveyOptions& o = {}) {
   return s;
 }
 
+// 300 noisy faces with a short length scale (about 75 positives per level): most boundary
+// proposals need σ(x), as at 2,000 faces, at a cost a test can pay; built once per program.
+inline const RegionSurvey& NoisySurvey300() {
+  static const RegionSurvey s = [] {
+    SurveyOptions o;
+    o.faces = 300;
+    o.se = 0.2;
+    o.length_scale = 0.3;
+    return MakeSurvey(o);
+  }();
+  return s;
+}
+
 }  // namespace smiled::test
 
 #endif  // SMILED_TESTS_CORE_REGION_FIXTURE_H_

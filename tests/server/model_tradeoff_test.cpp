@@ -4,7 +4,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <memory>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -46,6 +48,24 @@ std::shared_ptr<const Model> Train() {
   return v.model;
 }
 
+// Runs request(i) on `threads` threads released at once; returns each thread's result.
+std::vector<Result<std::shared_ptr<const ModelTradeoff>>> Together(
+    int threads, const std::function<Result<std::shared_ptr<const ModelTradeoff>>(int)>& request) {
+  std::vector<Result<std::shared_ptr<const ModelTradeoff>>> got(
+      static_cast<std::size_t>(threads), Unexpected(Status::Internal("not run")));
+  std::atomic<int> ready{0};
+  std::vector<std::thread> pool;
+  for (int i = 0; i < threads; ++i) {
+    pool.emplace_back([&, i] {
+      ready.fetch_add(1);
+      while (ready.load() < threads) std::this_thread::yield();
+      got[static_cast<std::size_t>(i)] = request(i);
+    });
+  }
+  for (std::thread& t : pool) t.join();
+  return got;
+}
+
 }  // namespace
 
 TEST_CASE("model_tradeoff: concurrent requests for one curve share one computation",
@@ -53,24 +73,41 @@ TEST_CASE("model_tradeoff: concurrent requests for one curve share one computati
   Model::SetMaxConcurrentTradeoffs(1);
   const auto model = Train();
   constexpr int kThreads = 4;
-  std::vector<Result<std::shared_ptr<const ModelTradeoff>>> got(
-      kThreads, Unexpected(Status::Internal("not run")));
-  std::atomic<int> ready{0};
-  std::vector<std::thread> threads;
-  for (int i = 0; i < kThreads; ++i) {
-    threads.emplace_back([&, i] {
-      ready.fetch_add(1);
-      while (ready.load() < kThreads) std::this_thread::yield();
-      got[static_cast<std::size_t>(i)] = model->Tradeoff(3, 1, 16, {}, 0.9);
-    });
-  }
-  for (std::thread& t : threads) t.join();
+  const auto got = Together(kThreads, [&](int) { return model->Tradeoff(3, 1, 16, {}, 0.9); });
   for (int i = 0; i < kThreads; ++i) {
     INFO("thread " << i);
     REQUIRE(got[static_cast<std::size_t>(i)].has_value());  // no 503 for the same curve
     CHECK(got[static_cast<std::size_t>(i)]->get() == got[0]->get());
   }
   CHECK(got[0].value()->holdout.curve.size() == 16);
+}
+
+TEST_CASE("model_tradeoff: distinct curves beyond the slots wait for one, a flood gets 503",
+          "[model_tradeoff]") {
+  Model::SetMaxConcurrentTradeoffs(1);
+  const auto model = Train();
+  // `threads` distinct curves (m ranges) requested at once with one slot.
+  const auto run = [&](int threads, int m_max) {
+    return Together(threads, [&](int i) { return model->Tradeoff(3, 1, m_max + i, {}, 0.9); });
+  };
+  // One computes, two wait: all three curves are served (each waits well under 15 s).
+  for (const auto& got : run(3, 200)) {
+    REQUIRE(got.has_value());
+    CHECK((*got)->holdout.curve.size() >= 200);
+  }
+  // Eight at once: one computes, two wait, and the others answer 503 at once, saying why.
+  int served = 0, refused = 0;
+  for (const auto& got : run(8, 300)) {
+    if (got) {
+      ++served;
+      continue;
+    }
+    ++refused;
+    CHECK(got.error().code() == StatusCode::kUnavailable);
+    CHECK(got.error().message().find("retry later") != std::string::npos);
+  }
+  CHECK(served >= 3);
+  CHECK(refused >= 1);
 }
 
 TEST_CASE("model_tradeoff: a shutdown cancels a running curve and refuses new ones",

@@ -235,6 +235,54 @@ struct RegionEstimate {
 Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
                                       std::uint64_t seed);
 
+// The estimates of EstimateRegion for the report's region (region = pvl at c = 0: the PVL
+// region itself) of a sequence of classifiers of one level, such as the trade-off curve's
+// m = m_min..m_max (issue 19 §3), at a fraction of the cost of one EstimateRegion each.
+//
+// Each estimate is the mean confidence and variety of `samples` points iid uniform over
+// the classifier's PVL region R, as EstimateRegion's, but σ(x) (an O(n²) solve per point)
+// is only computed for points not already known. Call j keeps its points P_j (iid uniform
+// over R_j) with their confidence. Call j + 1 draws `samples` points y_i iid uniform over
+// R_{j+1} (SampleExact on a PvlCover, its own stream), and:
+//   * y_i ∉ R_j: y_i is kept, and evaluated;
+//   * y_i ∈ R_j: y_i is replaced by the next unused point of P_j that lies in R_{j+1}
+//     (skipping the others), whose confidence is known; y_i itself when none is left.
+// Given y_i ∈ R_j, y_i is uniform over R_j ∩ R_{j+1}; so is a point of P_j given that it
+// lies in R_{j+1}, and P_j is independent of the new draw (another stream). So the points
+// are again iid uniform over R_{j+1}: the estimate has EstimateRegion's distribution (a
+// test checks both against naive box rejection), with no nesting assumed. The curve's
+// regions are nested (the kept list grows with m, and a kept positive only adds votes
+// and witnesses), so the evaluations per call are about samples × |R_{j+1} \ R_j| / |R_{j+1}|,
+// and over the curve about samples × (1 + ln(|R_last| / |R_first|)) in all.
+// Neighbouring estimates share points, so the curve is smoother than independent draws.
+// Deterministic per (seed, sequence of classifiers). Not thread-safe (one curve, one chain).
+class PvlRegionEstimator {
+ public:
+  // `perception` and `boundaries` as in RegionSpec; `cover` is the PvlCover's options.
+  PvlRegionEstimator(std::shared_ptr<const PerceptionModel> perception,
+                     std::vector<double> boundaries, int level, std::size_t samples,
+                     std::uint64_t seed, CoverOptions cover = {});
+  // The estimate for `classifier` (a classifier of the level, trained on the data every
+  // call's classifier shares); samples = 0 and NaN values when its region is empty or
+  // gives fewer than 2 points. Errors: InvalidArgument (samples, level, cover options).
+  Result<RegionEstimate> Next(std::shared_ptr<const PvlClassifier> classifier);
+  // Points whose σ has been computed over all calls (the cost's measure).
+  std::size_t evaluated() const { return evaluated_; }
+
+ private:
+  std::shared_ptr<const PerceptionModel> perception_;
+  std::vector<double> boundaries_;
+  int level_ = 0;
+  std::size_t samples_ = 0;
+  std::uint64_t seed_ = 0;
+  CoverOptions cover_;
+  std::uint64_t calls_ = 0;
+  std::size_t evaluated_ = 0;
+  std::shared_ptr<const PvlClassifier> previous_;  // null before the first region with points
+  Eigen::MatrixXd points_;                         // P_j, scaled, one per row
+  std::vector<double> confidence_;                 // confidence of each row of points_
+};
+
 }  // namespace smiled
 
 #endif  // SMILED_REGION_H_
