@@ -97,10 +97,12 @@ struct ServeConfig {
   // m = auto wait for a slot (at most 2 per slot, 15 s), then get 503 (server/model/model.cpp).
   int tradeoff_concurrency = 1;
   // Each published (or restored) model computes its default curves in the background, so
-  // GET /v1/model/tradeoff?level= and m = auto find them cached. Off by default: each
-  // publish then spends about 1.5 s of CPU per level at 2,000 faces (retrain_bench
-  // BM_ServedTradeoff), and the warm-up holds one of the tradeoff_concurrency slots.
-  bool tradeoff_warm_up = false;
+  // GET /v1/model/tradeoff?level= and m = auto find them cached (issue 13: the dashboard
+  // never waits on them). It costs each publish about 1.5 s of CPU per level at 2,000
+  // faces (retrain_bench BM_ServedTradeoff) and holds one of the tradeoff_concurrency slots
+  // per curve, so a request for another curve waits at most one curve. --no-tradeoff-warm-up
+  // turns it off.
+  bool tradeoff_warm_up = true;
 
   // --- logging
   std::string log_format = "text";  // text | json

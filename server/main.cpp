@@ -130,10 +130,12 @@ void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
       "confidence is at least this; 0 = the report's region)",
       "SMILED_MIN_CONFIDENCE");
   Opt(cmd, "--tradeoff-concurrency", c.tradeoff_concurrency,
-      "Trade-off curves computed at once (uncached ones cost seconds of CPU; beyond: 503)",
+      "Trade-off curves computed at once (an uncached one costs about a second of CPU at "
+      "2,000 faces; beyond: up to 2 requests per slot wait 15 s, then 503)",
       "SMILED_TRADEOFF_CONCURRENCY");
-  cmd.add_flag("--tradeoff-warm-up", c.tradeoff_warm_up,
-               "Each published model computes its default trade-off curves in the background")
+  cmd.add_flag("--tradeoff-warm-up,!--no-tradeoff-warm-up", c.tradeoff_warm_up,
+               "Each published model computes its default trade-off curves in the background "
+               "(on by default)")
       ->envname("SMILED_TRADEOFF_WARM_UP");
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "format.h"
+#include "sample_result.h"
 #include "smiled/region.h"
 
 namespace smiled {
@@ -34,25 +35,9 @@ std::string RegionText(const RegionCover& cover) {
 
 SampleResult Finish(const RegionCover& cover, std::vector<double>& pts, std::size_t proposals,
                     SampleTermination termination, std::string message) {
-  const int dim = cover.dim();
-  const std::size_t rows = pts.size() / static_cast<std::size_t>(dim);
-  SampleResult res;
-  res.scaled.resize(static_cast<Eigen::Index>(rows), dim);
-  for (std::size_t i = 0; i < rows; ++i) {
-    for (int k = 0; k < dim; ++k) {
-      res.scaled(static_cast<Eigen::Index>(i), k) =
-          pts[i * static_cast<std::size_t>(dim) + static_cast<std::size_t>(k)];
-    }
-  }
   const auto& clf = cover.spec().classifier;
-  res.points = clf ? clf->data().scaling().InverseRows(res.scaled) : res.scaled;
-  res.proposals = proposals;
-  res.accepted = rows;
-  res.acceptance_rate =
-      proposals == 0 ? 0.0 : static_cast<double>(rows) / static_cast<double>(proposals);
-  res.termination = termination;
-  res.message = std::move(message);
-  return res;
+  return internal::FinishSample(pts, cover.dim(), clf ? &clf->data().scaling() : nullptr, proposals,
+                                termination, std::move(message));
 }
 
 std::string CapMessage(const RegionCover& cover, std::size_t cap, std::size_t got,

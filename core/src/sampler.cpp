@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "format.h"
+#include "sample_result.h"
 
 namespace smiled {
 
@@ -566,24 +567,8 @@ namespace {
 
 SampleResult Finish(const PvlClassifier& c, std::vector<double>& pts, std::size_t proposals,
                     SampleTermination termination, std::string message) {
-  const int dim = c.dim();
-  const std::size_t rows = pts.size() / static_cast<std::size_t>(dim);
-  SampleResult res;
-  res.scaled.resize(static_cast<Eigen::Index>(rows), dim);
-  for (std::size_t i = 0; i < rows; ++i) {
-    for (int k = 0; k < dim; ++k) {
-      res.scaled(static_cast<Eigen::Index>(i), k) =
-          pts[i * static_cast<std::size_t>(dim) + static_cast<std::size_t>(k)];
-    }
-  }
-  res.points = c.data().scaling().InverseRows(res.scaled);
-  res.proposals = proposals;
-  res.accepted = rows;
-  res.acceptance_rate =
-      proposals == 0 ? 0.0 : static_cast<double>(rows) / static_cast<double>(proposals);
-  res.termination = termination;
-  res.message = std::move(message);
-  return res;
+  return internal::FinishSample(pts, c.dim(), &c.data().scaling(), proposals, termination,
+                                std::move(message));
 }
 
 std::string CapMessage(const PvlClassifier& c, std::size_t cap, std::size_t got, std::size_t want) {

@@ -37,7 +37,7 @@ void CheckRange(T ServeConfig::*member, std::initializer_list<T> bad, std::initi
 TEST_CASE("config: the defaults are valid", "[config]") {
   REQUIRE(ServeConfig{}.Validate().ok());
   CHECK(ServeConfig{}.tradeoff_concurrency == 1);
-  CHECK_FALSE(ServeConfig{}.tradeoff_warm_up);
+  CHECK(ServeConfig{}.tradeoff_warm_up);
 }
 
 TEST_CASE("config: --tradeoff-concurrency must be 1..64", "[config]") {
