@@ -94,7 +94,8 @@ struct ServeConfig {
   double min_confidence = 0.9;
   // Trade-off curves not yet cached that are computed at once, over the whole process (each
   // costs about a second of CPU at 2,000 faces); beyond that GET /v1/model/tradeoff and
-  // m = auto wait for a slot (at most 2 per slot, 15 s), then get 503 (server/model/model.cpp).
+  // m = auto wait for a slot (first come, first served, 15 s), with at most 3 requests per
+  // slot in progress, then get 503 (server/model/model.cpp).
   int tradeoff_concurrency = 1;
   // Each published (or restored) model computes its default curves in the background, so
   // GET /v1/model/tradeoff?level= and m = auto find them cached (issue 13: the dashboard

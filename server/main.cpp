@@ -131,7 +131,7 @@ void AddTrainingFlags(CLI::App& cmd, ServeConfig& c) {
       "SMILED_MIN_CONFIDENCE");
   Opt(cmd, "--tradeoff-concurrency", c.tradeoff_concurrency,
       "Trade-off curves computed at once (an uncached one costs about a second of CPU at "
-      "2,000 faces; beyond: up to 2 requests per slot wait 15 s, then 503)",
+      "2,000 faces; beyond: requests wait for a slot, 15 s and 3 per slot at most, then 503)",
       "SMILED_TRADEOFF_CONCURRENCY");
   cmd.add_flag("--tradeoff-warm-up,!--no-tradeoff-warm-up", c.tradeoff_warm_up,
                "Each published model computes its default trade-off curves in the background "

@@ -476,23 +476,30 @@ Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
     pt.variety =
         pt.variety_folds == 0 ? nan : variety_sum[static_cast<std::size_t>(k)] / pt.variety_folds;
   }
-  for (const TradeoffPoint& pt : res.curve) {
-    if (!(pt.precision >= options.precision_floor) || std::isnan(pt.variety)) continue;
-    if (!res.auto_m ||
-        pt.variety > res.curve[static_cast<std::size_t>(*res.auto_m - options.m_min)].variety) {
-      res.auto_m = pt.m;
-    }
-  }
-  if (res.auto_m) {
-    res.params.m = *res.auto_m;
-  } else {
-    res.message = "no m in [" + std::to_string(options.m_min) + ", " +
-                  std::to_string(options.m_max) + "] reaches precision " +
-                  std::to_string(options.precision_floor) +
-                  " with a defined variety on held-out faces";
-  }
+  ChooseAutoM(options.precision_floor, &res);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
+}
+
+void ChooseAutoM(double precision_floor, TradeoffResult* curve) {
+  curve->auto_m.reset();
+  curve->params.m = 0;
+  curve->message.clear();
+  const TradeoffPoint* best = nullptr;
+  for (const TradeoffPoint& pt : curve->curve) {
+    if (!(pt.precision >= precision_floor) || std::isnan(pt.variety)) continue;
+    if (!best || pt.variety > best->variety) best = &pt;  // strict: ties go to the smaller m
+  }
+  if (best) {
+    curve->auto_m = best->m;
+    curve->params.m = best->m;
+  } else {
+    const int lo = curve->curve.empty() ? 0 : curve->curve.front().m;
+    const int hi = curve->curve.empty() ? 0 : curve->curve.back().m;
+    curve->message = "no m in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                     "] reaches precision " + std::to_string(precision_floor) +
+                     " with a defined variety on held-out faces";
+  }
 }
 
 }  // namespace smiled

@@ -7,7 +7,9 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <deque>
 #include <mutex>
+#include <optional>
 #include <utility>
 
 #include <fmt/format.h>
@@ -224,22 +226,27 @@ Result<bool> Model::Predict(int level, const double raw[3], const PvlOverrides& 
 }
 
 namespace {
-// Process-wide (over every Model): the slots of distinct curves being computed and the
-// requests that wait for one, the bound on them, the shutdown flag, and whether Create
+// Process-wide (over every Model): the slots of distinct curves being computed, the
+// requests past the cache, the bound on them, the shutdown flag, and whether Create
 // precomputes the default curves.
 //
-// A request that finds every slot taken waits for one, at most kTradeoffWait and at most
-// kTradeoffWaitersPerSlot of them per slot, before it answers 503: a curve costs about a
-// second of CPU at 2,000 faces (issue 19 §3), so a short queue serves a few concurrent
-// callers (two researchers, m = auto beside the warm-up) where an immediate 503 refused
-// them all, while a flood still holds no more than (1 + 2) workers per slot of the 8.
+// A curve costs about a second of CPU at 2,000 faces (issue 19 §3). A request past the
+// cache either computes a curve (holding a slot), waits for a slot (first come, first
+// served, at most kTradeoffWait), or joins the computation of the same curve. Together
+// they are at most kTradeoffBlockedPerSlot × slots requests (3 with the default one slot):
+// the rest answer 503 at once. So a few concurrent callers (two researchers, m = auto
+// beside the warm-up) are served where an immediate 503 refused them, while a flood of
+// any curves, the same one included, holds at most 3 of the 8 workers and /healthz stays
+// fast.
 constexpr auto kTradeoffWait = std::chrono::seconds(15);
-constexpr int kTradeoffWaitersPerSlot = 2;
+constexpr int kTradeoffBlockedPerSlot = 3;
 struct TradeoffSlots {
   std::mutex mu;
   std::condition_variable cv;
-  int running = 0;  // GUARDED_BY(mu)
-  int waiting = 0;  // GUARDED_BY(mu)
+  int running = 0;                  // GUARDED_BY(mu)
+  int blocked = 0;                  // GUARDED_BY(mu): requests admitted past the cache
+  std::deque<std::uint64_t> queue;  // GUARDED_BY(mu): tickets waiting for a slot, in order
+  std::uint64_t next_ticket = 0;    // GUARDED_BY(mu)
 };
 TradeoffSlots& Slots() {
   static TradeoffSlots slots;
@@ -249,36 +256,66 @@ std::atomic<int> max_concurrent_tradeoffs{1};
 std::atomic<bool> tradeoffs_cancelled{false};
 std::atomic<bool> warm_up_tradeoffs{false};
 
-// Takes a slot, waiting as above; Unavailable when none came, or on shutdown (`stopping`:
-// the Model's own flag, polled, since its destructor does not notify).
+// One admitted request past the cache (see above); ok() false when the bound refused it.
+class TradeoffAdmission {
+ public:
+  TradeoffAdmission() {
+    TradeoffSlots& s = Slots();
+    std::lock_guard lock(s.mu);
+    const int cap = kTradeoffBlockedPerSlot * max_concurrent_tradeoffs.load();
+    if (s.blocked >= cap) {
+      status_ = Status::Unavailable(fmt::format(
+          "busy: {} trade-off requests are already being computed or waiting (at most {}); "
+          "retry later",
+          s.blocked, cap));
+      return;
+    }
+    ++s.blocked;
+    admitted_ = true;
+  }
+  ~TradeoffAdmission() {
+    if (!admitted_) return;
+    TradeoffSlots& s = Slots();
+    std::lock_guard lock(s.mu);
+    --s.blocked;
+  }
+  TradeoffAdmission(const TradeoffAdmission&) = delete;
+  TradeoffAdmission& operator=(const TradeoffAdmission&) = delete;
+  const Status& status() const { return status_; }
+
+ private:
+  bool admitted_ = false;
+  Status status_ = Status::Ok();
+};
+
+// Takes a slot in arrival order, waiting at most kTradeoffWait; Unavailable when none
+// came, or on shutdown (`stopping`: the Model's own flag, polled, since its destructor
+// does not notify).
 Status AcquireTradeoffSlot(const std::atomic<bool>& stopping) {
   TradeoffSlots& s = Slots();
   std::unique_lock lock(s.mu);
   const auto stopped = [&] { return tradeoffs_cancelled.load() || stopping.load(); };
-  const int slots = max_concurrent_tradeoffs.load();
-  if (s.running >= slots && !stopped()) {
-    if (s.waiting >= kTradeoffWaitersPerSlot * slots) {
-      return Status::Unavailable(fmt::format(
-          "{} trade-off curves are being computed and {} requests wait for them; retry later",
-          s.running, s.waiting));
-    }
-    ++s.waiting;
-    const auto deadline = std::chrono::steady_clock::now() + kTradeoffWait;
-    while (s.running >= max_concurrent_tradeoffs.load() && !stopped()) {
-      const auto now = std::chrono::steady_clock::now();
-      if (now >= deadline) break;
-      s.cv.wait_until(lock, std::min(deadline, now + std::chrono::milliseconds(100)));
-    }
-    --s.waiting;
-    if (s.running >= max_concurrent_tradeoffs.load() && !stopped()) {
-      return Status::Unavailable(
-          fmt::format("{} other trade-off curves were still being computed after {} s; retry later",
-                      s.running, kTradeoffWait.count()));
-    }
+  const std::uint64_t ticket = s.next_ticket++;
+  s.queue.push_back(ticket);
+  const auto mine = [&] {
+    return s.queue.front() == ticket && s.running < max_concurrent_tradeoffs.load();
+  };
+  const auto deadline = std::chrono::steady_clock::now() + kTradeoffWait;
+  while (!mine() && !stopped()) {
+    const auto now = std::chrono::steady_clock::now();
+    if (now >= deadline) break;
+    s.cv.wait_until(lock, std::min(deadline, now + std::chrono::milliseconds(100)));
   }
+  const bool got = mine() && !stopped();
+  s.queue.erase(std::find(s.queue.begin(), s.queue.end(), ticket));
+  if (got) ++s.running;
+  lock.unlock();
+  s.cv.notify_all();  // the next ticket may be at the front now
+  if (got) return Status::Ok();
   if (stopped()) return Status::Unavailable("shutting down: no new trade-off curves");
-  ++s.running;
-  return Status::Ok();
+  return Status::Unavailable(fmt::format(
+      "no trade-off slot came free within {} s (--tradeoff-concurrency {}); retry later",
+      kTradeoffWait.count(), max_concurrent_tradeoffs.load()));
 }
 
 void ReleaseTradeoffSlot() {
@@ -287,7 +324,7 @@ void ReleaseTradeoffSlot() {
     std::lock_guard lock(s.mu);
     --s.running;
   }
-  s.cv.notify_one();
+  s.cv.notify_all();
 }
 }  // namespace
 
@@ -306,14 +343,28 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_mi
   t.precision_floor = precision_floor;
   t.seed = static_cast<std::uint64_t>(doc_.version);
   if (Status s = t.Validate(); !s.ok()) return Unexpected(s);
-  const std::string key =
-      fmt::format("{}|{}|{}|{:a}", Key(level, *options), m_min, m_max, precision_floor);
+  // The floor only decides m = auto, so a curve cached for one floor serves every other
+  // (re-chosen: ChooseAutoM, ChooseEstimatedM) instead of a new computation of seconds.
+  const std::string base = fmt::format("{}|{}|{}|", Key(level, *options), m_min, m_max);
+  const std::string key = fmt::format("{}{:a}", base, precision_floor);
   // Single flight: the first request for a key computes it; requests for the same key
   // that arrive meanwhile wait for that computation instead of starting their own.
   std::shared_ptr<TradeoffFlight> flight;
+  std::optional<TradeoffAdmission> admission;
   {
     std::lock_guard lock(cache_mu_);
     if (auto it = tradeoff_cache_.find(key); it != tradeoff_cache_.end()) return it->second;
+    if (auto it = tradeoff_cache_.lower_bound(base);
+        it != tradeoff_cache_.end() && it->first.starts_with(base)) {
+      auto curve = std::make_shared<ModelTradeoff>(*it->second);
+      ChooseAutoM(precision_floor, &curve->holdout);
+      if (perception_) ChooseEstimatedM(precision_floor, curve.get());
+      if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
+      tradeoff_cache_.emplace(key, curve);
+      return std::shared_ptr<const ModelTradeoff>(std::move(curve));
+    }
+    admission.emplace();
+    if (!admission->status().ok()) return Unexpected(admission->status());
     if (auto it = tradeoff_flights_.find(key); it != tradeoff_flights_.end()) {
       flight = it->second;
     } else if (TradeoffsCancelled() || stopping_.load()) {

@@ -340,6 +340,8 @@ std::vector<RegionEstimate> Model::EstimateCurve(int level, const PvlOverrides& 
 }
 
 void Model::ChooseEstimatedM(double precision_floor, ModelTradeoff* curve) {
+  curve->auto_m_estimated.reset();
+  curve->estimated_message.clear();
   const auto& points = curve->holdout.curve;
   double best = -1.0;
   for (std::size_t i = 0; i < points.size() && i < curve->estimated.size(); ++i) {

@@ -286,6 +286,29 @@ TEST_CASE("tradeoff: hold-one-out precision matches a direct computation", "[tra
   if (!want) CHECK_FALSE(res.message.empty());
 }
 
+TEST_CASE("tradeoff: ChooseAutoM re-chooses a curve as a computation with that floor does",
+          "[tradeoff]") {
+  const PvlData data = *PvlData::Create(Sweep());
+  bool some_set = false, some_unset = false;
+  for (int level = 0; level < 4; ++level) {
+    TradeoffOptions o = CoarseOptions(1, 16, 3);
+    const TradeoffResult base = *ComputeTradeoff(data, level, o);
+    for (const double floor : {0.0, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0}) {
+      o.precision_floor = floor;
+      const TradeoffResult fresh = *ComputeTradeoff(data, level, o);
+      TradeoffResult chosen = base;
+      ChooseAutoM(floor, &chosen);
+      INFO("level " << level << ", floor " << floor);
+      CHECK(chosen.auto_m == fresh.auto_m);
+      CHECK(chosen.params.m == fresh.params.m);
+      CHECK(chosen.message == fresh.message);
+      (fresh.auto_m ? some_set : some_unset) = true;
+    }
+  }
+  CHECK(some_set);  // the levels and floors span both outcomes
+  CHECK(some_unset);
+}
+
 TEST_CASE("tradeoff: deterministic for a seed", "[tradeoff]") {
   const PvlData data = *PvlData::Create(Sweep());
   TradeoffOptions o = CoarseOptions(8, 9, 11);

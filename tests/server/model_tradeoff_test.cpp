@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <functional>
 #include <memory>
 #include <string>
@@ -72,7 +73,7 @@ TEST_CASE("model_tradeoff: concurrent requests for one curve share one computati
           "[model_tradeoff]") {
   Model::SetMaxConcurrentTradeoffs(1);
   const auto model = Train();
-  constexpr int kThreads = 4;
+  constexpr int kThreads = 3;  // the requests one slot admits past the cache
   const auto got = Together(kThreads, [&](int) { return model->Tradeoff(3, 1, 16, {}, 0.9); });
   for (int i = 0; i < kThreads; ++i) {
     INFO("thread " << i);
@@ -80,6 +81,33 @@ TEST_CASE("model_tradeoff: concurrent requests for one curve share one computati
     CHECK(got[static_cast<std::size_t>(i)]->get() == got[0]->get());
   }
   CHECK(got[0].value()->holdout.curve.size() == 16);
+}
+
+TEST_CASE("model_tradeoff: another precision floor re-chooses m = auto of the cached curve",
+          "[model_tradeoff]") {
+  const auto model = Train();
+  const auto fresh = Train();  // an independent model: the oracle of each floor
+  const auto first = model->Tradeoff(3, 1, 16, {}, 0.9);
+  REQUIRE(first);
+  for (const double floor : {0.5, 0.7, 0.95, 0.9}) {
+    INFO("floor " << floor);
+    const auto got = model->Tradeoff(3, 1, 16, {}, floor);
+    const auto want = fresh->Tradeoff(3, 1, 16, {}, floor);
+    REQUIRE(got);
+    REQUIRE(want);
+    // Not computed again: the same timing as the first computation.
+    CHECK((*got)->holdout.seconds == (*first)->holdout.seconds);
+    CHECK((*got)->holdout.auto_m == (*want)->holdout.auto_m);
+    CHECK((*got)->holdout.message == (*want)->holdout.message);
+    CHECK((*got)->auto_m_estimated == (*want)->auto_m_estimated);
+    CHECK((*got)->estimated_message == (*want)->estimated_message);
+    REQUIRE((*got)->holdout.curve.size() == (*want)->holdout.curve.size());
+    for (std::size_t i = 0; i < (*got)->holdout.curve.size(); ++i) {
+      const double a = (*got)->holdout.curve[i].precision, b = (*want)->holdout.curve[i].precision;
+      CHECK(((std::isnan(a) && std::isnan(b)) || a == b));
+    }
+  }
+  CHECK(model->Tradeoff(3, 1, 16, {}, 0.9)->get() == first->get());  // the cached one itself
 }
 
 TEST_CASE("model_tradeoff: distinct curves beyond the slots wait for one, a flood gets 503",
@@ -105,6 +133,24 @@ TEST_CASE("model_tradeoff: distinct curves beyond the slots wait for one, a floo
     ++refused;
     CHECK(got.error().code() == StatusCode::kUnavailable);
     CHECK(got.error().message().find("retry later") != std::string::npos);
+  }
+  CHECK(served >= 3);
+  CHECK(refused >= 1);
+  // Eight at once for one curve: the joiners count too (else a flood of one public curve
+  // holds every HTTP worker); the served ones share one computation.
+  served = refused = 0;
+  const auto same = Together(8, [&](int) { return model->Tradeoff(2, 1, 400, {}, 0.9); });
+  const ModelTradeoff* shared = nullptr;
+  for (const auto& got : same) {
+    if (got) {
+      ++served;
+      if (!shared) shared = got->get();
+      CHECK(got->get() == shared);
+      continue;
+    }
+    ++refused;
+    CHECK(got.error().code() == StatusCode::kUnavailable);
+    CHECK(got.error().message().find("busy") != std::string::npos);
   }
   CHECK(served >= 3);
   CHECK(refused >= 1);

@@ -125,6 +125,12 @@ struct TradeoffResult {
 Result<TradeoffResult> ComputeTradeoff(const PvlData& data, int level,
                                        const TradeoffOptions& options = {});
 
+// m = auto of `curve` for `precision_floor` (the rule above): sets auto_m, params.m (0 when
+// unset) and message. ComputeTradeoff ends with it; a computed curve re-chosen for another
+// floor equals the curve computed with that floor, so callers cache one curve for every
+// floor.
+void ChooseAutoM(double precision_floor, TradeoffResult* curve);
+
 // The variety grid of `data` for options.variety_grid_bits and options.seed: one row per
 // point, scaled space, in the order variety uses (for tests and diagnostics). Errors:
 // InvalidArgument ("variety_grid_bits") as ComputeTradeoff.
