@@ -4,11 +4,14 @@
 // tests need comes from one matrix triangular solve per block; the points, their order and
 // the proposal count are those of one ProposeOne call at a time.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <memory>
 #include <string>
 #include <vector>
+
+#include <Eigen/Cholesky>
 
 #include "format.h"
 #include "sample_result.h"
@@ -202,6 +205,98 @@ Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samp
   return Summarise(x, conf);
 }
 
+// ----------------------------------------------------------------- ConfidenceShortcut
+
+namespace {
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+
+// m = max(1e-12, 8 n ε cond(L)) σ_f², cond(L) ≤ √((n σ_f² + max D) / min D): the margin of a
+// computed σ² for a system of `n` faces with diagonal noise terms in [dmin, dmax]
+// (region_bounds.cpp, PosteriorBoxBounds).
+double VarMargin(double n, double signal_var, double dmin, double dmax) {
+  const double cond_l = std::sqrt((n * signal_var + dmax) / dmin);
+  return std::max(1e-12, 8.0 * n * kEps * cond_l) * signal_var;
+}
+
+}  // namespace
+
+ConfidenceShortcut::ConfidenceShortcut(std::shared_ptr<const PerceptionModel> model,
+                                       std::vector<double> boundaries, int level, int neighbours)
+    : model_(std::move(model)),
+      boundaries_(std::move(boundaries)),
+      level_(level),
+      neighbours_(std::clamp(neighbours, 1, model_->size())) {
+  const PerceptionData& data = model_->data();
+  const GpHyperparameters& th = model_->hyperparameters();
+  const double sf2 = th.signal_sd * th.signal_sd, sn2 = th.noise_sd * th.noise_sd;
+  const double dmin = data.se.array().square().minCoeff() + sn2;
+  const double dmax = data.se.array().square().maxCoeff() + sn2;
+  const double n = static_cast<double>(model_->size());
+  full_sd_margin_ = std::sqrt(VarMargin(n, sf2, dmin, dmax));
+  subset_var_margin_ = VarMargin(static_cast<double>(neighbours_), sf2, dmin, dmax);
+  mean_margin_ =
+      (4.0 * n + 64.0) * kEps * (std::abs(th.mean) + sf2 * model_->alpha().array().abs().sum());
+  dist_.resize(static_cast<std::size_t>(model_->size()));
+  ks_.resize(neighbours_, neighbours_);
+  kx_.resize(neighbours_);
+}
+
+double ConfidenceShortcut::SubsetSd(const double* scaled) {
+  const PerceptionModel& m = *model_;
+  const PerceptionData& data = m.data();
+  const GpHyperparameters& th = m.hyperparameters();
+  const int n = m.size(), d = m.dim(), k = neighbours_;
+  // S: the k nearest faces in ARD distance (squared distances suffice to rank them).
+  double x[8];
+  for (int c = 0; c < d; ++c) x[c] = scaled[c] / th.length_scales(c);
+  for (int i = 0; i < n; ++i) {
+    double r2 = 0.0;
+    for (int c = 0; c < d; ++c) {
+      const double t = data.x(i, c) / th.length_scales(c) - x[c];
+      r2 += t * t;
+    }
+    dist_[static_cast<std::size_t>(i)] = {r2, i};
+  }
+  std::nth_element(dist_.begin(), dist_.begin() + (k - 1), dist_.end());
+  // K_S + diag(s_i² + σ_n²) (lower triangle) and k_S(x), as FactorCovariance builds K_y.
+  const double sf2 = th.signal_sd * th.signal_sd, sn2 = th.noise_sd * th.noise_sd;
+  std::array<double, 8> xi{}, xj{};
+  for (int a = 0; a < k; ++a) {
+    const int i = dist_[static_cast<std::size_t>(a)].second;
+    for (int c = 0; c < d; ++c) xi[static_cast<std::size_t>(c)] = data.x(i, c);
+    kx_(a) = m.KernelOfDistance(std::sqrt(dist_[static_cast<std::size_t>(a)].first));
+    ks_(a, a) = sf2 + data.se(i) * data.se(i) + sn2;
+    for (int b = a + 1; b < k; ++b) {
+      const int j = dist_[static_cast<std::size_t>(b)].second;
+      for (int c = 0; c < d; ++c) xj[static_cast<std::size_t>(c)] = data.x(j, c);
+      ks_(b, a) = m.KernelOfDistance(m.ArdDistance(xi.data(), xj.data()));
+    }
+  }
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(ks_);
+  if (llt.info() != Eigen::Success) return std::numeric_limits<double>::quiet_NaN();
+  ks_.triangularView<Eigen::Lower>().solveInPlace(kx_);  // L_S⁻¹ k_S(x)
+  return std::sqrt(std::max(0.0, sf2 - kx_.squaredNorm()));
+}
+
+bool ConfidenceShortcut::IsOne(const double* scaled) {
+  const double mean = model_->PredictMean(scaled);
+  const int levels = static_cast<int>(boundaries_.size()) + 1;
+  // μ at least 100 mean margins inside the level (the 1% of the header).
+  if (level_ > 0 &&
+      !(mean - boundaries_[static_cast<std::size_t>(level_ - 1)] > 100.0 * mean_margin_)) {
+    return false;
+  }
+  if (level_ < levels - 1 &&
+      !(boundaries_[static_cast<std::size_t>(level_)] - mean > 100.0 * mean_margin_)) {
+    return false;
+  }
+  const double sd_s = SubsetSd(scaled);
+  if (!std::isfinite(sd_s)) return false;
+  const double upper = std::sqrt(sd_s * sd_s + subset_var_margin_) + full_sd_margin_;
+  return LevelConfidence(PerceptionPrediction{mean, 1.1 * upper}, boundaries_, level_) == 1.0;
+}
+
 // ---------------------------------------------------------------- PvlRegionEstimator
 
 PvlRegionEstimator::PvlRegionEstimator(std::shared_ptr<const PerceptionModel> perception,
@@ -259,6 +354,22 @@ Result<RegionEstimate> PvlRegionEstimator::Next(std::shared_ptr<const PvlClassif
       x.row(i) = y.row(i);
       fresh.push_back(i);
     }
+  }
+  // Fresh points whose confidence is certainly 1.0 skip σ(x) (ConfidenceShortcut); the
+  // others get it from one PredictBatch.
+  if (!fresh.empty()) {
+    ConfidenceShortcut shortcut(perception_, boundaries_, level_);
+    std::size_t kept = 0;
+    for (const Eigen::Index i : fresh) {
+      point = x.row(i).transpose();
+      if (shortcut.IsOne(point.data())) {
+        conf[static_cast<std::size_t>(i)] = 1.0;
+        ++skipped_;
+      } else {
+        fresh[kept++] = i;
+      }
+    }
+    fresh.resize(kept);
   }
   if (!fresh.empty()) {
     Eigen::MatrixXd batch(static_cast<Eigen::Index>(fresh.size()), y.cols());

@@ -89,7 +89,7 @@ void BM_EstimatedCurve(benchmark::State& state) {
   so.length_scale = 0.3;
   const test::RegionSurvey s = test::MakeSurvey(so);
   const int level = 1;
-  std::size_t evaluated = 0;
+  std::size_t evaluated = 0, skipped = 0;
   for (auto _ : state) {
     PvlRegionEstimator chain(s.gp, s.boundaries, level, 500, 17002, TradeoffOptions::FoldCover());
     for (int m = static_cast<int>(state.range(1)); m <= state.range(2); ++m) {
@@ -104,8 +104,10 @@ void BM_EstimatedCurve(benchmark::State& state) {
       benchmark::DoNotOptimize(e);
     }
     evaluated = chain.evaluated();
+    skipped = chain.skipped();
   }
   state.counters["evaluated"] = static_cast<double>(evaluated);
+  state.counters["sd_skipped"] = static_cast<double>(skipped);  // confidence certainly 1
 }
 BENCHMARK(BM_EstimatedCurve)
     ->Args({2000, 1, 100})

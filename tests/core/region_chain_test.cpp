@@ -112,7 +112,7 @@ TEST_CASE("region_chain: the first estimate is the mean confidence of SampleExac
   }
   CHECK(e.samples == 500);
   CHECK(std::abs(e.precision - sum / 500.0) < 1e-12);
-  CHECK(chain.evaluated() == 500);
+  CHECK(chain.evaluated() + chain.skipped() == 500);
 }
 
 TEST_CASE("region_chain: nested regions reuse points, deterministically", "[region]") {
@@ -129,10 +129,11 @@ TEST_CASE("region_chain: nested regions reuse points, deterministically", "[regi
     CHECK(x.samples == 500);
   }
   // 10 estimates of 500 points; without reuse every one would be evaluated.
-  INFO("evaluated " << a.evaluated());
-  CHECK(a.evaluated() >= 500);
-  CHECK(a.evaluated() < 10 * 500 / 2);
+  INFO("evaluated " << a.evaluated() << ", skipped " << a.skipped());
+  CHECK(a.evaluated() + a.skipped() >= 500);
+  CHECK(a.evaluated() + a.skipped() < 10 * 500 / 2);
   CHECK(a.evaluated() == b.evaluated());
+  CHECK(a.skipped() == b.skipped());
 }
 
 TEST_CASE("region_chain: an empty region gives no samples and the chain goes on", "[region]") {

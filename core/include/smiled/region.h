@@ -63,6 +63,7 @@
 #include <memory>
 #include <optional>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -218,6 +219,51 @@ Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions&
 // The reference: uniform proposals in the domain, kept iff Contains(). Tests only.
 Result<SampleResult> SampleRegionNaive(const RegionCover& cover, const SampleOptions& options);
 
+// -------------------------------------------------------- confidence certainly 1
+
+// Decides, without σ(x) (an O(n²) solve), points where the full computation of
+// confidence(x, level) (LevelConfidence of Predict or PredictBatch) certainly gives 1.0.
+//
+//   σ_S(x): the posterior sd of f(x) given only the observations of S, the `neighbours`
+//   faces nearest to x in ARD distance, with K_S + diag(s_i² + σ_n²) exactly as K_y's
+//   rows and columns of S (perception.h). Conditioning a Gaussian on fewer observations
+//   never lowers its variance (σ²(x) = min over linear predictors of the error; those
+//   using only S are a subset), so σ_S(x) ≥ σ(x). Cost O(n d + |S|³).
+//   Rounding: a computed σ² is within m = max(1e-12, 8 n ε cond(L)) σ_f² of the exact one
+//   (the margin of PosteriorBoxBounds, cond(L) ≤ √((n σ_f² + max D) / min D), D the
+//   diagonal noise terms), for the full model (n faces) and for S (|S|). So the computed
+//   full σ_c ≤ U = √(σ_S,c² + m_S) + √m_n.
+//   Decision: IsOne(x) iff LevelConfidence(μ(x), 1.1 U) == 1.0 in double, μ(x) from
+//   PredictMean. In double that needs both tails 0.5 erfc(z/√2) below 2⁻⁵⁴, i.e. every
+//   finite z = |b − μ| / (1.1 U) ≥ 8.29. Since confidence is decreasing in σ when μ is in
+//   the level (region.h above; μ is in it, or the value would be ≤ 0.5), at σ_c ≤ U the
+//   z-values are ≥ 1.1 · 8.29 = 9.1 (Φ(−9.1) ≈ 5e-20), so the true confidence is
+//   ≥ 1 − 1e-19 and the full computation returns 1.0 too: its μ differs from PredictMean's
+//   by rounding (≤ ~(4n + 64) ε (|μ0| + σ_f² Σ|α|)), far inside the 9% of |b − μ| that the
+//   z-values can lose from 9.1 to 8.29; IsOne also requires that margin ≤ 1% of |b − μ|.
+// Not thread-safe (its buffers are reused between calls); one per thread or per call.
+class ConfidenceShortcut {
+ public:
+  ConfidenceShortcut(std::shared_ptr<const PerceptionModel> model, std::vector<double> boundaries,
+                     int level, int neighbours = 32);
+  // True only when the full computation's confidence(x, level) is 1.0 (see above).
+  bool IsOne(const double* scaled);
+  // σ_S(x) as computed (≥ σ(x) in exact arithmetic); NaN when K_S does not factor.
+  double SubsetSd(const double* scaled);
+
+ private:
+  std::shared_ptr<const PerceptionModel> model_;
+  std::vector<double> boundaries_;
+  int level_ = 0;
+  int neighbours_ = 0;
+  double full_sd_margin_ = 0.0;     // √m_n
+  double mean_margin_ = 0.0;        // rounding of a computed μ
+  double subset_var_margin_ = 0.0;  // m_S
+  std::vector<std::pair<double, int>> dist_;
+  Eigen::MatrixXd ks_;
+  Eigen::VectorXd kx_;
+};
+
 // Estimated precision of a region (§11): the mean confidence over `samples` points drawn
 // with SampleRegion(seed), and its standard error (sd / √samples). Also the variety of the
 // same points (§4: mean over features of the unbiased sample variance, scaled space).
@@ -266,8 +312,10 @@ class PvlRegionEstimator {
   // call's classifier shares); samples = 0 and NaN values when its region is empty or
   // gives fewer than 2 points. Errors: InvalidArgument (samples, level, cover options).
   Result<RegionEstimate> Next(std::shared_ptr<const PvlClassifier> classifier);
-  // Points whose σ has been computed over all calls (the cost's measure).
+  // Points whose σ has been computed over all calls (the cost's measure), and fresh
+  // points whose confidence ConfidenceShortcut decided as 1.0 without σ.
   std::size_t evaluated() const { return evaluated_; }
+  std::size_t skipped() const { return skipped_; }
 
  private:
   std::shared_ptr<const PerceptionModel> perception_;
@@ -278,6 +326,7 @@ class PvlRegionEstimator {
   CoverOptions cover_;
   std::uint64_t calls_ = 0;
   std::size_t evaluated_ = 0;
+  std::size_t skipped_ = 0;
   std::shared_ptr<const PvlClassifier> previous_;  // null before the first region with points
   Eigen::MatrixXd points_;                         // P_j, scaled, one per row
   std::vector<double> confidence_;                 // confidence of each row of points_
