@@ -358,7 +358,8 @@ Result<RegionEstimate> PvlRegionEstimator::Next(std::shared_ptr<const PvlClassif
   // Fresh points whose confidence is certainly 1.0 skip σ(x) (ConfidenceShortcut); the
   // others get it from one PredictBatch.
   if (!fresh.empty()) {
-    ConfidenceShortcut shortcut(perception_, boundaries_, level_);
+    if (!shortcut_) shortcut_.emplace(perception_, boundaries_, level_);
+    ConfidenceShortcut& shortcut = *shortcut_;
     std::size_t kept = 0;
     for (const Eigen::Index i : fresh) {
       point = x.row(i).transpose();

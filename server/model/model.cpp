@@ -359,8 +359,7 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_mi
       auto curve = std::make_shared<ModelTradeoff>(*it->second);
       ChooseAutoM(precision_floor, &curve->holdout);
       if (perception_) ChooseEstimatedM(precision_floor, curve.get());
-      if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
-      tradeoff_cache_.emplace(key, curve);
+      CacheTradeoff(key, curve);
       return std::shared_ptr<const ModelTradeoff>(std::move(curve));
     }
     admission.emplace();
@@ -390,8 +389,7 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::Tradeoff(int level, int m_mi
   }
   std::lock_guard lock(cache_mu_);
   if (result) {
-    if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
-    tradeoff_cache_.emplace(key, *result);
+    CacheTradeoff(key, *result);
   }
   const auto it = tradeoff_flights_.find(key);
   {
@@ -423,6 +421,12 @@ Result<std::shared_ptr<const ModelTradeoff>> Model::ComputeCurve(int level,
                                           doc_.version, doc_.perception_note);
   }
   return std::make_shared<const ModelTradeoff>(std::move(curve));
+}
+
+void Model::CacheTradeoff(const std::string& key,
+                          std::shared_ptr<const ModelTradeoff> curve) const {
+  if (tradeoff_cache_.size() >= kCacheCapacity) tradeoff_cache_.clear();
+  tradeoff_cache_.emplace(key, std::move(curve));
 }
 
 void Model::SetMaxConcurrentTradeoffs(int n) {

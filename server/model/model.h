@@ -321,6 +321,8 @@ class Model {
   Result<std::shared_ptr<const ModelTradeoff>> ComputeCurve(int level,
                                                             const PvlOverrides& overrides,
                                                             TradeoffOptions t) const;
+  // Adds `curve` under `key` (cache_mu_ held), emptying a full cache first.
+  void CacheTradeoff(const std::string& key, std::shared_ptr<const ModelTradeoff> curve) const;
   void StartWarmUp();
   int LevelPositives(int level) const;
   struct TradeoffFlight {

@@ -317,23 +317,18 @@ Result<SmilesResult> Model::SampleCalibrated(int level, std::size_t count, std::
 std::vector<RegionEstimate> Model::EstimateCurve(int level, const PvlOverrides& overrides,
                                                  const TradeoffResult& curve) const {
   std::vector<RegionEstimate> out;
+  auto options = Resolve(overrides);
+  if (!options) return std::vector<RegionEstimate>(curve.curve.size(), EmptyEstimate());
+  options->r = curve.params.r;  // r = auto, as the hold-one-out computation resolved it
   out.reserve(curve.curve.size());
   PvlRegionEstimator chain(perception_, boundaries_, level, kTradeoffEstimateSamples, kEstimateSeed,
                            TradeoffOptions::FoldCover());
-  auto options = Resolve(overrides);
-  if (options && !options->r) {  // r = auto does not depend on m: resolve it once
-    auto r = data_.AutoRadius(options->n, options->r_auto_factor);
-    if (r) options->r = *r;
-  }
   for (const TradeoffPoint& point : curve.curve) {
     if (stopping_.load() || TradeoffsCancelled()) break;  // ComputeCurve reports it
-    Result<RegionEstimate> e = Unexpected(Status::Internal("no estimate"));
-    if (options) {
-      PvlOptions o = *options;
-      o.m = point.m;
-      auto classifier = PvlClassifier::Train(data_, level, o);
-      if (classifier) e = chain.Next(std::make_shared<const PvlClassifier>(std::move(*classifier)));
-    }
+    options->m = point.m;
+    auto classifier = PvlClassifier::Train(data_, level, *options);
+    auto e = classifier ? chain.Next(std::make_shared<const PvlClassifier>(std::move(*classifier)))
+                        : Result<RegionEstimate>(Unexpected(classifier.error()));
     out.push_back(e ? *e : EmptyEstimate());
   }
   return out;

@@ -67,6 +67,27 @@ std::vector<Result<std::shared_ptr<const ModelTradeoff>>> Together(
   return got;
 }
 
+// A flood of requests with one slot: at least the 3 admitted are served (sharing one
+// computation when `shared`), and at least one is refused with 503 whose message has `why`.
+void CheckFlood(const std::vector<Result<std::shared_ptr<const ModelTradeoff>>>& results,
+                const std::string& why, bool shared) {
+  int served = 0, refused = 0;
+  const ModelTradeoff* first = nullptr;
+  for (const auto& got : results) {
+    if (got) {
+      ++served;
+      if (!first) first = got->get();
+      if (shared) CHECK(got->get() == first);
+      continue;
+    }
+    ++refused;
+    CHECK(got.error().code() == StatusCode::kUnavailable);
+    CHECK(got.error().message().find(why) != std::string::npos);
+  }
+  CHECK(served >= 3);
+  CHECK(refused >= 1);
+}
+
 }  // namespace
 
 TEST_CASE("model_tradeoff: concurrent requests for one curve share one computation",
@@ -124,36 +145,10 @@ TEST_CASE("model_tradeoff: distinct curves beyond the slots wait for one, a floo
     CHECK((*got)->holdout.curve.size() >= 200);
   }
   // Eight at once: one computes, two wait, and the others answer 503 at once, saying why.
-  int served = 0, refused = 0;
-  for (const auto& got : run(8, 300)) {
-    if (got) {
-      ++served;
-      continue;
-    }
-    ++refused;
-    CHECK(got.error().code() == StatusCode::kUnavailable);
-    CHECK(got.error().message().find("retry later") != std::string::npos);
-  }
-  CHECK(served >= 3);
-  CHECK(refused >= 1);
+  CheckFlood(run(8, 300), "retry later", false);
   // Eight at once for one curve: the joiners count too (else a flood of one public curve
   // holds every HTTP worker); the served ones share one computation.
-  served = refused = 0;
-  const auto same = Together(8, [&](int) { return model->Tradeoff(2, 1, 400, {}, 0.9); });
-  const ModelTradeoff* shared = nullptr;
-  for (const auto& got : same) {
-    if (got) {
-      ++served;
-      if (!shared) shared = got->get();
-      CHECK(got->get() == shared);
-      continue;
-    }
-    ++refused;
-    CHECK(got.error().code() == StatusCode::kUnavailable);
-    CHECK(got.error().message().find("busy") != std::string::npos);
-  }
-  CHECK(served >= 3);
-  CHECK(refused >= 1);
+  CheckFlood(Together(8, [&](int) { return model->Tradeoff(2, 1, 400, {}, 0.9); }), "busy", true);
 }
 
 TEST_CASE("model_tradeoff: a shutdown cancels a running curve and refuses new ones",

@@ -330,6 +330,8 @@ class PvlRegionEstimator {
   std::shared_ptr<const PvlClassifier> previous_;  // null before the first region with points
   Eigen::MatrixXd points_;                         // P_j, scaled, one per row
   std::vector<double> confidence_;                 // confidence of each row of points_
+  // Built at the first fresh point and kept: its margins cost O(n) and its buffers O(n).
+  std::optional<ConfidenceShortcut> shortcut_;
 };
 
 }  // namespace smiled
