@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdint>
 #include <deque>
 #include <mutex>
 #include <optional>
@@ -232,13 +233,12 @@ namespace {
 //
 // A curve costs about a second of CPU at 2,000 faces (issue 19 §3). A request past the
 // cache either computes a curve (holding a slot), waits for a slot (first come, first
-// served, at most kTradeoffWait), or joins the computation of the same curve. Together
-// they are at most kTradeoffBlockedPerSlot × slots requests (3 with the default one slot):
+// served, at most 15 s by default: SetTradeoffWait), or joins the computation of the same curve.
+// Together they are at most kTradeoffBlockedPerSlot × slots requests (3 with the default one slot):
 // the rest answer 503 at once. So a few concurrent callers (two researchers, m = auto
 // beside the warm-up) are served where an immediate 503 refused them, while a flood of
 // any curves, the same one included, holds at most 3 of the 8 workers and /healthz stays
 // fast.
-constexpr auto kTradeoffWait = std::chrono::seconds(15);
 constexpr int kTradeoffBlockedPerSlot = 3;
 struct TradeoffSlots {
   std::mutex mu;
@@ -253,6 +253,7 @@ TradeoffSlots& Slots() {
   return slots;
 }
 std::atomic<int> max_concurrent_tradeoffs{1};
+std::atomic<std::int64_t> tradeoff_wait_ms{15'000};
 std::atomic<bool> tradeoffs_cancelled{false};
 std::atomic<bool> warm_up_tradeoffs{false};
 
@@ -288,7 +289,7 @@ class TradeoffAdmission {
   Status status_ = Status::Ok();
 };
 
-// Takes a slot in arrival order, waiting at most kTradeoffWait; Unavailable when none
+// Takes a slot in arrival order, waiting at most tradeoff_wait_ms; Unavailable when none
 // came, or on shutdown (`stopping`: the Model's own flag, polled, since its destructor
 // does not notify).
 Status AcquireTradeoffSlot(const std::atomic<bool>& stopping) {
@@ -300,7 +301,8 @@ Status AcquireTradeoffSlot(const std::atomic<bool>& stopping) {
   const auto mine = [&] {
     return s.queue.front() == ticket && s.running < max_concurrent_tradeoffs.load();
   };
-  const auto deadline = std::chrono::steady_clock::now() + kTradeoffWait;
+  const std::chrono::milliseconds wait(tradeoff_wait_ms.load());
+  const auto deadline = std::chrono::steady_clock::now() + wait;
   while (!mine() && !stopped()) {
     const auto now = std::chrono::steady_clock::now();
     if (now >= deadline) break;
@@ -314,8 +316,8 @@ Status AcquireTradeoffSlot(const std::atomic<bool>& stopping) {
   if (got) return Status::Ok();
   if (stopped()) return Status::Unavailable("shutting down: no new trade-off curves");
   return Status::Unavailable(fmt::format(
-      "no trade-off slot came free within {} s (--tradeoff-concurrency {}); retry later",
-      kTradeoffWait.count(), max_concurrent_tradeoffs.load()));
+      "no trade-off slot came free within {:g} s (--tradeoff-concurrency {}); retry later",
+      static_cast<double>(wait.count()) / 1000.0, max_concurrent_tradeoffs.load()));
 }
 
 void ReleaseTradeoffSlot() {
@@ -434,6 +436,10 @@ void Model::SetMaxConcurrentTradeoffs(int n) {
 }
 
 int Model::MaxConcurrentTradeoffs() { return max_concurrent_tradeoffs.load(); }
+
+void Model::SetTradeoffWait(std::chrono::milliseconds wait) {
+  tradeoff_wait_ms.store(std::clamp<std::int64_t>(wait.count(), 1, 600'000));
+}
 
 void Model::CancelTradeoffs(bool cancel) {
   tradeoffs_cancelled.store(cancel);

@@ -21,6 +21,7 @@
 
 #include <array>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
@@ -268,6 +269,10 @@ class Model {
   // app.cpp before the server starts; n is clamped to [1, 64]. Thread-safe.
   static void SetMaxConcurrentTradeoffs(int n);
   static int MaxConcurrentTradeoffs();
+  // How long a request waits for a slot before Unavailable (15 s by default; clamped to
+  // [1 ms, 10 min]). Process-wide; tests lengthen it so that what they check does not
+  // depend on how fast this machine computes a curve. Thread-safe.
+  static void SetTradeoffWait(std::chrono::milliseconds wait);
   // Shutdown (cancel = true): running curves stop at their next fold (Unavailable) and new
   // ones are refused; false lets curves run again (tests). Process-wide. Thread-safe.
   static void CancelTradeoffs(bool cancel = true);

@@ -134,12 +134,15 @@ TEST_CASE("model_tradeoff: another precision floor re-chooses m = auto of the ca
 TEST_CASE("model_tradeoff: distinct curves beyond the slots wait for one, a flood gets 503",
           "[model_tradeoff]") {
   Model::SetMaxConcurrentTradeoffs(1);
+  // Long enough that every waiter is served however slow this machine (or ASan) is: the
+  // admission logic is checked here, the timeout in the next case.
+  Model::SetTradeoffWait(std::chrono::minutes(10));
   const auto model = Train();
   // `threads` distinct curves (m ranges) requested at once with one slot.
   const auto run = [&](int threads, int m_max) {
     return Together(threads, [&](int i) { return model->Tradeoff(3, 1, m_max + i, {}, 0.9); });
   };
-  // One computes, two wait: all three curves are served (each waits well under 15 s).
+  // One computes, two wait: all three curves are served.
   for (const auto& got : run(3, 200)) {
     REQUIRE(got.has_value());
     CHECK((*got)->holdout.curve.size() >= 200);
@@ -149,6 +152,29 @@ TEST_CASE("model_tradeoff: distinct curves beyond the slots wait for one, a floo
   // Eight at once for one curve: the joiners count too (else a flood of one public curve
   // holds every HTTP worker); the served ones share one computation.
   CheckFlood(Together(8, [&](int) { return model->Tradeoff(2, 1, 400, {}, 0.9); }), "busy", true);
+  Model::SetTradeoffWait(std::chrono::seconds(15));
+}
+
+TEST_CASE("model_tradeoff: a request that waits past the limit gets 503 saying so",
+          "[model_tradeoff]") {
+  Model::SetMaxConcurrentTradeoffs(1);
+  Model::SetTradeoffWait(std::chrono::milliseconds(1));
+  const auto model = Train();
+  // Two distinct curves at once, one slot, 1 ms of patience: unless the first curve
+  // finished within the 1 ms (it takes tens of ms at least), the other is refused.
+  const auto got = Together(2, [&](int i) { return model->Tradeoff(1, 1, 400 + i, {}, 0.9); });
+  Model::SetTradeoffWait(std::chrono::seconds(15));
+  int served = 0;
+  for (const auto& r : got) {
+    if (r) {
+      ++served;
+      continue;
+    }
+    CHECK(r.error().code() == StatusCode::kUnavailable);
+    CHECK(r.error().message().find("no trade-off slot came free within 0.001 s") !=
+          std::string::npos);
+  }
+  CHECK(served == 1);
 }
 
 TEST_CASE("model_tradeoff: a shutdown cancels a running curve and refuses new ones",
