@@ -180,9 +180,14 @@ std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& s
   // The narrower stages are screened (SolveEffort::kScreen): a stage's answer is used when it
   // reaches the target, and then it was solved in full. A stage that cannot reach it cost six
   // starts, the escape sweep and a rest phase before (a quarter of the demo model's smiles
-  // on facecap need the second stage), of which only the starts decide "reached".
+  // on facecap need the second stage), of which only the starts decide "reached". A stage
+  // the reach proof rules out is not screened at all: its screen could only fail.
   for (std::size_t s = 0; s < stages_.size(); ++s) {
     const bool last = s + 1 == stages_.size();
+    if (!last && reach_proof_ && stages_[s].solver.ProvablyUnreachable(target, sides)) {
+      ++stages_skipped_;
+      continue;
+    }
     stages_[s].solver.Solve(target, sides, summary,
                             last ? SolveEffort::kFull : SolveEffort::kScreen);
     if (summary->reachable) return s;

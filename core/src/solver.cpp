@@ -325,6 +325,7 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
   solver.rest_shape_.resize(static_cast<Eigen::Index>(num_shapes));
   for (std::size_t b = 0; b < num_shapes; ++b)
     solver.rest_shape_(static_cast<Eigen::Index>(b)) = rest[b];
+  solver.PrepareReachProof();
   return solver;
 }
 
@@ -340,7 +341,8 @@ std::size_t BlendshapeSolver::HeapBytes() const {
                                    &z_clamp_, &step_, &gradient_, &dir_, &hinv_g_, &rest_shape_}) {
     bytes += HeapBytes(*v);
   }
-  bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_);
+  bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_) + HeapBytes(form_) +
+           HeapBytes(form_corrective_);
   bytes += HeapBytes(coupled_variable_) + HeapBytes(shape_variable_) + HeapBytes(shape_names_) +
            HeapBytes(variable_names_) + HeapBytes(free_) + HeapBytes(free_fit_);
   return bytes;

@@ -3,7 +3,8 @@
 // the time to load facecap.glb (meshopt + quantised). Skips when the rig is absent.
 // Issue 20: the default smile solve (smiled/smile_defaults.h: both corners, staged shape
 // sets) next to today's all-52 regularised solve, on the same random all-52 targets and on
-// the demo model's smiles at every level (tests/data/demo_level_points.json).
+// the demo model's smiles at every level (tests/data/demo_level_points.json). Issue 17: the
+// reach proof that lets the default smile solve skip a stage it would screen out.
 //
 //   build/solver/tests/bench/solver_bench --benchmark_repetitions=5
 //       --benchmark_report_aggregates_only=true
@@ -163,6 +164,28 @@ void BM_SolveAll52RegularisedDemo(benchmark::State& state) {
   All52Regularised(state, DemoTargets());
 }
 
+// The reach proof alone (BlendshapeSolver::ProvablyUnreachable) on the smile stage over the
+// demo smiles: its cost per target, and the share it rules out.
+void BM_ReachProofDemo(benchmark::State& state) {
+  const Rig* rig = FacecapRig();
+  const std::vector<FeatureVector> targets = DemoTargets();
+  if (rig == nullptr || targets.empty()) {
+    state.SkipWithError("facecap.rig.json or the demo targets not found");
+    return;
+  }
+  const SmileSolver smile = *SmileSolver::Create(*rig);
+  const BlendshapeSolver& solver = smile.stages().front().solver;
+  std::size_t i = 0, proven = 0;
+  for (auto _ : state) {
+    const bool p = solver.ProvablyUnreachable(targets[i % targets.size()]);
+    benchmark::DoNotOptimize(p);
+    proven += p ? 1 : 0;
+    ++i;
+  }
+  state.counters["proven_fraction"] =
+      i == 0 ? 0.0 : static_cast<double>(proven) / static_cast<double>(i);
+}
+
 void BM_LoadFacecapGlb(benchmark::State& state) {
   const std::string bytes = ReadFile(std::string(SMILED_RIGS_DIR) + "/facecap.glb");
   if (bytes.empty()) {
@@ -196,6 +219,7 @@ BENCHMARK(BM_SolveAll52Regularised);
 BENCHMARK(BM_SolveSmileDefaults);
 BENCHMARK(BM_SolveAll52RegularisedDemo);
 BENCHMARK(BM_SolveSmileDefaultsDemo);
+BENCHMARK(BM_ReachProofDemo);
 BENCHMARK(BM_LoadFacecapGlb)->Unit(benchmark::kMillisecond);
 
 }  // namespace

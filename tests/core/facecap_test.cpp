@@ -12,6 +12,7 @@
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
+#include "facecap_fixture.h"
 #include "smiled/features.h"
 #include "smiled/random.h"
 #include "smiled/rig.h"
@@ -35,97 +36,13 @@ namespace {
 
 using Json = nlohmann::json;
 
-std::string RigsDir() {
-  const char* dir = std::getenv("SMILED_RIGS_DIR");
-  return dir != nullptr ? dir : "";
-}
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  REQUIRE(in.good());
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-std::vector<std::uint8_t> ReadBytes(const std::string& path) {
-  const std::string s = ReadFile(path);
-  return std::vector<std::uint8_t>(s.begin(), s.end());
-}
-
-const Rig& JsonRig() {
-  static const Rig rig = [] {
-    Result<Rig> r = ParseCompactRig(ReadFile(RigsDir() + "/facecap.rig.json"));
-    REQUIRE(r.has_value());
-    return *r;
-  }();
-  return rig;
-}
-
-Json Landmarks() { return Json::parse(ReadFile(RigsDir() + "/facecap.landmarks.json")); }
-
-// rig_to_gltf_scene_matrix_row_major of the landmarks file.
-Eigen::Matrix4d RigToScene() {
-  const Json m = Landmarks()["frame"]["rig_to_gltf_scene_matrix_row_major"];
-  Eigen::Matrix4d out;
-  for (int r = 0; r < 4; ++r) {
-    for (int c = 0; c < 4; ++c)
-      out(r, c) = m[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)].get<double>();
-  }
-  return out;
-}
-
-std::string PointText(const Eigen::Vector3d& p) {
-  std::ostringstream s;
-  s.precision(17);
-  s << p.x() << "," << p.y() << "," << p.z();
-  return s.str();
-}
-
-// The landmark spec of facecap.landmarks.json; pupils as world points (the JSON-frame
-// points mapped by rig_to_gltf_scene) or as node origins.
-GltfRigSpec FacecapSpec(bool pupils_as_nodes) {
-  const Json lm = Landmarks()["landmarks"];
-  GltfRigSpec spec;
-  spec.mesh = Landmarks()["mesh"]["index"].get<int>();
-  spec.name = "facecap";
-  spec.upper_lip = *ParseLandmarkRef(std::to_string(lm["upper_lip"].get<int>()));
-  spec.lower_lip = *ParseLandmarkRef(std::to_string(lm["lower_lip"].get<int>()));
-  spec.mouth_corner_left = *ParseLandmarkRef(std::to_string(lm["mouth_corner_left"].get<int>()));
-  spec.mouth_corner_right = *ParseLandmarkRef(std::to_string(lm["mouth_corner_right"].get<int>()));
-  if (pupils_as_nodes) {
-    spec.pupil_left =
-        *ParseLandmarkRef("node:" + lm["pupil_left"]["gltf_pivot_node"].get<std::string>());
-    spec.pupil_right =
-        *ParseLandmarkRef("node:" + lm["pupil_right"]["gltf_pivot_node"].get<std::string>());
-  } else {
-    const Eigen::Matrix4d m = RigToScene();
-    for (auto [name, ref] :
-         {std::pair{"pupil_left", &spec.pupil_left}, std::pair{"pupil_right", &spec.pupil_right}}) {
-      const Json& p = lm[name]["point"];
-      const Eigen::Vector4d q(p[0].get<double>(), p[1].get<double>(), p[2].get<double>(), 1.0);
-      *ref = *ParseLandmarkRef(PointText((m * q).head<3>()));
-    }
-  }
-  spec.extra_points = {
-      {"upper_lip_outer", *ParseLandmarkRef(std::to_string(lm["upper_lip_outer"].get<int>()))},
-      {"lower_lip_outer", *ParseLandmarkRef(std::to_string(lm["lower_lip_outer"].get<int>()))}};
-  return spec;
-}
-
-const std::vector<std::uint8_t>& GlbBytes() {
-  static const std::vector<std::uint8_t> bytes = ReadBytes(RigsDir() + "/facecap.glb");
-  return bytes;
-}
-
-const Rig& GlbRig() {
-  static const Rig rig = [] {
-    Result<Rig> r = LoadGltfRig(GlbBytes(), FacecapSpec(false));
-    if (!r) FAIL(r.error().ToString());
-    return *r;
-  }();
-  return rig;
-}
+using test::DemoLevelPoints;
+using test::FacecapSpec;
+using test::GlbBytes;
+using test::GlbRig;
+using test::JsonRig;
+using test::ReadFile;
+using test::RigToScene;
 
 FeatureVector FeaturesAt(const Rig& rig, const std::vector<std::pair<std::string, double>>& named) {
   Result<Eigen::VectorXd> w = WeightsFromNames(rig, named);
@@ -427,23 +344,6 @@ TEST_CASE("facecap: golden problems against SciPy least_squares (trf)", "[faceca
 }
 
 // ---- issue 20: default rig smiles that look like smiles --------------------------------
-
-// The demo model's smiles per level (tests/data/demo_level_points.json, from GET /v1/smiles
-// of `smiled serve --demo`).
-std::vector<std::pair<std::string, std::vector<FeatureVector>>> DemoLevelPoints() {
-  const Json j =
-      Json::parse(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/demo_level_points.json"));
-  std::vector<std::pair<std::string, std::vector<FeatureVector>>> out;
-  for (const char* level : {"None", "Low", "Medium", "High"}) {
-    std::vector<FeatureVector> points;
-    for (const Json& p : j["levels"][level]) {
-      points.emplace_back(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
-    }
-    REQUIRE(!points.empty());
-    out.emplace_back(level, std::move(points));
-  }
-  return out;
-}
 
 // What one level's default smiles measured.
 struct SmileFigures {

@@ -134,6 +134,13 @@ class SmileSolver {
   };
   const std::vector<Stage>& stages() const { return stages_; }
 
+  // The reach proof (BlendshapeSolver::ProvablyUnreachable): a narrower stage whose box
+  // provably cannot reach the target is skipped instead of screened. The answer is the same
+  // either way (the screen would rule the stage out); only the work differs. On by default;
+  // off to compare. stages_skipped() counts the stages skipped so far.
+  void set_reach_proof(bool on) { reach_proof_ = on; }
+  std::size_t stages_skipped() const { return stages_skipped_; }
+
   // Bytes this solver holds on the heap: its stages' solvers and shape names, and its
   // summaries (smiled/heap_bytes.h; sizeof(SmileSolver) not included).
   std::size_t HeapBytes() const;
@@ -143,6 +150,8 @@ class SmileSolver {
   std::vector<Stage> stages_;
   SolverSummary scratch_;
   SolverSummary last_;  // the last stage's full answer while the others are compared
+  bool reach_proof_ = true;
+  std::size_t stages_skipped_ = 0;
 };
 
 }  // namespace smiled

@@ -30,6 +30,7 @@
 #ifndef SMILED_SOLVER_H_
 #define SMILED_SOLVER_H_
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <span>
@@ -188,6 +189,33 @@ class BlendshapeSolver {
                          Eigen::VectorXd* residuals, Eigen::MatrixXd* jacobian,
                          const SideTargets& sides = {}) const;
 
+  // The reach proof (solver_reach.cpp). When no variable moves a pupil the frame x̂, ŷ, IPD
+  // (features.h) is fixed, and the in-frame coordinates y(z) = (v·x̂, v·ŷ, d·x̂, d·ŷ, and the
+  // right corner's mirrored pair) are affine in z plus the correctives' products. So each
+  // has an exact interval over a box, and atan2 / hypot of a rectangle enclose every fitted
+  // residual, widened outward far beyond the rounding of this and of Evaluate (1e-9 of the
+  // magnitudes involved).
+  struct ResidualEnclosure {
+    std::array<double, 5> lower{};  // the first num_residuals() entries are used
+    std::array<double, 5> upper{};
+  };
+  // Encloses each residual over the box [lower, upper] (num_variables() entries, finite,
+  // lower <= upper): every z in it where the features are defined has lower_i <= r_i(z) <=
+  // upper_i. False (nothing written) when the frame is not fixed or the target not finite.
+  bool EncloseResiduals(const FeatureVector& target, const SideTargets& sides,
+                        const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                        ResidualEnclosure* out) const;
+  // True when no z in the solver's box has max_i |r_i(z)| <= reachable_tolerance, proven
+  // either by a residual whose enclosure lies outside ±reachable_tolerance, or by a plane
+  // separating the image of the box {y(z)} (a zonotope) from the convex hull of the
+  // coordinates that meet the target (a small sector per corner, the disk of dental show):
+  // a direction n with min n·y(z) > max n·t, found by Wolfe's minimum-norm-point iteration
+  // on their difference and checked exactly on the box. Then no start can end kConverged
+  // (that needs max |r_i| <= exact_tolerance <= reachable_tolerance), so a
+  // SolveEffort::kScreen solve would be screened out, and its caller may skip it. False when
+  // not proven (never wrong the other way). Does not allocate.
+  bool ProvablyUnreachable(const FeatureVector& target, const SideTargets& sides = {}) const;
+
   // Active shape name → weight (the shapes of the subset, tied ones listed each).
   std::vector<std::pair<std::string, double>> NamedWeights(const SolverSummary& summary) const;
 
@@ -236,6 +264,14 @@ class BlendshapeSolver {
   bool RestoreFit(const Vector5& target, int* iterations);
   template <int M>
   void SolveWith(const Vector5& target, SolverSummary* summary, SolveEffort effort);
+  // The reach proof's data, from Create: whether the frame is fixed, its IPD, the six
+  // coordinate forms at z = 0 (rows 0–5, the right pair zero without a fitted right corner;
+  // row 6: the largest |coordinate| of X0), per variable and per corrective (row 6: the
+  // largest |delta|). EncloseBox and Separate are the two proofs of solver_reach.cpp.
+  void PrepareReachProof();
+  bool EncloseBox(const Vector5& target, const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                  ResidualEnclosure* out) const;
+  bool Separate(const Vector5& target) const;
   void Clip(Eigen::VectorXd* z) const;
   // The rest cost Q(z) over the variables (header comment), and its gradient (halved).
   double RestDistance2(const Eigen::VectorXd& z) const;
@@ -257,6 +293,12 @@ class BlendshapeSolver {
   int num_shapes_ = 0;
   int num_residuals_ = 3;
   bool has_right_ = false;  // the rig has mouth_corner_right (x0_/d_ carry it)
+  // The reach proof's data (PrepareReachProof).
+  using Matrix7X = Eigen::Matrix<double, 7, Eigen::Dynamic>;
+  bool frame_fixed_ = false;
+  double frame_ipd_ = 0.0;
+  Eigen::Matrix<double, 7, 1> form0_ = Eigen::Matrix<double, 7, 1>::Zero();
+  Matrix7X form_, form_corrective_;
 
   // Workspace (preallocated in Create).
   Eigen::VectorXd z_, z_best_, z_trial_, z_clamp_, step_, gradient_, dir_, hinv_g_;
