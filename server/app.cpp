@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <system_error>
@@ -116,11 +117,14 @@ std::vector<RouteInfo> PrimaryRoutes() {
   return server.Routes();
 }
 
-// Serves until SIGTERM/SIGINT; returns the exit code.
-int ListenUntilSignalled(HttpServer& server, const ServeConfig& config) {
+// Serves until SIGTERM/SIGINT; returns the exit code. `on_signal` runs first (the primary
+// cancels a training in progress, which a POST /v1/model/retrain may be waiting for).
+int ListenUntilSignalled(HttpServer& server, const ServeConfig& config,
+                         const std::function<void()>& on_signal = nullptr) {
   if (Status s = server.Bind(config.bind, config.port); !s.ok()) return Fail("cannot listen", s);
-  auto watcher = SignalWatcher::Start([&server](int signo) {
+  auto watcher = SignalWatcher::Start([&server, &on_signal](int signo) {
     spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
+    if (on_signal) on_signal();
     Model::CancelTradeoffs();  // a running trade-off curve stops at its next fold
     server.Stop();
   });
@@ -258,7 +262,7 @@ int RunServe(const ServeConfig& config) {
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(*tokens);
   RegisterAllRoutes(server, context);
-  const int code = ListenUntilSignalled(server, config);
+  const int code = ListenUntilSignalled(server, config, [&trainer] { trainer.Cancel(); });
   trainer.Stop();
   (*store)->Close();
   if (code == 0) spdlog::info("stopped cleanly");

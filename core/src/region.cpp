@@ -226,17 +226,27 @@ namespace {
 // long). Cells are dyadic boxes of the domain at integer coordinates.
 class CoverBuilder {
  public:
-  CoverBuilder(RegionCover::Impl& im, const CoverOptions& options)
-      : im_(im), opt_(options), d_(static_cast<std::size_t>(im.dim)) {
+  CoverBuilder(RegionCover::Impl& im, const CoverOptions& options,
+               const std::function<bool()>& cancelled)
+      : im_(im), opt_(options), cancelled_(cancelled), d_(static_cast<std::size_t>(im.dim)) {
     max_depth_ = std::min(options.max_depth, 124 / std::max(im.dim, 1));
     lo_.resize(d_);
     hi_.resize(d_);
     x_.resize(d_);
   }
 
-  void Run();
+  // False when `cancelled` answered true (the cover is then incomplete).
+  bool Run();
 
  private:
+  // Whether the build was cancelled (asked per depth, per σ batch and every kCellsPerAsk
+  // cells of the loops over cells; sticky).
+  static constexpr std::size_t kCellsPerAsk = 1024;
+  bool Stopped() {
+    if (!stopped_ && cancelled_ && cancelled_()) stopped_ = true;
+    return stopped_;
+  }
+
   struct Frontier {
     std::vector<u64> coords;
     std::vector<RegionCover::Impl::Boundary> rec;  // begin/end into `list`
@@ -294,6 +304,8 @@ class CoverBuilder {
 
   RegionCover::Impl& im_;
   const CoverOptions& opt_;
+  const std::function<bool()>& cancelled_;
+  bool stopped_ = false;
   std::size_t d_;
   int max_depth_ = 0;
   std::vector<double> lo_, hi_, x_;
@@ -439,12 +451,14 @@ void CoverBuilder::Flush(int depth) {
   std::vector<Interval> around(wants);
   std::vector<double> centre_sd(wants);
   for (std::size_t start = 0; start < wants; start += kSdBatch) {
+    if (Stopped()) return;  // Run returns at once
     const std::size_t b = std::min(kSdBatch, wants - start);
     im_.bounds.SdMany(b, sd_boxes_.data() + 2 * d_ * start, around.data() + start,
                       centre_sd.data() + start);
   }
   std::size_t next_sd = 0;
   for (std::size_t i = 0; i < pending_.size(); ++i) {
+    if (i % kCellsPerAsk == kCellsPerAsk - 1 && Stopped()) return;
     Pending& p = pending_[i];
     if (p.state == kFinal) {
       Finalize(p.final_cell, depth - 1);
@@ -508,7 +522,7 @@ void CoverBuilder::Finalize(std::size_t i, int depth) {
   im_.boundaries.push_back(b);
 }
 
-void CoverBuilder::Run() {
+bool CoverBuilder::Run() {
   {  // The root: PVL unknown (all voters crossing), σ ∈ [0, σ_f].
     RegionCover::Impl::Boundary root;
     root.pvl_in = im_.spec.kind == RegionKind::kPerception;
@@ -523,6 +537,7 @@ void CoverBuilder::Run() {
     const std::vector<u64> zero(d_, 0);
     Classify(zero.data(), 0, root, all);
     Flush(0);
+    if (Stopped()) return false;
   }
   // Breadth-first refinement, as PvlCover: probe, then stop when the guaranteed bound or
   // the estimate reaches its target (past min_depth), or at the depth / cell limits; cells
@@ -540,6 +555,7 @@ void CoverBuilder::Run() {
     probes.assign(cur_.size(), 0.0);
     double hit = final_hit;
     for (std::size_t i = 0; i < cur_.size(); ++i) {
+      if (i % kCellsPerAsk == kCellsPerAsk - 1 && Stopped()) return false;
       CellBox(cur_.coords.data() + i * d_, depth_);
       probes[i] = Probe(i);
       hit += static_cast<double>(w) * probes[i];
@@ -557,6 +573,7 @@ void CoverBuilder::Run() {
       break;
     }
     for (std::size_t i = 0; i < cur_.size(); ++i) {
+      if (i % kCellsPerAsk == kCellsPerAsk - 1 && Stopped()) return false;
       if (depth_ >= opt_.min_depth && probes[i] >= 1.0) {
         Pending final;
         final.state = kFinal;
@@ -574,6 +591,7 @@ void CoverBuilder::Run() {
       }
     }
     Flush(depth_ + 1);
+    if (Stopped()) return false;
     ++depth_;
   }
   for (std::size_t i = 0; i < cur_.size(); ++i) Finalize(i, depth_);
@@ -582,6 +600,7 @@ void CoverBuilder::Run() {
   }
   BuildTables();
   if (im_.stats.cover.empty) BestConfidenceOnGrid();
+  return true;
 }
 
 void CoverBuilder::BuildTables() {
@@ -638,7 +657,8 @@ void CoverBuilder::BestConfidenceOnGrid() {
 
 }  // namespace
 
-Result<RegionCover> RegionCover::Build(RegionSpec spec, const CoverOptions& options) {
+Result<RegionCover> RegionCover::Build(RegionSpec spec, const CoverOptions& options,
+                                       const std::function<bool()>& cancelled) {
   if (Status s = spec.Validate(); !s.ok()) return Unexpected(s);
   if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
   const auto t0 = std::chrono::steady_clock::now();
@@ -655,7 +675,9 @@ Result<RegionCover> RegionCover::Build(RegionSpec spec, const CoverOptions& opti
     im.lower = im.spec.classifier->data().domain_lower();
     im.upper = im.spec.classifier->data().domain_upper();
   }
-  CoverBuilder(im, options).Run();
+  if (!CoverBuilder(im, options, cancelled).Run()) {
+    return Unexpected(Status::Unavailable("cancelled: the region cover was not finished"));
+  }
   im.stats.cover.build_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return RegionCover(std::move(impl));

@@ -179,8 +179,13 @@ Status ValidateSamples(std::size_t samples) {
 }  // namespace
 
 Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
-                                      std::uint64_t seed) {
+                                      std::uint64_t seed, const std::function<bool()>& cancelled) {
   if (Status s = ValidateSamples(samples); !s.ok()) return Unexpected(s);
+  const auto stopped = [&cancelled] { return cancelled && cancelled(); };
+  const auto cancelled_status = [] {
+    return Unexpected(Status::Unavailable("cancelled: the estimate was not made"));
+  };
+  if (stopped()) return cancelled_status();
   SampleOptions so;
   so.count = samples;
   so.seed = seed;
@@ -191,8 +196,15 @@ Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samp
   // The confidence Contains(x, &conf) reports, with μ and σ of all the points from one
   // PredictBatch (BLAS-3) instead of a triangular solve per point.
   const RegionSpec& spec = cover.spec();
-  Eigen::VectorXd mu, sd;
-  spec.perception->PredictBatch(x, &mu, &sd);
+  Eigen::VectorXd mu(x.rows()), sd(x.rows()), block_mu, block_sd;
+  constexpr Eigen::Index kBlock = 256;  // PredictBatch's block: the same arithmetic
+  for (Eigen::Index start = 0; start < x.rows(); start += kBlock) {
+    if (stopped()) return cancelled_status();
+    const Eigen::Index b = std::min(kBlock, x.rows() - start);
+    spec.perception->PredictBatch(x.middleRows(start, b), &block_mu, &block_sd);
+    mu.segment(start, b) = block_mu;
+    sd.segment(start, b) = block_sd;
+  }
   std::vector<double> conf(static_cast<std::size_t>(x.rows()), 0.0);
   Eigen::VectorXd row(cover.dim());
   for (Eigen::Index i = 0; i < x.rows(); ++i) {

@@ -116,6 +116,11 @@ class ModelRoutes {
       return WithProblemMembers(
           Problem(409, "Data problem", a.reason, {}, "urn:smiled:problem:data"), members);
     }
+    if (a.outcome == TrainOutcome::kCancelled) {  // a shutdown: another instance may take it
+      HttpResponse r = WithProblemMembers(Problem(503, "Training cancelled", a.reason), members);
+      r.headers.emplace_back("Retry-After", "1");
+      return r;
+    }
     const bool insignificant =
         a.outcome == TrainOutcome::kInsignificant || a.outcome == TrainOutcome::kNoData;
     HttpResponse r =

@@ -34,7 +34,12 @@ std::string Key(int level, const PvlOptions& o) {
 
 }  // namespace
 
-Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const Renderer& render) {
+Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const Renderer& render,
+                                                   const std::function<bool()>& cancelled) {
+  const auto stopped = [&cancelled] { return cancelled && cancelled(); };
+  const auto cancelled_status = [] {
+    return Unexpected(Status::Unavailable("cancelled: the model was not finished"));
+  };
   if (document.labels.size() < 1) {
     return Unexpected(Status::InvalidArgument("a model needs at least one bin", "bins"));
   }
@@ -56,7 +61,9 @@ Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const
   if (!data) return Unexpected(data.error().WithFieldPrefix("faces"));
 
   std::shared_ptr<Model> model(new Model(std::move(document), std::move(*data)));
+  model->building_cancelled_ = cancelled;
   for (int level = 0; level < model->data_.num_levels(); ++level) {
+    if (stopped()) return cancelled_status();
     auto classifier = PvlClassifier::Train(model->data_, level, model->doc_.pvl_defaults);
     if (!classifier) return Unexpected(classifier.error());
     auto cover = PvlCover::Build(*classifier);
@@ -66,6 +73,9 @@ Result<std::shared_ptr<const Model>> Model::Create(ModelDocument document, const
   }
   if (Status s = model->BuildPerception(); !s.ok()) return Unexpected(s);
   if (render) model->doc_.json = render(*model);
+  // A render cut short wrote "estimates unavailable" into the document: not a model.
+  if (stopped()) return cancelled_status();
+  model->building_cancelled_ = nullptr;
   model->StartWarmUp();
   return std::shared_ptr<const Model>(std::move(model));
 }

@@ -196,9 +196,14 @@ class Model {
   // `render`, when given, writes document.json from the built model (the trainer: the
   // per-level PVL reports come from the classifiers built here, so PVL is trained once per
   // model); without it, document.json is kept as given (a persisted document).
+  // `cancelled`, when given, is asked between the stages of the build (each level's
+  // classifiers, every batch of a region cover's σ expansions, each estimate of `render`);
+  // once it answers true, Create returns Unavailable ("cancelled") within a fraction of a
+  // second (a shutdown during a training of 2,000 faces, which takes 20-35 s).
   using Renderer = std::function<std::string(const Model&)>;
-  static Result<std::shared_ptr<const Model>> Create(ModelDocument document,
-                                                     const Renderer& render = nullptr);
+  static Result<std::shared_ptr<const Model>> Create(
+      ModelDocument document, const Renderer& render = nullptr,
+      const std::function<bool()>& cancelled = nullptr);
 
   // --- perception (DESIGN §11)
   // Null when the document has no perception model (document().perception_note says why).
@@ -344,6 +349,8 @@ class Model {
   // Region covers of the default settings (every level; pvl and perception at the
   // document's c, pvl at c = 0), built by Create and immutable after it.
   std::map<std::string, std::shared_ptr<const RegionCover>> region_defaults_;
+  // Create's `cancelled`, while Create runs (the model is not shared yet); empty after.
+  std::function<bool()> building_cancelled_;
 
   // Classifiers for non-default parameters, least recently used last.
   static constexpr std::size_t kCacheCapacity = 64;

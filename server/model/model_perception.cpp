@@ -163,7 +163,7 @@ Result<std::shared_ptr<const RegionCover>> Model::BuildRegion(const PvlClassifie
   spec.min_confidence = calibration.min_confidence;
   spec.domain_lower = data_.domain_lower();
   spec.domain_upper = data_.domain_upper();
-  auto cover = RegionCover::Build(std::move(spec), options);
+  auto cover = RegionCover::Build(std::move(spec), options, building_cancelled_);
   if (!cover) return Unexpected(cover.error());
   return std::make_shared<const RegionCover>(std::move(*cover));
 }
@@ -212,7 +212,7 @@ Result<RegionEstimate> Model::Estimate(int level, const PvlOverrides& overrides,
   }
   RegionEstimate estimate = EmptyEstimate();
   if (!(*cover)->stats().cover.empty) {
-    auto e = EstimateRegion(**cover, kEstimateSamples, kEstimateSeed);
+    auto e = EstimateRegion(**cover, kEstimateSamples, kEstimateSeed, building_cancelled_);
     if (!e) return Unexpected(e.error());
     estimate = *e;
   }

@@ -21,6 +21,13 @@ ModelVersion Failed(std::string reason) {
   return out;
 }
 
+ModelVersion Cancelled() {
+  ModelVersion out;
+  out.outcome = TrainOutcome::kCancelled;
+  out.reason = "cancelled: the server is stopping";
+  return out;
+}
+
 // A kDataProblem naming `ids` (sorted, at most kMaxProblemFaces of them).
 ModelVersion DataProblem(std::string reason, std::vector<std::string> ids) {
   ModelVersion out;
@@ -231,7 +238,8 @@ std::vector<ModelFace> BinnedFaces(const storage::TrainingSnapshot& snapshot,
 
 // DESIGN §11: fits θ on the used faces; a failed fit leaves the document without a
 // perception model, and says why.
-void FitPerception(const TrainModelOptions& options, double pooled_sd, ModelDocument* doc) {
+void FitPerception(const TrainModelOptions& options, double pooled_sd,
+                   const std::function<bool()>& stopped, ModelDocument* doc) {
   if (!options.fit_perception) {
     doc->perception.reset();
     doc->perception_note = "the perception model was not fitted (turned off for this training)";
@@ -244,6 +252,7 @@ void FitPerception(const TrainModelOptions& options, double pooled_sd, ModelDocu
     doc->perception_note = "the perception fit failed: " + model.error().ToString();
     return;
   }
+  if (stopped()) return;  // the caller asks again and ends the run
   PerceptionDocument p;
   p.theta = model->hyperparameters();
   p.log_marginal_likelihood = model->log_marginal_likelihood();
@@ -280,7 +289,9 @@ std::string Render(const Model& m, ModelReport& report) {
 }
 
 ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
-                   const ModelStamp& stamp) {
+                   const ModelStamp& stamp, const std::function<bool()>& cancelled) {
+  const auto stopped = [&cancelled] { return cancelled && cancelled(); };
+  if (stopped()) return Cancelled();
   auto verdicts = SuppressFaces(snapshot, options.suppression);
   if (!verdicts) return Failed(verdicts.error().ToString());
   if (snapshot.faces.empty()) {
@@ -304,6 +315,7 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
   }
   auto rebin = Rebin(means, options.rebin);
   if (!rebin) return Failed(rebin.error().ToString());
+  if (stopped()) return Cancelled();
   if (rebin->k == 0) {
     ModelVersion out;
     out.outcome = TrainOutcome::kInsignificant;
@@ -320,7 +332,8 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
   doc.pvl_defaults = options.pvl;
   for (const Bin& b : rebin->bins) doc.labels.push_back(b.label);
   doc.faces = BinnedFaces(snapshot, *verdicts, *rebin);
-  FitPerception(options, PooledSd(*verdicts), &doc);
+  FitPerception(options, PooledSd(*verdicts), stopped, &doc);
+  if (stopped()) return Cancelled();
 
   ModelReport report;
   report.rebin = options.rebin;
@@ -331,8 +344,9 @@ ModelVersion Train(const storage::TrainingSnapshot& snapshot, const TrainModelOp
   report.bins = std::move(*rebin);
   // Model::Create trains the classifiers once; the document is written from them.
   const std::vector<ModelFace> used = doc.faces;
-  auto model =
-      Model::Create(std::move(doc), [&report](const Model& m) { return Render(m, report); });
+  auto model = Model::Create(
+      std::move(doc), [&report](const Model& m) { return Render(m, report); }, cancelled);
+  if (!model && stopped()) return Cancelled();
   ModelVersion out;
   if (!model) {
     if (auto problem = AutoRadiusProblem(model.error(), options.pvl, used))
@@ -364,6 +378,8 @@ std::string_view TrainOutcomeName(TrainOutcome outcome) {
       return "data_problem";
     case TrainOutcome::kFailed:
       return "failed";
+    case TrainOutcome::kCancelled:
+      return "cancelled";
   }
   return "failed";
 }
@@ -410,9 +426,9 @@ std::string ModelFingerprint(const storage::TrainingSnapshot& snapshot,
 }
 
 ModelVersion TrainModel(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
-                        const ModelStamp& stamp) {
+                        const ModelStamp& stamp, const std::function<bool()>& cancelled) {
   try {
-    return Train(snapshot, options, stamp);
+    return Train(snapshot, options, stamp, cancelled);
   } catch (const std::exception& e) {
     // Core reports errors as Status; this is the last line of defence (e.g. bad_alloc).
     return Failed(std::string("internal error: ") + e.what());

@@ -18,6 +18,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -50,9 +51,10 @@ enum class TrainOutcome {
   kNoData,         // no faces are stored yet
   kDataProblem,    // the stored faces cannot give a model (see above); reason + faces say why
   kFailed,         // an error (the reason says which)
+  kCancelled,      // stopped by its `cancelled` (a shutdown); nothing to publish, nothing wrong
 };
-// "published", "unchanged", "insignificant", "no_data", "data_problem", "failed" (logs, JSON,
-// metric labels).
+// "published", "unchanged", "insignificant", "no_data", "data_problem", "failed",
+// "cancelled" (logs, JSON, metric labels).
 std::string_view TrainOutcomeName(TrainOutcome outcome);
 
 // Everything in the configuration that changes the trained model.
@@ -103,9 +105,11 @@ std::string ModelFingerprint(const storage::TrainingSnapshot& snapshot,
 
 // Trains on `snapshot` (faces ordered by id). Never throws: a stored face outside
 // kFeatureBounds and coinciding faces are a kDataProblem; every other error, including an
-// exception from below, is a kFailed with the reason.
+// exception from below, is a kFailed with the reason. `cancelled`, when given, is asked
+// between the stages (rebinning, the perception fit, and inside Model::Create); once it
+// answers true the run ends with kCancelled within a fraction of a second.
 ModelVersion TrainModel(const storage::TrainingSnapshot& snapshot, const TrainModelOptions& options,
-                        const ModelStamp& stamp);
+                        const ModelStamp& stamp, const std::function<bool()>& cancelled = nullptr);
 
 }  // namespace smiled::server
 

@@ -191,7 +191,13 @@ Status Replica::Fetch(std::int64_t v, const std::string& lineage, bool replace_a
   if (doc->version != v) {
     return reject(Status::DataLoss(fmt::format("the document says version {}", doc->version)));
   }
-  auto model = Model::Create(std::move(*doc));
+  // A stop (shutdown) cancels the build: a model of 2,000 faces takes 20-35 s.
+  const auto stopping = [this] {
+    std::lock_guard lock(mu_);
+    return stop_;
+  };
+  auto model = Model::Create(std::move(*doc), nullptr, stopping);
+  if (!model && stopping()) return Status::Unavailable("stopping: snapshot not rebuilt");
   if (!model) return reject(model.error());
   if (replace_all) {
     models_.ReplaceAll(*model);

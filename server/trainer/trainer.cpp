@@ -36,13 +36,15 @@ json AttemptJson(const TrainingAttempt& a) {
 
 constexpr TrainOutcome kOutcomes[] = {TrainOutcome::kPublished,     TrainOutcome::kUnchanged,
                                       TrainOutcome::kInsignificant, TrainOutcome::kNoData,
-                                      TrainOutcome::kDataProblem,   TrainOutcome::kFailed};
+                                      TrainOutcome::kDataProblem,   TrainOutcome::kFailed,
+                                      TrainOutcome::kCancelled};
 constexpr const char* kRetrainsHelp = "Trainings by outcome";
 
 }  // namespace
 
 bool IsDegradingOutcome(TrainOutcome outcome) {
-  return outcome != TrainOutcome::kPublished && outcome != TrainOutcome::kUnchanged;
+  return outcome != TrainOutcome::kPublished && outcome != TrainOutcome::kUnchanged &&
+         outcome != TrainOutcome::kCancelled;
 }
 
 ModelRegistry::VersionLoader StoreVersionLoader(storage::Store& store) {
@@ -82,7 +84,10 @@ Trainer::Trainer(storage::Store& store, ModelRegistry& models, TrainerOptions op
 
 Trainer::~Trainer() { Stop(); }
 
+void Trainer::Cancel() { cancelled_ = true; }
+
 void Trainer::Stop() {
+  Cancel();
   if (debouncer_) debouncer_->Stop();
 }
 
@@ -182,7 +187,8 @@ ModelVersion Trainer::TrainAndPersist(bool force) {
   }
   stamp.version = *latest ? (*latest)->version + 1 : 1;
   stamp.created_at = Now();
-  ModelVersion trained = TrainModel(*snapshot, options_.model, stamp);
+  ModelVersion trained =
+      TrainModel(*snapshot, options_.model, stamp, [this] { return cancelled_.load(); });
   if (trained.outcome != TrainOutcome::kPublished) return trained;
 
   storage::ModelRecord record;
@@ -246,6 +252,9 @@ void Trainer::Record(TrainingAttempt& attempt, ModelVersion result, double durat
                                   : std::string("no model to serve");
   if (attempt.outcome == TrainOutcome::kFailed) {
     spdlog::error("training ({}) failed: {}; {}", attempt.trigger, attempt.reason, serving);
+  } else if (attempt.outcome == TrainOutcome::kCancelled) {
+    spdlog::info("training ({}) cancelled after {:.3f} s: {}; {}", attempt.trigger,
+                 duration_seconds, attempt.reason, serving);
   } else if (degraded) {
     spdlog::warn("training ({}) published nothing ({}): {}; {}", attempt.trigger, name,
                  attempt.reason, serving);

@@ -9,6 +9,8 @@
 // reason, an exception included) or finds no significant k keeps the previous model
 // serving; it is logged, counted (smiled_retrains_total{outcome}), and reported by status()
 // and degraded() (GET /readyz "degraded", smiled_model_degraded) until a training succeeds.
+// A shutdown cancels a training in progress (Cancel, Stop): it ends kCancelled, which is
+// logged and counted but does not degrade.
 // A failure is logged as an error; an insignificant survey or a data problem (a property of
 // the stored faces, TrainOutcome::kDataProblem) as a warning: nothing is broken.
 //
@@ -107,7 +109,12 @@ class Trainer {
 
   const TrainerOptions& options() const { return options_; }
 
-  // Stops the background thread (a training in progress finishes first).
+  // Cancels a training in progress (it ends kCancelled within a fraction of a second,
+  // publishing and persisting nothing) and every later one: the first step of a shutdown,
+  // called before the HTTP server drains its requests (a POST /v1/model/retrain among them).
+  // Does not wait.
+  void Cancel();
+  // Cancel(), then stops the background thread, waiting for the cancelled training.
   void Stop();
 
  private:
@@ -125,6 +132,7 @@ class Trainer {
   std::mutex train_mu_;  // one training at a time; held for a whole Train()
   std::atomic<bool> scheduled_{false};
   std::atomic<bool> running_{false};
+  std::atomic<bool> cancelled_{false};  // Cancel(): every training from now on stops
 
   mutable std::mutex mu_;
   std::optional<TrainingAttempt> last_attempt_;  // GUARDED_BY(mu_)

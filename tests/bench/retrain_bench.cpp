@@ -16,10 +16,16 @@
 // document to PREFIX-<faces>-<clusters>.json (to compare the published numbers of two
 // builds).
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
+#include <future>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include <benchmark/benchmark.h>
 
@@ -49,16 +55,23 @@ storage::TrainingSnapshot ClusterSurvey(int faces, int clusters) {
   return *simulate::SnapshotOf(survey);
 }
 
-// TrainModel with the default options on ClusterSurvey(state.range(0), state.range(1)).
-ModelVersion TrainCluster(const benchmark::State& state) {
-  const storage::TrainingSnapshot snapshot =
-      ClusterSurvey(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-  const TrainModelOptions options;
+// A TrainModel with the default options on ClusterSurvey(state.range(0), state.range(1)).
+struct ClusterTraining {
+  explicit ClusterTraining(const benchmark::State& state)
+      : snapshot(
+            ClusterSurvey(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)))) {
+    stamp.created_at = "2026-12-24T00:00:00Z";
+    stamp.fingerprint = ModelFingerprint(snapshot, options);
+  }
+  ModelVersion Run(const std::function<bool()>& cancelled = nullptr) const {
+    return TrainModel(snapshot, options, stamp, cancelled);
+  }
+  storage::TrainingSnapshot snapshot;
+  TrainModelOptions options;
   ModelStamp stamp;
-  stamp.created_at = "2026-12-24T00:00:00Z";
-  stamp.fingerprint = ModelFingerprint(snapshot, options);
-  return TrainModel(snapshot, options, stamp);
-}
+};
+
+ModelVersion TrainCluster(const benchmark::State& state) { return ClusterTraining(state).Run(); }
 
 void BM_TrainPerception(benchmark::State& state) {
   int k = 0, perception = 0;
@@ -130,6 +143,73 @@ BENCHMARK(BM_ServedTradeoff)
     ->Iterations(1)
     ->Unit(benchmark::kSecond)
     ->UseRealTime();
+
+// A shutdown during a training (issue 13: SIGTERM waited 20-35 s for a retrain at 2,000
+// faces): TrainModel on ClusterSurvey is cancelled `cancel_ms` after it started; the time is
+// from the cancel to TrainModel's return (manual time). args: faces, clusters, cancel_ms.
+//   build/dev/tests/bench/retrain_bench --benchmark_filter='BM_CancelledTrain'
+// Counter: cancelled (1 when the run ended kCancelled; 0 when it finished first, and then
+// the time is not a cancel latency).
+void BM_CancelledTrain(benchmark::State& state) {
+  const ClusterTraining training(state);
+  int cancelled = 0;
+  for (auto _ : state) {
+    std::atomic<bool> stop{false};
+    std::promise<TrainOutcome> outcome;
+    auto done = outcome.get_future();
+    std::thread run(
+        [&] { outcome.set_value(training.Run([&stop] { return stop.load(); }).outcome); });
+    const bool finished_first =
+        done.wait_for(std::chrono::milliseconds(state.range(2))) == std::future_status::ready;
+    const auto t0 = std::chrono::steady_clock::now();
+    stop = true;
+    const TrainOutcome o = done.get();
+    const auto t1 = std::chrono::steady_clock::now();
+    run.join();
+    cancelled = !finished_first && o == TrainOutcome::kCancelled ? 1 : 0;
+    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+  }
+  state.counters["cancelled"] = cancelled;
+}
+// The worst case of the above: a whole TrainModel on ClusterSurvey whose `cancelled` only
+// records when it was asked. Counters: asks, max_gap_ms (the longest time between two asks,
+// the start and the end included: a cancel's worst latency), gap_after (the ask that
+// started it; 0 = the start).
+void BM_CancelGaps(benchmark::State& state) {
+  const ClusterTraining training(state);
+  std::vector<std::chrono::steady_clock::time_point> asked;
+  for (auto _ : state) {
+    asked.assign(1, std::chrono::steady_clock::now());
+    const ModelVersion v = training.Run([&asked] {
+      asked.push_back(std::chrono::steady_clock::now());
+      return false;
+    });
+    asked.push_back(std::chrono::steady_clock::now());
+    benchmark::DoNotOptimize(v.outcome);
+  }
+  double max_gap = 0.0;
+  std::size_t after = 0;
+  for (std::size_t i = 1; i < asked.size(); ++i) {
+    const double gap = std::chrono::duration<double, std::milli>(asked[i] - asked[i - 1]).count();
+    if (gap > max_gap) {
+      max_gap = gap;
+      after = i - 1;
+    }
+  }
+  state.counters["asks"] = static_cast<double>(asked.size() - 2);
+  state.counters["max_gap_ms"] = max_gap;
+  state.counters["gap_after"] = static_cast<double>(after);
+}
+BENCHMARK(BM_CancelGaps)->Args({2000, 4})->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
+
+BENCHMARK(BM_CancelledTrain)
+    ->Args({2000, 4, 1000})
+    ->Args({2000, 4, 5000})
+    ->Args({2000, 4, 10000})
+    ->Args({2000, 4, 15000})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseManualTime();
 
 }  // namespace
 }  // namespace smiled::server

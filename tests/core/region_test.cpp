@@ -544,3 +544,37 @@ TEST_CASE("region: a perception region without a classifier samples in scaled un
   CHECK(r.scaled.minCoeff() >= 0.25);
   CHECK(r.scaled.maxCoeff() <= 0.75);
 }
+
+TEST_CASE("region: a cancelled build stops at the next batch; never cancelled changes nothing",
+          "[region]") {
+  const RegionSurvey& s = Survey64();
+  for (RegionKind kind : {RegionKind::kPvl, RegionKind::kPerception}) {
+    INFO("kind " << static_cast<int>(kind));
+    const RegionCover plain = *RegionCover::Build(Spec(s, kind, 2, 0.9));
+    int asked = 0;
+    const RegionCover watched = *RegionCover::Build(Spec(s, kind, 2, 0.9), {}, [&asked] {
+      ++asked;
+      return false;
+    });
+    CHECK(asked > 1);  // asked at every depth (and σ batch), not once
+    CHECK(watched.stats().cover.in_cells == plain.stats().cover.in_cells);
+    CHECK(watched.stats().cover.boundary_cells == plain.stats().cover.boundary_cells);
+    CHECK(watched.stats().best_confidence == plain.stats().best_confidence);
+    SampleOptions so;
+    so.count = 500;
+    so.seed = 7;
+    CHECK(Same(SampleRegion(watched, so)->scaled, SampleRegion(plain, so)->scaled));
+    // Cancelled at the first, a middle and the last of the points it is asked at: always an
+    // error, never a cover.
+    for (const int stop_at : {1, 2, asked / 3, (2 * asked) / 3, asked}) {
+      int calls = 0;
+      const auto cut =
+          RegionCover::Build(Spec(s, kind, 2, 0.9), {}, [&] { return ++calls >= stop_at; });
+      INFO("cancelled at ask " << stop_at);
+      REQUIRE_FALSE(cut.has_value());
+      CHECK(cut.error().code() == StatusCode::kUnavailable);
+      CHECK(cut.error().message().find("cancelled") != std::string::npos);
+      CHECK(calls == stop_at);  // no ask after the one that said stop
+    }
+  }
+}

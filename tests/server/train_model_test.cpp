@@ -322,3 +322,30 @@ TEST_CASE("train_model: a region too small to sample is empty, never unavailable
   }
   CHECK(refused > 0);  // the survey does reach the cap; otherwise this test tests nothing
 }
+
+TEST_CASE("train_model: a cancelled run publishes nothing, wherever it was cancelled", "[train]") {
+  const auto snapshot = Survey(4, 5, 1.0);
+  const ModelVersion plain = TrainModel(snapshot, {}, Stamp());
+  REQUIRE(plain.outcome == TrainOutcome::kPublished);
+  REQUIRE(plain.model->perception());  // so the covers and estimates are asked too
+  int asked = 0;
+  const ModelVersion watched = TrainModel(snapshot, {}, Stamp(), [&asked] {
+    ++asked;
+    return false;
+  });
+  REQUIRE(watched.outcome == TrainOutcome::kPublished);
+  CHECK(watched.model->json() == plain.model->json());  // asking changes nothing
+  // Asked at the stages and inside every cover build (each depth) and estimate: 12 covers
+  // and 12 estimates for 4 levels.
+  CHECK(asked > 40);
+  for (const int stop_at : {1, asked / 3, (2 * asked) / 3, asked}) {
+    INFO("cancelled at ask " << stop_at << " of " << asked);
+    int calls = 0;
+    const ModelVersion cut = TrainModel(snapshot, {}, Stamp(), [&] { return ++calls >= stop_at; });
+    CHECK(cut.outcome == TrainOutcome::kCancelled);
+    CHECK(cut.reason == "cancelled: the server is stopping");
+    CHECK_FALSE(cut.model);
+    CHECK(calls <= stop_at + 2);  // it stopped: at most the checks on the way out
+  }
+  CHECK(TrainOutcomeName(TrainOutcome::kCancelled) == "cancelled");
+}

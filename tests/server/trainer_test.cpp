@@ -309,6 +309,47 @@ TEST_CASE("trainer: an insignificant retrain keeps serving; /readyz is 200 degra
   trainer.Stop();
 }
 
+TEST_CASE("trainer: a cancelled training publishes and persists nothing; retrain answers 503",
+          "[trainer]") {
+  Fixture f(/*seed=*/true);
+  REQUIRE(f.trainer->RetrainNow("startup").outcome == TrainOutcome::kPublished);
+  const auto served = f.models->Current();
+  // New data, then a shutdown begins: the retrain it would have made is cancelled.
+  auto metrics = std::make_shared<Metrics>();
+  Trainer trainer(*f.store, *f.models, f.trainer->options(), metrics, f.clock.clock());
+  trainer.Cancel();
+  const TrainingAttempt a = trainer.RetrainNow("manual", /*force=*/true);
+  CHECK(a.outcome == TrainOutcome::kCancelled);
+  CHECK(a.reason == "cancelled: the server is stopping");
+  CHECK(a.version == served->version());  // still serving it
+  CHECK(f.models->Current() == served);
+  auto latest = f.store->LatestModel();
+  REQUIRE(latest);
+  REQUIRE(*latest);
+  CHECK((*latest)->version == served->version());  // nothing persisted
+  CHECK_FALSE(trainer.degraded());                 // a shutdown is not a degradation
+  const std::string m = metrics->Render();
+  CHECK_THAT(m, Catch::Contains(R"(smiled_retrains_total{outcome="cancelled"} 1)"));
+  CHECK_THAT(m, Catch::Contains("smiled_model_degraded 0"));
+
+  trainer.Stop();
+  // Through the route, on a survey with no model yet (a retrain of unchanged data answers
+  // 200 "unchanged" before any training, cancelled or not).
+  Fixture g(/*seed=*/true);
+  g.trainer->Cancel();
+  Routes routes(g, *g.trainer, g.metrics);
+  auto client = routes.Client();
+  auto res = client.Post("/v1/model/retrain");
+  REQUIRE(res);
+  CHECK(res->status == 503);
+  CHECK(res->get_header_value("Content-Type") == "application/problem+json");
+  CHECK(res->get_header_value("Retry-After") == "1");
+  const auto body = nlohmann::json::parse(res->body);
+  CHECK(body["title"] == "Training cancelled");
+  CHECK(body["training"]["last_attempt"]["outcome"] == "cancelled");
+  CHECK_FALSE(g.models->Current());
+}
+
 TEST_CASE("trainer: degenerate data: perfect separation publishes F = \"inf\" and restores",
           "[trainer]") {
   Fixture f(/*seed=*/false);

@@ -60,6 +60,7 @@
 #ifndef SMILED_REGION_H_
 #define SMILED_REGION_H_
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string_view>
@@ -187,8 +188,12 @@ struct RegionStats {
 
 class RegionCover {
  public:
-  // Errors: RegionSpec::Validate, CoverOptions::Validate.
-  static Result<RegionCover> Build(RegionSpec spec, const CoverOptions& options = {});
+  // Errors: RegionSpec::Validate, CoverOptions::Validate; Unavailable ("cancelled") when
+  // `cancelled` answered true. It is asked at each depth, before each batch of σ expansions
+  // and every 1,024 cells of the loops over cells, so a shutdown need not wait for a build
+  // of several seconds at 2,000 faces. Empty = never cancelled.
+  static Result<RegionCover> Build(RegionSpec spec, const CoverOptions& options = {},
+                                   const std::function<bool()>& cancelled = nullptr);
 
   const RegionSpec& spec() const;
   const RegionStats& stats() const;
@@ -278,8 +283,12 @@ struct RegionEstimate {
   double variety = 0.0;
   std::size_t samples = 0;  // points used; 0 when fewer than 2 (then all values are NaN)
 };
+// `cancelled`, when given, is asked before the points are drawn and before each block of
+// 256 posterior evaluations (PredictBatch's own blocks, so the estimate is the same);
+// Unavailable ("cancelled") once it answered true.
 Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samples,
-                                      std::uint64_t seed);
+                                      std::uint64_t seed,
+                                      const std::function<bool()>& cancelled = nullptr);
 
 // The estimates of EstimateRegion for the report's region (region = pvl at c = 0: the PVL
 // region itself) of a sequence of classifiers of one level, such as the trade-off curve's
