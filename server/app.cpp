@@ -117,18 +117,14 @@ std::vector<RouteInfo> PrimaryRoutes() {
   return server.Routes();
 }
 
-// Serves until SIGTERM/SIGINT; returns the exit code. `on_signal` runs first (the primary
-// cancels a training in progress, which a POST /v1/model/retrain may be waiting for).
-int ListenUntilSignalled(HttpServer& server, const ServeConfig& config,
-                         const std::function<void()>& on_signal = nullptr) {
+// Serves until SIGTERM/SIGINT (`stop`; a signal that came before returns at once); returns
+// the exit code.
+int ListenUntilSignalled(HttpServer& server, const ServeConfig& config, StopHooks& stop) {
   if (Status s = server.Bind(config.bind, config.port); !s.ok()) return Fail("cannot listen", s);
-  auto watcher = SignalWatcher::Start([&server, &on_signal](int signo) {
-    spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
-    if (on_signal) on_signal();
+  const StopHooks::Handle hook = stop.Add([&server] {
     Model::CancelTradeoffs();  // a running trade-off curve stops at its next fold
     server.Stop();
   });
-  if (!watcher) return Fail("signal handling", watcher.error());
   spdlog::info("smiled {} listening on http://{}:{}", SMILED_VERSION, config.bind, server.port());
   if (Status s = server.Listen(); !s.ok()) return Fail("server", s);
   return 0;
@@ -136,7 +132,8 @@ int ListenUntilSignalled(HttpServer& server, const ServeConfig& config,
 
 // `serve --replica-of URL` (DESIGN §10): no database; the model comes from the primary's
 // snapshots; routes that need the database answer 421 (server/replica/replica_routes.h).
-int RunReplica(const ServeConfig& config, const std::shared_ptr<const TokenStore>& tokens) {
+int RunReplica(const ServeConfig& config, const std::shared_ptr<const TokenStore>& tokens,
+               StopHooks& stop) {
   PrimaryClientOptions client_options;
   client_options.base_url = config.replica_of;
   client_options.token = config.replica_token;
@@ -173,7 +170,7 @@ int RunReplica(const ServeConfig& config, const std::shared_ptr<const TokenStore
   ApiContext context{&config, nullptr, &models, nullptr, &rigs, metrics, RandomSeedSource()};
   RegisterAllRoutes(server, context);
   replica->Start();
-  const int code = ListenUntilSignalled(server, config);
+  const int code = ListenUntilSignalled(server, config, stop);
   replica->Stop();
   if (code == 0) spdlog::info("stopped cleanly");
   return code;
@@ -207,7 +204,11 @@ int RunServe(const ServeConfig& config) {
   }
   Model::SetMaxConcurrentTradeoffs(config.tradeoff_concurrency);
   Model::SetWarmUpTradeoffs(config.tradeoff_warm_up);
-  if (config.replica()) return RunReplica(config, *tokens);
+  // Before the start-up work: a signal during a start-up training cancels it (and is not
+  // ignored, as it would be without a handler in a container's PID 1).
+  auto stop = StopHooks::Start();
+  if (!stop) return Fail("signal handling", stop.error());
+  if (config.replica()) return RunReplica(config, *tokens, **stop);
 
   storage::StoreOptions store_options;
   store_options.path = config.db_path;
@@ -246,11 +247,14 @@ int RunServe(const ServeConfig& config) {
   storage::Store& db = **store;
   ModelRegistry models(ModelRegistryOptions{}, StoreVersionLoader(db), metrics);
   Trainer trainer(db, models, *trainer_options, metrics, SystemClock());
+  const StopHooks::Handle cancel_training = (*stop)->Add([&trainer] { trainer.Cancel(); });
   if (Status s = trainer.RestoreLatest(); !s.ok()) return Fail("reading model versions", s);
-  if (!models.Current()) {
+  if ((*stop)->stopping()) {
+    // Signalled during the model load (a few seconds at 2,000 faces): nothing to finish.
+  } else if (!models.Current()) {
     // A failure here is logged and reported (GET /readyz); the process serves on.
     const TrainingAttempt a = trainer.RetrainNow("startup");
-    if (a.outcome != TrainOutcome::kPublished) {
+    if (a.outcome != TrainOutcome::kPublished && a.outcome != TrainOutcome::kCancelled) {
       spdlog::warn("no model yet ({}): generation answers 503 until enough data arrive", a.reason);
     }
   } else {
@@ -262,7 +266,8 @@ int RunServe(const ServeConfig& config) {
   HttpServer server(HttpOptionsFrom(config), metrics);
   server.SetTokens(*tokens);
   RegisterAllRoutes(server, context);
-  const int code = ListenUntilSignalled(server, config, [&trainer] { trainer.Cancel(); });
+  // Signalled during the start-up work: stop without binding.
+  const int code = (*stop)->stopping() ? 0 : ListenUntilSignalled(server, config, **stop);
   trainer.Stop();
   (*store)->Close();
   if (code == 0) spdlog::info("stopped cleanly");

@@ -5,11 +5,13 @@
 #include <poll.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <csignal>
 #include <cstdlib>
 #include <cstring>
 #include <string>
+#include <utility>
 
 #include <spdlog/spdlog.h>
 
@@ -109,6 +111,46 @@ void SignalWatcher::Run() {
       std::_Exit(128 + signo);
     }
   }
+}
+
+Result<std::unique_ptr<StopHooks>> StopHooks::Start() {
+  std::unique_ptr<StopHooks> hooks(new StopHooks());
+  StopHooks* self = hooks.get();
+  auto watcher = SignalWatcher::Start([self](int signo) { self->OnSignal(signo); });
+  if (!watcher) return Unexpected(watcher.error());
+  hooks->watcher_ = std::move(*watcher);
+  return hooks;
+}
+
+StopHooks::~StopHooks() { watcher_.reset(); }
+
+void StopHooks::OnSignal(int signo) {
+  spdlog::info("signal {}: finishing in-flight requests, then stopping", signo);
+  std::lock_guard lock(mu_);
+  stopping_ = true;
+  for (const auto& [id, hook] : hooks_) hook();
+}
+
+StopHooks::Handle StopHooks::Add(std::function<void()> hook) {
+  std::lock_guard lock(mu_);
+  if (stopping_) hook();
+  const std::uint64_t id = next_id_++;
+  hooks_.emplace_back(id, std::move(hook));
+  return Handle(this, id);
+}
+
+void StopHooks::Remove(std::uint64_t id) {
+  std::lock_guard lock(mu_);
+  hooks_.erase(
+      std::remove_if(hooks_.begin(), hooks_.end(), [id](const auto& h) { return h.first == id; }),
+      hooks_.end());
+}
+
+StopHooks::Handle::Handle(Handle&& other) noexcept
+    : owner_(std::exchange(other.owner_, nullptr)), id_(other.id_) {}
+
+StopHooks::Handle::~Handle() {
+  if (owner_ != nullptr) owner_->Remove(id_);
 }
 
 }  // namespace smiled::server

@@ -69,7 +69,8 @@ void ModelRegistry::TrimLocked(std::int64_t keep) {
   }
 }
 
-Result<std::shared_ptr<const Model>> ModelRegistry::Version(std::int64_t version) {
+Result<std::shared_ptr<const Model>> ModelRegistry::Version(
+    std::int64_t version, const std::function<bool()>& cancelled) {
   if (const auto current = current_.load(); current && current->version() == version) {
     return current;
   }
@@ -84,7 +85,11 @@ Result<std::shared_ptr<const Model>> ModelRegistry::Version(std::int64_t version
   if (!text) return Unexpected(text.error());
   auto doc = ParseModelDocument(std::move(*text));
   if (!doc) return Unexpected(doc.error());
-  auto model = Model::Create(std::move(*doc));
+  auto model = Model::Create(std::move(*doc), nullptr, cancelled);
+  if (!model && cancelled && cancelled()) {
+    return Unexpected(
+        Status::Unavailable(fmt::format("cancelled: model version {} was not rebuilt", version)));
+  }
   if (!model) {
     return Unexpected(Status::DataLoss(
         fmt::format("model version {} does not rebuild: {}", version, model.error().ToString())));

@@ -63,8 +63,10 @@ class ModelRegistry {
 
   // A version: the current one, a pinned one, or loaded, rebuilt and pinned.
   // Errors: NotFound for an unknown version (or no loader); DataLoss if it does not rebuild;
-  // the loader's other errors.
-  Result<std::shared_ptr<const Model>> Version(std::int64_t version);
+  // the loader's other errors; Unavailable when `cancelled` (Model::Create's) stopped the
+  // rebuild.
+  Result<std::shared_ptr<const Model>> Version(std::int64_t version,
+                                               const std::function<bool()>& cancelled = nullptr);
 
  private:
   void TrimLocked(std::int64_t keep);

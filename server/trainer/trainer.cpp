@@ -97,7 +97,9 @@ Status Trainer::RestoreLatest() {
   auto versions = store_.ListModels();
   if (!versions) return versions.error();
   for (auto it = versions->rbegin(); it != versions->rend(); ++it) {
-    auto model = models_.Version(it->version);
+    // A shutdown stops the rebuild (seconds at 2,000 faces): then nothing is served.
+    auto model = models_.Version(it->version, [this] { return cancelled_.load(); });
+    if (!model && cancelled_) return Status::Ok();
     if (model) {
       models_.Publish(*model);
       spdlog::info("serving persisted model version {} (created {})", (*model)->version(),

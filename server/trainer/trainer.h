@@ -88,6 +88,7 @@ class Trainer {
 
   // Publishes the newest persisted version, if any, without retraining (DESIGN §7). A
   // stored document that does not rebuild is logged and skipped for the next older one.
+  // After Cancel() (a shutdown during the rebuild) it publishes nothing and returns Ok.
   Status RestoreLatest();
 
   // New responses were committed: schedule a debounced retrain.

@@ -740,6 +740,26 @@ TEST_CASE("http: Stop before Listen, and SIGTERM via SignalWatcher", "[http]") {
   CHECK((*watcher)->signals_received() == 1);
 }
 
+TEST_CASE("http: StopHooks run on the first signal, or at once when added after it", "[http]") {
+  auto stop = smiled::server::StopHooks::Start();
+  REQUIRE(stop.has_value());
+  std::atomic<int> early{0}, removed{0}, late{0};
+  const auto keep = (*stop)->Add([&] { ++early; });
+  {
+    const auto gone = (*stop)->Add([&] { ++removed; });
+  }  // its handle is destroyed
+  CHECK_FALSE((*stop)->stopping());
+  std::raise(SIGTERM);
+  for (int i = 0; i < 200 && !(*stop)->stopping(); ++i) std::this_thread::sleep_for(10ms);
+  REQUIRE((*stop)->stopping());
+  CHECK(early.load() == 1);
+  CHECK(removed.load() == 0);
+  // Registered after the signal (e.g. the HTTP server once start-up work is done): runs now.
+  const auto after = (*stop)->Add([&] { ++late; });
+  CHECK(late.load() == 1);
+  CHECK(early.load() == 1);  // the first signal's hooks ran once
+}
+
 TEST_CASE("http: Bind errors name the address and the reason", "[http]") {
   Running srv(MakeServer());
   HttpServer second(FastOptions(), nullptr);
