@@ -249,8 +249,9 @@ double PerceptionModel::PredictMean(const double* scaled) const {
   return impl_->theta.mean + mean;
 }
 
-void PerceptionModel::PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean,
-                                   Eigen::VectorXd* sd) const {
+bool PerceptionModel::PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean,
+                                   Eigen::VectorXd* sd,
+                                   const std::function<bool()>& cancelled) const {
   assert(scaled.cols() == dim());
   const Eigen::Index m = scaled.rows();
   const Eigen::Index n = size();
@@ -263,6 +264,7 @@ void PerceptionModel::PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorX
   Eigen::VectorXd point(scaled.cols());
   Eigen::VectorXd k;
   for (Eigen::Index start = 0; start < m; start += kBlock) {
+    if (cancelled && cancelled()) return false;
     const Eigen::Index b = std::min(kBlock, m - start);
     for (Eigen::Index j = 0; j < b; ++j) {
       point = scaled.row(start + j).transpose();
@@ -281,6 +283,7 @@ void PerceptionModel::PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorX
       }
     }
   }
+  return true;
 }
 
 LooDiagnostics PerceptionModel::LeaveOneOut() const {

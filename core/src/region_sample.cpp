@@ -196,15 +196,8 @@ Result<RegionEstimate> EstimateRegion(const RegionCover& cover, std::size_t samp
   // The confidence Contains(x, &conf) reports, with μ and σ of all the points from one
   // PredictBatch (BLAS-3) instead of a triangular solve per point.
   const RegionSpec& spec = cover.spec();
-  Eigen::VectorXd mu(x.rows()), sd(x.rows()), block_mu, block_sd;
-  constexpr Eigen::Index kBlock = 256;  // PredictBatch's block: the same arithmetic
-  for (Eigen::Index start = 0; start < x.rows(); start += kBlock) {
-    if (stopped()) return cancelled_status();
-    const Eigen::Index b = std::min(kBlock, x.rows() - start);
-    spec.perception->PredictBatch(x.middleRows(start, b), &block_mu, &block_sd);
-    mu.segment(start, b) = block_mu;
-    sd.segment(start, b) = block_sd;
-  }
+  Eigen::VectorXd mu, sd;
+  if (!spec.perception->PredictBatch(x, &mu, &sd, cancelled)) return cancelled_status();
   std::vector<double> conf(static_cast<std::size_t>(x.rows()), 0.0);
   Eigen::VectorXd row(cover.dim());
   for (Eigen::Index i = 0; i < x.rows(); ++i) {

@@ -41,6 +41,7 @@
 #ifndef SMILED_PERCEPTION_H_
 #define SMILED_PERCEPTION_H_
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -165,8 +166,10 @@ class PerceptionModel {
   // Rows of `scaled` are points (dim() columns); writes one mean and sd per row (either
   // pointer may be null). Points go in blocks of 256 through one matrix triangular solve,
   // so this is faster per point than Predict; it allocates its n × 256 block.
-  void PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean,
-                    Eigen::VectorXd* sd) const;
+  // `cancelled`, when given, is asked before each block; false (the outputs incomplete)
+  // once it answered true, else true.
+  bool PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean, Eigen::VectorXd* sd,
+                    const std::function<bool()>& cancelled = nullptr) const;
 
   LooDiagnostics LeaveOneOut() const;
 
