@@ -33,29 +33,40 @@ std::string_view FeatureErrorMessage(FeatureError error) {
   return "unknown feature error";
 }
 
+FeatureError ComputeFeatureFrame(const Eigen::Vector3d& pupil_left,
+                                 const Eigen::Vector3d& pupil_right, const Eigen::Vector3d& up,
+                                 FeatureFrame* frame) noexcept {
+  const double up_norm = up.norm();
+  if (!(up_norm > 0.0)) return FeatureError::kZeroUp;
+  frame->u = up / up_norm;
+  // Lateral axis x̂ = (P_l − P_r)/IPD (§2).
+  const Eigen::Vector3d pupil_line = pupil_left - pupil_right;
+  frame->ipd = pupil_line.norm();
+  const double point_scale = pupil_left.norm() + pupil_right.norm();
+  if (!(frame->ipd > 1e-12 * point_scale) || !(frame->ipd > 0.0)) return FeatureError::kZeroIpd;
+  frame->x = pupil_line / frame->ipd;
+  // Frontal up axis ŷ = normalize(up − (up·x̂) x̂) (§2).
+  frame->a = frame->u.dot(frame->x);
+  const Eigen::Vector3d y_raw = frame->u - frame->a * frame->x;
+  frame->y_norm = y_raw.norm();
+  if (!(frame->y_norm > 1e-6)) return FeatureError::kUpAlongPupilLine;
+  frame->y = y_raw / frame->y_norm;
+  return FeatureError::kOk;
+}
+
 FeatureError EvaluateFeatures(const FeaturePoints& p, const Eigen::Vector3d& up,
                               FeatureVector* features, FeatureJacobian* jacobian) noexcept {
   if (!AllFinite(p.upper_lip) || !AllFinite(p.lower_lip) || !AllFinite(p.mouth_corner) ||
       !AllFinite(p.pupil_left) || !AllFinite(p.pupil_right) || !AllFinite(up)) {
     return FeatureError::kNonFinite;
   }
-  const double up_norm = up.norm();
-  if (!(up_norm > 0.0)) return FeatureError::kZeroUp;
-  const Eigen::Vector3d u = up / up_norm;
-
-  // Lateral axis x̂ = (P_l − P_r)/IPD (§2).
-  const Eigen::Vector3d pupil_line = p.pupil_left - p.pupil_right;
-  const double ipd = pupil_line.norm();
-  const double point_scale = p.pupil_left.norm() + p.pupil_right.norm();
-  if (!(ipd > 1e-12 * point_scale) || !(ipd > 0.0)) return FeatureError::kZeroIpd;
-  const Eigen::Vector3d x = pupil_line / ipd;
-
-  // Frontal up axis ŷ = normalize(up − (up·x̂) x̂) (§2).
-  const double a = u.dot(x);
-  const Eigen::Vector3d y_raw = u - a * x;
-  const double y_norm = y_raw.norm();
-  if (!(y_norm > 1e-6)) return FeatureError::kUpAlongPupilLine;
-  const Eigen::Vector3d y = y_raw / y_norm;
+  FeatureFrame frame;
+  if (const FeatureError e = ComputeFeatureFrame(p.pupil_left, p.pupil_right, up, &frame);
+      e != FeatureError::kOk) {
+    return e;
+  }
+  const Eigen::Vector3d &u = frame.u, &x = frame.x, &y = frame.y;
+  const double ipd = frame.ipd, a = frame.a, y_norm = frame.y_norm;
 
   // Mouth centre M, corner offset v = C − M, lip gap d = U − L (§2).
   const Eigen::Vector3d v = p.mouth_corner - 0.5 * (p.upper_lip + p.lower_lip);

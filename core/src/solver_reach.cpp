@@ -115,18 +115,15 @@ void BlendshapeSolver::PrepareReachProof() {
   for (const Corrective& c : correctives_) {
     if (moves_pupils(c.deltas)) return;
   }
-  // The frame as EvaluateFeatures() computes it.
-  const double up_norm = up_.norm();
-  if (!up_.allFinite() || !(up_norm > 0.0) || !x0_.allFinite()) return;
-  const Eigen::Vector3d u = up_ / up_norm;
-  const Eigen::Vector3d pl = x0_.segment<3>(kJacPupilLeft), pr = x0_.segment<3>(kJacPupilRight);
-  const Eigen::Vector3d pupil_line = pl - pr;
-  const double ipd = pupil_line.norm();
-  if (!(ipd > 1e-12 * (pl.norm() + pr.norm())) || !(ipd > 0.0)) return;
-  const Eigen::Vector3d x = pupil_line / ipd;
-  const Eigen::Vector3d y_raw = u - u.dot(x) * x;
-  if (!(y_raw.norm() > 1e-6)) return;
-  const Eigen::Vector3d y = y_raw / y_raw.norm();
+  // The frame EvaluateFeatures() measures in.
+  if (!up_.allFinite() || !x0_.allFinite()) return;
+  FeatureFrame frame;
+  if (ComputeFeatureFrame(x0_.segment<3>(kJacPupilLeft), x0_.segment<3>(kJacPupilRight), up_,
+                          &frame) != FeatureError::kOk) {
+    return;
+  }
+  const Eigen::Vector3d &x = frame.x, &y = frame.y;
+  const double ipd = frame.ipd;
   // The six coordinates of a stacked point vector (or of its deltas: the same linear map).
   const auto forms = [&](const VectorS& s) {
     Eigen::Matrix<double, 7, 1> out;

@@ -71,6 +71,21 @@ enum class FeatureError {
 
 std::string_view FeatureErrorMessage(FeatureError error);
 
+// The facial frame of §2 from the pupils and `up` (finite; `up` need not be normalised):
+// û = up/|up|, the lateral axis x̂ = (P_l − P_r)/IPD and the frontal up axis
+// ŷ = y_raw/|y_raw|, y_raw = û − a x̂, a = û·x̂. EvaluateFeatures uses it, and so does the
+// solver's reach proof, which needs the very frame the features are measured in.
+// Errors: kZeroUp, kZeroIpd, kUpAlongPupilLine (then *frame is unspecified).
+struct FeatureFrame {
+  Eigen::Vector3d u, x, y;
+  double ipd = 0.0;
+  double a = 0.0;
+  double y_norm = 0.0;  // |y_raw|
+};
+FeatureError ComputeFeatureFrame(const Eigen::Vector3d& pupil_left,
+                                 const Eigen::Vector3d& pupil_right, const Eigen::Vector3d& up,
+                                 FeatureFrame* frame) noexcept;
+
 // The allocation-free core used by the solver: writes the features into `*features` and,
 // when `jacobian` is not null, d features / d [U, L, C, P_l, P_r] into `*jacobian`.
 // `up` need not be normalised. Dental show is hypot(), whose derivative at d = 0 is taken
