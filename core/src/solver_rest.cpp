@@ -39,29 +39,32 @@ void BlendshapeSolver::RestGradient(const Eigen::VectorXd& z, Eigen::VectorXd* g
   }
 }
 
-// Gauss–Newton (minimum-norm, bounded) restoration of f(z_trial_) = target.
+// Gauss–Newton (minimum-norm, bounded) restoration of f(z_trial_) = target. On success
+// *r and jac_trial_ hold the residuals and the Jacobian at z_trial_ (the rest phase's next
+// linearisation, so it need not evaluate the rig again).
 template <int M>
-bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
+bool BlendshapeSolver::RestoreFit(const Vector5& target, Eigen::Matrix<double, M, 1>* r,
+                                  int* iterations) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
   const Eigen::Index k = z_trial_.size();
-  VecM r;
   Vector5 f;
-  for (int i = 0; i < 8; ++i) {
-    if (!Evaluate<M>(z_trial_, target, &r, &jac_trial_, &f)) return false;
-    if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance) return true;
+  for (int i = 0;; ++i) {
+    if (!Evaluate<M>(z_trial_, target, r, &jac_trial_, &f)) return false;
+    if (r->cwiseAbs().maxCoeff() <= options_.exact_tolerance) return true;
+    if (i == 8) return false;
     ++*iterations;
     MatM jjt = MatM::Zero();
     for (Eigen::Index j = 0; j < k; ++j) {
       const auto col = jac_trial_.col(j).template head<M>();
-      const double g = col.dot(r);
+      const double g = col.dot(*r);
       const bool held =
           (z_trial_(j) <= lower_(j) && g > 0.0) || (z_trial_(j) >= upper_(j) && g < 0.0);
       free_fit_[static_cast<std::size_t>(j)] = held ? 0 : 1;
       if (!held) jjt.noalias() += col * col.transpose();
     }
     const double eps = 1e-12 * std::max(jjt.trace(), 1e-300);
-    const VecM y = (jjt + eps * MatM::Identity()).ldlt().solve(r);
+    const VecM y = (jjt + eps * MatM::Identity()).ldlt().solve(*r);
     for (Eigen::Index j = 0; j < k; ++j) {
       if (free_fit_[static_cast<std::size_t>(j)]) {
         z_trial_(j) -= jac_trial_.col(j).template head<M>().dot(y);
@@ -69,8 +72,6 @@ bool BlendshapeSolver::RestoreFit(const Vector5& target, int* iterations) {
     }
     Clip(&z_trial_);
   }
-  return Evaluate<M>(z_trial_, target, &r, nullptr, &f) &&
-         r.cwiseAbs().maxCoeff() <= options_.exact_tolerance;
 }
 
 // The smallest relative decrease of Q that counts as progress in the rest phase.
@@ -92,7 +93,11 @@ constexpr double kRestProgress = 1e-15;
 // a median of 57 iterations. So a step first chains the ratio test within one
 // linearisation (walk to the first bound, hold that variable, re-solve from there, until a
 // full step fits the box: the primal active-set solve of the linearised problem) and falls
-// back to the single cut step when the chained one does not lower Q.
+// back to the single cut step when the chained one does not lower Q. The chain only adds
+// bounds; with a diagonal H (no coupling) RestStepDual replaces it by the exact solve of the
+// linearised bounded problem (bounds held and released as its multipliers say), without
+// meeting the bounds one by one (issue 17: the all-52 solve's rest optimum holds most
+// shapes at 0).
 template <int M>
 void BlendshapeSolver::RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain,
                                 double* alpha_max) {
@@ -178,18 +183,102 @@ void BlendshapeSolver::RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain
   }
 }
 
+// The rest step when H is diagonal (no coupling): the linearised problem
+//   min ½ Σ_j m_j (x_j − z0_j)²  s.t.  J x = c (= J z − r),  lower ≤ x ≤ upper
+// solved exactly through its dual in the M multipliers y: x_j(y) = clamp(z0_j − J_jᵀ y / m_j)
+// maximises the Lagrangian, the dual D(y) is concave and piecewise quadratic with gradient
+// J x(y) − c and Hessian −Σ_{j unclamped} J_j J_jᵀ / m_j, so Newton's method with a backtracking
+// line search on D finds the y where J x(y) = c in a few M×M solves, however many bounds the
+// solution holds (the primal active set meets them one per pass). Writes step_ = x − z; false
+// when it does not converge (an empty or degenerate linearised problem).
+template <int M>
+bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool warm) {
+  using VecM = Eigen::Matrix<double, M, 1>;
+  using MatM = Eigen::Matrix<double, M, M>;
+  const Eigen::Index k = z_.size();
+  VecM c = -r, g;
+  MatM a = MatM::Zero();
+  for (Eigen::Index j = 0; j < k; ++j) {
+    const auto col = jac_.col(j).template head<M>();
+    c.noalias() += z_(j) * col;
+    a.noalias() += (col / metric_(j)) * col.transpose();
+  }
+  // The start: the last linearisation's multipliers (warm), or those of the problem
+  // without bounds.
+  const double eps = 1e-12 * std::max(a.trace(), 1e-300);
+  VecM y;
+  if (warm) {
+    y = rest_y_.template head<M>();
+  } else {
+    VecM jz0 = VecM::Zero();
+    for (Eigen::Index j = 0; j < k; ++j) jz0.noalias() += z0_(j) * jac_.col(j).template head<M>();
+    y = (a + eps * MatM::Identity()).ldlt().solve(jz0 - c);
+  }
+  // x(y) into z_clamp_, with D(y), its gradient and the Hessian's negative.
+  const auto at = [&](const VecM& yy, VecM* grad, MatM* hess) {
+    double dual = -yy.dot(c);
+    grad->noalias() = -c;
+    hess->setZero();
+    for (Eigen::Index j = 0; j < k; ++j) {
+      const auto col = jac_.col(j).template head<M>();
+      const double jy = col.dot(yy);
+      const double v = z0_(j) - jy / metric_(j);
+      const double x = std::clamp(v, lower_(j), upper_(j));
+      z_clamp_(j) = x;
+      dual += 0.5 * metric_(j) * (x - z0_(j)) * (x - z0_(j)) + jy * x;
+      grad->noalias() += x * col;
+      if (v > lower_(j) && v < upper_(j)) hess->noalias() += (col / metric_(j)) * col.transpose();
+    }
+    return dual;
+  };
+  const double tolerance = 1e-13 * (1.0 + c.cwiseAbs().maxCoeff());
+  double dual = at(y, &g, &a);
+  for (int it = 0; it < 50; ++it) {
+    if (g.cwiseAbs().maxCoeff() <= tolerance) {
+      step_ = z_clamp_ - z_;
+      rest_y_.template head<M>() = y;
+      return true;
+    }
+    const double eps_it = 1e-12 * std::max(a.trace(), eps);
+    const VecM dy = (a + eps_it * MatM::Identity()).ldlt().solve(g);
+    bool moved = false;
+    VecM g_trial;
+    MatM a_trial;
+    for (double t = 1.0; t > 1e-10; t *= 0.5) {
+      const VecM y_trial = y + t * dy;
+      const double d = at(y_trial, &g_trial, &a_trial);
+      if (d >= dual - 1e-14 * std::abs(dual)) {
+        y = y_trial;
+        dual = d;
+        g = g_trial;
+        a = a_trial;
+        moved = true;
+        break;
+      }
+    }
+    if (!moved) break;
+  }
+  return false;
+}
+
 template <int M>
 void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
-  Eigen::Matrix<double, M, 1> r;
+  Eigen::Matrix<double, M, 1> r, r_trial;
   Vector5 f;
   double distance = RestDistance2(z_);
+  // The first linearisation; the next ones come with each accepted restoration.
+  if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
+  bool warm = false;  // rest_y_ holds a recent linearisation's multipliers
   for (int it = 0; it < options_.max_iterations; ++it) {
-    if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
     ++*iterations;
     bool accepted = false;
     for (const bool chain : {true, false}) {
       double alpha = 1.0;
-      RestStep<M>(r, chain, &alpha);
+      // The exact step of the linearised problem where H is diagonal, else the primal
+      // active set (chained); the single cut step when those do not lower Q.
+      const bool exact =
+          chain && coupling_ <= 0.0 && options_.rest_release && RestStepDual<M>(r, warm);
+      if (!exact) RestStep<M>(r, chain, &alpha);
       for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
         z_trial_ = z_ + alpha * step_;
         Clip(&z_trial_);
@@ -197,11 +286,18 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
         // point lowers Q measurably, a shorter step will not either. This is the usual end of
         // the phase (a stationary point of Q on the exact solutions). Without it, the last
         // iteration spent 30 halvings (30 restorations) proving it.
-        if (RestDistance2(z_trial_) >= distance - kRestProgress * (1.0 + distance)) break;
-        if (!RestoreFit<M>(target, iterations)) continue;
+        // After the exact step no point of the linearised problem lowers Q: the phase ends
+        // (the cut step's point is one of them).
+        if (RestDistance2(z_trial_) >= distance - kRestProgress * (1.0 + distance)) {
+          if (exact && halving == 0) return;
+          break;
+        }
+        if (!RestoreFit<M>(target, &r_trial, iterations)) continue;
         const double trial_distance = RestDistance2(z_trial_);
         if (trial_distance < distance - kRestProgress * (1.0 + distance)) {
           z_.swap(z_trial_);
+          jac_.swap(jac_trial_);
+          r = r_trial;
           distance = trial_distance;
           accepted = true;
         }
@@ -209,13 +305,16 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
       if (accepted) break;
     }
     if (!accepted) return;
+    warm = true;
   }
 }
 
-template bool BlendshapeSolver::RestoreFit<3>(const Vector5&, int*);
-template bool BlendshapeSolver::RestoreFit<5>(const Vector5&, int*);
+template bool BlendshapeSolver::RestoreFit<3>(const Vector5&, Eigen::Matrix<double, 3, 1>*, int*);
+template bool BlendshapeSolver::RestoreFit<5>(const Vector5&, Eigen::Matrix<double, 5, 1>*, int*);
 template void BlendshapeSolver::RestStep<3>(const Eigen::Matrix<double, 3, 1>&, bool, double*);
 template void BlendshapeSolver::RestStep<5>(const Eigen::Matrix<double, 5, 1>&, bool, double*);
+template bool BlendshapeSolver::RestStepDual<3>(const Eigen::Matrix<double, 3, 1>&, bool);
+template bool BlendshapeSolver::RestStepDual<5>(const Eigen::Matrix<double, 5, 1>&, bool);
 template void BlendshapeSolver::RestPhase<3>(const Vector5&, int*);
 template void BlendshapeSolver::RestPhase<5>(const Vector5&, int*);
 

@@ -7,9 +7,12 @@
 #include <Eigen/Core>
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <new>
 #include <sstream>
 #include <string>
@@ -187,6 +190,105 @@ TEST_CASE("solver: lambda picks the exact solution nearest w0", "[solver]") {
   const Eigen::VectorXd proj =
       g - jac.transpose() * jjt.completeOrthogonalDecomposition().solve(jac * g);
   CHECK(proj.norm() < 1e-5);
+}
+
+// The linearised rest problem at z (issue 17's oracle): min Σ (z + δ − z0)² over the box
+// with J δ = 0, by brute force over every assignment of each variable to its lower bound,
+// its upper bound or free (3^k), each an equality-constrained least-norm solve.
+double LinearisedRestMinimum(const Eigen::MatrixXd& jac, const Eigen::VectorXd& z,
+                             const Eigen::VectorXd& z0, const Eigen::VectorXd& lower,
+                             const Eigen::VectorXd& upper) {
+  const Eigen::Index k = z.size();
+  const Eigen::VectorXd c = jac * z;
+  double best = std::numeric_limits<double>::infinity();
+  long combos = 1;
+  for (Eigen::Index j = 0; j < k; ++j) combos *= 3;
+  for (long code = 0; code < combos; ++code) {
+    Eigen::VectorXd x = z0;
+    std::vector<Eigen::Index> free;
+    long rest = code;
+    for (Eigen::Index j = 0; j < k; ++j, rest /= 3) {
+      if (rest % 3 == 0) x(j) = lower(j);
+      if (rest % 3 == 1) x(j) = upper(j);
+      if (rest % 3 == 2) free.push_back(j);
+    }
+    // x_F = z0_F + J_Fᵀ (J_F J_Fᵀ)⁺ (c − J x), the nearest point to z0_F on J x = c.
+    Eigen::MatrixXd jf(jac.rows(), static_cast<Eigen::Index>(free.size()));
+    for (std::size_t i = 0; i < free.size(); ++i)
+      jf.col(static_cast<Eigen::Index>(i)) = jac.col(free[i]);
+    const Eigen::VectorXd y =
+        (jf * jf.transpose()).completeOrthogonalDecomposition().solve(c - jac * x);
+    for (std::size_t i = 0; i < free.size(); ++i)
+      x(free[i]) += jf.col(static_cast<Eigen::Index>(i)).dot(y);
+    const double scale = 1.0 + c.cwiseAbs().maxCoeff();
+    if ((jac * x - c).cwiseAbs().maxCoeff() > 1e-9 * scale) continue;
+    if ((x - lower).minCoeff() < -1e-12 || (upper - x).minCoeff() < -1e-12) continue;
+    best = std::min(best, (x - z0).squaredNorm());
+  }
+  return best;
+}
+
+TEST_CASE("solver: the rest phase's active set releases bounds (issue 17)", "[solver]") {
+  // Against the add-only active set (rest_release = false, the solve before issue 17): the
+  // same exact fit and weights in the box; and against brute force: no feasible descent of
+  // the linearised rest problem at the answer (a first-order stationary point of Q on the
+  // exact solutions). Q itself may differ both ways: the rest problem is not convex (here the
+  // eye shape moves the facial frame), the old walk, cut at every bound, sometimes creeps
+  // for some 250 iterations to a neighbouring stationary point a little lower (measured: at
+  // most 7.3e-8 of 1 + Q, on 2 of these 60 targets), and as often stops above the new answer.
+  // The facecap all-52 case of the benchmark holds Q to 1e-9 (solver_rest_facecap_test.cpp).
+  const Rig& rig = SyntheticRig();
+  const auto n = static_cast<Eigen::Index>(rig.blendshapes.size());
+  Rng rng = MakeRng(17);
+  double max_rise = 0.0, max_fall = 0.0, max_gap = 0.0;
+  int lower_q = 0, higher_q = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    SolverOptions options;
+    options.regularization = 1e-3;
+    Eigen::VectorXd w0 = Eigen::VectorXd::Zero(n);
+    if (trial % 2 == 1) {  // half with a rest pose inside the box
+      for (Eigen::Index b = 0; b < n; ++b) {
+        w0(b) = Uniform01(rng) < 0.3 ? Uniform01(rng) : 0.0;
+        if (w0(b) != 0.0)
+          options.rest_weights.emplace_back(rig.blendshapes[static_cast<std::size_t>(b)].name,
+                                            w0(b));
+      }
+    }
+    SolverOptions old = options;
+    old.rest_release = false;
+    BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+    BlendshapeSolver reference = *BlendshapeSolver::Create(rig, old);
+    SolverSummary a = solver.MakeSummary(), b = reference.MakeSummary();
+    Eigen::VectorXd w(n);
+    for (Eigen::Index j = 0; j < n; ++j) w(j) = Uniform01(rng) < 0.5 ? Uniform01(rng) : 0.0;
+    const FeatureVector target = FeaturesOf(rig, w);
+    solver.Solve(target, &a);
+    reference.Solve(target, &b);
+    INFO("trial " << trial << " " << a.message << ", iterations " << a.iterations << " vs "
+                  << b.iterations);
+    REQUIRE(b.termination == SolverTermination::kConverged);
+    CHECK(a.termination == SolverTermination::kConverged);
+    CHECK(a.max_scaled_error <= options.exact_tolerance);
+    CHECK(a.weights.minCoeff() >= 0.0);
+    CHECK(a.weights.maxCoeff() <= 1.0);
+    const double qa = (a.weights - w0).squaredNorm(), qb = (b.weights - w0).squaredNorm();
+    CHECK(qa <= qb + 1e-6 * (1.0 + qb));
+    max_rise = std::max(max_rise, (qa - qb) / (1.0 + qb));
+    max_fall = std::max(max_fall, (qb - qa) / (1.0 + qb));
+    lower_q += qa < qb - 1e-9 * (1.0 + qb) ? 1 : 0;
+    higher_q += qa > qb + 1e-9 * (1.0 + qb) ? 1 : 0;
+    // The oracle at the answer (variables = shapes here: no ties).
+    Eigen::VectorXd r;
+    Eigen::MatrixXd jac;
+    REQUIRE(solver.EvaluateResiduals(a.weights, target, &r, &jac));
+    const double qmin =
+        LinearisedRestMinimum(jac, a.weights, w0, solver.lower_bounds(), solver.upper_bounds());
+    CHECK(qmin >= qa - 1e-9 * (1.0 + qa));
+    max_gap = std::max(max_gap, (qa - qmin) / (1.0 + qa));
+  }
+  WARN("dQ / (1 + Q) against the add-only active set: up to "
+       << max_rise << " higher (" << higher_q << " of 60 by > 1e-9), " << max_fall << " lower ("
+       << lower_q << "); max linearised gap " << max_gap);
 }
 
 TEST_CASE("solver: per-shape bounds and symmetric ties hold", "[solver]") {

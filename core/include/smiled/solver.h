@@ -98,6 +98,11 @@ struct SolverOptions {
   double gradient_tolerance = 1e-13;
   // Stop when a step is shorter than step_tolerance · (|z| + step_tolerance).
   double step_tolerance = 1e-12;
+  // The rest phase solves each linearisation's bounded problem exactly when its cost has a
+  // diagonal Hessian (coupling = 0; solver_rest.cpp RestStepDual), holding and releasing
+  // bounds as the multipliers say. false: the chained ratio test, which only adds bounds
+  // (the solve before issue 17, kept so the two can be compared); coupling > 0 always uses it.
+  bool rest_release = true;
 
   Status Validate() const;
 };
@@ -259,9 +264,15 @@ class BlendshapeSolver {
   // it meets within one linearisation (chain), or cut at the first one (*alpha_max < 1).
   template <int M>
   void RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain, double* alpha_max);
-  // Gauss–Newton restoration of the fit at z_trial_; true when it reaches exact_tolerance.
+  // The same step, exact, when the rest cost's Hessian is diagonal (no coupling): the
+  // linearised problem solved through its M multipliers, from rest_y_ when warm (and into
+  // it); false when that does not converge.
   template <int M>
-  bool RestoreFit(const Vector5& target, int* iterations);
+  bool RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool warm);
+  // Gauss–Newton restoration of the fit at z_trial_; true when it reaches exact_tolerance,
+  // with the residuals there in *r and their Jacobian in jac_trial_.
+  template <int M>
+  bool RestoreFit(const Vector5& target, Eigen::Matrix<double, M, 1>* r, int* iterations);
   template <int M>
   void SolveWith(const Vector5& target, SolverSummary* summary, SolveEffort effort);
   // The reach proof's data, from Create: whether the frame is fixed, its IPD, the six
@@ -303,6 +314,7 @@ class BlendshapeSolver {
   // Workspace (preallocated in Create).
   Eigen::VectorXd z_, z_best_, z_trial_, z_clamp_, step_, gradient_, dir_, hinv_g_;
   Matrix5X jac_, jac_trial_, w_;
+  Vector5 rest_y_ = Vector5::Zero();  // the rest step's multipliers (RestStepDual)
   std::vector<unsigned char> free_, free_fit_;
   Eigen::VectorXd rest_shape_;  // w0 per rig shape
 };
