@@ -227,7 +227,7 @@ class AnimationRoutes {
       std::vector<double> apex;
       json apex_json = json::object();
       for (const std::string& name : shapes) {
-        apex.push_back(p.weights.at(name).get<double>());
+        apex.push_back(p.weights(FindBlendshape(r, name)));
         apex_json[name] = apex.back();
       }
       const ClipDelay delay = SampleClipDelay(q->asymmetry_ms / 1000.0, delays);

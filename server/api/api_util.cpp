@@ -46,8 +46,12 @@ bool TooDeep(std::string_view text) {
 
 }  // namespace
 
+std::string JsonText(const json& body) {
+  return body.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
 HttpResponse JsonReply(int status, const json& body) {
-  return HttpResponse::Json(status, body.dump(-1, ' ', false, json::error_handler_t::replace));
+  return HttpResponse::Json(status, JsonText(body));
 }
 
 Parsed<json> ParseJsonObject(const HttpRequest& request) {

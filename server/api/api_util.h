@@ -31,6 +31,8 @@ inline tl::unexpected<HttpResponse> Fail(HttpResponse response) {
 
 // 200 (or `status`) application/json.
 HttpResponse JsonReply(int status, const nlohmann::json& body);
+// The text JsonReply sends for `body` (compact; invalid UTF-8 replaced).
+std::string JsonText(const nlohmann::json& body);
 
 // The request body as a JSON object: 415 unless Content-Type is application/json (or
 // +json), 400 for malformed JSON (with the byte offset), 422 when it is not an object.

@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 
+#include "server/api/api_util.h"
 #include "server/model/model_json.h"
 #include "server/rigs/solver_pool.h"
 #include "smiled/scaling.h"
@@ -118,10 +119,7 @@ namespace {
 
 SolvedPoint Point(const Rig& rig, const SolverSummary& summary) {
   SolvedPoint p;
-  p.weights = json::object();
-  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
-    p.weights[rig.blendshapes[b].name] = summary.weights(static_cast<Eigen::Index>(b));
-  }
+  p.weights = summary.weights.head(static_cast<Eigen::Index>(rig.blendshapes.size()));
   p.achieved = summary.achieved;
   p.achieved_right = summary.achieved_right;
   p.residual = summary.residual;
@@ -217,14 +215,115 @@ Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const RegisteredRig& rig,
   return SolveOnPool(*rig.solvers, *rig.rig, scale, targets, sides);
 }
 
-json SolutionJson(SolvedPoint&& p) {
-  json out = {{"weights", std::move(p.weights)}, {"achieved", FeaturesToJson(p.achieved.data())},
-              {"residual", p.residual},          {"reachable", p.reachable},
-              {"iterations", p.iterations},      {"termination", std::string(p.termination)}};
+namespace {
+
+// SolutionJson without "weights" and "shapes", which its callers add.
+json SolutionMembers(const SolvedPoint& p) {
+  json out = {{"achieved", FeaturesToJson(p.achieved.data())},
+              {"residual", p.residual},
+              {"reachable", p.reachable},
+              {"iterations", p.iterations},
+              {"termination", std::string(p.termination)}};
   if (p.achieved_right.allFinite()) out["achieved_right"] = FeaturesToJson(p.achieved_right.data());
-  if (p.shapes) out["shapes"] = *p.shapes;
   if (!p.shape_set.empty()) out["shape_set"] = std::string(p.shape_set);
   return out;
+}
+
+}  // namespace
+
+json SolutionJson(const Rig& rig, SolvedPoint&& p) {
+  json out = SolutionMembers(p);
+  json weights = json::object();
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    weights[rig.blendshapes[b].name] = p.weights(static_cast<Eigen::Index>(b));
+  }
+  out["weights"] = std::move(weights);
+  if (p.shapes) out["shapes"] = *p.shapes;
+  return out;
+}
+
+SolutionWriter::SolutionWriter(const Rig& rig) {
+  // std::map's order is the names' byte order (the rig's names are distinct).
+  keys_.reserve(rig.blendshapes.size());
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    keys_.emplace_back(JsonText(rig.blendshapes[b].name) + ':', static_cast<Eigen::Index>(b));
+  }
+  std::sort(keys_.begin(), keys_.end(), [&](const auto& a, const auto& b) {
+    return rig.blendshapes[static_cast<std::size_t>(a.second)].name <
+           rig.blendshapes[static_cast<std::size_t>(b.second)].name;
+  });
+}
+
+const std::string& SolutionWriter::ShapesJson(
+    const std::shared_ptr<const std::vector<std::string>>& shapes) {
+  for (const auto& [list, text] : shapes_) {
+    if (list == shapes.get()) return text;
+  }
+  return shapes_.emplace_back(shapes.get(), JsonText(*shapes)).second;
+}
+
+void SolutionWriter::Append(const SolvedPoint& p, json extra, std::string* out) {
+  json members = SolutionMembers(p);
+  members.update(extra);
+  members["weights"] = nullptr;
+  if (p.shapes) members["shapes"] = nullptr;
+  std::string text = JsonText(members);
+  // The weights in key order, dumped by nlohmann::json ("[w,w,...]": numbers have no
+  // commas), then each number after its key.
+  json values = json::array();
+  for (const auto& [key, b] : keys_) values.push_back(p.weights(b));
+  const std::string numbers = JsonText(values);
+  std::string weights = "{";
+  std::size_t at = 1;  // after '['
+  for (std::size_t k = 0; k < keys_.size(); ++k) {
+    const std::size_t end = numbers.find(k + 1 < keys_.size() ? ',' : ']', at);
+    if (k > 0) weights += ',';
+    weights += keys_[k].first;
+    weights.append(numbers, at, end - at);
+    at = end + 1;
+  }
+  weights += '}';
+  SpliceMember(&text, "weights", weights);
+  if (p.shapes) SpliceMember(&text, "shapes", ShapesJson(p.shapes));
+  *out += text;
+}
+
+bool SpliceMember(std::string* dumped, std::string_view key, std::string_view raw) {
+  // Scan for a key at depth 1: a string right after the object's '{' or a ',' there.
+  const std::string& s = *dumped;
+  int depth = 0;
+  bool in_string = false;
+  char before = '\0';  // the last structural character outside strings
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const char c = s[i];
+    if (in_string) {
+      if (c == '\\') {
+        ++i;
+      } else if (c == '"') {
+        in_string = false;
+      }
+      continue;
+    }
+    if (c == '"') {
+      const std::string_view rest = std::string_view(s).substr(i + 1);
+      if (depth == 1 && (before == '{' || before == ',') && rest.size() > key.size() &&
+          rest.substr(0, key.size()) == key && rest.substr(key.size()).starts_with("\":null")) {
+        dumped->replace(i + key.size() + 3, 4, raw);
+        return true;
+      }
+      in_string = true;
+      before = '"';
+    } else if (c == '{' || c == '[') {
+      ++depth;
+      before = c;
+    } else if (c == '}' || c == ']') {
+      --depth;
+      before = c;
+    } else if (c == ',' || c == ':') {
+      before = c;
+    }
+  }
+  return false;
 }
 
 }  // namespace smiled::server::rig_api

@@ -41,7 +41,7 @@ std::vector<NamedField> DefaultSmileShapes(const Rig& rig);
 
 // One solved target in the contract's shape (weights over every blendshape of the rig).
 struct SolvedPoint {
-  nlohmann::json weights;
+  Eigen::VectorXd weights;  // one per blendshape of the rig, in the rig's order
   FeatureVector achieved;
   FeatureVector achieved_right;  // NaN when the rig has no right corner (then not sent)
   std::shared_ptr<const std::vector<std::string>> shapes;  // the shapes the solve could move
@@ -76,7 +76,35 @@ Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const RegisteredRig& rig,
                                                     const Eigen::Vector3d& scale,
                                                     std::span<const FeatureVector> targets,
                                                     std::span<const SideTargets> sides = {});
-nlohmann::json SolutionJson(SolvedPoint&& p);
+// The contract's RigSolution of `p`, solved on `rig`.
+nlohmann::json SolutionJson(const Rig& rig, SolvedPoint&& p);
+
+// Writes solutions as text, byte for byte what JsonReply's dump of SolutionJson (with the
+// caller's extra members) gives, without building the weights object (issue 17, "A cheaper
+// runtime call": building and dumping 52 named weights per point was a fifth of the rig
+// call). The weights object's keys are laid out once per writer: the rig's names in the
+// order nlohmann::json writes an object (std::map's), each quoted as dump() quotes it; the
+// numbers are dumped by nlohmann::json itself. Each stage's shape list is dumped once.
+//
+// Thread-safety: one writer per request (it memoises the shape lists it has written).
+class SolutionWriter {
+ public:
+  explicit SolutionWriter(const Rig& rig);
+  // Appends the JSON of SolutionJson(rig, p) merged with the members of `extra` (an
+  // object, naming none of SolutionJson's members) to `out`.
+  void Append(const SolvedPoint& p, nlohmann::json extra, std::string* out);
+
+ private:
+  const std::string& ShapesJson(const std::shared_ptr<const std::vector<std::string>>& shapes);
+
+  std::vector<std::pair<std::string, Eigen::Index>> keys_;   // `"name":`, blendshape index
+  std::vector<std::pair<const void*, std::string>> shapes_;  // a shape list, its JSON
+};
+
+// Replaces the value `null` of member `key` of the JSON object dumped in `*dumped` (a
+// member at its top level, not one of a nested object) by `raw` (a JSON value's text).
+// False when it has no such member.
+bool SpliceMember(std::string* dumped, std::string_view key, std::string_view raw);
 
 // POST /v1/rigs/{id}/solve, POST /v1/solve and GET /v1/rigs/{id}/smiles (solve_routes.cpp);
 // `upload_bytes` bounds the inline-rig body.

@@ -124,27 +124,32 @@ class SolveRoutes {
                                &errors, true);
     if (!errors.empty()) return errors.Reply("query");
     if (!solved) return solved.error();
-    json smiles = json::array();
+    // Written as text (SolutionWriter): the same bytes as dumping the document.
+    SolutionWriter writer(r);
+    std::string smiles = "[";
     for (std::size_t i = 0; i < targets.size(); ++i) {
-      json one = SolutionJson(std::move((*solved)[i]));
-      one["point"] = FeaturesToJson(targets[i].data());
+      json extra = {{"point", FeaturesToJson(targets[i].data())}};
       if (i < s.confidence.size() && i < s.quality.size()) {  // DESIGN §11
-        one["confidence"] = s.confidence[i];
-        one["quality"] = {{"mean", s.quality[i].mean}, {"sd", s.quality[i].sd}};
+        extra["confidence"] = s.confidence[i];
+        extra["quality"] = {{"mean", s.quality[i].mean}, {"sd", s.quality[i].sd}};
       }
-      smiles.push_back(std::move(one));
+      if (i > 0) smiles += ',';
+      writer.Append((*solved)[i], std::move(extra), &smiles);
     }
+    smiles += ']';
     json body = {{"model_version", generated->model->version()},
                  {"level", s.label},
                  {"seed", s.seed},
                  {"rig", (*rig)->id},
                  {"params", ParamsJson(s.params, s.m_auto, generated->m_auto_by)},
                  {"acceptance_rate", s.acceptance_rate},
-                 {"smiles", std::move(smiles)}};
+                 {"smiles", nullptr}};
     body.update(CalibrationJson(s));
     body.update(SpreadJson(*generated));
     body.update(CharacterJson(*generated));
-    return JsonReply(200, body);
+    std::string text = JsonText(body);
+    SpliceMember(&text, "smiles", smiles);
+    return HttpResponse::Json(200, std::move(text));
   }
 
  private:
@@ -163,7 +168,7 @@ class SolveRoutes {
     if (!errors->empty()) return errors->Reply("request");
     if (!solved) return solved.error();
     json solutions = json::array();
-    for (SolvedPoint& p : *solved) solutions.push_back(SolutionJson(std::move(p)));
+    for (SolvedPoint& p : *solved) solutions.push_back(SolutionJson(rig, std::move(p)));
     return JsonReply(200, {{"solutions", std::move(solutions)}});
   }
 
