@@ -337,8 +337,8 @@ std::optional<CornerTarget> ParseCornerTarget(const json& v, const std::string& 
     if (a) c.lip_corner_angle = *a;
   }
   if (auto it = v.find(kFeatureNames[kLipCornerExtension]); it != v.end()) {
-    auto e = NumberIn(*it, Join(field, kFeatureNames[kLipCornerExtension]), 0.0,
-                      std::numeric_limits<double>::max(), errors);
+    auto e = NumberIn(*it, Join(field, kFeatureNames[kLipCornerExtension]), 0.0, kMaxTargetLength,
+                      errors);
     ok = ok && e.has_value();
     if (e) c.lip_corner_extension = *e;
   }
@@ -383,8 +383,9 @@ std::vector<FeatureVector> ParseTargets(const json& body, Errors* errors,
       ok = false;
     }
     for (int k : {kLipCornerExtension, kDentalShow}) {
-      if (f[k] < 0.0) {
-        errors->Add(Join(field, kFeatureNames[static_cast<std::size_t>(k)]), "must be >= 0");
+      if (!(f[k] >= 0.0 && f[k] <= kMaxTargetLength)) {
+        errors->Add(Join(field, kFeatureNames[static_cast<std::size_t>(k)]),
+                    fmt::format("must be in [0, {}]", kMaxTargetLength));
         ok = false;
       }
     }

@@ -38,6 +38,9 @@ inline constexpr int kMaxIterations = 1000;
 inline constexpr double kDefaultRegularization = 0.001;
 inline constexpr double kMaxRegularization = 1e6;
 inline constexpr double kMaxFeatureWeight = 1e6;
+// The largest lip_corner_extension / dental_show of a solve target (IPD units; a face's are
+// below 1): beyond about 1e153 the residual's square overflows, and the answer had nulls.
+inline constexpr double kMaxTargetLength = 1e6;
 inline constexpr std::size_t kMaxRigNameLength = 128;
 inline constexpr std::size_t kMaxBlendshapeNameLength = 128;
 inline constexpr std::size_t kMaxCompactBlendshapes = 1024;

@@ -28,12 +28,14 @@ namespace {
 using nlohmann::json;
 
 // The requested shapes, or the default set plus the shapes of any tied pair the client
-// named.
+// named (a name the rig lacks is left to ResolveOptions, which reports it once, as a name of
+// the pair).
 void DefaultBlendshapes(const Rig& rig, SolveOptionsInput* input) {
   if (input->blendshapes) return;
   input->blendshapes = DefaultSmileShapes(rig);
   for (const auto& pair : input->symmetric) {
     for (const NamedField& n : pair) {
+      if (FindBlendshape(rig, n.name) < 0) continue;
       const bool listed = std::any_of(input->blendshapes->begin(), input->blendshapes->end(),
                                       [&](const NamedField& b) { return b.name == n.name; });
       if (!listed) input->blendshapes->push_back(n);

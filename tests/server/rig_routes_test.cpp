@@ -386,6 +386,24 @@ TEST_CASE("rig routes: invalid solve requests are 422 naming the field", "[rig_r
   for (int i = 0; i < 1001; ++i) too_many["targets"].push_back(target);
   CHECK(first_error(too_many) == "targets");
   CHECK(first_error({{"targets", {target}}, {"extra", true}}) == "extra");
+  // Lengths far beyond any face: a 422, not a 200 whose residual is null (its square
+  // overflows past about 1e153).
+  for (const char* feature : {"lip_corner_extension", "dental_show"}) {
+    for (const double huge : {1e155, 1e308, 1e6 * (1 + 1e-12)}) {
+      json big = target;
+      big[feature] = huge;
+      INFO(feature << " = " << huge);
+      CHECK(first_error({{"targets", {target, big}}}) == std::string("targets[1].") + feature);
+    }
+    json at_limit = target;
+    at_limit[feature] = 1e6;  // the limit itself is accepted (and simply unreachable)
+    Reply r = PostJson(path, {{"targets", {at_limit}}});
+    INFO(r.text);
+    CHECK(r.status == 200);
+  }
+  json side = target;
+  side["left"] = {{"lip_corner_extension", 1e155}};
+  CHECK(first_error({{"targets", {side}}}) == "targets[0].left.lip_corner_extension");
   CHECK(IsProblem(PostBytes(path, "{", "application/json"), 400));
   CHECK(IsProblem(PostBytes(path, "{}", "text/plain"), 415));
 
@@ -459,6 +477,20 @@ TEST_CASE("rig routes: rig smiles are deterministic for a seed", "[rig_routes]")
   CHECK(IsProblem(unknown, 422));
   CHECK(FirstErrorPath(unknown) == "query.blendshapes");
   CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&symmetric=jawOpen"), 422));
+  // Names of a pair the rig lacks: one error each (they were also reported as names of the
+  // default shape set the pair's names join).
+  for (const std::string& pair : {"nope~other", "nope~jawOpen"}) {
+    Reply r = GetPath("/v1/rigs/" + id + "/smiles?level=High&symmetric=" + pair);
+    INFO(r.text);
+    REQUIRE(IsProblem(r, 422));
+    const std::size_t unknown = pair == "nope~other" ? 2 : 1;
+    REQUIRE(r.body["errors"].size() == unknown);
+    for (const json& e : r.body["errors"]) {
+      CHECK(e["path"] == "query.symmetric");
+      CHECK(e["message"].get<std::string>().find("is not a blendshape of this rig") !=
+            std::string::npos);
+    }
+  }
 }
 
 }  // namespace
