@@ -479,12 +479,12 @@ TEST_CASE("rig routes: rig smiles are deterministic for a seed", "[rig_routes]")
   CHECK(IsProblem(GetPath("/v1/rigs/" + id + "/smiles?level=High&symmetric=jawOpen"), 422));
   // Names of a pair the rig lacks: one error each (they were also reported as names of the
   // default shape set the pair's names join).
-  for (const std::string& pair : {"nope~other", "nope~jawOpen"}) {
+  for (const std::string pair : {"nope~other", "nope~jawOpen"}) {
     Reply r = GetPath("/v1/rigs/" + id + "/smiles?level=High&symmetric=" + pair);
     INFO(r.text);
     REQUIRE(IsProblem(r, 422));
-    const std::size_t unknown = pair == "nope~other" ? 2 : 1;
-    REQUIRE(r.body["errors"].size() == unknown);
+    const std::size_t lacking = pair == "nope~other" ? 2 : 1;
+    REQUIRE(r.body["errors"].size() == lacking);
     for (const json& e : r.body["errors"]) {
       CHECK(e["path"] == "query.symmetric");
       CHECK(e["message"].get<std::string>().find("is not a blendshape of this rig") !=
