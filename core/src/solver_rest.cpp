@@ -268,10 +268,11 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
   double distance = RestDistance2(z_);
   // The first linearisation; the next ones come with each accepted restoration.
   if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
-  bool warm = false;  // rest_y_ holds a recent linearisation's multipliers
+  bool warm = false;  // the last accepted step was the dual's: rest_y_ holds its multipliers
   for (int it = 0; it < options_.max_iterations; ++it) {
     ++*iterations;
     bool accepted = false;
+    bool accepted_exact = false;
     for (const bool chain : {true, false}) {
       double alpha = 1.0;
       // The exact step of the linearised problem where H is diagonal, else the primal
@@ -300,12 +301,13 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
           r = r_trial;
           distance = trial_distance;
           accepted = true;
+          accepted_exact = exact;
         }
       }
       if (accepted) break;
     }
     if (!accepted) return;
-    warm = true;
+    warm = accepted_exact;
   }
 }
 
