@@ -286,12 +286,25 @@ bool PerceptionModel::PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorX
   return true;
 }
 
-LooDiagnostics PerceptionModel::LeaveOneOut() const {
-  // R&W §5.4.2, eqs. 5.10–5.12: [K_y⁻¹]_ii is the squared norm of column i of L⁻¹.
-  const Eigen::MatrixXd linv = perception_internal::InverseOfLower(impl_->f.l);
-  const Eigen::VectorXd kinv_diag = linv.colwise().squaredNorm().transpose();
+Result<LooDiagnostics> PerceptionModel::LeaveOneOut(const std::function<bool()>& cancelled) const {
+  // R&W §5.4.2, eqs. 5.10–5.12: [K_y⁻¹]_ii is the squared norm of column i of L⁻¹. Column
+  // i of L⁻¹ is zero above row i, so the columns [j, j + w) are L[j:, j:]⁻¹ applied to the
+  // first w unit vectors: (n − j)² w flops per block, n³/3 in all, where the whole inverse
+  // from an identity right-hand side would cost n³.
+  constexpr Eigen::Index kBlock = 128;
+  const Eigen::MatrixXd& l = impl_->f.l;
   const Eigen::VectorXd& y = impl_->data.y;
   const Eigen::Index n = y.size();
+  Eigen::VectorXd kinv_diag(n);
+  Eigen::MatrixXd columns;
+  for (Eigen::Index j = 0; j < n; j += kBlock) {
+    if (cancelled && cancelled()) return Unexpected(Status::Unavailable("cancelled"));
+    const Eigen::Index w = std::min(kBlock, n - j), m = n - j;
+    columns.setZero(m, w);
+    columns.topRows(w).setIdentity();
+    l.bottomRightCorner(m, m).triangularView<Eigen::Lower>().solveInPlace(columns);
+    kinv_diag.segment(j, w) = columns.colwise().squaredNorm().transpose();
+  }
   LooDiagnostics loo;
   loo.mean = y.array() - impl_->f.alpha.array() / kinv_diag.array();
   loo.sd = kinv_diag.array().rsqrt();

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <functional>
 #include <limits>
 #include <string>
 #include <utility>
@@ -127,6 +128,9 @@ struct NotPositiveDefinite : std::exception {
   }
 };
 
+// Thrown by the objective when the fit's cancel predicate answers true; ends every start.
+struct FitCancelled {};
+
 // The optimiser's variables: v = (log ℓ_1..d, log σ_f, log σ_n). μ0 is not among them:
 // for given (ℓ, σ_f, σ_n) the likelihood is a concave quadratic in μ0, maximised in closed
 // form (BestMean, clamped into its bounds), so the optimiser works on the profile
@@ -162,11 +166,13 @@ struct Packing {
 struct Objective {
   const PerceptionData& data;
   const Packing& packing;
+  const std::function<bool()>& cancelled;
   double best_value = std::numeric_limits<double>::infinity();
   GpHyperparameters best;
   int evaluations = 0;
 
   double operator()(const Eigen::VectorXd& v, Eigen::VectorXd& grad) {
+    if (cancelled && cancelled()) throw FitCancelled{};
     ++evaluations;
     GpHyperparameters theta = packing.Unpack(v);
     Factorization f;
@@ -239,10 +245,12 @@ PerceptionData FitSubset(const PerceptionData& data, int limit) {
 }
 
 // One L-BFGS-B run per start on `data`; the best θ found, or +∞ in *best_value when every
-// start failed. Appends to `sum`.
+// start failed. Appends to `sum`. Returns early with *was_cancelled set once `cancelled`
+// answered true (asked before each start and by the objective before each evaluation).
 GpHyperparameters RunStarts(const PerceptionData& data, const PerceptionFitOptions& options,
                             const Packing& packing, int starts, PerceptionFitSummary* sum,
-                            double* best_value) {
+                            double* best_value, const std::function<bool()>& cancelled,
+                            bool* was_cancelled) {
   const int dim = packing.dim;
   const Eigen::Index n = data.y.size();
   const double y_mean = data.y.mean();
@@ -269,12 +277,20 @@ GpHyperparameters RunStarts(const PerceptionData& data, const PerceptionFitOptio
 
   *best_value = std::numeric_limits<double>::infinity();
   GpHyperparameters best;
+  *was_cancelled = false;
   for (int k = 0; k < starts; ++k) {
+    if (cancelled && cancelled()) {
+      *was_cancelled = true;
+      return best;
+    }
     Eigen::VectorXd v = packing.Pack(StartPoint(k, dim, y_mean, y_sd)).cwiseMax(lb).cwiseMin(ub);
-    Objective objective{data, packing, std::numeric_limits<double>::infinity(), {}, 0};
+    Objective objective{data, packing, cancelled, std::numeric_limits<double>::infinity(), {}, 0};
     double fx = 0.0;
     try {
       sum->iterations += solver.minimize(objective, v, fx, lb, ub);
+    } catch (const FitCancelled&) {
+      *was_cancelled = true;
+      return best;
     } catch (const std::exception& e) {
       // LBFGSpp throws when a line search fails (often right at the optimum, where no step
       // decreases −log p in floating point); the start's best point still counts.
@@ -296,7 +312,8 @@ GpHyperparameters RunStarts(const PerceptionData& data, const PerceptionFitOptio
 
 Result<PerceptionModel> PerceptionModel::Fit(PerceptionData data,
                                              const PerceptionFitOptions& options,
-                                             PerceptionFitSummary* summary) {
+                                             PerceptionFitSummary* summary,
+                                             const std::function<bool()>& cancelled) {
   const auto t0 = std::chrono::steady_clock::now();
   if (Status s = data.Validate(); !s.ok()) return Unexpected(s);
   if (Status s = options.Validate(); !s.ok()) return Unexpected(s);
@@ -315,7 +332,12 @@ Result<PerceptionModel> PerceptionModel::Fit(PerceptionData data,
   const int starts =
       n > kManyFaces ? std::min(options.starts, options.starts_many_faces) : options.starts;
   double best_value = 0.0;
-  const GpHyperparameters best = RunStarts(fit_data, options, packing, starts, &sum, &best_value);
+  bool was_cancelled = false;
+  const GpHyperparameters best =
+      RunStarts(fit_data, options, packing, starts, &sum, &best_value, cancelled, &was_cancelled);
+  if (was_cancelled || (cancelled && cancelled())) {
+    return Unexpected(Status::Unavailable("cancelled"));
+  }
   if (!std::isfinite(best_value)) {
     return Unexpected(Status::Internal("every start of the perception fit failed: " + sum.message));
   }

@@ -40,7 +40,8 @@ HttpResponse GetCalibration(const HttpRequest& req, const ApiContext& c) {
                                (*model)->version(), (*model)->document().perception_note),
                    {}, "urn:smiled:problem:no-perception-model");
   }
-  const LooDiagnostics loo = perception->LeaveOneOut();
+  const std::shared_ptr<const LooDiagnostics> kept = (*model)->LeaveOneOut();
+  const LooDiagnostics& loo = *kept;               // not null: the model has a perception model
   const auto& faces = (*model)->document().faces;  // the GP's rows, in this order
   const auto& labels = (*model)->labels();
   json rows = json::array();

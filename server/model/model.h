@@ -225,6 +225,10 @@ class Model {
                                 const Calibration& calibration) const;
   // The default c of this version's report (document().perception, else 0).
   double default_min_confidence() const;
+  // The perception model's closed-form leave-one-out diagnostics (the calibration plot),
+  // computed at the first call (O(n³/3): about half a second at 2,000 faces) and kept;
+  // concurrent first calls wait for one computation. Null without a perception model.
+  std::shared_ptr<const LooDiagnostics> LeaveOneOut() const;
 
   std::int64_t version() const { return doc_.version; }
   const std::string& created_at() const { return doc_.created_at; }
@@ -363,9 +367,11 @@ class Model {
   mutable std::map<std::string, std::shared_ptr<const ModelTradeoff>>
       tradeoff_cache_;  // GUARDED_BY(cache_mu_)
   mutable std::map<std::string, std::shared_ptr<TradeoffFlight>>
-      tradeoff_flights_;               // GUARDED_BY(cache_mu_): curves being computed
-  std::atomic<bool> stopping_{false};  // set by ~Model
-  std::thread warm_up_;                // StartWarmUp's thread (joined by ~Model)
+      tradeoff_flights_;  // GUARDED_BY(cache_mu_): curves being computed
+  mutable std::mutex loo_mu_;
+  mutable std::shared_ptr<const LooDiagnostics> loo_;  // GUARDED_BY(loo_mu_)
+  std::atomic<bool> stopping_{false};                  // set by ~Model
+  std::thread warm_up_;                                // StartWarmUp's thread (joined by ~Model)
 };
 
 }  // namespace smiled::server

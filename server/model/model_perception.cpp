@@ -69,6 +69,13 @@ double Model::default_min_confidence() const {
   return doc_.perception ? doc_.perception->min_confidence : 0.0;
 }
 
+std::shared_ptr<const LooDiagnostics> Model::LeaveOneOut() const {
+  if (!perception_) return nullptr;
+  std::lock_guard<std::mutex> lock(loo_mu_);
+  if (!loo_) loo_ = std::make_shared<const LooDiagnostics>(*perception_->LeaveOneOut());
+  return loo_;
+}
+
 PerceptionData PerceptionDataOf(const ModelDocument& doc) {
   const auto rows = static_cast<Eigen::Index>(doc.faces.size());
   Eigen::MatrixXd raw(rows, 3);

@@ -246,7 +246,8 @@ void FitPerception(const TrainModelOptions& options, double pooled_sd,
     return;
   }
   PerceptionFitSummary summary;
-  auto model = PerceptionModel::Fit(PerceptionDataOf(*doc), options.perception, &summary);
+  auto model = PerceptionModel::Fit(PerceptionDataOf(*doc), options.perception, &summary, stopped);
+  if (!model && stopped()) return;  // the caller asks again and ends the run
   if (!model) {
     doc->perception.reset();
     doc->perception_note = "the perception fit failed: " + model.error().ToString();
@@ -256,9 +257,10 @@ void FitPerception(const TrainModelOptions& options, double pooled_sd,
   PerceptionDocument p;
   p.theta = model->hyperparameters();
   p.log_marginal_likelihood = model->log_marginal_likelihood();
-  const LooDiagnostics loo = model->LeaveOneOut();
-  p.loo_rmse = loo.rmse;
-  p.loo_coverage90 = loo.coverage90;
+  Result<LooDiagnostics> loo = model->LeaveOneOut(stopped);
+  if (!loo) return;  // only cancelled: the caller asks again and ends the run
+  p.loo_rmse = loo->rmse;
+  p.loo_coverage90 = loo->coverage90;
   p.fit = summary;
   p.fit.seconds = 0.0;  // not persisted: the document is a pure function of its input
   p.pooled_sd = pooled_sd;

@@ -84,8 +84,8 @@ BENCHMARK(BM_Condition)->Arg(64)->Arg(2000)->Unit(benchmark::kMillisecond);
 void BM_LeaveOneOut(benchmark::State& state) {
   const PerceptionModel& m = Model(static_cast<int>(state.range(0)));
   for (auto _ : state) {
-    const LooDiagnostics loo = m.LeaveOneOut();
-    benchmark::DoNotOptimize(loo.rmse);
+    const Result<LooDiagnostics> loo = m.LeaveOneOut();
+    benchmark::DoNotOptimize(loo->rmse);
   }
 }
 BENCHMARK(BM_LeaveOneOut)->Arg(64)->Arg(2000)->Unit(benchmark::kMillisecond);

@@ -14,6 +14,7 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -181,7 +182,7 @@ TEST_CASE("perception: one face", "[perception]") {
   const PerceptionPrediction p = model->Predict(data.x.data());
   CHECK(p.mean == Approx(2.0 + 1.0 / (1.0 + sy2)).epsilon(1e-14));
   CHECK(p.sd == Approx(std::sqrt(sy2 / (1.0 + sy2))).epsilon(1e-12));
-  const LooDiagnostics loo = model->LeaveOneOut();
+  const LooDiagnostics loo = *model->LeaveOneOut();
   REQUIRE(loo.mean.size() == 1);
   CHECK(loo.mean(0) == Approx(2.0).epsilon(1e-14));  // the prior
   CHECK(loo.sd(0) == Approx(std::sqrt(1.0 + sy2)).epsilon(1e-14));
@@ -298,6 +299,39 @@ TEST_CASE("perception: the likelihood gradient matches finite differences", "[pe
   }
 }
 
+TEST_CASE("perception: the fit asks its cancel predicate before each start and evaluation",
+          "[perception]") {
+  const PerceptionData data = Survey(40, 31);
+  PerceptionFitSummary plain_summary, asked_summary;
+  Result<PerceptionModel> plain = PerceptionModel::Fit(data, {}, &plain_summary);
+  int asked = 0;
+  Result<PerceptionModel> same = PerceptionModel::Fit(data, {}, &asked_summary, [&asked] {
+    ++asked;
+    return false;
+  });
+  REQUIRE(plain.has_value());
+  REQUIRE(same.has_value());
+  // A predicate that never answers true changes nothing.
+  CHECK(same->hyperparameters().length_scales == plain->hyperparameters().length_scales);
+  CHECK(same->hyperparameters().noise_sd == plain->hyperparameters().noise_sd);
+  CHECK(same->log_marginal_likelihood() == plain->log_marginal_likelihood());
+  CHECK(asked_summary.evaluations == plain_summary.evaluations);
+  // Once per start, once per likelihood evaluation, once before the final conditioning.
+  CHECK(asked == asked_summary.starts + asked_summary.evaluations + 1);
+  // Cancelled at its k-th question, the fit stops there: no question (so no evaluation)
+  // after the one that answered true.
+  for (const int k : {1, 2, 3, asked / 2, asked - 1, asked}) {
+    INFO("cancelled at question " << k << " of " << asked);
+    int calls = 0;
+    Result<PerceptionModel> r =
+        PerceptionModel::Fit(data, {}, nullptr, [&calls, k] { return ++calls >= k; });
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code() == StatusCode::kUnavailable);
+    CHECK(r.error().message() == "cancelled");
+    CHECK(calls == k);
+  }
+}
+
 TEST_CASE("perception: the fit is deterministic and reaches a stationary point", "[perception]") {
   const PerceptionData data = Survey(40, 31);
   PerceptionFitSummary s1, s2;
@@ -410,7 +444,7 @@ TEST_CASE("perception: the fit recovers a smooth function with calibrated interv
   Result<PerceptionModel> m = PerceptionModel::Fit(data, {}, &s);
   REQUIRE(m.has_value());
   INFO(s.message);
-  const LooDiagnostics loo = m->LeaveOneOut();
+  const LooDiagnostics loo = *m->LeaveOneOut();
   // LOO residuals y_i − μ_−i have sd ≈ sqrt(s_i² + posterior var) ≥ the rms se of
   // U(0.05, 0.4), which is 0.247: a good fit is close to it, a bad one (e.g. the prior,
   // sd(y) ≈ 0.6) far above.
@@ -435,42 +469,82 @@ TEST_CASE("perception: the fit recovers a smooth function with calibrated interv
   CHECK(m->hyperparameters().noise_sd < 0.1);
 }
 
+namespace {
+
+// The posterior at face i of the model conditioned on every face but i: μ_−i, and σ_−i²
+// with the face's own noise (the closed form's oracle).
+std::pair<double, double> RefitWithout(const PerceptionData& data, const GpHyperparameters& theta,
+                                       Eigen::Index i) {
+  const Eigen::Index n = data.y.size();
+  PerceptionData rest;
+  rest.x.resize(n - 1, 3);
+  rest.y.resize(n - 1);
+  rest.se.resize(n - 1);
+  for (Eigen::Index j = 0, r = 0; j < n; ++j) {
+    if (j == i) continue;
+    rest.x.row(r) = data.x.row(j);
+    rest.y(r) = data.y(j);
+    rest.se(r) = data.se(j);
+    ++r;
+  }
+  Result<PerceptionModel> refit = PerceptionModel::Condition(rest, theta);
+  REQUIRE(refit.has_value());
+  const Eigen::Vector3d xi = data.x.row(i).transpose();
+  const PerceptionPrediction p = refit->Predict(xi.data());
+  return {p.mean, p.sd * p.sd + data.se(i) * data.se(i) + theta.noise_sd * theta.noise_sd};
+}
+
+}  // namespace
+
 TEST_CASE("perception: closed-form leave-one-out equals refits without the face", "[perception]") {
   const PerceptionData data = Survey(10, 61);
   const GpHyperparameters theta = Theta(0.6, 0.8, 0.4, 0.7, 0.05, 2.3);
   Result<PerceptionModel> model = PerceptionModel::Condition(data, theta);
   REQUIRE(model.has_value());
-  const LooDiagnostics loo = model->LeaveOneOut();
+  const LooDiagnostics loo = *model->LeaveOneOut();
   const Eigen::Index n = data.y.size();
   REQUIRE(loo.mean.size() == n);
   REQUIRE(loo.sd.size() == n);
   double ss = 0.0;
   int inside = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
-    PerceptionData rest;
-    rest.x.resize(n - 1, 3);
-    rest.y.resize(n - 1);
-    rest.se.resize(n - 1);
-    for (Eigen::Index j = 0, r = 0; j < n; ++j) {
-      if (j == i) continue;
-      rest.x.row(r) = data.x.row(j);
-      rest.y(r) = data.y(j);
-      rest.se(r) = data.se(j);
-      ++r;
-    }
-    Result<PerceptionModel> refit = PerceptionModel::Condition(rest, theta);
-    REQUIRE(refit.has_value());
-    const Eigen::Vector3d xi = data.x.row(i).transpose();
-    const PerceptionPrediction p = refit->Predict(xi.data());
-    const double var = p.sd * p.sd + data.se(i) * data.se(i) + theta.noise_sd * theta.noise_sd;
-    CHECK(loo.mean(i) == Approx(p.mean).epsilon(1e-10));
+    const auto [mean, var] = RefitWithout(data, theta, i);
+    CHECK(loo.mean(i) == Approx(mean).epsilon(1e-10));
     CHECK(loo.sd(i) == Approx(std::sqrt(var)).epsilon(1e-9));
-    const double e = data.y(i) - p.mean;
+    const double e = data.y(i) - mean;
     ss += e * e;
     if (std::abs(e) <= 1.6448536269514722 * std::sqrt(var)) ++inside;
   }
   CHECK(loo.rmse == Approx(std::sqrt(ss / static_cast<double>(n))).epsilon(1e-10));
   CHECK(loo.coverage90 == static_cast<double>(inside) / static_cast<double>(n));
+}
+
+TEST_CASE("perception: leave-one-out over several blocks of faces, and cancelled", "[perception]") {
+  // 300 faces: three blocks of the closed form (128, 128, 44); faces at and around the
+  // block edges against refits without them.
+  const PerceptionData data = Survey(300 - 64, 62);
+  REQUIRE(data.y.size() == 300);
+  const GpHyperparameters theta = Theta(0.5, 0.7, 0.6, 0.8, 0.05, 2.4);
+  Result<PerceptionModel> model = PerceptionModel::Condition(data, theta);
+  REQUIRE(model.has_value());
+  int asked = 0;
+  Result<LooDiagnostics> loo = model->LeaveOneOut([&asked] {
+    ++asked;
+    return false;
+  });
+  REQUIRE(loo.has_value());
+  CHECK(asked == 3);  // once per block
+  for (const Eigen::Index i : {0, 1, 127, 128, 129, 255, 256, 257, 299}) {
+    INFO("face " << i);
+    const auto [mean, var] = RefitWithout(data, theta, i);
+    CHECK(loo->mean(i) == Approx(mean).epsilon(1e-9));
+    CHECK(loo->sd(i) == Approx(std::sqrt(var)).epsilon(1e-9));
+  }
+  int calls = 0;
+  Result<LooDiagnostics> cancelled = model->LeaveOneOut([&calls] { return ++calls >= 2; });
+  REQUIRE_FALSE(cancelled.has_value());
+  CHECK(cancelled.error().code() == StatusCode::kUnavailable);
+  CHECK(calls == 2);
 }
 
 TEST_CASE("perception: level boundaries lie halfway between the bins", "[perception]") {

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <memory>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
@@ -202,6 +204,37 @@ TEST_CASE("model_perception: an old document loads without a perception model", 
   CHECK(perception.error().field() == "region");
   const double raw[3] = {0.0, 0.4, 0.0};
   CHECK_FALSE((*old)->Perceive(raw));
+}
+
+// GET /v1/model/calibration computed the O(n³) leave-one-out at every request (about a
+// second of CPU at 2,000 faces, on an unauthenticated route); the model keeps it.
+TEST_CASE("model_perception: the leave-one-out diagnostics are computed once per model",
+          "[perception]") {
+  auto survey = simulate::Simulate();
+  REQUIRE(survey);
+  auto fresh = simulate::TrainOnSurvey(*survey);  // its own model: nothing computed yet
+  REQUIRE(fresh);
+  const Model& model = **fresh;
+  REQUIRE(model.perception() != nullptr);
+  std::vector<std::shared_ptr<const LooDiagnostics>> got(8);
+  std::vector<std::thread> threads;
+  for (std::size_t t = 0; t < got.size(); ++t) {
+    threads.emplace_back([&got, &model, t] { got[t] = model.LeaveOneOut(); });
+  }
+  for (std::thread& t : threads) t.join();
+  const Result<LooDiagnostics> direct = model.perception()->LeaveOneOut();
+  REQUIRE(direct.has_value());
+  for (const auto& loo : got) {
+    REQUIRE(loo != nullptr);
+    CHECK(loo.get() == got.front().get());  // one computation, shared
+  }
+  CHECK(model.LeaveOneOut().get() == got.front().get());
+  CHECK(got.front()->mean == direct->mean);
+  CHECK(got.front()->sd == direct->sd);
+  CHECK(got.front()->rmse == direct->rmse);
+  // The document's figures are the same diagnostics (from the trainer's fit).
+  REQUIRE(model.document().perception);
+  CHECK(model.document().perception->loo_rmse == Approx(direct->rmse).epsilon(1e-12));
 }
 
 TEST_CASE("model_perception: the trade-off curve estimates precision per m", "[perception]") {

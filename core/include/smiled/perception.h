@@ -146,9 +146,14 @@ class PerceptionModel {
   static Result<PerceptionModel> Condition(PerceptionData data, const GpHyperparameters& theta);
   // Fits θ (see the header comment), then conditions on all faces. Deterministic: the
   // same data and options give bit-identical θ. Errors: as Condition; InvalidArgument
-  // naming the options field; Internal when every start failed.
+  // naming the options field; Internal when every start failed; Unavailable ("cancelled")
+  // once `cancelled` answered true. It is asked before each start, before each likelihood
+  // evaluation and before the model is conditioned on all faces, so the longest stretch
+  // without a check is one evaluation on the fitted subset or the final conditioning
+  // (O(n³)). Empty = never cancelled; a fit that is not cancelled is the same either way.
   static Result<PerceptionModel> Fit(PerceptionData data, const PerceptionFitOptions& options = {},
-                                     PerceptionFitSummary* summary = nullptr);
+                                     PerceptionFitSummary* summary = nullptr,
+                                     const std::function<bool()>& cancelled = nullptr);
 
   int size() const;  // n
   int dim() const;   // d
@@ -171,7 +176,10 @@ class PerceptionModel {
   bool PredictBatch(const Eigen::MatrixXd& scaled, Eigen::VectorXd* mean, Eigen::VectorXd* sd,
                     const std::function<bool()>& cancelled = nullptr) const;
 
-  LooDiagnostics LeaveOneOut() const;
+  // Closed-form leave-one-out (R&W §5.4.2) from [K_y⁻¹]_ii: O(n³/3), in blocks of 128
+  // faces. `cancelled`, when given, is asked before each block; Unavailable ("cancelled")
+  // once it answered true.
+  Result<LooDiagnostics> LeaveOneOut(const std::function<bool()>& cancelled = nullptr) const;
 
   // Internals for certified bounds over boxes (the region cover): α, the lower Cholesky
   // factor L of K_y, and the kernel as a function of the ARD distance d.
