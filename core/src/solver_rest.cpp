@@ -94,10 +94,10 @@ constexpr double kRestProgress = 1e-15;
 // linearisation (walk to the first bound, hold that variable, re-solve from there, until a
 // full step fits the box: the primal active-set solve of the linearised problem) and falls
 // back to the single cut step when the chained one does not lower Q. The chain only adds
-// bounds; with a diagonal H (no coupling) RestStepDual replaces it by the exact solve of the
-// linearised bounded problem (bounds held and released as its multipliers say), without
-// meeting the bounds one by one (issue 17: the all-52 solve's rest optimum holds most
-// shapes at 0).
+// bounds; RestStepDual (rest_release) replaces it by the exact solve of the linearised
+// bounded problem (bounds held and released as its multipliers say), without meeting the
+// bounds one by one (issue 17: the all-52 solve's rest optimum holds most shapes at 0). The
+// chain stays as its fallback and as the comparison (rest_release = false).
 template <int M>
 void BlendshapeSolver::RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain,
                                 double* alpha_max) {
@@ -183,25 +183,116 @@ void BlendshapeSolver::RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain
   }
 }
 
-// The rest step when H is diagonal (no coupling): the linearised problem
-//   min ½ Σ_j m_j (x_j − z0_j)²  s.t.  J x = c (= J z − r),  lower ≤ x ≤ upper
-// solved exactly through its dual in the M multipliers y: x_j(y) = clamp(z0_j − J_jᵀ y / m_j)
-// maximises the Lagrangian, the dual D(y) is concave and piecewise quadratic with gradient
-// J x(y) − c and Hessian −Σ_{j unclamped} J_j J_jᵀ / m_j, so Newton's method with a backtracking
-// line search on D finds the y where J x(y) = c in a few M×M solves, however many bounds the
-// solution holds (the primal active set meets them one per pass). Writes step_ = x − z; false
-// when it does not converge (an empty or degenerate linearised problem).
+namespace {
+
+// The minimiser of one coupled pair's part of the rest step's Lagrangian (RestStepDual):
+//   φ(x_a, x_b) = ½[m_a (x_a − z0_a)² + m_b (x_b − z0_b)² + τ (x_a − x_b)²] + s_a x_a + s_b x_b
+// over the box, s = Jᵀy. φ is strictly convex (H = [[m_a + τ, −τ], [−τ, m_b + τ]] is positive
+// definite): its unconstrained minimiser when that is in the box, else the best of the four
+// edges (one variable at a bound, the other the clamped 1-D minimiser given it).
+struct PairPoint {
+  double x[2];
+  bool free[2];  // strictly inside its bounds (the dual Hessian's free structure)
+};
+
+struct PairProblem {
+  double m[2], z0[2], s[2], lower[2], upper[2];
+  double tau;
+
+  double Value(const double* x) const {
+    const double da = x[0] - z0[0], db = x[1] - z0[1], d = x[0] - x[1];
+    return 0.5 * (m[0] * da * da + m[1] * db * db + tau * d * d) + s[0] * x[0] + s[1] * x[1];
+  }
+
+  // The minimiser without bounds: H x = q, q = m ∘ z0 − s.
+  PairPoint Unbounded() const {
+    const double q[2] = {m[0] * z0[0] - s[0], m[1] * z0[1] - s[1]};
+    const double ha = m[0] + tau, hb = m[1] + tau;
+    const double det = ha * hb - tau * tau;
+    return {{(hb * q[0] + tau * q[1]) / det, (tau * q[0] + ha * q[1]) / det}, {true, true}};
+  }
+
+  PairPoint Minimise() const {
+    const double h[2] = {m[0] + tau, m[1] + tau};
+    const double q[2] = {m[0] * z0[0] - s[0], m[1] * z0[1] - s[1]};
+    PairPoint best = Unbounded();
+    bool inside = true;
+    for (int i = 0; i < 2; ++i) {
+      inside = inside && best.x[i] >= lower[i] && best.x[i] <= upper[i];
+      best.free[i] = best.x[i] > lower[i] && best.x[i] < upper[i];
+    }
+    if (inside) return best;
+    double best_value = 0.0;
+    bool first = true;
+    for (int held = 0; held < 2; ++held) {
+      const int other = 1 - held;
+      for (const double bound : {lower[held], upper[held]}) {
+        PairPoint e;
+        e.x[held] = bound;
+        e.free[held] = false;
+        const double v = (q[other] + tau * bound) / h[other];
+        e.x[other] = std::clamp(v, lower[other], upper[other]);
+        e.free[other] = v > lower[other] && v < upper[other];
+        const double value = Value(e.x);
+        if (first || value < best_value) {
+          best = e;
+          best_value = value;
+          first = false;
+        }
+      }
+    }
+    return best;
+  }
+};
+
+}  // namespace
+
+// The rest step solved exactly: the linearised problem
+//   min ½ (x − z0)ᵀ H (x − z0)  s.t.  J x = c (= J z − r),  lower ≤ x ≤ upper,
+// H = diag(m) + τ Σ_pairs (e_a − e_b)(e_a − e_b)ᵀ (solver.h's rest cost Q, halved), solved
+// through its dual in the M multipliers y. For fixed y the Lagrangian separates into
+// singletons, minimised by x_j(y) = clamp(z0_j − J_jᵀ y / m_j), and coupled pairs, each a
+// strictly convex 2-variable box-constrained QP (PairProblem). The dual D(y) is concave and
+// piecewise quadratic with gradient J x(y) − c and Hessian −Σ J_F H_FF⁻¹ J_Fᵀ over the free
+// structure (a singleton: J_j J_jᵀ / m_j; a pair with both free: its 2×2 inverse; one free:
+// 1/(m + τ) on that one; none: 0), so Newton's method with a backtracking line search on D
+// finds the y where J x(y) = c in a few M×M solves, however many bounds the solution holds
+// (the primal active set meets them one per pass). Writes step_ = x − z; false when it does
+// not converge (an empty or degenerate linearised problem).
 template <int M>
 bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool warm) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
   const Eigen::Index k = z_.size();
+  const auto pair_of = [&](Eigen::Index j) {
+    return static_cast<Eigen::Index>(coupled_variable_[static_cast<std::size_t>(j)]);
+  };
+  // J_F H_FF⁻¹ J_Fᵀ of one pair (a, b) into *hess, by which of the two are free.
+  const auto add_pair = [&](Eigen::Index a, Eigen::Index b, bool free_a, bool free_b, MatM* hess) {
+    const auto ca = jac_.col(a).template head<M>();
+    const auto cb = jac_.col(b).template head<M>();
+    const double ha = metric_(a) + coupling_, hb = metric_(b) + coupling_;
+    if (free_a && free_b) {
+      const double det = ha * hb - coupling_ * coupling_;
+      hess->noalias() += ((hb / det) * ca + (coupling_ / det) * cb) * ca.transpose();
+      hess->noalias() += ((coupling_ / det) * ca + (ha / det) * cb) * cb.transpose();
+    } else if (free_a) {
+      hess->noalias() += (ca / ha) * ca.transpose();
+    } else if (free_b) {
+      hess->noalias() += (cb / hb) * cb.transpose();
+    }
+  };
   VecM c = -r, g;
   MatM a = MatM::Zero();
   for (Eigen::Index j = 0; j < k; ++j) {
     const auto col = jac_.col(j).template head<M>();
     c.noalias() += z_(j) * col;
-    a.noalias() += (col / metric_(j)) * col.transpose();
+    const Eigen::Index p = pair_of(j);
+    if (p < 0) {
+      a.noalias() += (col / metric_(j)) * col.transpose();
+    } else if (p > j) {
+      add_pair(j, p, true, true, &a);
+    }
   }
   // The start: the last linearisation's multipliers (warm), or those of the problem
   // without bounds.
@@ -210,9 +301,20 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
   if (warm) {
     y = rest_y_.template head<M>();
   } else {
-    VecM jz0 = VecM::Zero();
-    for (Eigen::Index j = 0; j < k; ++j) jz0.noalias() += z0_(j) * jac_.col(j).template head<M>();
-    y = (a + eps * MatM::Identity()).ldlt().solve(jz0 - c);
+    // J x_u − J H⁻¹ Jᵀ y = c, x_u = H⁻¹ (m ∘ z0) the rest cost's minimiser (z0 unless a
+    // coupled pair's rest weights differ).
+    VecM ju = VecM::Zero();
+    for (Eigen::Index j = 0; j < k; ++j) {
+      const Eigen::Index p = pair_of(j);
+      double u = z0_(j);
+      if (p >= 0) {
+        const PairProblem pair{{metric_(j), metric_(p)}, {z0_(j), z0_(p)},       {0.0, 0.0},
+                               {lower_(j), lower_(p)},   {upper_(j), upper_(p)}, coupling_};
+        u = pair.Unbounded().x[0];
+      }
+      ju.noalias() += u * jac_.col(j).template head<M>();
+    }
+    y = (a + eps * MatM::Identity()).ldlt().solve(ju - c);
   }
   // x(y) into z_clamp_, with D(y), its gradient and the Hessian's negative.
   const auto at = [&](const VecM& yy, VecM* grad, MatM* hess) {
@@ -220,14 +322,31 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
     grad->noalias() = -c;
     hess->setZero();
     for (Eigen::Index j = 0; j < k; ++j) {
+      const Eigen::Index p = pair_of(j);
       const auto col = jac_.col(j).template head<M>();
-      const double jy = col.dot(yy);
-      const double v = z0_(j) - jy / metric_(j);
-      const double x = std::clamp(v, lower_(j), upper_(j));
-      z_clamp_(j) = x;
-      dual += 0.5 * metric_(j) * (x - z0_(j)) * (x - z0_(j)) + jy * x;
-      grad->noalias() += x * col;
-      if (v > lower_(j) && v < upper_(j)) hess->noalias() += (col / metric_(j)) * col.transpose();
+      if (p < 0) {
+        const double jy = col.dot(yy);
+        const double v = z0_(j) - jy / metric_(j);
+        const double x = std::clamp(v, lower_(j), upper_(j));
+        z_clamp_(j) = x;
+        dual += 0.5 * metric_(j) * (x - z0_(j)) * (x - z0_(j)) + jy * x;
+        grad->noalias() += x * col;
+        if (v > lower_(j) && v < upper_(j)) {
+          hess->noalias() += (col / metric_(j)) * col.transpose();
+        }
+        continue;
+      }
+      if (p < j) continue;  // with its pair
+      const auto colp = jac_.col(p).template head<M>();
+      const PairProblem pair{{metric_(j), metric_(p)},    {z0_(j), z0_(p)},
+                             {col.dot(yy), colp.dot(yy)}, {lower_(j), lower_(p)},
+                             {upper_(j), upper_(p)},      coupling_};
+      const PairPoint x = pair.Minimise();
+      z_clamp_(j) = x.x[0];
+      z_clamp_(p) = x.x[1];
+      dual += pair.Value(x.x);
+      grad->noalias() += x.x[0] * col + x.x[1] * colp;
+      add_pair(j, p, x.free[0], x.free[1], hess);
     }
     return dual;
   };
@@ -275,10 +394,9 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
     bool accepted_exact = false;
     for (const bool chain : {true, false}) {
       double alpha = 1.0;
-      // The exact step of the linearised problem where H is diagonal, else the primal
-      // active set (chained); the single cut step when those do not lower Q.
-      const bool exact =
-          chain && coupling_ <= 0.0 && options_.rest_release && RestStepDual<M>(r, warm);
+      // The exact step of the linearised problem (rest_release), else the primal active set
+      // (chained); the single cut step when those do not lower Q.
+      const bool exact = chain && options_.rest_release && RestStepDual<M>(r, warm);
       if (!exact) RestStep<M>(r, chain, &alpha);
       for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
         z_trial_ = z_ + alpha * step_;

@@ -21,6 +21,7 @@
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
+#include "rest_walks.h"
 #include "smiled/features.h"
 #include "smiled/random.h"
 #include "smiled/rig.h"
@@ -192,14 +193,17 @@ TEST_CASE("solver: lambda picks the exact solution nearest w0", "[solver]") {
   CHECK(proj.norm() < 1e-5);
 }
 
-// The linearised rest problem at z (issue 17's oracle): min Σ (z + δ − z0)² over the box
-// with J δ = 0, by brute force over every assignment of each variable to its lower bound,
-// its upper bound or free (3^k), each an equality-constrained least-norm solve.
-double LinearisedRestMinimum(const Eigen::MatrixXd& jac, const Eigen::VectorXd& z,
+// The linearised rest problem at z (issue 17's oracle): min (x − z0)ᵀ D (x − z0) + xᵀ L x
+// (solver.h's Q: D the rest costs, L the coupling) over the box with J x = J z, by brute force over
+// every assignment of each variable to its lower bound, its upper bound or free (3^k), each an
+// equality-constrained quadratic solved through its KKT system.
+double LinearisedRestMinimum(const Eigen::MatrixXd& jac, const Eigen::MatrixXd& d,
+                             const Eigen::MatrixXd& l, const Eigen::VectorXd& z,
                              const Eigen::VectorXd& z0, const Eigen::VectorXd& lower,
                              const Eigen::VectorXd& upper) {
-  const Eigen::Index k = z.size();
+  const Eigen::Index k = z.size(), m = jac.rows();
   const Eigen::VectorXd c = jac * z;
+  const Eigen::MatrixXd h = d + l;
   double best = std::numeric_limits<double>::infinity();
   long combos = 1;
   for (Eigen::Index j = 0; j < k; ++j) combos *= 3;
@@ -210,20 +214,30 @@ double LinearisedRestMinimum(const Eigen::MatrixXd& jac, const Eigen::VectorXd& 
     for (Eigen::Index j = 0; j < k; ++j, rest /= 3) {
       if (rest % 3 == 0) x(j) = lower(j);
       if (rest % 3 == 1) x(j) = upper(j);
-      if (rest % 3 == 2) free.push_back(j);
+      if (rest % 3 == 2) {
+        free.push_back(j);
+        x(j) = 0.0;
+      }
     }
-    // x_F = z0_F + J_Fᵀ (J_F J_Fᵀ)⁺ (c − J x), the nearest point to z0_F on J x = c.
-    Eigen::MatrixXd jf(jac.rows(), static_cast<Eigen::Index>(free.size()));
-    for (std::size_t i = 0; i < free.size(); ++i)
-      jf.col(static_cast<Eigen::Index>(i)) = jac.col(free[i]);
-    const Eigen::VectorXd y =
-        (jf * jf.transpose()).completeOrthogonalDecomposition().solve(c - jac * x);
-    for (std::size_t i = 0; i < free.size(); ++i)
-      x(free[i]) += jf.col(static_cast<Eigen::Index>(i)).dot(y);
+    // [H_FF J_Fᵀ; J_F 0] [x_F; y] = [(D z0)_F − H_FN x_N; c − J_N x_N], H = D + L.
+    const auto nf = static_cast<Eigen::Index>(free.size());
+    Eigen::MatrixXd kkt = Eigen::MatrixXd::Zero(nf + m, nf + m);
+    Eigen::VectorXd rhs(nf + m);
+    const Eigen::VectorXd dz0 = d * z0, hx = h * x;
+    for (Eigen::Index i = 0; i < nf; ++i) {
+      const Eigen::Index fi = free[static_cast<std::size_t>(i)];
+      for (Eigen::Index o = 0; o < nf; ++o) kkt(i, o) = h(fi, free[static_cast<std::size_t>(o)]);
+      kkt.block(nf, i, m, 1) = jac.col(fi);
+      kkt.block(i, nf, 1, m) = jac.col(fi).transpose();
+      rhs(i) = dz0(fi) - hx(fi);
+    }
+    rhs.tail(m) = c - jac * x;
+    const Eigen::VectorXd sol = kkt.completeOrthogonalDecomposition().solve(rhs);
+    for (Eigen::Index i = 0; i < nf; ++i) x(free[static_cast<std::size_t>(i)]) = sol(i);
     const double scale = 1.0 + c.cwiseAbs().maxCoeff();
     if ((jac * x - c).cwiseAbs().maxCoeff() > 1e-9 * scale) continue;
     if ((x - lower).minCoeff() < -1e-12 || (upper - x).minCoeff() < -1e-12) continue;
-    best = std::min(best, (x - z0).squaredNorm());
+    best = std::min(best, (x - z0).dot(d * (x - z0)) + x.dot(l * x));
   }
   return best;
 }
@@ -240,8 +254,8 @@ TEST_CASE("solver: the rest phase's active set releases bounds (issue 17)", "[so
   const Rig& rig = SyntheticRig();
   const auto n = static_cast<Eigen::Index>(rig.blendshapes.size());
   Rng rng = MakeRng(17);
-  double max_rise = 0.0, max_fall = 0.0, max_gap = 0.0;
-  int lower_q = 0, higher_q = 0;
+  test::RestTally tally;
+  double max_gap = 0.0;
   for (int trial = 0; trial < 60; ++trial) {
     SolverOptions options;
     options.regularization = 1e-3;
@@ -254,41 +268,30 @@ TEST_CASE("solver: the rest phase's active set releases bounds (issue 17)", "[so
                                             w0(b));
       }
     }
-    SolverOptions old = options;
-    old.rest_release = false;
-    BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
-    BlendshapeSolver reference = *BlendshapeSolver::Create(rig, old);
-    SolverSummary a = solver.MakeSummary(), b = reference.MakeSummary();
+    test::RestWalks walks(rig, options);
+    const SolverSummary &a = walks.a, &b = walks.b;
     Eigen::VectorXd w(n);
     for (Eigen::Index j = 0; j < n; ++j) w(j) = Uniform01(rng) < 0.5 ? Uniform01(rng) : 0.0;
     const FeatureVector target = FeaturesOf(rig, w);
-    solver.Solve(target, &a);
-    reference.Solve(target, &b);
-    INFO("trial " << trial << " " << a.message << ", iterations " << a.iterations << " vs "
-                  << b.iterations);
-    REQUIRE(b.termination == SolverTermination::kConverged);
-    CHECK(a.termination == SolverTermination::kConverged);
-    CHECK(a.max_scaled_error <= options.exact_tolerance);
-    CHECK(a.weights.minCoeff() >= 0.0);
-    CHECK(a.weights.maxCoeff() <= 1.0);
+    REQUIRE(walks.Solve(target, "trial " + std::to_string(trial)));
+    INFO("trial " << trial);
+    BlendshapeSolver& solver = walks.solver;
     const double qa = (a.weights - w0).squaredNorm(), qb = (b.weights - w0).squaredNorm();
     CHECK(qa <= qb + 1e-6 * (1.0 + qb));
-    max_rise = std::max(max_rise, (qa - qb) / (1.0 + qb));
-    max_fall = std::max(max_fall, (qb - qa) / (1.0 + qb));
-    lower_q += qa < qb - 1e-9 * (1.0 + qb) ? 1 : 0;
-    higher_q += qa > qb + 1e-9 * (1.0 + qb) ? 1 : 0;
+    tally.Add(qa, qb);
     // The oracle at the answer (variables = shapes here: no ties).
     Eigen::VectorXd r;
     Eigen::MatrixXd jac;
     REQUIRE(solver.EvaluateResiduals(a.weights, target, &r, &jac));
     const double qmin =
-        LinearisedRestMinimum(jac, a.weights, w0, solver.lower_bounds(), solver.upper_bounds());
+        LinearisedRestMinimum(jac, Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Zero(n, n),
+                              a.weights, w0, solver.lower_bounds(), solver.upper_bounds());
     CHECK(qmin >= qa - 1e-9 * (1.0 + qa));
     max_gap = std::max(max_gap, (qa - qmin) / (1.0 + qa));
   }
   WARN("dQ / (1 + Q) against the add-only active set: up to "
-       << max_rise << " higher (" << higher_q << " of 60 by > 1e-9), " << max_fall << " lower ("
-       << lower_q << "); max linearised gap " << max_gap);
+       << tally.max_rise << " higher (" << tally.higher << " of 60 by > 1e-9), " << tally.max_fall
+       << " lower (" << tally.lower << "); max linearised gap " << max_gap);
 }
 
 TEST_CASE("solver: per-shape bounds and symmetric ties hold", "[solver]") {
@@ -630,6 +633,69 @@ TEST_CASE("solver: rest costs and coupling choose among exact solutions (issue 2
   bad = BothCorners();
   bad.symmetric = {{"mouthSmileLeft", "mouthSmileRight"}};
   CHECK(BlendshapeSolver::Create(rig, bad).error().field() == "options.coupled[0]");
+}
+
+TEST_CASE("solver: the exact rest step with coupled pairs (issue 17)", "[solver]") {
+  // BothCorners' rest cost (rest costs, the smile pair coupled, five residuals) with the
+  // exact coupled step against the add-only active set (rest_release = false), and against
+  // brute force: no feasible descent of the linearised rest problem at the answer.
+  const Rig& rig = SyntheticRig();
+  const auto n = static_cast<Eigen::Index>(rig.blendshapes.size());
+  Rng rng = MakeRng(23);
+  test::RestTally tally;
+  double max_gap = 0.0;
+  for (int trial = 0; trial < 40; ++trial) {
+    SolverOptions options = BothCorners();
+    Eigen::VectorXd w0 = Eigen::VectorXd::Zero(n);
+    if (trial % 2 == 1) {  // half with a rest pose inside the box
+      for (Eigen::Index b = 0; b < n; ++b) {
+        w0(b) = Uniform01(rng) < 0.4 ? Uniform01(rng) : 0.0;
+        if (w0(b) != 0.0)
+          options.rest_weights.emplace_back(rig.blendshapes[static_cast<std::size_t>(b)].name,
+                                            w0(b));
+      }
+    }
+    // Q = (w − w0)ᵀ D (w − w0) + wᵀ L w.
+    Eigen::MatrixXd d = Eigen::MatrixXd::Identity(n, n), l = Eigen::MatrixXd::Zero(n, n);
+    for (const auto& [name, cost] : options.rest_costs) {
+      const int b = FindBlendshape(rig, name);
+      d(b, b) = cost;
+    }
+    for (const auto& [name_a, name_b] : options.coupled) {
+      const int a = FindBlendshape(rig, name_a), b = FindBlendshape(rig, name_b);
+      l(a, a) += options.coupling;
+      l(b, b) += options.coupling;
+      l(a, b) -= options.coupling;
+      l(b, a) -= options.coupling;
+    }
+    const auto q = [&](const Eigen::VectorXd& w) {
+      return (w - w0).dot(d * (w - w0)) + w.dot(l * w);
+    };
+    test::RestWalks walks(rig, options);
+    const SolverSummary &a = walks.a, &b = walks.b;
+    BlendshapeSolver& solver = walks.solver;
+    REQUIRE(solver.num_variables() == n);  // variables = shapes (no ties)
+    Eigen::VectorXd w(n);
+    for (Eigen::Index j = 0; j < n; ++j) w(j) = Uniform01(rng) < 0.5 ? Uniform01(rng) : 0.0;
+    const FeatureVector target = FeaturesOf(rig, w);
+    if (!walks.Solve(target, "coupled trial " + std::to_string(trial))) continue;
+    INFO("coupled trial " << trial);
+    const double qa = q(a.weights), qb = q(b.weights);
+    CHECK(qa <= qb + 1e-6 * (1.0 + qb));
+    tally.Add(qa, qb);
+    Eigen::VectorXd r;
+    Eigen::MatrixXd jac;
+    REQUIRE(solver.EvaluateResiduals(a.weights, target, &r, &jac));
+    const double qmin = LinearisedRestMinimum(jac, d, l, a.weights, w0, solver.lower_bounds(),
+                                              solver.upper_bounds());
+    CHECK(qmin >= qa - 1e-9 * (1.0 + qa));
+    max_gap = std::max(max_gap, (qa - qmin) / (1.0 + qa));
+  }
+  CHECK(tally.compared > 10);
+  WARN("coupled: dQ / (1 + Q) against the add-only active set over "
+       << tally.compared << " exact targets: up to " << tally.max_rise << " higher ("
+       << tally.higher << " by > 1e-9), " << tally.max_fall << " lower (" << tally.lower
+       << "); max linearised gap " << max_gap);
 }
 
 TEST_CASE("solver: the five-residual solve does not allocate (issue 20)", "[solver]") {

@@ -98,10 +98,10 @@ struct SolverOptions {
   double gradient_tolerance = 1e-13;
   // Stop when a step is shorter than step_tolerance · (|z| + step_tolerance).
   double step_tolerance = 1e-12;
-  // The rest phase solves each linearisation's bounded problem exactly when its cost has a
-  // diagonal Hessian (coupling = 0; solver_rest.cpp RestStepDual), holding and releasing
-  // bounds as the multipliers say. false: the chained ratio test, which only adds bounds
-  // (the solve before issue 17, kept so the two can be compared); coupling > 0 always uses it.
+  // The rest phase solves each linearisation's bounded problem exactly (solver_rest.cpp
+  // RestStepDual; coupled pairs too), holding and releasing bounds as the multipliers say.
+  // false: the chained ratio test, which only adds bounds (the solve before issue 17, kept
+  // so the two can be compared).
   bool rest_release = true;
 
   Status Validate() const;
@@ -264,9 +264,9 @@ class BlendshapeSolver {
   // it meets within one linearisation (chain), or cut at the first one (*alpha_max < 1).
   template <int M>
   void RestStep(const Eigen::Matrix<double, M, 1>& r, bool chain, double* alpha_max);
-  // The same step, exact, when the rest cost's Hessian is diagonal (no coupling): the
-  // linearised problem solved through its M multipliers, from rest_y_ when warm (and into
-  // it); false when that does not converge.
+  // The same step, exact: the linearised problem (singletons and coupled pairs) solved
+  // through its M multipliers, from rest_y_ when warm (and into it); false when that does
+  // not converge.
   template <int M>
   bool RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool warm);
   // Gauss–Newton restoration of the fit at z_trial_; true when it reaches exact_tolerance,
