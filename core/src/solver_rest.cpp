@@ -352,13 +352,17 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
   };
   const double tolerance = 1e-13 * (1.0 + c.cwiseAbs().maxCoeff());
   double dual = at(y, &g, &a);
+  // The generalised Hessian is singular when few variables are free: it is damped by at
+  // least eps (1e-12 of the unbounded problem's trace), and 1e4 times more each time the line
+  // search finds no ascent (toward the gradient's direction, which has one).
+  double damping = eps;
   for (int it = 0; it < 50; ++it) {
     if (g.cwiseAbs().maxCoeff() <= tolerance) {
       step_ = z_clamp_ - z_;
       rest_y_.template head<M>() = y;
       return true;
     }
-    const double eps_it = 1e-12 * std::max(a.trace(), eps);
+    const double eps_it = std::max(1e-12 * a.trace(), damping);
     const VecM dy = (a + eps_it * MatM::Identity()).ldlt().solve(g);
     bool moved = false;
     VecM g_trial;
@@ -375,10 +379,23 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
         break;
       }
     }
-    if (!moved) break;
+    if (moved) {
+      damping = eps;
+    } else if (damping < 1e6 * (eps + a.trace())) {
+      damping = 1e4 * eps_it;
+    } else {
+      break;
+    }
   }
   return false;
 }
+
+// With coupled pairs (RestPhase): the exact step is set aside for one iteration after an
+// exact step that had to be halved this many times; and a stationary exact step is followed
+// by the cut step at most this many times per phase.
+constexpr int kRestExactCut = 4;
+constexpr int kRestPolishes = 3;
+constexpr double kRestPolishProgress = 1e-12;  // the least decrease of Q such a cut step makes
 
 template <int M>
 void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
@@ -388,41 +405,71 @@ void BlendshapeSolver::RestPhase(const Vector5& target, int* iterations) {
   // The first linearisation; the next ones come with each accepted restoration.
   if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return;
   bool warm = false;  // the last accepted step was the dual's: rest_y_ holds its multipliers
+  int exact_cut = 0;  // the halvings of the last step, when it was the exact one
+  int polishes = 0;   // cut steps accepted after a stationary exact step (coupled)
   for (int it = 0; it < options_.max_iterations; ++it) {
     ++*iterations;
     bool accepted = false;
     bool accepted_exact = false;
-    for (const bool chain : {true, false}) {
+    // The exact step of the linearised problem (rest_release), else the primal active set
+    // (chained); then, when those do not lower Q, the single cut step; each halved until its
+    // restored point lowers Q. When the exact step's linearised point does not lower Q, the
+    // phase ends: z_ is a stationary point of the linearisation. With coupled pairs (the
+    // smile stages, issue 17) two things more, measured against the add-only walk on the
+    // facecap stages. The cut step still has its try there: the exact steps can end where a
+    // linearisation lowers Q by less than 1e-15 of 1 + Q, while the add-only walk creeps
+    // 100-500 iterations further, down to 4e-8 of 1 + Q lower (12 of 2494 solves); up to
+    // three cut steps that lower Q by 1e-12 of 1 + Q (each followed by exact ones again)
+    // leave 2 of those above 1e-9 (by 1.14e-9 at most); more is creeping (without the limit:
+    // 0 above, but as many iterations as the add-only walk, 2.1x the instructions). And after
+    // an exact step cut to 1/16 or less (the linearised minimiser far along a curved fit),
+    // the next step is the chained one, which stops at the first bound: without that, exact
+    // steps cut to 1/256 crept through the whole max_iterations on one target and ended
+    // 1.3e-2 of 1 + Q above the add-only walk, at no stationary point. Neither pays on the
+    // uncoupled all-52 solve (Q within 1.02e-10 there without them; 8.5 % more instructions
+    // in BM_SolveAll52Regularised's loop with them).
+    const bool coupled = coupling_ > 0.0;
+    bool solved = false;                // the exact step was solved (it replaces the chained one)
+    bool stationary = false;            // and its linearised point does not lower Q
+    for (const int kind : {0, 1, 2}) {  // exact, chained, cut
+      if (accepted || (stationary && (!coupled || polishes >= kRestPolishes))) break;
       double alpha = 1.0;
-      // The exact step of the linearised problem (rest_release), else the primal active set
-      // (chained); the single cut step when those do not lower Q.
-      const bool exact = chain && options_.rest_release && RestStepDual<M>(r, warm);
-      if (!exact) RestStep<M>(r, chain, &alpha);
+      const bool exact = kind == 0;
+      if (exact) {
+        if (!options_.rest_release || (coupled && exact_cut >= kRestExactCut) ||
+            !RestStepDual<M>(r, warm))
+          continue;
+        solved = true;
+      } else if (kind == 1 && solved) {
+        continue;
+      } else {
+        RestStep<M>(r, kind == 1, &alpha);
+      }
+      // A cut step after a stationary exact one must lower Q by 1e-12 of 1 + Q (not creep).
+      const double progress = (stationary ? kRestPolishProgress : kRestProgress) * (1.0 + distance);
       for (int halving = 0; halving < 30 && !accepted; ++halving, alpha *= 0.5) {
         z_trial_ = z_ + alpha * step_;
         Clip(&z_trial_);
         // Q is quadratic, so its value at the linearised point is exact: when not even that
-        // point lowers Q measurably, a shorter step will not either. This is the usual end of
-        // the phase (a stationary point of Q on the exact solutions). Without it, the last
+        // point lowers Q measurably, a shorter step will not either. Without this, the last
         // iteration spent 30 halvings (30 restorations) proving it.
-        // After the exact step no point of the linearised problem lowers Q: the phase ends
-        // (the cut step's point is one of them).
-        if (RestDistance2(z_trial_) >= distance - kRestProgress * (1.0 + distance)) {
-          if (exact && halving == 0) return;
+        if (RestDistance2(z_trial_) >= distance - progress) {
+          stationary = exact && halving == 0;
           break;
         }
         if (!RestoreFit<M>(target, &r_trial, iterations)) continue;
         const double trial_distance = RestDistance2(z_trial_);
-        if (trial_distance < distance - kRestProgress * (1.0 + distance)) {
+        if (trial_distance < distance - progress) {
           z_.swap(z_trial_);
           jac_.swap(jac_trial_);
           r = r_trial;
           distance = trial_distance;
           accepted = true;
           accepted_exact = exact;
+          exact_cut = exact ? halving : 0;
+          polishes += stationary ? 1 : 0;
         }
       }
-      if (accepted) break;
     }
     if (!accepted) return;
     warm = accepted_exact;

@@ -94,13 +94,14 @@ double SmileRestCost(const Rig& rig, const SolverOptions& o, const Eigen::Vector
 
 // Every stage of the smile defaults, exact rest steps against the add-only active set, on
 // the demo smiles and random targets (as solver_reach_facecap_test.cpp draws them). The
-// coupled rest problem is not convex either, and the two walks do not always end at the same
-// stationary point: measured over the 2 x 4 x 356 solves, the add-only walk ends lower by
-// more than 1e-9 of 1 + Q on 13 (by 1e-9 to 4e-8 after creeping for 100-500 iterations, and
-// by 1.3e-2 on one random target of the widest stage, where the exact steps end after 6043
-// iterations), the exact steps lower on 325 (up to 0.59). So the bound per target is
-// the non-convexity's (5e-2 of 1 + Q), and over all the rigs' stages the exact steps may be
-// higher on at most 1 % of the solves and must be lower in total.
+// coupled rest problem is not convex; issue 17 asks for "the same minimum within 1e-9".
+// Measured over the 2494 solves both walks end exact: the exact steps end higher by more
+// than 1e-9 of 1 + Q on 2 (1.14e-9 and 1.01e-9, glb stages 0 and 1), lower on 324. So the
+// bound per target is 2e-9 of 1 + Q, at most 0.1 % of the solves may be above 1e-9, and the
+// total must be lower. Before solver_rest.cpp RestPhase's two coupled-pair rules, 13 were
+// higher: 12 by 1e-9 to 4e-8 (stationary exact steps where the add-only walk crept further
+// down) and one by 1.3e-2 (compact rig, widest stage, random target 308: exact steps cut to
+// 1/256 crept to the phase's max_iterations).
 // The totals over every rig and stage.
 struct StageTotals {
   int coupled = 0;   // stages whose rest cost couples pairs
@@ -135,7 +136,7 @@ void CheckSmileStages(const Rig& rig, const char* which, std::uint64_t seed, Sta
       INFO(label);
       const double qa = SmileRestCost(rig, options, a.weights);
       const double qb = SmileRestCost(rig, options, b.weights);
-      CHECK(qa <= qb + 5e-2 * (1.0 + qb));
+      CHECK(qa <= qb + 2e-9 * (1.0 + qb));
       tally.Add(qa, qb);
       totals->q += qa;
       totals->q_reference += qb;
@@ -157,7 +158,7 @@ TEST_CASE("solver_rest_facecap: exact coupled rest steps keep the smile answers 
   CheckSmileStages(JsonRig(), "compact", 7, &totals);
   CheckSmileStages(GlbRig(), "glb", 8, &totals);
   CHECK(totals.coupled > 0);  // the coupled case is exercised
-  CHECK(100 * totals.higher <= totals.compared);
+  CHECK(1000 * totals.higher <= totals.compared);
   CHECK(totals.q <= totals.q_reference);
   WARN("all stages: Q higher by > 1e-9 on " << totals.higher << " of " << totals.compared
                                             << "; total Q " << totals.q << " vs "

@@ -681,7 +681,7 @@ TEST_CASE("solver: the exact rest step with coupled pairs (issue 17)", "[solver]
     if (!walks.Solve(target, "coupled trial " + std::to_string(trial))) continue;
     INFO("coupled trial " << trial);
     const double qa = q(a.weights), qb = q(b.weights);
-    CHECK(qa <= qb + 1e-6 * (1.0 + qb));
+    CHECK(qa <= qb + 1e-9 * (1.0 + qb));  // issue 17: within 1e-9
     tally.Add(qa, qb);
     Eigen::VectorXd r;
     Eigen::MatrixXd jac;
