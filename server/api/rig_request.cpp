@@ -124,15 +124,20 @@ namespace {
 
 bool IsInteger(const json& v) { return v.is_number_integer() || v.is_number_unsigned(); }
 
+// Whether `v` is a finite number in [lo, hi]; if not, the error added (one message for every
+// range of a request body).
+bool CheckIn(double v, const std::string& field, double lo, double hi, Errors* errors) {
+  if (std::isfinite(v) && v >= lo && v <= hi) return true;
+  errors->Add(field, fmt::format("must be a number in [{}, {}]", lo, hi));
+  return false;
+}
+
 // A number in [lo, hi] (or an error added).
 std::optional<double> NumberIn(const json& v, const std::string& field, double lo, double hi,
                                Errors* errors) {
-  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo ||
-      v.get<double>() > hi) {
-    errors->Add(field, fmt::format("must be a number in [{}, {}]", lo, hi));
-    return std::nullopt;
-  }
-  return v.get<double>();
+  const double x = v.is_number() ? v.get<double>() : std::numeric_limits<double>::quiet_NaN();
+  if (!CheckIn(x, field, lo, hi, errors)) return std::nullopt;
+  return x;
 }
 
 std::optional<NamedField> NameAt(const json& v, const std::string& field, Errors* errors) {
@@ -377,17 +382,13 @@ std::vector<FeatureVector> ParseTargets(const json& body, Errors* errors,
       errors->Add(s);
       continue;
     }
+    // FeaturesFromJson bounds the angle to [-180, 180] and the lengths below; the lengths'
+    // upper limit is the one a side's extension has (ParseCornerTarget), with its message.
     bool ok = true;
-    if (f[kLipCornerAngle] < -180.0 || f[kLipCornerAngle] > 180.0) {
-      errors->Add(Join(field, kFeatureNames[0]), "must be in [-180, 180] degrees");
-      ok = false;
-    }
     for (int k : {kLipCornerExtension, kDentalShow}) {
-      if (!(f[k] >= 0.0 && f[k] <= kMaxTargetLength)) {
-        errors->Add(Join(field, kFeatureNames[static_cast<std::size_t>(k)]),
-                    fmt::format("must be in [0, {}]", kMaxTargetLength));
-        ok = false;
-      }
+      ok = CheckIn(f[k], Join(field, kFeatureNames[static_cast<std::size_t>(k)]), 0.0,
+                   kMaxTargetLength, errors) &&
+           ok;
     }
     SideTargets side;
     if (auto l = target.find("left"); l != target.end()) {

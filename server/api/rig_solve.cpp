@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <array>
+#include <charconv>
 #include <cmath>
 #include <set>
 #include <string>
@@ -217,36 +218,76 @@ Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const RegisteredRig& rig,
 
 namespace {
 
-// SolutionJson without "weights" and "shapes", which its callers add.
-json SolutionMembers(const SolvedPoint& p) {
-  json out = {{"achieved", FeaturesToJson(p.achieved.data())},
-              {"residual", p.residual},
-              {"reachable", p.reachable},
-              {"iterations", p.iterations},
-              {"termination", std::string(p.termination)}};
-  if (p.achieved_right.allFinite()) out["achieved_right"] = FeaturesToJson(p.achieved_right.data());
-  if (!p.shape_set.empty()) out["shape_set"] = std::string(p.shape_set);
-  return out;
+// A number as dump() writes it: nlohmann::json's own float writer (the shortest digits that
+// round-trip, by its Grisu2, formatted as its serializer does: "1.0", "1e+16"), and null for
+// NaN and infinities, as its serializer writes them.
+void AppendNumber(double v, std::string* out) {
+  if (!std::isfinite(v)) {
+    out->append("null");
+    return;
+  }
+  std::array<char, 64> buffer{};  // the serializer's own buffer size
+  const char* end = nlohmann::detail::to_chars(buffer.data(), buffer.data() + buffer.size(), v);
+  out->append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));
+}
+
+void AppendInteger(long long v, std::string* out) {
+  std::array<char, 24> buffer{};
+  const char* end = std::to_chars(buffer.data(), buffer.data() + buffer.size(), v).ptr;
+  out->append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));
+}
+
+// `text` as dump() quotes a string: as it is, in quotes, when every byte is printable ASCII
+// other than '"' and '\\' (the bytes dump() writes unchanged), else through JsonText (its
+// escapes and its replacement of invalid UTF-8).
+void AppendQuoted(std::string_view text, std::string* out) {
+  const bool plain = std::all_of(text.begin(), text.end(), [](char c) {
+    return c >= 0x20 && c <= 0x7e && c != '"' && c != '\\';
+  });
+  if (!plain) {
+    *out += JsonText(std::string(text));
+    return;
+  }
+  *out += '"';
+  *out += text;
+  *out += '"';
+}
+
+// The contract's Features object: its three members in key order, each key as dump() quotes
+// it (FeaturesToJson's document, written).
+void AppendFeatures(const FeatureVector& f, std::string* out) {
+  static const auto kKeys = [] {
+    std::array<std::pair<std::string, int>, kNumFeatures> keys;
+    for (int i = 0; i < kNumFeatures; ++i) {
+      std::string key;
+      AppendQuoted(kFeatureNames[static_cast<std::size_t>(i)], &key);
+      keys[static_cast<std::size_t>(i)] = {key + ':', i};
+    }
+    std::sort(keys.begin(), keys.end(), [](const auto& a, const auto& b) {
+      return kFeatureNames[static_cast<std::size_t>(a.second)] <
+             kFeatureNames[static_cast<std::size_t>(b.second)];
+    });
+    return keys;
+  }();
+  char sep = '{';
+  for (const auto& [key, i] : kKeys) {
+    *out += sep;
+    *out += key;
+    AppendNumber(f(i), out);
+    sep = ',';
+  }
+  *out += '}';
 }
 
 }  // namespace
-
-json SolutionJson(const Rig& rig, SolvedPoint&& p) {
-  json out = SolutionMembers(p);
-  json weights = json::object();
-  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
-    weights[rig.blendshapes[b].name] = p.weights(static_cast<Eigen::Index>(b));
-  }
-  out["weights"] = std::move(weights);
-  if (p.shapes) out["shapes"] = *p.shapes;
-  return out;
-}
 
 SolutionWriter::SolutionWriter(const Rig& rig) {
   // std::map's order is the names' byte order (the rig's names are distinct).
   keys_.reserve(rig.blendshapes.size());
   for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
-    keys_.emplace_back(JsonText(rig.blendshapes[b].name) + ':', static_cast<Eigen::Index>(b));
+    std::string key;
+    AppendQuoted(rig.blendshapes[b].name, &key);
+    keys_.emplace_back(key + ':', static_cast<Eigen::Index>(b));
   }
   std::sort(keys_.begin(), keys_.end(), [&](const auto& a, const auto& b) {
     return rig.blendshapes[static_cast<std::size_t>(a.second)].name <
@@ -259,71 +300,84 @@ const std::string& SolutionWriter::ShapesJson(
   for (const auto& [list, text] : shapes_) {
     if (list == shapes.get()) return text;
   }
-  return shapes_.emplace_back(shapes.get(), JsonText(*shapes)).second;
+  std::string text = "[";
+  for (const std::string& name : *shapes) {
+    if (text.size() > 1) text += ',';
+    AppendQuoted(name, &text);
+  }
+  text += ']';
+  return shapes_.emplace_back(shapes.get(), std::move(text)).second;
 }
 
-void SolutionWriter::Append(const SolvedPoint& p, json extra, std::string* out) {
-  json members = SolutionMembers(p);
-  members.update(extra);
-  members["weights"] = nullptr;
-  if (p.shapes) members["shapes"] = nullptr;
-  std::string text = JsonText(members);
-  // The weights in key order, dumped by nlohmann::json ("[w,w,...]": numbers have no
-  // commas), then each number after its key.
-  json values = json::array();
-  for (const auto& [key, b] : keys_) values.push_back(p.weights(b));
-  const std::string numbers = JsonText(values);
-  std::string weights = "{";
-  std::size_t at = 1;  // after '['
+void SolutionWriter::Append(const SolvedPoint& p, const SampleMembers* sample, std::string* out) {
+  // The members in key order: achieved, achieved_right, confidence, iterations, point,
+  // quality, reachable, residual, shape_set, shapes, termination, weights.
+  const bool scored = sample != nullptr && sample->scored;
+  *out += "{\"achieved\":";
+  AppendFeatures(p.achieved, out);
+  if (p.achieved_right.allFinite()) {
+    *out += ",\"achieved_right\":";
+    AppendFeatures(p.achieved_right, out);
+  }
+  if (scored) {
+    *out += ",\"confidence\":";
+    AppendNumber(sample->confidence, out);
+  }
+  *out += ",\"iterations\":";
+  AppendInteger(p.iterations, out);
+  if (sample != nullptr) {
+    *out += ",\"point\":";
+    AppendFeatures(sample->point, out);
+  }
+  if (scored) {
+    *out += ",\"quality\":{\"mean\":";
+    AppendNumber(sample->quality_mean, out);
+    *out += ",\"sd\":";
+    AppendNumber(sample->quality_sd, out);
+    *out += '}';
+  }
+  *out += p.reachable ? ",\"reachable\":true" : ",\"reachable\":false";
+  *out += ",\"residual\":";
+  AppendNumber(p.residual, out);
+  if (!p.shape_set.empty()) {
+    *out += ",\"shape_set\":";
+    AppendQuoted(p.shape_set, out);
+  }
+  if (p.shapes) {
+    *out += ",\"shapes\":";
+    *out += ShapesJson(p.shapes);
+  }
+  *out += ",\"termination\":";
+  AppendQuoted(p.termination, out);
+  *out += ",\"weights\":{";
   for (std::size_t k = 0; k < keys_.size(); ++k) {
-    const std::size_t end = numbers.find(k + 1 < keys_.size() ? ',' : ']', at);
-    if (k > 0) weights += ',';
-    weights += keys_[k].first;
-    weights.append(numbers, at, end - at);
-    at = end + 1;
+    if (k > 0) *out += ',';
+    *out += keys_[k].first;
+    AppendNumber(p.weights(keys_[k].second), out);
   }
-  weights += '}';
-  SpliceMember(&text, "weights", weights);
-  if (p.shapes) SpliceMember(&text, "shapes", ShapesJson(p.shapes));
-  *out += text;
+  *out += "}}";
 }
 
-bool SpliceMember(std::string* dumped, std::string_view key, std::string_view raw) {
-  // Scan for a key at depth 1: a string right after the object's '{' or a ',' there.
-  const std::string& s = *dumped;
-  int depth = 0;
-  bool in_string = false;
-  char before = '\0';  // the last structural character outside strings
-  for (std::size_t i = 0; i < s.size(); ++i) {
-    const char c = s[i];
-    if (in_string) {
-      if (c == '\\') {
-        ++i;
-      } else if (c == '"') {
-        in_string = false;
-      }
-      continue;
-    }
-    if (c == '"') {
-      const std::string_view rest = std::string_view(s).substr(i + 1);
-      if (depth == 1 && (before == '{' || before == ',') && rest.size() > key.size() &&
-          rest.substr(0, key.size()) == key && rest.substr(key.size()).starts_with("\":null")) {
-        dumped->replace(i + key.size() + 3, 4, raw);
-        return true;
-      }
-      in_string = true;
-      before = '"';
-    } else if (c == '{' || c == '[') {
-      ++depth;
-      before = c;
-    } else if (c == '}' || c == ']') {
-      --depth;
-      before = c;
-    } else if (c == ',' || c == ':') {
-      before = c;
-    }
+std::string JsonObjectWith(const json& members, std::string_view key, std::string_view raw) {
+  std::string out = "{";
+  bool placed = false;
+  auto place = [&] {
+    if (out.size() > 1) out += ',';
+    AppendQuoted(key, &out);
+    out += ':';
+    out += raw;
+    placed = true;
+  };
+  for (auto it = members.begin(); it != members.end(); ++it) {
+    if (!placed && std::string_view(it.key()) > key) place();
+    if (out.size() > 1) out += ',';
+    AppendQuoted(it.key(), &out);
+    out += ':';
+    out += JsonText(*it);
   }
-  return false;
+  if (!placed) place();
+  out += '}';
+  return out;
 }
 
 }  // namespace smiled::server::rig_api

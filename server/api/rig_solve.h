@@ -76,23 +76,31 @@ Parsed<std::vector<SolvedPoint>> SolveDefaultSmiles(const RegisteredRig& rig,
                                                     const Eigen::Vector3d& scale,
                                                     std::span<const FeatureVector> targets,
                                                     std::span<const SideTargets> sides = {});
-// The contract's RigSolution of `p`, solved on `rig`.
-nlohmann::json SolutionJson(const Rig& rig, SolvedPoint&& p);
+// What GET /v1/rigs/{id}/smiles adds to a solution: the sampled point, and its scores when
+// the model has them (DESIGN §11).
+struct SampleMembers {
+  FeatureVector point;
+  bool scored = false;  // then "confidence" and "quality" are written
+  double confidence = 0.0;
+  double quality_mean = 0.0;
+  double quality_sd = 0.0;
+};
 
-// Writes solutions as text, byte for byte what JsonReply's dump of SolutionJson (with the
-// caller's extra members) gives, without building the weights object (issue 17, "A cheaper
-// runtime call": building and dumping 52 named weights per point was a fifth of the rig
-// call). The weights object's keys are laid out once per writer: the rig's names in the
-// order nlohmann::json writes an object (std::map's), each quoted as dump() quotes it; the
-// numbers are dumped by nlohmann::json itself. Each stage's shape list is dumped once.
+// Writes the contract's RigSolution of solved points as JSON text: the bytes nlohmann::json
+// gives when dumping (JsonText) the document of the solution, without building it
+// (issue 17, "A cheaper runtime call": building and dumping 52 named weights per point was
+// a fifth of the rig call). Members come in the order nlohmann::json writes an object (its
+// std::map, by key bytes); the weights object's keys are laid out once per writer, each
+// quoted as dump() quotes it; numbers are written by nlohmann::json's own float writer
+// (NaN and infinities as null, as dump() does). Each stage's shape list is written once.
 //
 // Thread-safety: one writer per request (it memoises the shape lists it has written).
 class SolutionWriter {
  public:
   explicit SolutionWriter(const Rig& rig);
-  // Appends the JSON of SolutionJson(rig, p) merged with the members of `extra` (an
-  // object, naming none of SolutionJson's members) to `out`.
-  void Append(const SolvedPoint& p, nlohmann::json extra, std::string* out);
+  // Appends the solution `p` (solved on the writer's rig) to `out`, with the members of
+  // `sample` when given.
+  void Append(const SolvedPoint& p, const SampleMembers* sample, std::string* out);
 
  private:
   const std::string& ShapesJson(const std::shared_ptr<const std::vector<std::string>>& shapes);
@@ -101,10 +109,11 @@ class SolutionWriter {
   std::vector<std::pair<const void*, std::string>> shapes_;  // a shape list, its JSON
 };
 
-// Replaces the value `null` of member `key` of the JSON object dumped in `*dumped` (a
-// member at its top level, not one of a nested object) by `raw` (a JSON value's text).
-// False when it has no such member.
-bool SpliceMember(std::string* dumped, std::string_view key, std::string_view raw);
+// The JSON text of the object `members` with one more member, `key` (a name none of
+// `members` has) whose value is the JSON text `raw`, in the place nlohmann::json's key order
+// gives it: the bytes of JsonText of the object holding that member.
+std::string JsonObjectWith(const nlohmann::json& members, std::string_view key,
+                           std::string_view raw);
 
 // POST /v1/rigs/{id}/solve, POST /v1/solve and GET /v1/rigs/{id}/smiles (solve_routes.cpp);
 // `upload_bytes` bounds the inline-rig body.

@@ -129,14 +129,17 @@ class SolveRoutes {
     // Written as text (SolutionWriter): the same bytes as dumping the document.
     SolutionWriter writer(r);
     std::string smiles = "[";
+    SampleMembers sample;
     for (std::size_t i = 0; i < targets.size(); ++i) {
-      json extra = {{"point", FeaturesToJson(targets[i].data())}};
-      if (i < s.confidence.size() && i < s.quality.size()) {  // DESIGN §11
-        extra["confidence"] = s.confidence[i];
-        extra["quality"] = {{"mean", s.quality[i].mean}, {"sd", s.quality[i].sd}};
+      sample.point = targets[i];
+      sample.scored = i < s.confidence.size() && i < s.quality.size();  // DESIGN §11
+      if (sample.scored) {
+        sample.confidence = s.confidence[i];
+        sample.quality_mean = s.quality[i].mean;
+        sample.quality_sd = s.quality[i].sd;
       }
       if (i > 0) smiles += ',';
-      writer.Append((*solved)[i], std::move(extra), &smiles);
+      writer.Append((*solved)[i], &sample, &smiles);
     }
     smiles += ']';
     json body = {{"model_version", generated->model->version()},
@@ -144,13 +147,11 @@ class SolveRoutes {
                  {"seed", s.seed},
                  {"rig", (*rig)->id},
                  {"params", ParamsJson(s.params, s.m_auto, generated->m_auto_by)},
-                 {"acceptance_rate", s.acceptance_rate},
-                 {"smiles", nullptr}};
+                 {"acceptance_rate", s.acceptance_rate}};
     body.update(CalibrationJson(s));
     body.update(SpreadJson(*generated));
     body.update(CharacterJson(*generated));
-    std::string text = JsonText(body);
-    SpliceMember(&text, "smiles", smiles);
+    std::string text = JsonObjectWith(body, "smiles", smiles);
     return HttpResponse::Json(200, std::move(text));
   }
 
@@ -169,9 +170,14 @@ class SolveRoutes {
                                false, sides);
     if (!errors->empty()) return errors->Reply("request");
     if (!solved) return solved.error();
-    json solutions = json::array();
-    for (SolvedPoint& p : *solved) solutions.push_back(SolutionJson(rig, std::move(p)));
-    return JsonReply(200, {{"solutions", std::move(solutions)}});
+    SolutionWriter writer(rig);
+    std::string solutions = "[";
+    for (std::size_t i = 0; i < solved->size(); ++i) {
+      if (i > 0) solutions += ',';
+      writer.Append((*solved)[i], nullptr, &solutions);
+    }
+    solutions += ']';
+    return HttpResponse::Json(200, JsonObjectWith(json::object(), "solutions", solutions));
   }
 
   ApiContext c_;

@@ -404,6 +404,20 @@ TEST_CASE("rig routes: invalid solve requests are 422 naming the field", "[rig_r
   json side = target;
   side["left"] = {{"lip_corner_extension", 1e155}};
   CHECK(first_error({{"targets", {side}}}) == "targets[0].left.lip_corner_extension");
+  // One limit, one message: the point's lengths and a side's extension.
+  auto first_message = [&](const json& body) {
+    Reply r = PostJson(path, body);
+    INFO(r.text);
+    REQUIRE(IsProblem(r, 422));
+    return r.body["errors"][0]["message"].get<std::string>();
+  };
+  const std::string limit = "must be a number in [0, 1000000]";
+  CHECK(first_message({{"targets", {side}}}) == limit);
+  for (const char* feature : {"lip_corner_extension", "dental_show"}) {
+    json big = target;
+    big[feature] = 2e6;
+    CHECK(first_message({{"targets", {big}}}) == limit);
+  }
   CHECK(IsProblem(PostBytes(path, "{", "application/json"), 400));
   CHECK(IsProblem(PostBytes(path, "{}", "text/plain"), 415));
 

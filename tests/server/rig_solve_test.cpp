@@ -1,11 +1,12 @@
 // The rig answers written as text (server/api/rig_solve.h, SolutionWriter; issue 17, "A
-// cheaper runtime call"): byte for byte what dumping the document built by SolutionJson
-// gives (the oracle: nlohmann::json's own object and dump), for names whose byte order is
-// not the rig's order, names that need escaping, awkward numbers, with and without the
-// optional members. SpliceMember replaces only a member of the object's top level.
+// cheaper runtime call"): byte for byte what dumping the contract's RigSolution document gives
+// (the oracle: the document built with nlohmann::json's own object and dumped by it), for
+// names whose byte order is not the rig's order, names that need escaping, awkward numbers,
+// with and without the optional members. JsonObjectWith places its member by key order.
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,7 @@
 
 #include "server/api/api_util.h"
 #include "server/api/rig_solve.h"
+#include "server/model/model_json.h"
 #include "smiled/rig.h"
 
 using namespace smiled;
@@ -29,27 +31,57 @@ Rig NamedRig(const std::vector<std::string>& names) {
   return rig;
 }
 
-// The oracle: SolutionJson's document with `extra` merged in, dumped as JsonReply does.
-std::string Expected(const Rig& rig, SolvedPoint p, const json& extra) {
-  json doc = SolutionJson(rig, std::move(p));
-  doc.update(extra);
+// The oracle: the contract's RigSolution of `p` (with the GET smiles members of `sample`)
+// as a document, dumped as JsonReply does.
+std::string Expected(const Rig& rig, const SolvedPoint& p, const SampleMembers* sample) {
+  json doc = {{"achieved", FeaturesToJson(p.achieved.data())},
+              {"residual", p.residual},
+              {"reachable", p.reachable},
+              {"iterations", p.iterations},
+              {"termination", std::string(p.termination)}};
+  if (p.achieved_right.allFinite()) doc["achieved_right"] = FeaturesToJson(p.achieved_right.data());
+  if (!p.shape_set.empty()) doc["shape_set"] = std::string(p.shape_set);
+  json weights = json::object();
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    weights[rig.blendshapes[b].name] = p.weights(static_cast<Eigen::Index>(b));
+  }
+  doc["weights"] = std::move(weights);
+  if (p.shapes) doc["shapes"] = *p.shapes;
+  if (sample != nullptr) {
+    doc["point"] = FeaturesToJson(sample->point.data());
+    if (sample->scored) {
+      doc["confidence"] = sample->confidence;
+      doc["quality"] = {{"mean", sample->quality_mean}, {"sd", sample->quality_sd}};
+    }
+  }
   return JsonText(doc);
 }
 
 }  // namespace
 
-TEST_CASE("rig_solve: SolutionWriter writes the bytes of SolutionJson's dump", "[rig_solve]") {
+TEST_CASE("rig_solve: SolutionWriter writes the bytes of the solution document's dump",
+          "[rig_solve]") {
   // Byte order differs from the rig's order (upper case first, a prefix, escapes, UTF-8).
-  const Rig rig = NamedRig({"mouthSmileLeft", "jawOpen", "Zed", "jaw", "a\"quote\\", "tab\tname",
-                            "\xc3\xa9t\xc3\xa9", "mouthSmile", "_under"});
+  const Rig rig =
+      NamedRig({"mouthSmileLeft", "jawOpen", "Zed", "jaw", "a\"quote\\", "tab\tname",
+                "\xc3\xa9t\xc3\xa9", "mouthSmile", "_under", "bad\xffutf8", "del\x7f", " sp/ace"});
   const auto n = static_cast<Eigen::Index>(rig.blendshapes.size());
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  const std::vector<std::vector<double>> weight_sets = {
-      {0.0, 1.0, 0.1, 1e-300, -0.0, 0.30000000000000004, 123456789012345678.0, 5e-5, 1.0 / 3},
-      {0.5, 0.25, 0.125, 2.5e-7, 1e16, 1e15, 0.999999999999, 7.0, 0.0},
-      {nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}};
+  std::vector<std::vector<double>> weight_sets = {
+      {0.0, 1.0, 0.1, 1e-300, -0.0, 0.30000000000000004, 123456789012345678.0, 5e-5, 1.0 / 3, -1.5,
+       2.0, 1e-5},
+      {0.5, 0.25, 0.125, 2.5e-7, 1e16, 1e15, 0.999999999999, 7.0, 0.0, 1e21, 1e-7, 1234.5},
+      {nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -nan, 0.0, 1.0}};
+  std::mt19937_64 rng(17);  // and random magnitudes from 1e-320 to 1e300, either sign
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::uniform_int_distribution<int> exponent(-1063, 997);
+  for (int set = 0; set < 20; ++set) {
+    std::vector<double> w(static_cast<std::size_t>(n));
+    for (double& x : w) x = std::ldexp(unit(rng), exponent(rng));
+    weight_sets.push_back(std::move(w));
+  }
   auto shapes_a = std::make_shared<const std::vector<std::string>>(
-      std::vector<std::string>{"jawOpen", "mouthSmileLeft", "a\"quote\\"});
+      std::vector<std::string>{"jawOpen", "mouthSmileLeft", "a\"quote\\", "bad\xffutf8"});
   auto shapes_b = std::make_shared<const std::vector<std::string>>(std::vector<std::string>{});
   SolutionWriter writer(rig);
   for (const auto& w : weight_sets) {
@@ -64,15 +96,19 @@ TEST_CASE("rig_solve: SolutionWriter writes the bytes of SolutionJson's dump", "
       p.residual = variant == 0 ? nan : 1e-9 * variant;
       p.reachable = variant != 1;
       p.iterations = 3 * variant;
-      p.termination = "converged";
-      json extra = {{"point", {{"lip_corner_angle", 1.5}}}};
-      if (variant != 2) {
-        extra["confidence"] = 0.95;
-        extra["quality"] = {{"mean", 0.5}, {"sd", 0.125}};
+      p.termination = variant == 3 ? "max_iterations" : "converged";
+      SampleMembers sample;
+      sample.point = FeatureVector(1.5, variant == 0 ? nan : 0.25, 1e-7 * variant);
+      sample.scored = variant != 2;
+      sample.confidence = variant == 1 ? nan : 0.95;
+      sample.quality_mean = 0.5;
+      sample.quality_sd = 0.125 * variant;
+      const SampleMembers* none = nullptr;
+      for (const SampleMembers* with : {none, static_cast<const SampleMembers*>(&sample)}) {
+        std::string written = "x";  // appended to
+        writer.Append(p, with, &written);
+        CHECK(written == "x" + Expected(rig, p, with));
       }
-      std::string written;
-      writer.Append(p, extra, &written);
-      CHECK(written == Expected(rig, p, extra));
     }
   }
 }
@@ -86,27 +122,26 @@ TEST_CASE("rig_solve: SolutionWriter with a rig of one shape and of none", "[rig
     p.termination = "converged";
     SolutionWriter writer(rig);
     std::string written;
-    writer.Append(p, json::object(), &written);
-    CHECK(written == Expected(rig, p, json::object()));
+    writer.Append(p, nullptr, &written);
+    CHECK(written == Expected(rig, p, nullptr));
   }
 }
 
-TEST_CASE("rig_solve: SpliceMember replaces a top-level member only", "[rig_solve]") {
-  const json doc = {{"a", {{"smiles", nullptr}}},
-                    {"b", "\"smiles\":null"},
-                    {"c", json::array({json::object({{"smiles", nullptr}})})},
-                    {"smiles", nullptr},
-                    {"z", nullptr}};
-  std::string text = JsonText(doc);
-  REQUIRE(SpliceMember(&text, "smiles", "[1,2]"));
-  json expected = doc;
-  expected["smiles"] = {1, 2};
-  CHECK(text == JsonText(expected));
-
-  std::string nested = JsonText(json{{"a", {{"smiles", nullptr}}}, {"b", "\"smiles\":null"}});
-  const std::string before = nested;
-  CHECK_FALSE(SpliceMember(&nested, "smiles", "[]"));
-  CHECK(nested == before);
-  std::string prefix = JsonText(json{{"smile", nullptr}, {"smiles_x", nullptr}});
-  CHECK_FALSE(SpliceMember(&prefix, "smiles", "[]"));
+TEST_CASE("rig_solve: JsonObjectWith places its member in key order", "[rig_solve]") {
+  const json members = {{"a", {{"smiles", nullptr}}},
+                        {"b", "\"smiles\":null"},
+                        {"c", json::array({1.5, -0.0})},
+                        {"smile", 1},
+                        {"smiles_x", true},
+                        {"z", nullptr}};
+  const std::string raw = R"([{"q":1},2])";
+  for (const char* key : {"smiles", "", "0", "a", "ab", "zz", "smile\t", "\xc3\xa9", "\xff"}) {
+    for (const json& base : {members, json::object(), json{{"a", 1}}, json{{"~", 1}}}) {
+      if (base.contains(key)) continue;  // the key must be a new member
+      json expected = base;
+      expected[key] = json::parse(raw);
+      INFO(key << " in " << base.dump());
+      CHECK(JsonObjectWith(base, key, raw) == JsonText(expected));
+    }
+  }
 }
