@@ -183,6 +183,7 @@ std::optional<HttpResponse> MatchRoute(const RequestHead& head,
   std::smatch m;
   std::set<std::string> allowed;
   for (const auto& r : routes) {
+    if (!head.path.starts_with(r.literal_prefix)) continue;  // `re` cannot match it
     if (!std::regex_match(head.path, m, r.re)) continue;
     if (r.method == head.method || (head.method == "HEAD" && r.method == "GET")) {
       d.route = &r;
@@ -285,6 +286,19 @@ std::string RequestHead::Value(std::string_view name) const {
 bool ExpectsContent(std::string_view method) {
   return method == "POST" || method == "PUT" || method == "PATCH" || method == "DELETE" ||
          method == "PRI";
+}
+
+std::string LiteralPrefix(std::string_view pattern) {
+  if (pattern.find('|') != std::string_view::npos) return "";
+  constexpr std::string_view kSpecial = "\\^$.?*+()[]{}";
+  const std::size_t end = std::min(pattern.find_first_of(kSpecial), pattern.size());
+  std::size_t n = end;
+  // A quantifier after the last literal makes it optional (or repeated).
+  if (end < pattern.size() &&
+      std::string_view("?*+{").find(pattern[end]) != std::string_view::npos && n > 0) {
+    --n;
+  }
+  return std::string(pattern.substr(0, n));
 }
 
 AdmissionDecision Admit(const RequestHead& head, const std::vector<RouteEntry>& routes,

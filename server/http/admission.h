@@ -42,9 +42,17 @@ struct RouteEntry {
   std::string method;
   std::string pattern;
   std::regex re;
+  // Text every path `re` matches starts with (LiteralPrefix(pattern)): a path without it is
+  // not run through `re`. Empty: every path is.
+  std::string literal_prefix;
   RouteOptions options;  // options.metric_name is never empty (the pattern by default)
   Handler handler;
 };
+
+// The literal text an ECMAScript `pattern`, matched against a whole string, requires that
+// string to start with: its characters up to the first special one, less the last when a
+// quantifier follows it; empty when the pattern has an alternation ('|') anywhere.
+std::string LiteralPrefix(std::string_view pattern);
 
 // What admission looks at: the request line and the header fields as received (names in
 // any case, repeated fields repeated). Headers the library injects are not in `headers`.

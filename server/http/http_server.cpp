@@ -128,6 +128,7 @@ class EdgeCore : public edge::ConnectionHost {
                     e.what());
       return;
     }
+    r.literal_prefix = LiteralPrefix(pattern);
     if (options.metric_name.empty()) options.metric_name = pattern;
     r.options = std::move(options);
     r.handler = std::move(handler);

@@ -4,6 +4,7 @@
 // http_test.cpp and tests/integration/hostile.sh.
 #include "server/http/admission.h"
 
+#include <regex>
 #include <string>
 #include <utility>
 #include <vector>
@@ -32,6 +33,7 @@ RouteEntry MakeRoute(std::string method, std::string pattern, Role role, std::si
   r.method = std::move(method);
   r.pattern = pattern;
   r.re = std::regex(pattern, std::regex::ECMAScript);
+  r.literal_prefix = smiled::server::LiteralPrefix(pattern);
   r.options = RouteOptions{role, body, pattern};
   r.handler = [](const smiled::server::HttpRequest&) { return HttpResponse{}; };
   return r;
@@ -278,4 +280,38 @@ TEST_CASE("admission: the route cap and the server cap, whichever is smaller", "
   CHECK(d.response.status == 413);
   CHECK(d.response.body.find("at most 100") != std::string::npos);
   CHECK(Run(Head("POST", "/v1/responses", {{"Content-Length", "100"}}), limits).admitted);
+}
+
+TEST_CASE("admission: a route's literal prefix is what every path it matches starts with",
+          "[admission]") {
+  using smiled::server::LiteralPrefix;
+  const std::vector<std::pair<std::string, std::string>> table = {
+      {"/healthz", "/healthz"},
+      {"/v1/faces/([^/]+)", "/v1/faces/"},
+      {"/a?b", "/"},
+      {"/ab*", "/a"},
+      {"/ab+", "/a"},
+      {"/ab{2}", "/a"},
+      {"a|b", ""},
+      {"/v1/(a|b)", ""},
+      {"/x\\.y", "/x"},
+      {"^/z", ""},
+      {"", ""},
+      {"/v1/rigs/([^/]+)/smiles", "/v1/rigs/"},
+      {"/v1/models?", "/v1/model"}};
+  const std::vector<std::string> paths = {
+      "/healthz",  "/",          "/b",       "/ab",          "/abb",
+      "/a",        "a",          "b",        "/x.y",         "/v1/a",
+      "/v1/b",     "/z",         "",         "/v1/faces/f1", "/v1/rigs/r/smiles",
+      "/v1/model", "/v1/models", "/healthz/"};
+  for (const auto& [pattern, prefix] : table) {
+    INFO(pattern);
+    CHECK(LiteralPrefix(pattern) == prefix);
+    // The oracle: the regex itself never matches a path without the prefix.
+    const std::regex re(pattern, std::regex::ECMAScript);
+    for (const std::string& path : paths) {
+      INFO(path);
+      if (std::regex_match(path, re)) CHECK(path.rfind(LiteralPrefix(pattern), 0) == 0);
+    }
+  }
 }
