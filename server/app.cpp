@@ -332,6 +332,7 @@ int PrintSurveyLoop(const SimulateConfig& config) {
   o.seed = config.seed;
   o.adaptive.sweep_share = config.sweep_share;
   o.adaptive.max_faces = config.adaptive_max_faces;
+  o.adaptive.faces_per_model = config.adaptive_faces_per_model;
   o.adaptive.min_distance = config.adaptive_min_distance;
   o.fidelity.min_confidence = config.min_confidence;
   o.fidelity.samples = config.samples;

@@ -36,6 +36,7 @@ struct SimulateConfig {
   std::vector<std::int64_t> checkpoints;  // empty: every 1000 and the end
   double sweep_share = 0.2;
   int adaptive_max_faces = 64;
+  int adaptive_faces_per_model = 8;
   double adaptive_min_distance = 0.08;
   std::string adaptive_rule = "misclassification";
 };

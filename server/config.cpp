@@ -155,6 +155,9 @@ Status ServeConfig::Validate() const {
   if (adaptive_max_faces < 0 || adaptive_max_faces > 10000) {
     return Status::InvalidArgument("must be 0..10000", "--adaptive-max-faces");
   }
+  if (adaptive_faces_per_model < 1 || adaptive_faces_per_model > 10000) {
+    return Status::InvalidArgument("must be 1..10000", "--adaptive-faces-per-model");
+  }
   if (!(adaptive_min_distance >= 0.0 && adaptive_min_distance <= 1.0)) {
     return Status::InvalidArgument("must be in [0,1]", "--adaptive-min-distance");
   }

@@ -59,15 +59,15 @@ struct ServeConfig {
   // the face (existing, or a new stimulus it creates) where a rating teaches the model most
   // (smiled/acquisition.h), with `survey_sweep_share` of picks kept on the sweep.
   // The default is sweep: on the simulator (tests/bench/adaptive_bench.sh) the adaptive
-  // policy as built serves less precise and less varied smiles at 4,000 responses than the
-  // sweep at 10,000 (its 64 boundary stimuli enter the bins and the PVL training set), so it
-  // is opt-in until it measures better.
+  // policy at 4,000 responses is not yet at least as good as the sweep at 10,000 at every
+  // level (server/survey/adaptive_survey.h gives the figures), so it is opt-in until it is.
   std::string survey_policy = "sweep";
   double survey_sweep_share = 0.2;  // in [0, 1]
   // How long a face handed out by survey/next stays out of the participant's other
   // hand-outs when it is not rated (s, (0, 86400]; server/survey/survey_handouts.h).
   double survey_lease_s = 600.0;
   int adaptive_max_faces = 64;                      // adaptive stimuli at most, in [0, 10000]
+  int adaptive_faces_per_model = 8;                 // new stimuli per model version, 1..10000
   double adaptive_min_distance = 0.08;              // between any two stimuli, box units, in [0, 1]
   std::string adaptive_rule = "misclassification";  // misclassification | straddle
   int adaptive_candidates = 512;                    // points scored per request, 16..8192

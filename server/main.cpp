@@ -93,6 +93,9 @@ void AddSurveyFlags(CLI::App& cmd, ServeConfig& c) {
       "SMILED_SURVEY_LEASE");
   Opt(cmd, "--adaptive-max-faces", c.adaptive_max_faces,
       "Adaptive survey: most new stimuli the service creates", "SMILED_ADAPTIVE_MAX_FACES");
+  Opt(cmd, "--adaptive-faces-per-model", c.adaptive_faces_per_model,
+      "Adaptive survey: most new stimuli created while one model version is served",
+      "SMILED_ADAPTIVE_FACES_PER_MODEL");
   Opt(cmd, "--adaptive-min-distance", c.adaptive_min_distance,
       "Adaptive survey: least distance of a new stimulus to any face (stimulus box = unit cube)",
       "SMILED_ADAPTIVE_MIN_DISTANCE");
@@ -210,6 +213,11 @@ int main(int argc, char** argv) {
       ->add_option("--adaptive-max-faces", sim_config.adaptive_max_faces,
                    "--policy adaptive: most new stimuli")
       ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
+  simulate
+      ->add_option("--adaptive-faces-per-model", sim_config.adaptive_faces_per_model,
+                   "--policy adaptive: most new stimuli per model version")
+      ->check(CLI::Range(1, 10000))
       ->capture_default_str();
   simulate
       ->add_option("--adaptive-min-distance", sim_config.adaptive_min_distance,

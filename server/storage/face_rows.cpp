@@ -323,6 +323,7 @@ Result<AdaptiveFaceResult> CreateAdaptiveFace(Connection& c, const AdaptiveFaceR
   double nearest = std::numeric_limits<double>::infinity();
   for (const auto& f : *faces) {
     if (IsAdaptiveLabel(f.face.label)) ++result.adaptive_faces;
+    if (f.face.label == request.face.label) ++result.same_label;
     const double d = f.face.id == request.face.id
                          ? 0.0
                          : request.distance(f.face.features, request.face.features);
@@ -334,11 +335,13 @@ Result<AdaptiveFaceResult> CreateAdaptiveFace(Connection& c, const AdaptiveFaceR
   if (nearest < request.min_distance || nearest == 0.0) return result;
   result.id.clear();
   if (result.adaptive_faces >= request.max_faces) return result;
+  if (request.max_same_label > 0 && result.same_label >= request.max_same_label) return result;
   auto created = UpsertFaces(c, {request.face}, now);
   if (!created) return Unexpected(created.error());
   result.created = true;
   result.id = request.face.id;
   ++result.adaptive_faces;
+  ++result.same_label;
   return result;
 }
 

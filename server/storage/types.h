@@ -139,19 +139,22 @@ struct SurveyNextResult {
 };
 
 // Store::CreateAdaptiveFace: `face` is created unless a stored face lies closer than
-// `min_distance` (by `distance`) or `max_faces` adaptive faces exist already.
+// `min_distance` (by `distance`), `max_faces` adaptive faces exist already, or (when
+// `max_same_label` > 0) that many faces with face.label do (the pace of one model version).
 struct AdaptiveFaceRequest {
   Face face;
   double min_distance = 0.0;
   std::int64_t max_faces = 0;
+  std::int64_t max_same_label = 0;
   std::function<double(const FeatureVector&, const FeatureVector&)> distance;
 };
 struct AdaptiveFaceResult {
   bool created = false;
   // The face created, or else the nearest stored face when it is within min_distance;
-  // empty when the bound of adaptive faces was reached.
+  // empty when a bound (adaptive faces, or faces with the label) was reached.
   std::string id;
   std::int64_t adaptive_faces = 0;  // adaptive faces stored after the call
+  std::int64_t same_label = 0;      // faces with the request's label stored after the call
 };
 
 struct Counts {

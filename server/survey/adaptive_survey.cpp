@@ -60,6 +60,7 @@ class Picker {
     for (std::size_t i = 0; i < c_.faces.size(); ++i) {
       taken_.row(static_cast<Eigen::Index>(i)) = ToBox(s, c_.faces[i].face.features);
       if (storage::IsAdaptiveLabel(c_.faces[i].face.label)) ++adaptive_;
+      if (c_.faces[i].face.label == Label()) ++this_model_;
     }
     // The faces the participant may get, valued by a(x)/(n+1); those the holder holds, in
     // the order it was handed them.
@@ -118,6 +119,9 @@ class Picker {
     return AcquisitionValue(model_.perception()->Predict(x.data()), model_.boundaries(), o_.rule);
   }
 
+  // The label of the faces created under this model version.
+  std::string Label() const { return fmt::format("adaptive (model v{})", model_.version()); }
+
   bool Free(const storage::FaceWithAggregate& f) const { return chosen_.count(f.face.id) == 0; }
 
   // Pick j from the holder's own faces (Held::mine, in their order) that the participant has
@@ -156,7 +160,7 @@ class Picker {
     }
     const double existing =
         best ? existing_value_[*best] : -std::numeric_limits<double>::infinity();
-    while (adaptive_ < o_.max_faces) {
+    while (adaptive_ < o_.max_faces && this_model_ < o_.faces_per_model) {
       auto cand = BestSeparated(box_, new_value_, taken_, o_.min_distance);
       if (!cand || !(new_value_[static_cast<std::size_t>(*cand)] > existing)) break;
       const double value = new_value_[static_cast<std::size_t>(*cand)];
@@ -182,15 +186,17 @@ class Picker {
                                          static_cast<std::uint64_t>(j)),
                                      participant_);
     r.face.id = fmt::format("adaptive-{:016x}", h);
-    r.face.label = fmt::format("adaptive (model v{})", model_.version());
+    r.face.label = Label();
     r.min_distance = o_.min_distance;
     r.max_faces = o_.max_faces;
+    r.max_same_label = o_.faces_per_model;
     r.distance = [s](const FeatureVector& a, const FeatureVector& b) {
       return BoxDistance(s, a, b);
     };
     auto made = store_.CreateAdaptiveFace(r);
     if (!made) return Unexpected(made.error());
     adaptive_ = made->adaptive_faces;
+    this_model_ = made->same_label;
     if (made->id.empty()) return std::optional<SurveyPick>{};
     auto face = store_.GetFace(made->id);
     if (!face) return Unexpected(face.error());
@@ -220,6 +226,7 @@ class Picker {
   std::vector<std::size_t> mine_;  // c_.unrated entries the holder holds, in its order
   Eigen::MatrixXd taken_;          // box points of every face known (+ created here)
   std::int64_t adaptive_ = 0;
+  std::int64_t this_model_ = 0;         // adaptive faces created while this model version is served
   std::vector<double> existing_value_;  // per c_.unrated entry
   Eigen::MatrixXd box_;                 // candidate points, box units
   std::vector<double> new_value_;       // per candidate; -inf once tried
@@ -233,6 +240,7 @@ Result<AdaptiveSurveyOptions> AdaptiveSurveyOptions::FromConfig(const ServeConfi
   AdaptiveSurveyOptions o;
   o.sweep_share = config.survey_sweep_share;
   o.max_faces = config.adaptive_max_faces;
+  o.faces_per_model = config.adaptive_faces_per_model;
   o.min_distance = config.adaptive_min_distance;
   o.candidates = config.adaptive_candidates;
   auto rule = ParseAcquisitionRule(config.adaptive_rule);

@@ -18,6 +18,9 @@
 //     participant's picks, spread evenly;
 //   - at most `max_faces` adaptive faces, each at least `min_distance` (box units: the
 //     stimulus box mapped to the unit cube) from every other face;
+//   - at most `faces_per_model` of them created while one model version is served (counted
+//     by their label "adaptive (model vN)", in the store's write transaction as the other
+//     bounds): the next stimuli wait for a model that has learned from the last ones;
 //   - deterministic per (model version, participant, responses stored): the candidate points
 //     are drawn from a seed of those three, so a replayed request gives the same faces (a
 //     face it created the first time is then found at its spot and handed out again);
@@ -28,16 +31,20 @@
 //   - without a served model with a perception model, the sweep's order (the same faces as
 //     --survey-policy sweep).
 //
-// Measured (tests/bench/adaptive_bench.sh, seeds 1–3, retrain every 1,000, fidelity samples
-// 1,000): this greedy rule does NOT yet beat the sweep. It creates all 64 stimuli within the
-// first ~1,000 responses after the first model, at the level boundaries; those faces then
-// enter the bins and PVL's positives, and at 4,000 responses the default call's variety is
-// about half the sweep's, None's true precision fell to 0.86–0.97 on two of three seeds and
-// High's region was empty on one (and under the straddle rule, run on seed 1 only), where
-// the sweep at 10,000 is ≥ 0.99 at every level. Open: pace creation with the model's retrains, and
-// keep boundary stimuli out of the binning (they are evidence for the perception model, not bin
-// members).
-//
+// Measured (tests/bench/adaptive_bench.sh: seeds 1–3, retrain every 500, fidelity samples
+// 1,000; true precision / variety of the default call, means over the seeds):
+//   * without the pace, all 64 stimuli were created within the first ~1,000 responses after
+//     the first model, where that early model was unsure; at 4,000 responses the variety was
+//     about half the sweep's, None's true precision 0.86–0.97 on two seeds, High empty on one;
+//   * with faces_per_model = 8 (56 stimuli by 4,000 responses, model v8; 64 by 8,000), at
+//     4,000 responses against the sweep at 10,000:
+//       None 0.997/0.052 vs 0.996/0.045, Low 0.997/0.066 vs 1.000/0.040,
+//       Medium 1.000/0.040 vs 0.999/0.049, High 1.000/0.046 vs 1.000/0.039;
+//     better variety at three levels, not yet at least as good at every level. High's PVL
+//     region is fragile: empty at 2,000 responses on seed 3 and at 8,000 on seed 2 (its few
+//     positives out-voted by nearby boundary stimuli of other bins);
+//   * keeping the stimuli out of the bins and PVL (the GP alone sees them), with the pace,
+//     was tried and is worse: None's precision 0.89–0.93 at 1,000–4,000 responses.
 // Thread-safety: a pure function of its arguments, using the Store's own thread-safety.
 #ifndef SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
 #define SMILED_SERVER_SURVEY_ADAPTIVE_SURVEY_H_
@@ -59,6 +66,7 @@ namespace smiled::server {
 struct AdaptiveSurveyOptions {
   double sweep_share = 0.2;
   std::int64_t max_faces = 64;
+  std::int64_t faces_per_model = 8;  // new stimuli while one model version is served
   double min_distance = 0.08;
   AcquisitionRule rule = AcquisitionRule::kMisclassification;
   int candidates = 512;

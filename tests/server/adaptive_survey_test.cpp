@@ -181,6 +181,36 @@ TEST_CASE("adaptive survey: new stimuli are bounded, apart and inside the box", 
   CHECK(adaptive_sum / adaptive_n > 2.0 * sweep_sum / sweep_n);
 }
 
+// Measured on the simulator (adaptive_survey.h): creating every stimulus under the first
+// model put them all where that early model was unsure, and the served smiles lost variety.
+TEST_CASE("adaptive survey: new stimuli are paced per model version", "[adaptive]") {
+  SweepStore store;
+  AdaptiveSurveyOptions o;
+  o.max_faces = 64;
+  o.faces_per_model = 5;
+  const auto created_under = [&](const Model& model) {
+    int created = 0;
+    for (int p = 0; p < 12; ++p) {
+      auto picks = AdaptiveSurveyNext(*store, &model, o, fmt::format("p-{}", p), 6);
+      REQUIRE(picks);
+      for (const auto& pick : *picks) {
+        if (pick.kind != SurveyPickKind::kCreated) continue;
+        ++created;
+        CHECK(pick.face.face.label == fmt::format("adaptive (model v{})", model.version()));
+      }
+    }
+    return created;
+  };
+  CHECK(created_under(SurveyModel()) == 5);  // the acquisition wants more: the pace stops it
+  // The next model version may create as many again.
+  ModelDocument doc = SurveyModel().document();
+  doc.version += 1;
+  auto next = Model::Create(std::move(doc));
+  REQUIRE(next);
+  CHECK(created_under(**next) == 5);
+  CHECK(CheckStimuli(*store, o.min_distance) == 10);
+}
+
 TEST_CASE("adaptive survey: deterministic per model version, participant and count", "[adaptive]") {
   AdaptiveSurveyOptions o;
   SweepStore a, b;
@@ -205,6 +235,7 @@ TEST_CASE("adaptive survey: a participant never gets a face twice", "[adaptive]"
   SweepStore store;
   AdaptiveSurveyOptions o;
   o.max_faces = 20;
+  o.faces_per_model = 20;
   std::set<std::string> rated;
   for (int i = 0; i < 84; ++i) {  // 64 sweep faces + 20 adaptive: every face once
     const auto picks = Next(*store, o, "p-once", 3);
@@ -226,7 +257,8 @@ TEST_CASE("adaptive survey: 8 concurrent threads create no duplicate stimuli", "
   SweepStore store;
   AdaptiveSurveyOptions o;
   o.max_faces = 24;
-  SurveyModel();  // trained before the threads start
+  o.faces_per_model = 10;  // the tighter bound, checked in the store's transaction too
+  SurveyModel();           // trained before the threads start
   std::vector<std::thread> threads;
   std::vector<std::vector<SurveyPick>> got(8);
   for (int t = 0; t < 8; ++t) {
@@ -242,7 +274,7 @@ TEST_CASE("adaptive survey: 8 concurrent threads create no duplicate stimuli", "
   for (auto& th : threads) th.join();
   for (const auto& g : got) CHECK(g.size() == 20);
   const std::int64_t adaptive = CheckStimuli(*store, o.min_distance);
-  CHECK(adaptive <= o.max_faces);
+  CHECK(adaptive <= o.faces_per_model);
   CHECK(adaptive > 0);
   // Every created pick names a distinct face.
   std::set<std::string> created;
