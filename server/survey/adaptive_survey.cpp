@@ -60,7 +60,7 @@ class Picker {
     for (std::size_t i = 0; i < c_.faces.size(); ++i) {
       taken_.row(static_cast<Eigen::Index>(i)) = ToBox(s, c_.faces[i].face.features);
       if (storage::IsAdaptiveLabel(c_.faces[i].face.label)) ++adaptive_;
-      if (c_.faces[i].face.label == Label()) ++this_model_;
+      if (c_.faces[i].face.label == label_) ++this_model_;
     }
     // The faces the participant may get, valued by a(x)/(n+1); those the holder holds, in
     // the order it was handed them.
@@ -118,9 +118,6 @@ class Picker {
     const Eigen::VectorXd x = model_.scaling().Forward(Eigen::VectorXd(raw));
     return AcquisitionValue(model_.perception()->Predict(x.data()), model_.boundaries(), o_.rule);
   }
-
-  // The label of the faces created under this model version.
-  std::string Label() const { return fmt::format("adaptive (model v{})", model_.version()); }
 
   bool Free(const storage::FaceWithAggregate& f) const { return chosen_.count(f.face.id) == 0; }
 
@@ -186,7 +183,7 @@ class Picker {
                                          static_cast<std::uint64_t>(j)),
                                      participant_);
     r.face.id = fmt::format("adaptive-{:016x}", h);
-    r.face.label = Label();
+    r.face.label = label_;
     r.min_distance = o_.min_distance;
     r.max_faces = o_.max_faces;
     r.max_same_label = o_.faces_per_model;
@@ -226,7 +223,9 @@ class Picker {
   std::vector<std::size_t> mine_;  // c_.unrated entries the holder holds, in its order
   Eigen::MatrixXd taken_;          // box points of every face known (+ created here)
   std::int64_t adaptive_ = 0;
-  std::int64_t this_model_ = 0;         // adaptive faces created while this model version is served
+  // The label of the faces created under this model version, and how many have it.
+  const std::string label_ = fmt::format("adaptive (model v{})", model_.version());
+  std::int64_t this_model_ = 0;
   std::vector<double> existing_value_;  // per c_.unrated entry
   Eigen::MatrixXd box_;                 // candidate points, box units
   std::vector<double> new_value_;       // per candidate; -inf once tried

@@ -242,6 +242,22 @@ double LinearisedRestMinimum(const Eigen::MatrixXd& jac, const Eigen::MatrixXd& 
   return best;
 }
 
+namespace {
+
+// A rest pose inside the box: each shape at U(0, 1) with probability `share`, else 0, added
+// to options->rest_weights (the shapes at 0 are the default rest).
+Eigen::VectorXd RandomRestPose(const Rig& rig, double share, Rng* rng, SolverOptions* options) {
+  Eigen::VectorXd w0 = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(rig.blendshapes.size()));
+  for (Eigen::Index b = 0; b < w0.size(); ++b) {
+    w0(b) = Uniform01(*rng) < share ? Uniform01(*rng) : 0.0;
+    if (w0(b) != 0.0)
+      options->rest_weights.emplace_back(rig.blendshapes[static_cast<std::size_t>(b)].name, w0(b));
+  }
+  return w0;
+}
+
+}  // namespace
+
 TEST_CASE("solver: the rest phase's active set releases bounds (issue 17)", "[solver]") {
   // Against the add-only active set (rest_release = false, the solve before issue 17): the
   // same exact fit and weights in the box; and against brute force: no feasible descent of
@@ -259,15 +275,9 @@ TEST_CASE("solver: the rest phase's active set releases bounds (issue 17)", "[so
   for (int trial = 0; trial < 60; ++trial) {
     SolverOptions options;
     options.regularization = 1e-3;
-    Eigen::VectorXd w0 = Eigen::VectorXd::Zero(n);
-    if (trial % 2 == 1) {  // half with a rest pose inside the box
-      for (Eigen::Index b = 0; b < n; ++b) {
-        w0(b) = Uniform01(rng) < 0.3 ? Uniform01(rng) : 0.0;
-        if (w0(b) != 0.0)
-          options.rest_weights.emplace_back(rig.blendshapes[static_cast<std::size_t>(b)].name,
-                                            w0(b));
-      }
-    }
+    const Eigen::VectorXd w0 = trial % 2 == 1
+                                   ? RandomRestPose(rig, 0.3, &rng, &options)
+                                   : Eigen::VectorXd(Eigen::VectorXd::Zero(n));  // half in the box
     test::RestWalks walks(rig, options);
     const SolverSummary &a = walks.a, &b = walks.b;
     Eigen::VectorXd w(n);
@@ -646,15 +656,9 @@ TEST_CASE("solver: the exact rest step with coupled pairs (issue 17)", "[solver]
   double max_gap = 0.0;
   for (int trial = 0; trial < 40; ++trial) {
     SolverOptions options = BothCorners();
-    Eigen::VectorXd w0 = Eigen::VectorXd::Zero(n);
-    if (trial % 2 == 1) {  // half with a rest pose inside the box
-      for (Eigen::Index b = 0; b < n; ++b) {
-        w0(b) = Uniform01(rng) < 0.4 ? Uniform01(rng) : 0.0;
-        if (w0(b) != 0.0)
-          options.rest_weights.emplace_back(rig.blendshapes[static_cast<std::size_t>(b)].name,
-                                            w0(b));
-      }
-    }
+    const Eigen::VectorXd w0 = trial % 2 == 1
+                                   ? RandomRestPose(rig, 0.4, &rng, &options)
+                                   : Eigen::VectorXd(Eigen::VectorXd::Zero(n));  // half in the box
     // Q = (w − w0)ᵀ D (w − w0) + wᵀ L w.
     Eigen::MatrixXd d = Eigen::MatrixXd::Identity(n, n), l = Eigen::MatrixXd::Zero(n, n);
     for (const auto& [name, cost] : options.rest_costs) {
