@@ -54,17 +54,12 @@ FeatureError ComputeFeatureFrame(const Eigen::Vector3d& pupil_left,
   return FeatureError::kOk;
 }
 
-FeatureError EvaluateFeatures(const FeaturePoints& p, const Eigen::Vector3d& up,
-                              FeatureVector* features, FeatureJacobian* jacobian) noexcept {
-  if (!AllFinite(p.upper_lip) || !AllFinite(p.lower_lip) || !AllFinite(p.mouth_corner) ||
-      !AllFinite(p.pupil_left) || !AllFinite(p.pupil_right) || !AllFinite(up)) {
-    return FeatureError::kNonFinite;
-  }
-  FeatureFrame frame;
-  if (const FeatureError e = ComputeFeatureFrame(p.pupil_left, p.pupil_right, up, &frame);
-      e != FeatureError::kOk) {
-    return e;
-  }
+namespace {
+
+// The features of U, L and C measured in `frame`, and their Jacobian: the pupil columns
+// (through the frame) only when `pupils`, else left 0.
+FeatureError MouthFeatures(const FeaturePoints& p, const FeatureFrame& frame, bool pupils,
+                           FeatureVector* features, FeatureJacobian* jacobian) noexcept {
   const Eigen::Vector3d &u = frame.u, &x = frame.x, &y = frame.y;
   const double ipd = frame.ipd, a = frame.a, y_norm = frame.y_norm;
 
@@ -90,11 +85,14 @@ FeatureError EvaluateFeatures(const FeaturePoints& p, const Eigen::Vector3d& up,
   //   dIPD/dP = x̂ᵀ.
   // A feature s(q_x, q_y, IPD) of a vector q then has
   //   ds/dq = s_x x̂ᵀ + s_y ŷᵀ,  ds/dP = s_x qᵀ dx̂/dP + s_y qᵀ dŷ/dP + s_ipd x̂ᵀ.
-  const Eigen::Matrix3d identity = Eigen::Matrix3d::Identity();
-  const Eigen::Matrix3d dx_dp = (identity - x * x.transpose()) / ipd;
-  const Eigen::Matrix3d dy_dyraw = (identity - y * y.transpose()) / y_norm;
-  const Eigen::Matrix3d dyraw_dx = -(x * u.transpose() + a * identity);
-  const Eigen::Matrix3d dy_dp = dy_dyraw * dyraw_dx * dx_dp;
+  Eigen::Matrix3d dx_dp = Eigen::Matrix3d::Zero(), dy_dp = Eigen::Matrix3d::Zero();
+  if (pupils) {
+    const Eigen::Matrix3d identity = Eigen::Matrix3d::Identity();
+    dx_dp = (identity - x * x.transpose()) / ipd;
+    const Eigen::Matrix3d dy_dyraw = (identity - y * y.transpose()) / y_norm;
+    const Eigen::Matrix3d dyraw_dx = -(x * u.transpose() + a * identity);
+    dy_dp = dy_dyraw * dyraw_dx * dx_dp;
+  }
 
   const auto row_q = [&](double sx, double sy) -> Eigen::RowVector3d {
     return sx * x.transpose() + sy * y.transpose();
@@ -110,35 +108,65 @@ FeatureError EvaluateFeatures(const FeaturePoints& p, const Eigen::Vector3d& up,
     const double sx = -vy / r2 * kRadToDeg;
     const double sy = vx / r2 * kRadToDeg;
     const Eigen::RowVector3d dv = row_q(sx, sy);
-    const Eigen::RowVector3d dp = row_p(v, sx, sy, 0.0);
     jacobian->block<1, 3>(kLipCornerAngle, kJacMouthCorner) = dv;
     jacobian->block<1, 3>(kLipCornerAngle, kJacUpperLip) = -0.5 * dv;
     jacobian->block<1, 3>(kLipCornerAngle, kJacLowerLip) = -0.5 * dv;
-    jacobian->block<1, 3>(kLipCornerAngle, kJacPupilLeft) = dp;
-    jacobian->block<1, 3>(kLipCornerAngle, kJacPupilRight) = -dp;
+    if (pupils) {
+      const Eigen::RowVector3d dp = row_p(v, sx, sy, 0.0);
+      jacobian->block<1, 3>(kLipCornerAngle, kJacPupilLeft) = dp;
+      jacobian->block<1, 3>(kLipCornerAngle, kJacPupilRight) = -dp;
+    }
   }
   {  // Extension: |v_⊥| / IPD.
     const double sx = vx / (r * ipd);
     const double sy = vy / (r * ipd);
     const Eigen::RowVector3d dv = row_q(sx, sy);
-    const Eigen::RowVector3d dp = row_p(v, sx, sy, -r / (ipd * ipd));
     jacobian->block<1, 3>(kLipCornerExtension, kJacMouthCorner) = dv;
     jacobian->block<1, 3>(kLipCornerExtension, kJacUpperLip) = -0.5 * dv;
     jacobian->block<1, 3>(kLipCornerExtension, kJacLowerLip) = -0.5 * dv;
-    jacobian->block<1, 3>(kLipCornerExtension, kJacPupilLeft) = dp;
-    jacobian->block<1, 3>(kLipCornerExtension, kJacPupilRight) = -dp;
+    if (pupils) {
+      const Eigen::RowVector3d dp = row_p(v, sx, sy, -r / (ipd * ipd));
+      jacobian->block<1, 3>(kLipCornerExtension, kJacPupilLeft) = dp;
+      jacobian->block<1, 3>(kLipCornerExtension, kJacPupilRight) = -dp;
+    }
   }
   if (rd > 0.0) {  // Dental show: |d_⊥| / IPD (subgradient 0 at d_⊥ = 0).
     const double sx = dx / (rd * ipd);
     const double sy = dy / (rd * ipd);
     const Eigen::RowVector3d dd = row_q(sx, sy);
-    const Eigen::RowVector3d dp = row_p(d, sx, sy, -rd / (ipd * ipd));
     jacobian->block<1, 3>(kDentalShow, kJacUpperLip) = dd;
     jacobian->block<1, 3>(kDentalShow, kJacLowerLip) = -dd;
-    jacobian->block<1, 3>(kDentalShow, kJacPupilLeft) = dp;
-    jacobian->block<1, 3>(kDentalShow, kJacPupilRight) = -dp;
+    if (pupils) {
+      const Eigen::RowVector3d dp = row_p(d, sx, sy, -rd / (ipd * ipd));
+      jacobian->block<1, 3>(kDentalShow, kJacPupilLeft) = dp;
+      jacobian->block<1, 3>(kDentalShow, kJacPupilRight) = -dp;
+    }
   }
   return FeatureError::kOk;
+}
+
+}  // namespace
+
+FeatureError EvaluateFeatures(const FeaturePoints& p, const Eigen::Vector3d& up,
+                              FeatureVector* features, FeatureJacobian* jacobian) noexcept {
+  if (!AllFinite(p.upper_lip) || !AllFinite(p.lower_lip) || !AllFinite(p.mouth_corner) ||
+      !AllFinite(p.pupil_left) || !AllFinite(p.pupil_right) || !AllFinite(up)) {
+    return FeatureError::kNonFinite;
+  }
+  FeatureFrame frame;
+  if (const FeatureError e = ComputeFeatureFrame(p.pupil_left, p.pupil_right, up, &frame);
+      e != FeatureError::kOk) {
+    return e;
+  }
+  return MouthFeatures(p, frame, true, features, jacobian);
+}
+
+FeatureError EvaluateFeaturesInFrame(const FeaturePoints& p, const FeatureFrame& frame,
+                                     FeatureVector* features, FeatureJacobian* jacobian) noexcept {
+  if (!AllFinite(p.upper_lip) || !AllFinite(p.lower_lip) || !AllFinite(p.mouth_corner)) {
+    return FeatureError::kNonFinite;
+  }
+  return MouthFeatures(p, frame, false, features, jacobian);
 }
 
 Result<FeatureVector> ComputeFeatures(const FeaturePoints& points, const Eigen::Vector3d& up) {

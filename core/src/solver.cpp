@@ -309,7 +309,22 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
     const int a = solver.shape_variable_[static_cast<std::size_t>(corr.shape_a)];
     const int b = solver.shape_variable_[static_cast<std::size_t>(corr.shape_b)];
     if (a < 0 || b < 0) continue;  // an inactive shape has weight 0: the term vanishes
-    solver.correctives_.push_back({a, b, stack(corr.deltas)});
+    const VectorS deltas = stack(corr.deltas);
+    solver.correctives_.push_back({a, b, deltas, MouthRows(deltas)});
+  }
+  solver.d_mouth_.resize(kMouthRows, k);
+  for (Eigen::Index j = 0; j < k; ++j) solver.d_mouth_.col(j) = MouthRows(solver.d_.col(j));
+  std::vector<unsigned char> live(static_cast<std::size_t>(k), 0);
+  for (Eigen::Index j = 0; j < k; ++j) {
+    const auto uj = static_cast<std::size_t>(j);
+    live[uj] = !solver.d_.col(j).isZero(0.0) || solver.coupled_variable_[uj] >= 0 ? 1 : 0;
+  }
+  for (const Corrective& c : solver.correctives_) {
+    live[static_cast<std::size_t>(c.a)] = live[static_cast<std::size_t>(c.b)] = 1;
+  }
+  for (Eigen::Index j = 0; j < k; ++j) {
+    (live[static_cast<std::size_t>(j)] ? solver.live_ : solver.dead_)
+        .push_back(static_cast<int>(j));
   }
 
   // Workspace.
@@ -336,15 +351,16 @@ std::size_t BlendshapeSolver::HeapBytes() const {
                       HeapBytes(o.rest_weights) + HeapBytes(o.rest_costs) + HeapBytes(o.coupled) +
                       o.bounds.capacity() * sizeof(ShapeBounds);
   for (const ShapeBounds& b : o.bounds) bytes += HeapBytes(b.name);
-  bytes += HeapBytes(d_) + correctives_.capacity() * sizeof(Corrective);
+  bytes += HeapBytes(d_) + HeapBytes(d_mouth_) + correctives_.capacity() * sizeof(Corrective);
   for (const Eigen::VectorXd* v : {&lower_, &upper_, &z0_, &metric_, &z_, &z_best_, &z_trial_,
                                    &z_clamp_, &step_, &gradient_, &dir_, &hinv_g_, &rest_shape_}) {
     bytes += HeapBytes(*v);
   }
   bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_) + HeapBytes(form_) +
            HeapBytes(form_corrective_);
-  bytes += HeapBytes(coupled_variable_) + HeapBytes(shape_variable_) + HeapBytes(shape_names_) +
-           HeapBytes(variable_names_) + HeapBytes(free_) + HeapBytes(free_fit_);
+  bytes += HeapBytes(coupled_variable_) + HeapBytes(live_) + HeapBytes(dead_) +
+           HeapBytes(shape_variable_) + HeapBytes(shape_names_) + HeapBytes(variable_names_) +
+           HeapBytes(free_) + HeapBytes(free_fit_);
   return bytes;
 }
 
@@ -365,17 +381,23 @@ BlendshapeSolver::Vector5 BlendshapeSolver::FitTarget(const FeatureVector& targe
   return t;
 }
 
+BlendshapeSolver::VectorMouth BlendshapeSolver::MouthRows(const VectorS& s) {
+  VectorMouth out;
+  out << s.head<9>(), s.segment<3>(kStackCornerRight);
+  return out;
+}
+
 template <int M>
 bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
                                 Eigen::Matrix<double, M, 1>* r, Matrix5X* jac,
                                 Vector5* features) const {
   static_assert(M == 3 || M == 5);
+  if (frame_fixed_) return EvaluateInFrame<M>(z, target, r, jac, features);
   // X(w) restricted to the feature points (§5, eq. rig).
   // Only the points read: the left-corner fit skips C_r (N = 15 of the 18 coordinates).
   constexpr int N = M == 5 ? kStack : kNumPointCoordinates;
   Eigen::Matrix<double, N, 1> x = x0_.template head<N>();
-  const Eigen::Index k = z.size();
-  for (Eigen::Index j = 0; j < k; ++j) {
+  for (const int j : live_) {
     if (z(j) != 0.0) x.noalias() += z(j) * d_.col(j).template head<N>();
   }
   for (const Corrective& c : correctives_) {
@@ -417,11 +439,71 @@ bool BlendshapeSolver::Evaluate(const Eigen::VectorXd& z, const Vector5& target,
     js.template block<2, 3>(3, kStackCornerRight) = jr.template block<2, 3>(0, kJacMouthCorner);
   }
   js = scale5_.head<M>().asDiagonal() * js;
-  for (Eigen::Index j = 0; j < k; ++j) {
+  // A dead variable's column (header) stays zero: jac comes zeroed there.
+  for (const int j : live_) {
     jac->col(j).template head<M>().noalias() = js * d_.col(j).template head<N>();
   }
   for (const Corrective& c : correctives_) {
     const Eigen::Matrix<double, M, 1> g = js * c.deltas.template head<N>();
+    jac->col(c.a).template head<M>() += z(c.b) * g;
+    jac->col(c.b).template head<M>() += z(c.a) * g;
+  }
+  return true;
+}
+
+// No variable moves a pupil (PrepareReachProof): the pupils stay at X0's, so the features
+// need U, L, C (and C_r) alone, measured in the frames computed once, and their Jacobian has
+// no pupil columns. The same operations as Evaluate on those rows (which add exact zeros on
+// the others): the same features; the Jacobian's sums skip the zero terms.
+template <int M>
+bool BlendshapeSolver::EvaluateInFrame(const Eigen::VectorXd& z, const Vector5& target,
+                                       Eigen::Matrix<double, M, 1>* r, Matrix5X* jac,
+                                       Vector5* features) const {
+  constexpr int R = M == 5 ? kMouthRows : 9;  // the rows read: U, L, C (and C_r)
+  Eigen::Matrix<double, R, 1> x = MouthRows(x0_).template head<R>();
+  for (const int j : live_) {
+    if (z(j) != 0.0) x.noalias() += z(j) * d_mouth_.col(j).template head<R>();
+  }
+  for (const Corrective& c : correctives_) {
+    x.noalias() += (z(c.a) * z(c.b)) * c.mouth.template head<R>();
+  }
+  FeaturePoints p;
+  p.upper_lip = x.template segment<3>(kJacUpperLip);
+  p.lower_lip = x.template segment<3>(kJacLowerLip);
+  p.mouth_corner = x.template segment<3>(kJacMouthCorner);
+  FeatureVector f;
+  FeatureJacobian jl, jr;
+  if (EvaluateFeaturesInFrame(p, frame_left_, &f, jac != nullptr ? &jl : nullptr) !=
+      FeatureError::kOk) {
+    return false;
+  }
+  features->head<3>() = f;
+  features->tail<2>().setZero();
+  if constexpr (M == 5) {
+    p.mouth_corner = x.template segment<3>(9);
+    if (!frame_right_ok_ ||
+        EvaluateFeaturesInFrame(p, frame_right_, &f, jac != nullptr ? &jr : nullptr) !=
+            FeatureError::kOk) {
+      return false;
+    }
+    features->tail<2>() = f.head<2>();
+  }
+  *r = scale5_.head<M>().cwiseProduct(features->head<M>() - target.head<M>());
+  if (!r->allFinite()) return false;
+  if (jac == nullptr) return true;
+  // The chain rule of Evaluate on the rows read.
+  Eigen::Matrix<double, M, R> js = Eigen::Matrix<double, M, R>::Zero();
+  js.template topLeftCorner<3, 9>() = jl.template leftCols<9>();
+  if constexpr (M == 5) {
+    js.template block<2, 6>(3, kJacUpperLip) = jr.template block<2, 6>(0, kJacUpperLip);
+    js.template block<2, 3>(3, 9) = jr.template block<2, 3>(0, kJacMouthCorner);
+  }
+  js = scale5_.head<M>().asDiagonal() * js;
+  for (const int j : live_) {
+    jac->col(j).template head<M>().noalias() = js * d_mouth_.col(j).template head<R>();
+  }
+  for (const Corrective& c : correctives_) {
+    const Eigen::Matrix<double, M, 1> g = js * c.mouth.template head<R>();
     jac->col(c.a).template head<M>() += z(c.b) * g;
     jac->col(c.b).template head<M>() += z(c.a) * g;
   }
@@ -462,14 +544,19 @@ template <int M>
 SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterations) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Index k = z_.size();
   VecM r, r_trial;
   Vector5 f, f_trial;
   if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return SolverTermination::kDegenerateGeometry;
   double cost = 0.5 * r.squaredNorm();
   MatM jjt = MatM::Zero();
-  for (Eigen::Index j = 0; j < k; ++j) {
+  for (const int j : live_) {
     jjt.noalias() += jac_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
+  }
+  // A dead variable (solver.h) has gradient 0, is free and does not move.
+  for (const int j : dead_) {
+    gradient_(j) = 0.0;
+    free_[static_cast<std::size_t>(j)] = 1;
+    step_(j) = 0.0;
   }
   const double scale = std::max(jjt.trace() / M, 1e-300);
   double mu = 1e-8 * scale;
@@ -481,7 +568,7 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
     // Free set and projected gradient.
     double projected_gradient = 0.0;
     jjt.setZero();
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int j : live_) {
       const auto col = jac_.col(j).template head<M>();
       const double g = col.dot(r);
       gradient_(j) = g;
@@ -495,14 +582,14 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
       return SolverTermination::kGradientTolerance;
     }
     const VecM y = (jjt + mu * MatM::Identity()).ldlt().solve(r);
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int j : live_) {
       step_(j) = free_[static_cast<std::size_t>(j)] ? -jac_.col(j).template head<M>().dot(y) : 0.0;
     }
     z_trial_ = z_ + step_;
     Clip(&z_trial_);
     step_ = z_trial_ - z_;
     VecM r_model = r;
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int j : live_) {
       r_model.noalias() += step_(j) * jac_.col(j).template head<M>();
     }
     const double predicted = cost - 0.5 * r_model.squaredNorm();

@@ -145,6 +145,10 @@ void BlendshapeSolver::PrepareReachProof() {
     form_corrective_.middleRows<2>(kVxRight).setZero();
   }
   frame_ipd_ = ipd;
+  frame_left_ = frame;
+  frame_right_ok_ =
+      ComputeFeatureFrame(x0_.segment<3>(kJacPupilRight), x0_.segment<3>(kJacPupilLeft), up_,
+                          &frame_right_) == FeatureError::kOk;
   frame_fixed_ = true;
 }
 

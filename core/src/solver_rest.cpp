@@ -47,7 +47,6 @@ bool BlendshapeSolver::RestoreFit(const Vector5& target, Eigen::Matrix<double, M
                                   int* iterations) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Index k = z_trial_.size();
   Vector5 f;
   for (int i = 0;; ++i) {
     if (!Evaluate<M>(z_trial_, target, r, &jac_trial_, &f)) return false;
@@ -55,7 +54,7 @@ bool BlendshapeSolver::RestoreFit(const Vector5& target, Eigen::Matrix<double, M
     if (i == 8) return false;
     ++*iterations;
     MatM jjt = MatM::Zero();
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int j : live_) {  // a dead variable (solver.h) does not move
       const auto col = jac_trial_.col(j).template head<M>();
       const double g = col.dot(*r);
       const bool held =
@@ -65,7 +64,7 @@ bool BlendshapeSolver::RestoreFit(const Vector5& target, Eigen::Matrix<double, M
     }
     const double eps = 1e-12 * std::max(jjt.trace(), 1e-300);
     const VecM y = (jjt + eps * MatM::Identity()).ldlt().solve(*r);
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int j : live_) {
       if (free_fit_[static_cast<std::size_t>(j)]) {
         z_trial_(j) -= jac_trial_.col(j).template head<M>().dot(y);
       }
@@ -263,7 +262,6 @@ template <int M>
 bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool warm) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Index k = z_.size();
   const auto pair_of = [&](Eigen::Index j) {
     return static_cast<Eigen::Index>(coupled_variable_[static_cast<std::size_t>(j)]);
   };
@@ -284,7 +282,16 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
   };
   VecM c = -r, g;
   MatM a = MatM::Zero();
-  for (Eigen::Index j = 0; j < k; ++j) {
+  // A dead variable (solver.h, never coupled) adds nothing to J x, and x_j(y) = clamp(z0_j)
+  // for every y: its part of D(y) is the constant dead_dual.
+  double dead_dual = 0.0;
+  for (const int j : dead_) {
+    const double x = std::clamp(z0_(j), lower_(j), upper_(j));
+    z_clamp_(j) = x;
+    dead_dual += 0.5 * metric_(j) * (x - z0_(j)) * (x - z0_(j));
+  }
+  for (const int jj : live_) {
+    const Eigen::Index j = jj;
     const auto col = jac_.col(j).template head<M>();
     c.noalias() += z_(j) * col;
     const Eigen::Index p = pair_of(j);
@@ -304,7 +311,8 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
     // J x_u − J H⁻¹ Jᵀ y = c, x_u = H⁻¹ (m ∘ z0) the rest cost's minimiser (z0 unless a
     // coupled pair's rest weights differ).
     VecM ju = VecM::Zero();
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int jj : live_) {
+      const Eigen::Index j = jj;
       const Eigen::Index p = pair_of(j);
       double u = z0_(j);
       if (p >= 0) {
@@ -318,10 +326,11 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
   }
   // x(y) into z_clamp_, with D(y), its gradient and the Hessian's negative.
   const auto at = [&](const VecM& yy, VecM* grad, MatM* hess) {
-    double dual = -yy.dot(c);
+    double dual = dead_dual - yy.dot(c);
     grad->noalias() = -c;
     hess->setZero();
-    for (Eigen::Index j = 0; j < k; ++j) {
+    for (const int jj : live_) {
+      const Eigen::Index j = jj;
       const Eigen::Index p = pair_of(j);
       const auto col = jac_.col(j).template head<M>();
       if (p < 0) {

@@ -110,6 +110,61 @@ TEST_CASE("solver: residual Jacobian equals central finite differences", "[solve
   }
 }
 
+// Issue 17: with no shape moving a pupil the solver evaluates in a fixed frame (the mouth
+// points alone). Oracle: the general evaluation of the same rig with the pupil-moving shape
+// active but at 0, and central finite differences.
+TEST_CASE("solver: the fixed-frame evaluation equals the moving-frame one (issue 17)", "[solver]") {
+  const Rig& rig = SyntheticRig();
+  std::vector<std::string> mouth_only;
+  for (const Blendshape& b : rig.blendshapes) {
+    if (b.name != "eyeShiftLeft") mouth_only.push_back(b.name);
+  }
+  const bool both = GENERATE(false, true);
+  SolverOptions moving_options;
+  moving_options.both_corners = both;
+  moving_options.feature_weights = Eigen::Vector3d(1.0, 2.0, 0.5);
+  SolverOptions fixed_options = moving_options;
+  fixed_options.blendshapes = mouth_only;
+  const BlendshapeSolver moving = *BlendshapeSolver::Create(rig, moving_options);
+  const BlendshapeSolver fixed = *BlendshapeSolver::Create(rig, fixed_options);
+  const int k = fixed.num_variables();
+  REQUIRE(moving.num_variables() == k + 1);
+  const auto eye = static_cast<int>(
+      std::find(moving.variable_names().begin(), moving.variable_names().end(), "eyeShiftLeft") -
+      moving.variable_names().begin());
+  REQUIRE(eye < k + 1);
+  Rng rng = MakeRng(17);
+  const FeatureVector target(4.0, 0.42, 0.1);
+  const SideTargets sides{std::nullopt, CornerTarget{3.0, 0.41}};
+  for (int trial = 0; trial < 30; ++trial) {
+    Eigen::VectorXd z(k), zm = Eigen::VectorXd::Zero(k + 1);
+    for (int j = 0; j < k; ++j) z(j) = Uniform01(rng);
+    zm.head(eye) = z.head(eye);
+    zm.tail(k - eye) = z.tail(k - eye);
+    Eigen::VectorXd r, rm;
+    Eigen::MatrixXd jac, jm;
+    REQUIRE(fixed.EvaluateResiduals(z, target, &r, &jac, sides));
+    REQUIRE(moving.EvaluateResiduals(zm, target, &rm, &jm, sides));
+    REQUIRE(r.size() == (both ? 5 : 3));
+    CHECK((r - rm).cwiseAbs().maxCoeff() <= 1e-12 * (1.0 + rm.cwiseAbs().maxCoeff()));
+    Eigen::MatrixXd jm_mouth(jm.rows(), k);
+    jm_mouth << jm.leftCols(eye), jm.rightCols(k - eye);
+    INFO("fixed\n" << jac << "\nmoving\n" << jm_mouth);
+    CHECK((jac - jm_mouth).cwiseAbs().maxCoeff() <= 1e-12 * (1.0 + jm.cwiseAbs().maxCoeff()));
+    Eigen::MatrixXd numeric(r.size(), k);
+    const double h = 1e-6;
+    for (int j = 0; j < k; ++j) {
+      Eigen::VectorXd zp = z, zn = z, rp, rn;
+      zp(j) += h;
+      zn(j) -= h;
+      REQUIRE(fixed.EvaluateResiduals(zp, target, &rp, nullptr, sides));
+      REQUIRE(fixed.EvaluateResiduals(zn, target, &rn, nullptr, sides));
+      numeric.col(j) = (rp - rn) / (2 * h);
+    }
+    CHECK((jac - numeric).cwiseAbs().maxCoeff() < 1e-6 * (1.0 + numeric.cwiseAbs().maxCoeff()));
+  }
+}
+
 TEST_CASE("solver: reachable targets are met exactly whatever lambda is", "[solver]") {
   const Rig& rig = SyntheticRig();
   Rng rng = MakeRng(5);

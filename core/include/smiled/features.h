@@ -93,6 +93,13 @@ FeatureError ComputeFeatureFrame(const Eigen::Vector3d& pupil_left,
 FeatureError EvaluateFeatures(const FeaturePoints& points, const Eigen::Vector3d& up,
                               FeatureVector* features, FeatureJacobian* jacobian) noexcept;
 
+// EvaluateFeatures with the pupils held where `frame` was computed (ComputeFeatureFrame of
+// those pupils and `up`): for a caller whose pupils do not move (the solver when no shape
+// moves them). Reads U, L and C of `points` only; the same features and U, L, C columns as
+// EvaluateFeatures (the same operations), the pupil columns 0 (not computed).
+FeatureError EvaluateFeaturesInFrame(const FeaturePoints& points, const FeatureFrame& frame,
+                                     FeatureVector* features, FeatureJacobian* jacobian) noexcept;
+
 // The same as a Result: INVALID_ARGUMENT with the reason for degenerate geometry.
 Result<FeatureVector> ComputeFeatures(const FeaturePoints& points,
                                       const Eigen::Vector3d& up = Eigen::Vector3d::UnitY());

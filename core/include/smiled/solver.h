@@ -238,9 +238,15 @@ class BlendshapeSolver {
   using VectorS = Eigen::Matrix<double, kStack, 1>;
   using Vector5 = Eigen::Matrix<double, 5, 1>;
   using Matrix5X = Eigen::Matrix<double, 5, Eigen::Dynamic>;
+  // The mouth rows of a stack (U, L, C, then C_r): all the features read when the frame is
+  // fixed (frame_fixed_).
+  static constexpr int kMouthRows = 12;
+  using VectorMouth = Eigen::Matrix<double, kMouthRows, 1>;
+  static VectorMouth MouthRows(const VectorS& s);
   struct Corrective {
     int a = 0, b = 0;  // variable indices
     VectorS deltas;
+    VectorMouth mouth;  // MouthRows(deltas)
   };
 
   // The five-entry target of a facial-space target and per-side overrides.
@@ -250,6 +256,10 @@ class BlendshapeSolver {
   template <int M>
   bool Evaluate(const Eigen::VectorXd& z, const Vector5& target, Eigen::Matrix<double, M, 1>* r,
                 Matrix5X* jac, Vector5* features) const;
+  // Evaluate when the frame is fixed: the mouth rows only, in the frames of Create.
+  template <int M>
+  bool EvaluateInFrame(const Eigen::VectorXd& z, const Vector5& target,
+                       Eigen::Matrix<double, M, 1>* r, Matrix5X* jac, Vector5* features) const;
   // Phase 1 from z_ (bounded LM on the fit); returns the termination.
   template <int M>
   SolverTermination FitPhase(const Vector5& target, int* iterations);
@@ -294,10 +304,16 @@ class BlendshapeSolver {
   Vector5 scale5_;         // the residual scale of the five-residual fit
   VectorS x0_;
   MatrixSX d_;  // column j: Σ ΔX_b over the shapes of variable j
+  Eigen::Matrix<double, kMouthRows, Eigen::Dynamic> d_mouth_;  // MouthRows of d_'s columns
   std::vector<Corrective> correctives_;
   // metric: Σ c_b over the shapes of a variable; z0: their c-weighted mean rest weight.
   Eigen::VectorXd lower_, upper_, z0_, metric_;
   std::vector<int> coupled_variable_;  // per variable: its coupled variable or -1
+  // The variables the fit can see (a nonzero column of D, or in a corrective) or that the
+  // rest cost couples, and the others: a dead variable's Jacobian column is zero at every z
+  // (so its fit step and gradient are 0 and the rest step sets it to clamp(z0)), and the
+  // loops over the Jacobian's columns skip it.
+  std::vector<int> live_, dead_;
   double coupling_ = 0.0;
   std::vector<int> shape_variable_;  // per rig shape: variable index or -1
   std::vector<std::string> shape_names_, variable_names_;
@@ -308,6 +324,10 @@ class BlendshapeSolver {
   using Matrix7X = Eigen::Matrix<double, 7, Eigen::Dynamic>;
   bool frame_fixed_ = false;
   double frame_ipd_ = 0.0;
+  // The fixed frame (frame_fixed_) of the left corner's features and, when frame_right_ok_,
+  // of the right corner's (the pupils swapped, features.h EvaluateSideFeatures).
+  FeatureFrame frame_left_, frame_right_;
+  bool frame_right_ok_ = false;
   Eigen::Matrix<double, 7, 1> form0_ = Eigen::Matrix<double, 7, 1>::Zero();
   Matrix7X form_, form_corrective_;
 
