@@ -500,7 +500,17 @@ bool BlendshapeSolver::EvaluateInFrame(const Eigen::VectorXd& z, const Vector5& 
   }
   js = scale5_.head<M>().asDiagonal() * js;
   for (const int j : live_) {
-    jac->col(j).template head<M>().noalias() = js * d_mouth_.col(j).template head<R>();
+    const auto d = d_mouth_.col(j);
+    if constexpr (M == 5) {
+      // js's zero blocks skipped: the left rows do not read C_r, the right ones not C.
+      jac->col(j).template head<3>().noalias() =
+          js.template topLeftCorner<3, 9>() * d.template head<9>();
+      jac->col(j).template segment<2>(3).noalias() =
+          js.template block<2, 6>(3, 0) * d.template head<6>() +
+          js.template block<2, 3>(3, 9) * d.template tail<3>();
+    } else {
+      jac->col(j).template head<M>().noalias() = js * d.template head<R>();
+    }
   }
   for (const Corrective& c : correctives_) {
     const Eigen::Matrix<double, M, 1> g = js * c.mouth.template head<R>();
