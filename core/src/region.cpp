@@ -51,6 +51,9 @@ Status RegionSpec::Validate() const {
   if (kind == RegionKind::kPvl && classifier->level() != level) {
     return Status::InvalidArgument("level must be the classifier's level", "level");
   }
+  if (sd_grid && sd_grid->model_ptr() != perception) {
+    return Status::InvalidArgument("sd_grid must be a grid of the perception model", "sd_grid");
+  }
   if (!(min_confidence >= 0.0 && min_confidence < 1.0)) {
     return Status::InvalidArgument("min_confidence must be in [0, 1)", "min_confidence");
   }
@@ -146,10 +149,24 @@ struct RegionCover::Impl {
     const Interval& out = b.bands.out;
     if (mh - b.reach >= in.lo && mh + b.reach <= in.hi) return 1;
     if (mh + b.reach <= out.lo || mh - b.reach >= out.hi) return 0;
+    // The σ grid's interval at x, with the expansion's μ interval, then with μ(x).
+    Interval sd = b.sd;
+    if (spec.sd_grid) {
+      const Interval g = spec.sd_grid->Sd(x);
+      sd = {std::max(sd.lo, g.lo), std::min(sd.hi, g.hi)};
+      if (sd.lo > sd.hi) sd = g;  // impossible in exact arithmetic
+      if (const int t = Decide({mh - b.reach, mh + b.reach}, sd); t >= 0) return t;
+    }
     *mu = model().PredictMean(x);
     if (*mu >= in.lo && *mu <= in.hi) return 1;
     if (*mu <= out.lo || *mu >= out.hi) return 0;
-    return -1;
+    return spec.sd_grid ? Decide({*mu, *mu}, sd) : -1;
+  }
+
+  // 1 when confidence ≥ c for every μ in `mean` and σ in `sd`, 0 when for none, else -1.
+  int Decide(Interval mean, Interval sd) const {
+    const Interval b = BoundLevelConfidence(mean, sd, spec.boundaries, spec.level);
+    return b.lo >= c ? 1 : b.hi < c ? 0 : -1;
   }
 
   bool AcceptWithSd(double mu, double sd) const {

@@ -95,7 +95,7 @@ Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions&
   // points still missing need at the cover's estimated acceptance (at most kBlock), so a
   // small request does not pay for proposals it never uses; proposals past the last
   // point needed are dropped, so the count is that of the one-at-a-time loop.
-  constexpr std::size_t kBlock = 256;
+  constexpr std::size_t kBlock = 1024;
   const auto d = static_cast<std::size_t>(cover.dim());
   const double estimate = cover.stats().cover.acceptance_estimate;
   const double acceptance = estimate > 0.01 ? estimate : 0.01;  // NaN too

@@ -349,6 +349,9 @@ class Model {
   PvlData data_;
   std::vector<std::shared_ptr<const LevelRuntime>> defaults_;  // one per level
   std::shared_ptr<const PerceptionModel> perception_;          // null: none
+  // σ bounds at points for the region sampler; null below kSdGridMinFaces faces (where the
+  // exact σ is cheap) or without a perception model.
+  std::shared_ptr<const PosteriorSdGrid> sd_grid_;
   std::vector<double> boundaries_;
   // Region covers of the default settings (every level; pvl and perception at the
   // document's c, pvl at c = 0), built by Create and immutable after it.

@@ -16,6 +16,10 @@ namespace {
 
 constexpr std::size_t kRegionCacheCapacity = 32;
 constexpr std::size_t kEstimateCacheCapacity = 512;
+// From this many faces the model keeps a PosteriorSdGrid: one Sd() costs about 9 µs
+// (region_bench), an exact σ about n² flops in a batch, so below a few hundred faces the
+// exact σ is as cheap and the grid's build (n² per node) would not pay.
+constexpr int kSdGridMinFaces = 256;
 
 // The cover of a served region. A cover only decides the speed, never the distribution
 // (smiled/region.h), so its size is bounded for the publish and first-request cost: at most
@@ -126,6 +130,13 @@ Status Model::BuildPerception() {
   }
   boundaries_ = std::move(*boundaries);
   perception_ = std::make_shared<const PerceptionModel>(std::move(*model));
+  // The σ grid only pays where the exact σ costs (O(n²) per point); it changes no answer.
+  if (perception_->size() >= kSdGridMinFaces && perception_->dim() <= 3) {
+    auto grid = PosteriorSdGrid::Build(perception_, data_.domain_lower(), data_.domain_upper(), {},
+                                       building_cancelled_);
+    if (!grid && grid.error().code() == StatusCode::kUnavailable) return grid.error();
+    if (grid) sd_grid_ = std::move(*grid);
+  }
   // The default settings' covers, so that no request waits for them.
   const double c = doc_.perception->min_confidence;
   for (int level = 0; level < static_cast<int>(defaults_.size()); ++level) {
@@ -170,6 +181,7 @@ Result<std::shared_ptr<const RegionCover>> Model::BuildRegion(const PvlClassifie
   spec.min_confidence = calibration.min_confidence;
   spec.domain_lower = data_.domain_lower();
   spec.domain_upper = data_.domain_upper();
+  spec.sd_grid = sd_grid_;
   auto cover = RegionCover::Build(std::move(spec), options, building_cancelled_);
   if (!cover) return Unexpected(cover.error());
   return std::make_shared<const RegionCover>(std::move(*cover));

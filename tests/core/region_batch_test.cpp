@@ -28,15 +28,7 @@ const RegionSurvey& Survey64() {
 }
 
 RegionCover Cover(const RegionSurvey& s, RegionKind kind, int level, double c) {
-  RegionSpec spec;
-  spec.kind = kind;
-  spec.classifier =
-      std::make_shared<const PvlClassifier>(*PvlClassifier::Train(*s.data, level, {}));
-  spec.perception = s.gp;
-  spec.boundaries = s.boundaries;
-  spec.level = level;
-  spec.min_confidence = c;
-  auto cover = RegionCover::Build(std::move(spec));
+  auto cover = RegionCover::Build(test::LevelSpec(s, kind, level, c));
   REQUIRE(cover);
   return std::move(*cover);
 }

@@ -21,6 +21,7 @@
 #include "smiled/perception.h"
 #include "smiled/pvl.h"
 #include "smiled/random.h"
+#include "smiled/region.h"
 #include "sweep_fixture.h"
 
 namespace smiled::test {
@@ -114,6 +115,20 @@ inline const RegionSurvey& NoisySurvey300() {
     return MakeSurvey(o);
   }();
   return s;
+}
+
+// The region of `level` on a survey: its PVL classifier at the default options, its model,
+// bins and the sampling domain of its data.
+inline RegionSpec LevelSpec(const RegionSurvey& s, RegionKind kind, int level, double c) {
+  RegionSpec spec;
+  spec.kind = kind;
+  spec.classifier =
+      std::make_shared<const PvlClassifier>(*PvlClassifier::Train(*s.data, level, {}));
+  spec.perception = s.gp;
+  spec.boundaries = s.boundaries;
+  spec.level = level;
+  spec.min_confidence = c;
+  return spec;
 }
 
 }  // namespace smiled::test

@@ -46,12 +46,16 @@
 // boundary proposals are decided in O(d) without evaluating the GP.
 // Measured (region_bench, one core): 64 faces 2.6–4.3 M accepted samples/s, builds 10–600 ms;
 // 2,000 faces, level 1, c = 0.9: 2.2 k/s (pvl), 1.6 k/s (perception), builds 8–12 s (σ of
-// open proposals and of cells in batched matrix solves): still far from the 100 k/s goal.
+// open proposals and of cells in batched matrix solves). There half of the proposals
+// needed σ(x); with a PosteriorSdGrid (RegionSpec::sd_grid, below) boundary proposals get a
+// certified σ interval in O(1) first, and levels 1 and 2 sample at 10–19 k/s: better, but
+// still short of the 100 k/s goal, the proposals the grid leaves open costing most.
 //
 // A cell is in iff PVL is constant true on it (kPvl only; PvlCellTest of smiled/sampler.h)
 // and confidence ≥ c is certain; out iff either is certainly false; else boundary. In a
 // boundary proposal the exact test runs cheapest first: PVL on the cell's crossing spheres,
-// then μ(x) (O(n)) with the cell's σ interval, and σ(x) (O(n²)) only when still undecided.
+// then (with a grid) the grid's σ interval at x with the expansion's μ interval, then μ(x)
+// (O(n)) with the σ interval, and σ(x) (O(n²)) only when still undecided.
 //
 // c = 0 with region = pvl is the report's region, but callers that need today's exact
 // points for c = 0 use PvlCover/SampleExact directly (this cover's proposals differ).
@@ -157,6 +161,71 @@ struct MeanBands {
 MeanBands ConfidenceBands(Interval range, Interval sd, const std::vector<double>& boundaries,
                           int level, double c);
 
+// ------------------------------------------------------------ σ at a point, from a grid
+
+// Certified bounds of the σ(x) that Predict / PredictBatch compute, at a point, in O(M²)
+// (M = 4^d stencil nodes, 64 in 3-D) where those cost O(n²): what decides most boundary
+// proposals at many faces without the exact σ (at 2,000 faces a boundary proposal needed
+// σ(x) half of the time, the cover's σ intervals being too wide there).
+//
+//   A grid Z over the domain with steps h_k ≤ s ℓ_k (ARD step ≤ s). For x in the grid
+//   cell of lower corner index i, the stencil S(x) is the nodes i − 1 .. i + 2 per axis.
+//   For ANY coefficients c,
+//       f(x) = Σ_j c_j f(z_j) + R_c(x),   ‖R_c‖² = σ_f² − 2 cᵀk_S(x) + cᵀK_SS c,
+//   the prior variance of the remainder (k_S(x): the kernel between x and the stencil).
+//   With e(·) = (I − P) f(·), the residual after the orthogonal projection P on the
+//   observations (as in the σ bound above), σ(x) = ‖e(x)‖ and
+//       e(x) = Σ_j c_j e(z_j) + (I − P) R_c(x),
+//   so, I − P being a contraction, |σ(x) − √(cᵀGc)| ≤ ‖R_c‖, where G_jl = Cov(e(z_j), e(z_l))
+//   = k(z_j, z_l) − v_jᵀv_l (v_j = L⁻¹ k(z_j)) is the posterior covariance of f at the
+//   stencil, from a table made once per model. c = K_SS⁻¹ k_S(x) (the prior's best linear
+//   predictor; one K_SS for every cell, the grid being regular) makes ‖R_c‖ small: at most
+//   about 0.014 σ_f at s = 0.2 for the Matérn 5/2 (measured over random x of a cell).
+// Rounding: the table's entries are within the margin of a computed σ² (PosteriorBoxBounds,
+// 8 n ε cond(L) σ_f²; the same analysis holds for v_jᵀv_l) of the exact covariances, so the
+// computed cᵀGc is within ‖c‖₁² (twice that margin + 4(M + 2) ε σ_f²) of the exact one;
+// ‖R_c‖² as computed is within (4M + 256) ε σ_f² (1 + ‖c‖₁)² (kernel values to ~20 ulps,
+// the nodes' coordinates to a few, the sums' rounding); and the computed σ of Predict is
+// within its own margin of the exact σ. Sd() widens by all of these.
+// Cost: n² + (2·4 − 1)^d n flops per node to build (the triangular solves in slabs of the
+// first axis, BLAS-3), (2·4 − 1)^d doubles per node kept. Measured (region_bench, one
+// core, a shared machine): at 2,000 faces, ℓ = 0.3, s = 0.2: 8,000 nodes, 22 MB, built in
+// 3.6 s; one Sd() 9.3 µs (an exact σ there is an O(n²) solve that reads all of L).
+struct SdGridOptions {
+  double spacing = 0.2;          // s, the largest step in ARD units (in (0, 10])
+  std::size_t max_nodes = 8192;  // s grows until the grid has at most this many nodes
+  Status Validate() const;       // InvalidArgument naming "spacing" or "max_nodes"
+};
+
+class PosteriorSdGrid {
+ public:
+  // The grid over the box [lower, upper] (scaled space) for `model`. Errors:
+  // InvalidArgument (options; "dim" when the model has more than 3 features; "domain");
+  // FailedPrecondition when K_SS does not factor; Unavailable ("cancelled") when
+  // `cancelled` answered true (asked before each slab of nodes).
+  static Result<std::shared_ptr<const PosteriorSdGrid>> Build(
+      std::shared_ptr<const PerceptionModel> model, const Eigen::VectorXd& lower,
+      const Eigen::VectorXd& upper, const SdGridOptions& options = {},
+      const std::function<bool()>& cancelled = nullptr);
+
+  // An interval containing the σ that Predict and PredictBatch compute at `scaled` (dim()
+  // doubles); [0, σ_f] outside the grid's box. O(M²), thread-safe, no allocation.
+  Interval Sd(const double* scaled) const;
+
+  const PerceptionModel& model() const;
+  const std::shared_ptr<const PerceptionModel>& model_ptr() const;
+  std::size_t nodes() const;
+  double spacing() const;  // the largest ARD step used
+  double build_seconds() const;
+  std::size_t bytes() const;  // heap bytes of the table
+
+  struct Impl;
+
+ private:
+  explicit PosteriorSdGrid(std::unique_ptr<const Impl> impl);
+  std::shared_ptr<const Impl> impl_;
+};
+
 // -------------------------------------------------------------------------- region
 
 struct RegionSpec {
@@ -173,6 +242,10 @@ struct RegionSpec {
   // Scaling either, so SampleResult::points are then the scaled points.
   Eigen::VectorXd domain_lower;
   Eigen::VectorXd domain_upper;
+  // Optional: σ bounds at points for the boundary proposals (a grid of `perception`, over
+  // the sampling domain or more). It changes only the speed: the points and verdicts are
+  // the ones without it.
+  std::shared_ptr<const PosteriorSdGrid> sd_grid;
 
   // InvalidArgument naming the field ("min_confidence", "level", "classifier", ...).
   Status Validate() const;
