@@ -294,17 +294,22 @@ bool BlendshapeSolver::Separate(const Vector5& target) const {
     ++size;
     for (int minor = 0; minor <= kCorral; ++minor) {
       // The affine minimiser α of ‖Σ α_i s_i‖ over the corral (Σ α_i = 1): the bordered
-      // system [0 1ᵀ; 1 G] [μ; α] = [1; 0], padded to a fixed size.
-      Eigen::Matrix<double, kCorral + 1, kCorral + 1> a =
-          Eigen::Matrix<double, kCorral + 1, kCorral + 1>::Identity();
-      Eigen::Matrix<double, kCorral + 1, 1> rhs = Eigen::Matrix<double, kCorral + 1, 1>::Zero();
+      // system [0 1ᵀ; 1 G] [μ; α] = [1; 0], of its own size (at most kCorral + 1, on the
+      // stack). Padding it with an identity, as before, gave the same pivots (the padded
+      // rows are zero in the used columns) at the cost of a 9 × 9 LU; the proof does not
+      // rest on this arithmetic anyway (margin above).
+      using Bordered =
+          Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kCorral + 1, kCorral + 1>;
+      using BorderedVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kCorral + 1, 1>;
+      Bordered a(size + 1, size + 1);
+      BorderedVector rhs = BorderedVector::Zero(size + 1);
       a(0, 0) = 0.0;
       rhs(0) = 1.0;
       for (int i = 0; i < size; ++i) {
         a(0, i + 1) = a(i + 1, 0) = 1.0;
         for (int j = 0; j < size; ++j) a(i + 1, j + 1) = corral.col(i).dot(corral.col(j));
       }
-      const Eigen::Matrix<double, kCorral + 1, 1> solution = a.partialPivLu().solve(rhs);
+      const BorderedVector solution = Eigen::PartialPivLU<Bordered>(a).solve(rhs);
       if (!solution.allFinite()) return false;
       const auto alpha = solution.segment(1, size);
       // Move from λ toward α, as far as the weights stay >= 0 (all the way when α >= 0),
