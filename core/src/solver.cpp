@@ -748,6 +748,10 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
   if (best != SolverTermination::kConverged && !screened_out)
     EscapePhase<M>(target, &best_cost, &best, &summary->iterations);
   z_ = z_best_;
+  // A dead variable (solver.h) moves no feature point: every value fits equally, so it is
+  // the rest weight, what the rest cost picks (when λ > 0) and what a player expects of a
+  // brow the target says nothing about. The starts and EscapePhase may have moved it.
+  for (const int j : dead_) z_(j) = std::clamp(z0_(j), lower_(j), upper_(j));
   if (options_.regularization > 0.0 && !screened_out) {
     // For an unreachable target keep the closest point's features: every z with those
     // features is equally close, and phase 2 picks the one nearest w0.

@@ -411,6 +411,43 @@ TEST_CASE("solver: unreachable targets give the closest point and reachable=fals
   }
 }
 
+TEST_CASE("solver: shapes that move no feature point stay at their rest weight", "[solver]") {
+  // The synthetic rig plus two shapes with no deltas at the feature points: at λ = 0, with
+  // an unreachable target, and with 3 iterations (starts and escapes that used to move
+  // them), they come back at w0, and the other weights and the fit are the rig's own.
+  Rig rig = SyntheticRig();
+  const auto live = static_cast<Eigen::Index>(rig.blendshapes.size());
+  for (const char* name : {"browDead", "eyeDead"}) {
+    Blendshape b;
+    b.name = name;
+    b.deltas = Eigen::Matrix3Xd::Zero(3, static_cast<Eigen::Index>(rig.points.size()));
+    rig.blendshapes.push_back(b);
+  }
+  struct Case {
+    double lambda;
+    int max_iterations;
+    FeatureVector target;
+  };
+  for (const Case& cs :
+       {Case{0.0, 200, FeatureVector(80.0, 1.5, 2.0)}, Case{0.0, 3, FeatureVector(10.0, 0.5, 0.2)},
+        Case{1e-3, 3, FeatureVector(10.0, 0.5, 0.2)},
+        Case{1e-3, 200, FeatureVector(80.0, 1.5, 2.0)}}) {
+    SolverOptions options;
+    options.regularization = cs.lambda;
+    options.max_iterations = cs.max_iterations;
+    options.rest_weights = {{"eyeDead", 0.3}};
+    BlendshapeSolver solver = *BlendshapeSolver::Create(rig, options);
+    SolverSummary summary = solver.MakeSummary();
+    solver.Solve(cs.target, &summary);
+    INFO("lambda " << cs.lambda << " max_iterations " << cs.max_iterations);
+    CHECK(summary.weights(live) == 0.0);
+    CHECK(summary.weights(live + 1) == 0.3);
+    // The fit is the one of the weights of the rig's own shapes.
+    const FeatureVector f = FeaturesOf(SyntheticRig(), summary.weights.head(live));
+    CHECK((f - summary.achieved).cwiseAbs().maxCoeff() < 1e-9);
+  }
+}
+
 TEST_CASE("solver: golden problems against SciPy least_squares (trf)", "[solver]") {
   const Json golden =
       Json::parse(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/solver_golden.json"));
