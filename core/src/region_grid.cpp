@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "region_internal.h"
 #include "smiled/region.h"
 
 namespace smiled {
@@ -41,7 +42,7 @@ struct PosteriorSdGrid::Impl {
   std::array<int, kMaxDim> count{};   // N_k + 3 nodes per axis
   std::array<int, kMaxDim> stride{};  // linear node index = Σ a_k stride_k
   std::array<double, kMaxDim> lower{}, upper{}, step{}, inv_length{};
-  // Node coordinates per axis: axis[k][a] = lower_k + (a − 1) h_k.
+  // Node coordinates per axis in ARD units: axis[k][a] = (lower_k + (a − 1) h_k) / ℓ_k.
   std::array<std::vector<double>, kMaxDim> axis;
   std::size_t nodes = 0;
   int offsets = 0;  // 7^dim
@@ -174,7 +175,7 @@ void NodeArd(const PosteriorSdGrid::Impl& g, std::size_t node, double* z) {
     const auto ku = static_cast<std::size_t>(k);
     const std::size_t a =
         (node / static_cast<std::size_t>(g.stride[ku])) % static_cast<std::size_t>(g.count[ku]);
-    z[k] = g.axis[ku][a] * g.inv_length[ku];
+    z[k] = g.axis[ku][a];
   }
 }
 
@@ -298,21 +299,16 @@ Result<std::shared_ptr<const PosteriorSdGrid>> PosteriorSdGrid::Build(
     stride *= static_cast<std::size_t>(g->count[ku]);
     g->axis[ku].resize(static_cast<std::size_t>(g->count[ku]));
     for (int a = 0; a < g->count[ku]; ++a) {
-      g->axis[ku][static_cast<std::size_t>(a)] = g->lower[ku] + (a - 1) * g->step[ku];
+      g->axis[ku][static_cast<std::size_t>(a)] =
+          (g->lower[ku] + (a - 1) * g->step[ku]) * g->inv_length[ku];
     }
   }
   if (Status s = StencilTables(*g); !s.ok()) return Unexpected(s);
   if (!FillTable(*g, cancelled)) {
     return Unexpected(Status::Unavailable("cancelled: the sd grid was not finished"));
   }
-  // The margin of a computed σ² (PosteriorBoxBounds; region_sample.cpp VarMargin).
-  const PerceptionData& data = g->model->data();
-  const double sn2 = th.noise_sd * th.noise_sd;
-  const double dmin = data.se.array().square().minCoeff() + sn2;
-  const double dmax = data.se.array().square().maxCoeff() + sn2;
-  const double n = static_cast<double>(g->model->size());
-  const double cond_l = std::sqrt((n * g->signal_var + dmax) / dmin);
-  g->var_margin = std::max(1e-12, 8.0 * n * kEps * cond_l) * g->signal_var;
+  g->var_margin = region_internal::VarMargin(static_cast<double>(g->model->size()), g->signal_var,
+                                             region_internal::DiagonalNoise(*g->model));
   g->build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return std::shared_ptr<const PosteriorSdGrid>(new PosteriorSdGrid(std::move(g)));
 }
@@ -341,7 +337,7 @@ Interval PosteriorSdGrid::Sd(const double* scaled) const {
     for (int k = 0; k < g.dim; ++k) {
       const auto ku = static_cast<std::size_t>(k);
       const int a = cell[k] + g.stencil_pos[static_cast<std::size_t>(j)][ku];
-      const double t = xa[k] - g.axis[ku][static_cast<std::size_t>(a)] * g.inv_length[ku];
+      const double t = xa[k] - g.axis[ku][static_cast<std::size_t>(a)];
       r2 += t * t;
     }
     kx[static_cast<std::size_t>(j)] = g.Kernel(r2);

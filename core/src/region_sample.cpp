@@ -14,6 +14,7 @@
 #include <Eigen/Cholesky>
 
 #include "format.h"
+#include "region_internal.h"
 #include "sample_result.h"
 #include "smiled/region.h"
 
@@ -99,15 +100,20 @@ Result<SampleResult> SampleRegion(const RegionCover& cover, const SampleOptions&
   const auto d = static_cast<std::size_t>(cover.dim());
   const double estimate = cover.stats().cover.acceptance_estimate;
   const double acceptance = estimate > 0.01 ? estimate : 0.01;  // NaN too
-  std::vector<double> pts(options.count * d), block(kBlock * d);
-  std::unique_ptr<bool[]> accepted(new bool[kBlock]);
+  // The block for the points still missing: never larger than the first one, which sizes
+  // the buffers (a request for 10 points does not allocate kBlock proposals).
+  const auto block_size = [&](std::size_t got, std::size_t proposals) {
+    const double want = std::ceil(1.25 * static_cast<double>(options.count - got) / acceptance);
+    return std::min(cap - proposals,
+                    static_cast<std::size_t>(std::clamp(want, 1.0, static_cast<double>(kBlock))));
+  };
+  const std::size_t largest = block_size(0, 0);
+  std::vector<double> pts(options.count * d), block(largest * d);
+  std::unique_ptr<bool[]> accepted(new bool[largest]);
   Rng rng = MakeRng(options.seed, options.stream);
   std::size_t got = 0, proposals = 0;
   while (got < options.count && proposals < cap) {
-    const double want = std::ceil(1.25 * static_cast<double>(options.count - got) / acceptance);
-    const auto b =
-        std::min(cap - proposals,
-                 static_cast<std::size_t>(std::clamp(want, 1.0, static_cast<double>(kBlock))));
+    const std::size_t b = block_size(got, proposals);
     cover.ProposeMany(rng, b, block.data(), accepted.get());
     for (std::size_t j = 0; j < b && got < options.count; ++j) {
       ++proposals;
@@ -216,14 +222,6 @@ namespace {
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 
-// m = max(1e-12, 8 n ε cond(L)) σ_f², cond(L) ≤ √((n σ_f² + max D) / min D): the margin of a
-// computed σ² for a system of `n` faces with diagonal noise terms in [dmin, dmax]
-// (region_bounds.cpp, PosteriorBoxBounds).
-double VarMargin(double n, double signal_var, double dmin, double dmax) {
-  const double cond_l = std::sqrt((n * signal_var + dmax) / dmin);
-  return std::max(1e-12, 8.0 * n * kEps * cond_l) * signal_var;
-}
-
 }  // namespace
 
 ConfidenceShortcut::ConfidenceShortcut(std::shared_ptr<const PerceptionModel> model,
@@ -232,14 +230,12 @@ ConfidenceShortcut::ConfidenceShortcut(std::shared_ptr<const PerceptionModel> mo
       boundaries_(std::move(boundaries)),
       level_(level),
       neighbours_(std::clamp(neighbours, 1, model_->size())) {
-  const PerceptionData& data = model_->data();
   const GpHyperparameters& th = model_->hyperparameters();
-  const double sf2 = th.signal_sd * th.signal_sd, sn2 = th.noise_sd * th.noise_sd;
-  const double dmin = data.se.array().square().minCoeff() + sn2;
-  const double dmax = data.se.array().square().maxCoeff() + sn2;
+  const double sf2 = th.signal_sd * th.signal_sd;
+  const region_internal::NoiseRange noise = region_internal::DiagonalNoise(*model_);
   const double n = static_cast<double>(model_->size());
-  full_sd_margin_ = std::sqrt(VarMargin(n, sf2, dmin, dmax));
-  subset_var_margin_ = VarMargin(static_cast<double>(neighbours_), sf2, dmin, dmax);
+  full_sd_margin_ = std::sqrt(region_internal::VarMargin(n, sf2, noise));
+  subset_var_margin_ = region_internal::VarMargin(static_cast<double>(neighbours_), sf2, noise);
   mean_margin_ =
       (4.0 * n + 64.0) * kEps * (std::abs(th.mean) + sf2 * model_->alpha().array().abs().sum());
   dist_.resize(static_cast<std::size_t>(model_->size()));
