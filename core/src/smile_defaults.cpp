@@ -175,6 +175,25 @@ std::size_t SmileSolver::HeapBytes() const {
   return bytes;
 }
 
+bool SmileSolver::ReachProofDue(std::size_t s) {
+  ProofRecord& r = proof_records_[s];
+  if (proof_always_ || r.run < kProofTrial || r.proven * kProofBreakEven >= r.run) return true;
+  if (++r.passed < kProofRecheck) return false;
+  r.passed = 0;
+  return true;
+}
+
+void SmileSolver::RecordReachProof(std::size_t s, bool proven) {
+  ProofRecord& r = proof_records_[s];
+  ++proofs_run_;
+  ++r.run;
+  r.proven += proven ? 1 : 0;
+  if (r.run >= kProofWindow) {
+    r.run /= 2;
+    r.proven /= 2;
+  }
+}
+
 std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& sides,
                                SolverSummary* summary) {
   // The narrower stages are screened (SolveEffort::kScreen): a stage's answer is used when it
@@ -184,9 +203,13 @@ std::size_t SmileSolver::Solve(const FeatureVector& target, const SideTargets& s
   // the reach proof rules out is not screened at all: its screen could only fail.
   for (std::size_t s = 0; s < stages_.size(); ++s) {
     const bool last = s + 1 == stages_.size();
-    if (!last && reach_proof_ && stages_[s].solver.ProvablyUnreachable(target, sides)) {
-      ++stages_skipped_;
-      continue;
+    if (!last && reach_proof_ && ReachProofDue(s)) {
+      const bool proven = stages_[s].solver.ProvablyUnreachable(target, sides);
+      RecordReachProof(s, proven);
+      if (proven) {
+        ++stages_skipped_;
+        continue;
+      }
     }
     stages_[s].solver.Solve(target, sides, summary,
                             last ? SolveEffort::kFull : SolveEffort::kScreen);

@@ -551,13 +551,19 @@ void BlendshapeSolver::Clip(Eigen::VectorXd* z) const { *z = z->cwiseMax(lower_)
 // the box. μ → 0 gives the minimum-norm Gauss–Newton step: quadratic convergence onto the
 // manifold of exact solutions when the target is reachable.
 template <int M>
-SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterations) {
+SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterations,
+                                             double* final_cost) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
   VecM r, r_trial;
   Vector5 f, f_trial;
   if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return SolverTermination::kDegenerateGeometry;
   double cost = 0.5 * r.squaredNorm();
+  // Every return below leaves z_ where r (and cost) were evaluated.
+  const auto end = [&](SolverTermination t) {
+    *final_cost = cost;
+    return t;
+  };
   MatM jjt = MatM::Zero();
   for (const int j : live_) {
     jjt.noalias() += jac_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
@@ -572,8 +578,9 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
   double mu = 1e-8 * scale;
   double nu = 2.0;
   for (int it = 0;; ++it) {
-    if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance) return SolverTermination::kConverged;
-    if (it >= options_.max_iterations) return SolverTermination::kMaxIterations;
+    if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance)
+      return end(SolverTermination::kConverged);
+    if (it >= options_.max_iterations) return end(SolverTermination::kMaxIterations);
     ++*iterations;
     // Free set and projected gradient.
     double projected_gradient = 0.0;
@@ -589,7 +596,7 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
       if (!held) jjt.noalias() += col * col.transpose();
     }
     if (projected_gradient <= options_.gradient_tolerance) {
-      return SolverTermination::kGradientTolerance;
+      return end(SolverTermination::kGradientTolerance);
     }
     const VecM y = (jjt + mu * MatM::Identity()).ldlt().solve(r);
     for (const int j : live_) {
@@ -618,14 +625,14 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
       cost = trial_cost;
       if (step_norm <= options_.step_tolerance * (z_.norm() + options_.step_tolerance) &&
           r.cwiseAbs().maxCoeff() > options_.exact_tolerance) {
-        return SolverTermination::kStepTolerance;
+        return end(SolverTermination::kStepTolerance);
       }
     } else {
       mu *= nu;
       nu *= 2.0;
       if (mu > 1e30 * scale ||
           step_norm <= options_.step_tolerance * (z_.norm() + options_.step_tolerance)) {
-        return SolverTermination::kStepTolerance;
+        return end(SolverTermination::kStepTolerance);
       }
     }
   }
@@ -652,10 +659,9 @@ void BlendshapeSolver::EscapePhase(const Vector5& target, double* best_cost,
         z_(j) = value;
         if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
         if (0.5 * r.squaredNorm() >= *best_cost + 1e-3 * (1.0 + *best_cost)) continue;
-        const SolverTermination termination = FitPhase<M>(target, iterations);
+        double cost = kInf;
+        const SolverTermination termination = FitPhase<M>(target, iterations, &cost);
         if (termination == SolverTermination::kDegenerateGeometry) continue;
-        if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
-        const double cost = 0.5 * r.squaredNorm();
         if (cost < *best_cost - 1e-12 * (1.0 + *best_cost)) {
           *best_cost = cost;
           *best = termination;
@@ -719,10 +725,9 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
         z_(j) = lower_(j) + (upper_(j) - lower_(j)) * Uniform01(rng);
     }
     ++summary->starts;
-    const SolverTermination termination = FitPhase<M>(target, &summary->iterations);
+    double cost = kInf;
+    const SolverTermination termination = FitPhase<M>(target, &summary->iterations, &cost);
     if (termination == SolverTermination::kDegenerateGeometry) continue;
-    if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
-    const double cost = 0.5 * r.squaredNorm();
     if (cost < best_cost) {
       best_cost = cost;
       best = termination;
@@ -760,12 +765,13 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
       fit_target.head<M>() = f.head<M>();
     RestPhase<M>(fit_target, &summary->iterations);
   }
-  Evaluate<M>(z_, target, &r, nullptr, &f);
+  const bool defined = Evaluate<M>(z_, target, &r, nullptr, &f);
   if (has_right_) {
-    // The right corner as well, whether or not it was fitted (a report, not a residual).
-    Vector5 both;
+    // The right corner as well, whether or not it was fitted (a report, not a residual);
+    // a five-residual fit has just evaluated it.
+    Vector5 both = f;
     Vector5 r5;
-    if (Evaluate<5>(z_, target, &r5, nullptr, &both)) {
+    if (M == 5 ? defined : Evaluate<5>(z_, target, &r5, nullptr, &both)) {
       summary->achieved_right << both(3), both(4), both(kDentalShow);
     }
   }

@@ -226,6 +226,16 @@ void AppendNumber(double v, std::string* out) {
     out->append("null");
     return;
   }
+  // Most weights of a rig answer are exactly 0 (the shapes a stage does not move) or 1 (a
+  // saturated shape): 30 of facecap's 52 per smile. These are what to_chars writes for them.
+  if (v == 0.0 && !std::signbit(v)) {
+    out->append("0.0");
+    return;
+  }
+  if (v == 1.0) {
+    out->append("1.0");
+    return;
+  }
   std::array<char, 64> buffer{};  // the serializer's own buffer size
   const char* end = nlohmann::detail::to_chars(buffer.data(), buffer.data() + buffer.size(), v);
   out->append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));

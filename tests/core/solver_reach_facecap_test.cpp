@@ -213,6 +213,52 @@ TEST_CASE("solver_reach: smile answers are the same with the proof on and off", 
   CheckSameAnswers(GlbRig(), "glb");
 }
 
+// The proof's record (SmileSolver::ReachProofDue): the demo's High smiles, four times over,
+// solved proving every time and as the record says. The mouth stage's proof never fires on
+// them, so after its trial it runs one time in kProofRecheck; the smile stage's fires often
+// and keeps running. The answers are bit-identical: a skipped proof only costs its screen.
+void CheckProofRecord(const Rig& rig, const char* which) {
+  std::vector<FeatureVector> high;
+  for (const auto& [level, points] : DemoLevelPoints()) {
+    if (level == "High") high = points;
+  }
+  REQUIRE(high.size() >= 32);
+  SmileSolver adaptive = *SmileSolver::Create(rig);
+  SmileSolver always = *SmileSolver::Create(rig);
+  always.set_reach_proof_always(true);
+  SolverSummary a = adaptive.MakeSummary(), b = always.MakeSummary();
+  std::size_t targets = 0;
+  for (int pass = 0; pass < 4; ++pass) {
+    for (const FeatureVector& t : high) {
+      const std::size_t sa = adaptive.Solve(t, &a);
+      const std::size_t sb = always.Solve(t, &b);
+      INFO(which << " pass " << pass << " target " << t.transpose());
+      CHECK(sa == sb);
+      CHECK(a.termination == b.termination);
+      CHECK(a.iterations == b.iterations);
+      CHECK(a.weights == b.weights);
+      CHECK(a.achieved == b.achieved);
+      CHECK(a.residual == b.residual);
+      ++targets;
+    }
+  }
+  WARN(which << ": " << targets << " High targets; proofs run " << adaptive.proofs_run()
+             << " by the record, " << always.proofs_run() << " always; stages skipped "
+             << adaptive.stages_skipped() << " and " << always.stages_skipped());
+  // The mouth stage's proofs (one per target the smile stage does not reach) mostly spared.
+  CHECK(adaptive.proofs_run() < always.proofs_run());
+  CHECK(always.proofs_run() - adaptive.proofs_run() >=
+        (always.proofs_run() - targets) * 3 / 4 - SmileSolver::kProofTrial);
+  CHECK(adaptive.stages_skipped() > 0);
+  CHECK(adaptive.stages_skipped() <= always.stages_skipped());
+}
+
+TEST_CASE("solver_reach: a stage whose proof does not fire is proven rarely, same answers",
+          "[facecap]") {
+  CheckProofRecord(JsonRig(), "compact");
+  CheckProofRecord(GlbRig(), "glb");
+}
+
 // Per demo level: the smile stages the screen rules out, and those of them the proof rules
 // out first (never one the screen would have used).
 void CheckFires(const Rig& rig, const char* which) {

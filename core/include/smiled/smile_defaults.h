@@ -44,6 +44,8 @@
 #define SMILED_SMILE_DEFAULTS_H_
 
 #include <array>
+#include <cstddef>
+#include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -138,8 +140,24 @@ class SmileSolver {
   // provably cannot reach the target is skipped instead of screened. The answer is the same
   // either way (the screen would rule the stage out); only the work differs. On by default;
   // off to compare. stages_skipped() counts the stages skipped so far.
+  //
+  // The proof pays where it fires: on facecap a proof costs 3.3-4.5 us and a screen it
+  // spares about 113 us (High's targets, smile stage), so a stage whose proofs fire less
+  // than once in kProofBreakEven runs loses by them. Such a stage the solver proves only
+  // every kProofRecheck-th time (ReachProofDue). On the demo model's High smiles the mouth
+  // stage's proof never fired and took about 6 % of the rig call's time under perf (3.6 of
+  // the 9.2 us of proofs per target). Each stage keeps its own record (the first
+  // kProofTrial proofs always run; the record halves every kProofWindow proofs, so it follows
+  // a change of targets). The answers stay the same, as with the proof off.
+  static constexpr std::uint32_t kProofBreakEven = 32;
+  static constexpr std::uint32_t kProofRecheck = 16;
+  static constexpr std::uint32_t kProofTrial = 32;
+  static constexpr std::uint32_t kProofWindow = 1024;
   void set_reach_proof(bool on) { reach_proof_ = on; }
+  // Prove at every call (the record is kept but not used): to compare.
+  void set_reach_proof_always(bool always) { proof_always_ = always; }
   std::size_t stages_skipped() const { return stages_skipped_; }
+  std::size_t proofs_run() const { return proofs_run_; }
 
   // Bytes this solver holds on the heap: its stages' solvers and shape names, and its
   // summaries (smiled/heap_bytes.h; sizeof(SmileSolver) not included).
@@ -150,8 +168,20 @@ class SmileSolver {
   std::vector<Stage> stages_;
   SolverSummary scratch_;
   SolverSummary last_;  // the last stage's full answer while the others are compared
+  // Whether stage s's proof runs this time (the record above), counting the call.
+  bool ReachProofDue(std::size_t s);
+  // Stage s's proof fired or not this time.
+  void RecordReachProof(std::size_t s, bool proven);
+
   bool reach_proof_ = true;
+  bool proof_always_ = false;
   std::size_t stages_skipped_ = 0;
+  std::size_t proofs_run_ = 0;
+  struct ProofRecord {
+    std::uint32_t run = 0, proven = 0;
+    std::uint32_t passed = 0;  // calls since the last proof, while it does not pay
+  };
+  std::array<ProofRecord, kNumSmileStages> proof_records_{};
 };
 
 }  // namespace smiled

@@ -260,9 +260,10 @@ class BlendshapeSolver {
   template <int M>
   bool EvaluateInFrame(const Eigen::VectorXd& z, const Vector5& target,
                        Eigen::Matrix<double, M, 1>* r, Matrix5X* jac, Vector5* features) const;
-  // Phase 1 from z_ (bounded LM on the fit); returns the termination.
+  // Phase 1 from z_ (bounded LM on the fit); returns the termination and, unless that is
+  // kDegenerateGeometry, the cost ½‖r‖² at the final z_ in *final_cost.
   template <int M>
-  SolverTermination FitPhase(const Vector5& target, int* iterations);
+  SolverTermination FitPhase(const Vector5& target, int* iterations, double* final_cost);
   // Single-variable moves of z_best_ to escape a poor closest point.
   template <int M>
   void EscapePhase(const Vector5& target, double* best_cost, SolverTermination* best,
