@@ -645,12 +645,15 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
 template <int M>
 void BlendshapeSolver::EscapePhase(const Vector5& target, double* best_cost,
                                    SolverTermination* best, int* iterations) {
-  const Eigen::Index k = z_best_.size();
   Eigen::Matrix<double, M, 1> r;
   Vector5 f;
   for (int sweep = 0; sweep < 3; ++sweep) {
     bool improved = false;
-    for (Eigen::Index j = 0; j < k && *best != SolverTermination::kConverged; ++j) {
+    // Not the dead variables (solver.h): moving one leaves the cost as it is, and its
+    // "polish" only restarted the fit from the same live point, so the answer depended on
+    // how many shapes the rig had that move nothing.
+    for (const int j : live_) {
+      if (*best == SolverTermination::kConverged) break;
       const double span = upper_(j) - lower_(j);
       for (const double fraction : {0.0, 1.0, 0.5, 0.25, 0.75}) {
         z_ = z_best_;
@@ -709,7 +712,6 @@ template <int M>
 void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
                                  SolveEffort effort) {
   Rng rng = MakeRng(options_.seed);
-  const Eigen::Index k = z_.size();
   double best_cost = kInf;
   SolverTermination best = SolverTermination::kDegenerateGeometry;
   Eigen::Matrix<double, M, 1> r;
@@ -721,7 +723,11 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
     } else if (s == 1) {
       z_ = 0.5 * (lower_ + upper_);
     } else {
-      for (Eigen::Index j = 0; j < k; ++j)
+      // Seeded points of the box. Every variable draws, a dead one too (solver.h): drawing
+      // the live ones alone would make the starts independent of the rig's dead shapes, but
+      // measured on 400 facecap targets it lost a better basin on 12 unreachable ones
+      // (residual +0.052 in all) and gained nothing above 1e-9.
+      for (Eigen::Index j = 0; j < z_.size(); ++j)
         z_(j) = lower_(j) + (upper_(j) - lower_(j)) * Uniform01(rng);
     }
     ++summary->starts;

@@ -411,18 +411,23 @@ TEST_CASE("solver: unreachable targets give the closest point and reachable=fals
   }
 }
 
-TEST_CASE("solver: shapes that move no feature point stay at their rest weight", "[solver]") {
-  // The synthetic rig plus two shapes with no deltas at the feature points: at λ = 0, with
-  // an unreachable target, and with 3 iterations (starts and escapes that used to move
-  // them), they come back at w0, and the other weights and the fit are the rig's own.
-  Rig rig = SyntheticRig();
-  const auto live = static_cast<Eigen::Index>(rig.blendshapes.size());
+// `rig` plus two shapes with no deltas at all, "browDead" and "eyeDead", appended.
+Rig WithDeadShapes(Rig rig) {
   for (const char* name : {"browDead", "eyeDead"}) {
     Blendshape b;
     b.name = name;
     b.deltas = Eigen::Matrix3Xd::Zero(3, static_cast<Eigen::Index>(rig.points.size()));
     rig.blendshapes.push_back(b);
   }
+  return rig;
+}
+
+TEST_CASE("solver: shapes that move no feature point stay at their rest weight", "[solver]") {
+  // The synthetic rig plus two shapes with no deltas at the feature points: at λ = 0, with
+  // an unreachable target, and with 3 iterations (starts and escapes that used to move
+  // them), they come back at w0, and the other weights and the fit are the rig's own.
+  const Rig rig = WithDeadShapes(SyntheticRig());
+  const auto live = static_cast<Eigen::Index>(SyntheticRig().blendshapes.size());
   struct Case {
     double lambda;
     int max_iterations;
@@ -446,6 +451,45 @@ TEST_CASE("solver: shapes that move no feature point stay at their rest weight",
     const FeatureVector f = FeaturesOf(SyntheticRig(), summary.weights.head(live));
     CHECK((f - summary.achieved).cwiseAbs().maxCoeff() < 1e-9);
   }
+}
+
+TEST_CASE("solver: an all-zero shape changes no other weight", "[solver]") {
+  // The synthetic rig with and without two shapes that move nothing, appended: the weights
+  // of the rig's own shapes and the fit are the same bits, at λ = 0 and > 0, with 3
+  // iterations and 200, reachable and not. (The escape phase used to move the dead shapes
+  // too, and each such move restarted the fit: more iterations with more dead shapes.) Three
+  // starts: the seeded ones draw for every variable, so with shapes appended the third start
+  // draws the same for the rig's own and a fourth would not.
+  const Rig plain = SyntheticRig();
+  const Rig padded = WithDeadShapes(plain);
+  const auto live = static_cast<Eigen::Index>(plain.blendshapes.size());
+  int unreachable = 0;
+  for (const double lambda : {0.0, 1e-3}) {
+    for (const int iterations : {3, 200}) {
+      for (const FeatureVector& target :
+           {FeatureVector(10.0, 0.5, 0.2), FeatureVector(4.0, 0.42, 0.05),
+            FeatureVector(80.0, 1.5, 2.0), FeatureVector(-30.0, 0.1, 0.9)}) {
+        SolverOptions options;
+        options.regularization = lambda;
+        options.max_iterations = iterations;
+        options.max_starts = 3;
+        BlendshapeSolver a = *BlendshapeSolver::Create(plain, options);
+        BlendshapeSolver b = *BlendshapeSolver::Create(padded, options);
+        SolverSummary sa = a.MakeSummary(), sb = b.MakeSummary();
+        a.Solve(target, &sa);
+        b.Solve(target, &sb);
+        INFO("lambda " << lambda << " max_iterations " << iterations << " target "
+                       << target.transpose());
+        CHECK(sb.weights.head(live) == sa.weights);
+        CHECK(sb.weights.tail(2).isZero(0.0));
+        CHECK(sb.residual == sa.residual);
+        CHECK(sb.achieved == sa.achieved);
+        CHECK(sb.termination == sa.termination);
+        unreachable += sa.reachable ? 0 : 1;
+      }
+    }
+  }
+  CHECK(unreachable >= 8);  // the escape phase ran
 }
 
 TEST_CASE("solver: golden problems against SciPy least_squares (trf)", "[solver]") {
