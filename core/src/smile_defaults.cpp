@@ -23,13 +23,39 @@ bool EndsWith(std::string_view s, std::string_view suffix) {
   return s.size() >= suffix.size() && s.substr(s.size() - suffix.size()) == suffix;
 }
 
-bool MovesFeaturePoints(const Rig& rig, const Blendshape& b) {
+bool MovesFeaturePoints(const Rig& rig, const Eigen::Matrix3Xd& deltas) {
   for (std::string_view p : kRequiredPoints) {
     const int i = FindControlPoint(rig, p);
-    if (i >= 0 && !b.deltas.col(i).isZero(0.0)) return true;
+    if (i >= 0 && !deltas.col(i).isZero(0.0)) return true;
   }
   const int r = FindControlPoint(rig, kMouthCornerRight);
-  return r >= 0 && !b.deltas.col(r).isZero(0.0);
+  return r >= 0 && !deltas.col(r).isZero(0.0);
+}
+
+bool MovesFeaturePoints(const Rig& rig, const Blendshape& b) {
+  return MovesFeaturePoints(rig, b.deltas);
+}
+
+// Whether the fit can see shape b: it moves a feature point, alone or in a corrective.
+bool Visible(const Rig& rig, int b) {
+  if (MovesFeaturePoints(rig, rig.blendshapes[static_cast<std::size_t>(b)])) return true;
+  return std::any_of(rig.correctives.begin(), rig.correctives.end(), [&](const auto& c) {
+    return (c.shape_a == b || c.shape_b == b) && MovesFeaturePoints(rig, c.deltas);
+  });
+}
+
+// Whether `wider` (a stage's shapes) adds a shape the fit can see to `narrower`'s. A stage
+// that adds none reaches what the narrower one reaches, and its added shapes come back at
+// their rest weight (solver.h): the same answer under a wider name (and a full solve more
+// for a target neither reaches).
+bool AddsVisibleShape(const Rig& rig, const std::vector<std::string>& narrower,
+                      const std::vector<std::string>& wider) {
+  for (const std::string& name : wider) {
+    if (std::find(narrower.begin(), narrower.end(), name) != narrower.end()) continue;
+    const int b = FindBlendshape(rig, name);
+    if (b < 0 || Visible(rig, b)) return true;
+  }
+  return false;
 }
 
 }  // namespace
@@ -150,12 +176,12 @@ SolverOptions SmileSolverOptions(const Rig& rig, const Eigen::Vector3d& feature_
 Result<SmileSolver> SmileSolver::Create(const Rig& rig, const Eigen::Vector3d& feature_scale,
                                         int max_iterations) {
   SmileSolver out;
-  std::size_t previous = 0;
   for (int s = 0; s < kNumSmileStages; ++s) {
     const auto stage = static_cast<SmileStage>(s);
     SolverOptions o = SmileSolverOptions(rig, feature_scale, stage);
-    if (!out.stages_.empty() && o.blendshapes.size() == previous) continue;  // nothing added
-    previous = o.blendshapes.size();
+    // A stage that adds nothing the fit can see is left out.
+    if (!out.stages_.empty() && !AddsVisibleShape(rig, out.stages_.back().shapes, o.blendshapes))
+      continue;
     o.max_iterations = max_iterations;
     std::vector<std::string> shapes = o.blendshapes;
     Result<BlendshapeSolver> solver = BlendshapeSolver::Create(rig, o);

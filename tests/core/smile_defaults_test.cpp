@@ -120,9 +120,12 @@ TEST_CASE("smile_defaults: the default options and stages", "[smile_defaults]") 
   CHECK(SmileShapeNames(rig, SmileStage::kMouth).size() == 12);
   CHECK(SmileShapeNames(rig, SmileStage::kAntagonists).size() == 15);
   CHECK(SmileShapeNames(rig, SmileStage::kAll).size() == rig.blendshapes.size());
+  // Solvers for the first three: the last adds browInnerUp alone, which moves no feature
+  // point, so it would reach no more (left out).
   SmileSolver solver = *SmileSolver::Create(rig);
-  REQUIRE(solver.stages().size() == 4);
+  REQUIRE(solver.stages().size() == 3);
   CHECK(solver.stages()[0].shapes == o.blendshapes);
+  CHECK(solver.stages()[2].stage == SmileStage::kAntagonists);
 
   // Without a right corner: the pairs are tied hard and the fit reads the left corner.
   Rig left_only = rig;

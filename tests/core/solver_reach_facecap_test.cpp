@@ -213,6 +213,37 @@ TEST_CASE("solver_reach: smile answers are the same with the proof on and off", 
   CheckSameAnswers(GlbRig(), "glb");
 }
 
+// facecap less cheekPuff: the last stage then adds only shapes that move no feature point
+// (brows, eyes, nose), so it is left out. A target no stage reaches is answered by the
+// antagonist stage, not under the name "all" with the same weights, and those shapes are at 0.
+TEST_CASE("solver_reach: a stage that adds only shapes the fit cannot see is left out",
+          "[facecap]") {
+  Rig rig = JsonRig();
+  const int puff = FindBlendshape(rig, "cheekPuff");
+  REQUIRE(puff >= 0);
+  const SmileSolver full = *SmileSolver::Create(rig);
+  REQUIRE(full.stages().size() == 4);
+  rig.blendshapes.erase(rig.blendshapes.begin() + puff);
+  SmileSolver smile = *SmileSolver::Create(rig);
+  REQUIRE(smile.stages().size() == 3);
+  CHECK(smile.stages().back().stage == SmileStage::kAntagonists);
+  const int brow = FindBlendshape(rig, "browInnerUp");
+  REQUIRE(brow >= 0);
+  SolverSummary s = smile.MakeSummary();
+  int unreachable = 0;
+  Rng rng = MakeRng(29);
+  for (int i = 0; i < 60; ++i) {
+    const FeatureVector t(-40.0 + 100.0 * Uniform01(rng), 0.1 + 0.8 * Uniform01(rng),
+                          0.6 * Uniform01(rng));
+    const std::size_t stage = smile.Solve(t, &s);
+    INFO("target " << t.transpose());
+    CHECK(stage < smile.stages().size());
+    CHECK(s.weights(brow) == 0.0);
+    unreachable += s.reachable ? 0 : 1;
+  }
+  CHECK(unreachable > 0);
+}
+
 // The proof's record (SmileSolver::ReachProofDue): the demo's High smiles, four times over,
 // solved proving every time and as the record says. The mouth stage's proof never fires on
 // them, so after its trial it runs one time in kProofRecheck; the smile stage's fires often

@@ -109,7 +109,8 @@ SolverOptions SmileSolverOptions(const Rig& rig,
                                  const Eigen::Vector3d& feature_scale = kDefaultFeatureScale,
                                  SmileStage stage = SmileStage::kSmile);
 
-// The default smile solve: one BlendshapeSolver per distinct stage, tried in order until
+// The default smile solve: one BlendshapeSolver per stage that adds a shape the fit can see
+// (one that moves a feature point, alone or in a corrective), tried in order until
 // one reaches the target. Like BlendshapeSolver: one per thread; Solve() does not allocate
 // when the summary comes from MakeSummary().
 class SmileSolver {
