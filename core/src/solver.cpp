@@ -310,22 +310,26 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
     const int b = solver.shape_variable_[static_cast<std::size_t>(corr.shape_b)];
     if (a < 0 || b < 0) continue;  // an inactive shape has weight 0: the term vanishes
     const VectorS deltas = stack(corr.deltas);
+    if (deltas.isZero(0.0)) continue;  // moves no feature point: no term of the features
     solver.correctives_.push_back({a, b, deltas, MouthRows(deltas)});
   }
   solver.d_mouth_.resize(kMouthRows, k);
   for (Eigen::Index j = 0; j < k; ++j) solver.d_mouth_.col(j) = MouthRows(solver.d_.col(j));
-  std::vector<unsigned char> live(static_cast<std::size_t>(k), 0);
+  // Live: the fit sees it (solver.h), or the rest cost couples it to one the fit sees.
+  std::vector<unsigned char> seen(static_cast<std::size_t>(k), 0);
   for (Eigen::Index j = 0; j < k; ++j) {
-    const auto uj = static_cast<std::size_t>(j);
-    live[uj] = !solver.d_.col(j).isZero(0.0) || solver.coupled_variable_[uj] >= 0 ? 1 : 0;
+    seen[static_cast<std::size_t>(j)] = solver.d_.col(j).isZero(0.0) ? 0 : 1;
   }
   for (const Corrective& c : solver.correctives_) {
-    live[static_cast<std::size_t>(c.a)] = live[static_cast<std::size_t>(c.b)] = 1;
+    seen[static_cast<std::size_t>(c.a)] = seen[static_cast<std::size_t>(c.b)] = 1;
   }
   for (Eigen::Index j = 0; j < k; ++j) {
-    (live[static_cast<std::size_t>(j)] ? solver.live_ : solver.dead_)
-        .push_back(static_cast<int>(j));
+    const auto uj = static_cast<std::size_t>(j);
+    const int p = solver.coupled_variable_[uj];
+    const bool live = seen[uj] != 0 || (p >= 0 && seen[static_cast<std::size_t>(p)] != 0);
+    (live ? solver.live_ : solver.dead_).push_back(static_cast<int>(j));
   }
+  solver.PrepareDeadRest();
 
   // Workspace.
   for (Eigen::VectorXd* v : {&solver.z_, &solver.z_best_, &solver.z_trial_, &solver.z_clamp_,
@@ -359,8 +363,8 @@ std::size_t BlendshapeSolver::HeapBytes() const {
   bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_) + HeapBytes(form_) +
            HeapBytes(form_corrective_);
   bytes += HeapBytes(coupled_variable_) + HeapBytes(live_) + HeapBytes(dead_) +
-           HeapBytes(shape_variable_) + HeapBytes(shape_names_) + HeapBytes(variable_names_) +
-           HeapBytes(free_) + HeapBytes(free_fit_);
+           HeapBytes(dead_rest_) + HeapBytes(shape_variable_) + HeapBytes(shape_names_) +
+           HeapBytes(variable_names_) + HeapBytes(free_) + HeapBytes(free_fit_);
   return bytes;
 }
 
@@ -762,7 +766,7 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
   // A dead variable (solver.h) moves no feature point: every value fits equally, so it is
   // the rest weight, what the rest cost picks (when λ > 0) and what a player expects of a
   // brow the target says nothing about. The starts and EscapePhase may have moved it.
-  for (const int j : dead_) z_(j) = std::clamp(z0_(j), lower_(j), upper_(j));
+  for (const int j : dead_) z_(j) = dead_rest_(j);
   if (options_.regularization > 0.0 && !screened_out) {
     // For an unreachable target keep the closest point's features: every z with those
     // features is equally close, and phase 2 picks the one nearest w0.

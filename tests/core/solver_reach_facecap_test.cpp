@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -242,6 +243,43 @@ TEST_CASE("solver_reach: a stage that adds only shapes the fit cannot see is lef
     unreachable += s.reachable ? 0 : 1;
   }
   CHECK(unreachable > 0);
+}
+
+// The default smile solve of far targets, the last stage's too: the shapes that move no
+// feature point (brows, eyes, nose; their Left/Right pairs coupled in the rest cost) come back
+// at their rest weight 0, not where a start left them (eyeBlinkLeft 0.632, 0.5 at the box
+// centre): a pair of them is dead as a pair.
+TEST_CASE("solver_reach: upper-face shapes stay at rest in far smile solves", "[facecap]") {
+  const Rig rig = JsonRig();
+  std::vector<int> dead;
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    bool moves = false;
+    for (std::string_view p :
+         {kUpperLip, kLowerLip, kMouthCornerLeft, kMouthCornerRight, kPupilLeft, kPupilRight}) {
+      const int i = FindControlPoint(rig, p);
+      moves = moves || (i >= 0 && !rig.blendshapes[b].deltas.col(i).isZero(0.0));
+    }
+    if (!moves) dead.push_back(static_cast<int>(b));
+  }
+  REQUIRE(dead.size() >= 20);
+  SmileSolver smile = *SmileSolver::Create(rig);
+  SolverSummary s = smile.MakeSummary();
+  std::vector<FeatureVector> targets = {FeatureVector(-24.6839, 0.6948, 0.4370),
+                                        FeatureVector(-89.0, 0.0, 0.0),
+                                        FeatureVector(-89.0, 0.0, 2.0)};
+  Rng rng = MakeRng(31);
+  for (int i = 0; i < 40; ++i) {
+    targets.emplace_back(-90.0 + 180.0 * Uniform01(rng), 1.2 * Uniform01(rng),
+                         2.0 * Uniform01(rng));
+  }
+  int last_stage = 0;
+  for (const FeatureVector& t : targets) {
+    const std::size_t stage = smile.Solve(t, &s);
+    last_stage += stage + 1 == smile.stages().size() ? 1 : 0;
+    INFO("target " << t.transpose() << " stage " << stage);
+    for (const int b : dead) CHECK(s.weights(b) == 0.0);
+  }
+  CHECK(last_stage > 0);
 }
 
 // The proof's record (SmileSolver::ReachProofDue): the demo's High smiles, four times over,

@@ -492,6 +492,38 @@ TEST_CASE("solver: an all-zero shape changes no other weight", "[solver]") {
   CHECK(unreachable >= 8);  // the escape phase ran
 }
 
+TEST_CASE("solver: a corrective that moves no feature point changes nothing", "[solver]") {
+  // A corrective of a dead shape and a live one, its deltas zero at every feature point:
+  // it adds no term to the features, so the dead shape stays dead (the escape phase does not
+  // move it) and every answer is the same bits as without it.
+  const Rig plain = WithDeadShapes(SyntheticRig());
+  Rig with = plain;
+  CorrectiveShape c;
+  c.name = "browDead+" + with.blendshapes.front().name;
+  c.shape_a = FindBlendshape(with, "browDead");
+  c.shape_b = 0;
+  c.deltas = Eigen::Matrix3Xd::Zero(3, static_cast<Eigen::Index>(with.points.size()));
+  with.correctives.push_back(c);
+  for (const int iterations : {3, 10, 200}) {
+    for (const FeatureVector& target :
+         {FeatureVector(10.0, 0.5, 0.2), FeatureVector(80.0, 1.5, 2.0),
+          FeatureVector(-30.0, 0.1, 0.9)}) {
+      SolverOptions options;
+      options.regularization = 1e-3;
+      options.max_iterations = iterations;
+      BlendshapeSolver a = *BlendshapeSolver::Create(plain, options);
+      BlendshapeSolver b = *BlendshapeSolver::Create(with, options);
+      SolverSummary sa = a.MakeSummary(), sb = b.MakeSummary();
+      a.Solve(target, &sa);
+      b.Solve(target, &sb);
+      INFO("max_iterations " << iterations << " target " << target.transpose());
+      CHECK(sb.weights == sa.weights);
+      CHECK(sb.residual == sa.residual);
+      CHECK(sb.weights(c.shape_a) == 0.0);
+    }
+  }
+}
+
 TEST_CASE("solver: golden problems against SciPy least_squares (trf)", "[solver]") {
   const Json golden =
       Json::parse(ReadFile(std::string(SMILED_TEST_DATA_DIR) + "/solver_golden.json"));

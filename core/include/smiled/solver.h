@@ -310,11 +310,15 @@ class BlendshapeSolver {
   // metric: Σ c_b over the shapes of a variable; z0: their c-weighted mean rest weight.
   Eigen::VectorXd lower_, upper_, z0_, metric_;
   std::vector<int> coupled_variable_;  // per variable: its coupled variable or -1
-  // The variables the fit can see (a nonzero column of D, or in a corrective) or that the
-  // rest cost couples, and the others: a dead variable's Jacobian column is zero at every z
-  // (so its fit step and gradient are 0 and the rest step sets it to clamp(z0)), and the
-  // loops over the Jacobian's columns skip it.
+  // The variables the fit can see (a nonzero column of D, or in a corrective that moves a
+  // feature point) or that the rest cost couples to one it sees, and the others: a dead
+  // variable's Jacobian column is zero at every z (so its fit step and gradient are 0, the
+  // escape phase does not move it and it comes back at dead_rest_), and the loops over the
+  // Jacobian's columns skip it. dead_rest_: its rest weight, the rest cost's minimiser over
+  // its box (clamp(z0), or with a dead coupled partner the pair's, PrepareDeadRest).
   std::vector<int> live_, dead_;
+  Eigen::VectorXd dead_rest_;
+  void PrepareDeadRest();
   double coupling_ = 0.0;
   std::vector<int> shape_variable_;  // per rig shape: variable index or -1
   std::vector<std::string> shape_names_, variable_names_;
