@@ -47,7 +47,8 @@ namespace smiled::server {
 
 class SmileSolverPool : public std::enable_shared_from_this<SmileSolverPool> {
  public:
-  // Idle solvers kept per rig (each 83,342 bytes measured for facecap: 52 shapes, 4 stages).
+  // Idle solvers kept per rig (each about 0.1 MB for facecap: SmileSolver::HeapBytes() is
+  // 99,144 bytes for its 52 shapes and 4 stages).
   static constexpr std::size_t kMaxIdle = 8;
 
   // A default smile solver for one feature scale, with each stage's shape names shared by

@@ -11,13 +11,17 @@
 #   SMILED_BIN=build/<dir>/server/smiled bash tests/bench/rig_call_bench.sh
 # Environment: SMILED_RIGS_DIR (default ../shared/rigs; facecap.rig.json is needed),
 # BENCH_DURATION (default 10s), BENCH_RUNS (default 3), BENCH_SETTINGS (default "1:1 2:8",
-# wrk threads:connections). Not a CTest test: it prints figures (the machine may be shared;
+# wrk threads:connections), BENCH_PAIRS (default 0): that many pairs more per setting, each a
+# run of /v1/smiles then one of the rig call at count=10, back to back, with the ratio of
+# each pair and their median (on a shared machine load changes within a minute; a pair's two
+# runs see much the same). Not a CTest test: it prints figures (the machine may be shared;
 # the ratios of one run are steadier than its absolute figures).
 set -euo pipefail
 
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 DURATION=${BENCH_DURATION:-10s}
 RUNS=${BENCH_RUNS:-3}
+PAIRS=${BENCH_PAIRS:-0}
 SETTINGS=${BENCH_SETTINGS:-"1:1 2:8"}
 RIGS_DIR=${SMILED_RIGS_DIR:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../../.." && pwd)/shared/rigs}
 RIG_FILE=$RIGS_DIR/facecap.rig.json
@@ -65,4 +69,23 @@ for setting in $SETTINGS; do
     printf "ratios -t%s -c%s: rig count=10 / smiles count=10 %.3f (goal >= 0.3), " \
            "rig count=1 / healthz %.3f, rig count=10 / healthz %.3f\n", t, c, r10 / s, r1 / h,
            r10 / h }'
+done
+
+# rps PATH THREADS CONNECTIONS → one wrk run's req/s.
+rps() { wrk "-t$2" "-c$3" "-d$DURATION" "$BASE$1" | awk '/^Requests\/sec:/ {print $2}'; }
+
+for setting in $SETTINGS; do
+  ((PAIRS > 0)) || break
+  t=${setting%%:*}
+  c=${setting##*:}
+  ratios=()
+  for ((i = 0; i < PAIRS; ++i)); do
+    smiles=$(rps "/v1/smiles?level=High&count=10" "$t" "$c")
+    rig10=$(rps "/v1/rigs/$RIG/smiles?level=High&count=10" "$t" "$c")
+    ratios+=("$(awk -v s="$smiles" -v r="$rig10" 'BEGIN { printf "%.3f", r / s }')")
+    printf 'pair -t%s -c%-2s smiles count=10 %9s req/s, rig count=10 %9s req/s, ratio %s\n' \
+      "$t" "$c" "$smiles" "$rig10" "${ratios[-1]}"
+  done
+  echo "paired ratios -t$t -c$c: rig count=10 / smiles count=10 median $(median "${ratios[@]}")" \
+    "(${ratios[*]}; goal >= 0.3)"
 done
