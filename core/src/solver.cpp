@@ -326,8 +326,10 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
   for (Eigen::Index j = 0; j < k; ++j) {
     const auto uj = static_cast<std::size_t>(j);
     const int p = solver.coupled_variable_[uj];
-    const bool live = seen[uj] != 0 || (p >= 0 && seen[static_cast<std::size_t>(p)] != 0);
-    (live ? solver.live_ : solver.dead_).push_back(static_cast<int>(j));
+    (seen[uj] != 0 || p >= 0 ? solver.live_ : solver.dead_).push_back(static_cast<int>(j));
+    if (seen[uj] == 0 && p >= 0 && seen[static_cast<std::size_t>(p)] == 0) {
+      solver.unseen_pairs_.push_back(static_cast<int>(j));
+    }
   }
   solver.PrepareDeadRest();
 
@@ -363,8 +365,9 @@ std::size_t BlendshapeSolver::HeapBytes() const {
   bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_) + HeapBytes(form_) +
            HeapBytes(form_corrective_);
   bytes += HeapBytes(coupled_variable_) + HeapBytes(live_) + HeapBytes(dead_) +
-           HeapBytes(dead_rest_) + HeapBytes(shape_variable_) + HeapBytes(shape_names_) +
-           HeapBytes(variable_names_) + HeapBytes(free_) + HeapBytes(free_fit_);
+           HeapBytes(unseen_pairs_) + HeapBytes(dead_rest_) + HeapBytes(shape_variable_) +
+           HeapBytes(shape_names_) + HeapBytes(variable_names_) + HeapBytes(free_) +
+           HeapBytes(free_fit_);
   return bytes;
 }
 
@@ -775,6 +778,9 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
       fit_target.head<M>() = f.head<M>();
     RestPhase<M>(fit_target, &summary->iterations);
   }
+  // A coupled pair the fit cannot see at its rest weight (the rest phase, when it runs, may
+  // stop before it gets there; the features do not depend on it).
+  for (const int j : unseen_pairs_) z_(j) = dead_rest_(j);
   const bool defined = Evaluate<M>(z_, target, &r, nullptr, &f);
   if (has_right_) {
     // The right corner as well, whether or not it was fitted (a report, not a residual);

@@ -248,7 +248,7 @@ struct PairProblem {
 
 void BlendshapeSolver::PrepareDeadRest() {
   dead_rest_ = z0_.cwiseMax(lower_).cwiseMin(upper_);
-  for (const int j : dead_) {
+  for (const int j : unseen_pairs_) {
     const int p = coupled_variable_[static_cast<std::size_t>(j)];
     if (p < 0) continue;
     const PairProblem pair{{metric_(j), metric_(p)}, {z0_(j), z0_(p)},       {0.0, 0.0},
@@ -293,15 +293,13 @@ bool BlendshapeSolver::RestStepDual(const Eigen::Matrix<double, M, 1>& r, bool w
   };
   VecM c = -r, g;
   MatM a = MatM::Zero();
-  // A dead variable (solver.h; coupled, if at all, to a dead one) adds nothing to J x, and
-  // x_j(y) = dead_rest_j for every y: its part of D(y) is the constant dead_dual.
+  // A dead variable (solver.h, never coupled) adds nothing to J x, and x_j(y) = clamp(z0_j)
+  // for every y: its part of D(y) is the constant dead_dual.
   double dead_dual = 0.0;
   for (const int j : dead_) {
     const double x = dead_rest_(j);
     z_clamp_(j) = x;
     dead_dual += 0.5 * metric_(j) * (x - z0_(j)) * (x - z0_(j));
-    const int p = coupled_variable_[static_cast<std::size_t>(j)];
-    if (p > j) dead_dual += 0.5 * coupling_ * (x - dead_rest_(p)) * (x - dead_rest_(p));
   }
   for (const int jj : live_) {
     const Eigen::Index j = jj;

@@ -311,12 +311,15 @@ class BlendshapeSolver {
   Eigen::VectorXd lower_, upper_, z0_, metric_;
   std::vector<int> coupled_variable_;  // per variable: its coupled variable or -1
   // The variables the fit can see (a nonzero column of D, or in a corrective that moves a
-  // feature point) or that the rest cost couples to one it sees, and the others: a dead
-  // variable's Jacobian column is zero at every z (so its fit step and gradient are 0, the
-  // escape phase does not move it and it comes back at dead_rest_), and the loops over the
-  // Jacobian's columns skip it. dead_rest_: its rest weight, the rest cost's minimiser over
-  // its box (clamp(z0), or with a dead coupled partner the pair's, PrepareDeadRest).
-  std::vector<int> live_, dead_;
+  // feature point) or that the rest cost couples, and the others: a dead variable's
+  // Jacobian column is zero at every z (so its fit step and gradient are 0, the escape phase
+  // does not move it and it comes back at clamp(z0)), and the loops over the Jacobian's
+  // columns skip it. unseen_pairs_: the coupled variables the fit cannot see, whose partner
+  // it cannot see either; live (the fit and the escape phase treat them as before: measured,
+  // their moves restart the fit, which some closest-point solves need), they come back at
+  // the pair's rest-cost minimiser over its box. dead_rest_: those rest weights
+  // (PrepareDeadRest; clamp(z0) for the others).
+  std::vector<int> live_, dead_, unseen_pairs_;
   Eigen::VectorXd dead_rest_;
   void PrepareDeadRest();
   double coupling_ = 0.0;
