@@ -310,22 +310,28 @@ Result<BlendshapeSolver> BlendshapeSolver::Create(const Rig& rig, const SolverOp
     const int b = solver.shape_variable_[static_cast<std::size_t>(corr.shape_b)];
     if (a < 0 || b < 0) continue;  // an inactive shape has weight 0: the term vanishes
     const VectorS deltas = stack(corr.deltas);
+    if (deltas.isZero(0.0)) continue;  // moves no feature point: no term of the features
     solver.correctives_.push_back({a, b, deltas, MouthRows(deltas)});
   }
   solver.d_mouth_.resize(kMouthRows, k);
   for (Eigen::Index j = 0; j < k; ++j) solver.d_mouth_.col(j) = MouthRows(solver.d_.col(j));
-  std::vector<unsigned char> live(static_cast<std::size_t>(k), 0);
+  // Live: the fit sees it (solver.h), or the rest cost couples it to one the fit sees.
+  std::vector<unsigned char> seen(static_cast<std::size_t>(k), 0);
   for (Eigen::Index j = 0; j < k; ++j) {
-    const auto uj = static_cast<std::size_t>(j);
-    live[uj] = !solver.d_.col(j).isZero(0.0) || solver.coupled_variable_[uj] >= 0 ? 1 : 0;
+    seen[static_cast<std::size_t>(j)] = solver.d_.col(j).isZero(0.0) ? 0 : 1;
   }
   for (const Corrective& c : solver.correctives_) {
-    live[static_cast<std::size_t>(c.a)] = live[static_cast<std::size_t>(c.b)] = 1;
+    seen[static_cast<std::size_t>(c.a)] = seen[static_cast<std::size_t>(c.b)] = 1;
   }
   for (Eigen::Index j = 0; j < k; ++j) {
-    (live[static_cast<std::size_t>(j)] ? solver.live_ : solver.dead_)
-        .push_back(static_cast<int>(j));
+    const auto uj = static_cast<std::size_t>(j);
+    const int p = solver.coupled_variable_[uj];
+    (seen[uj] != 0 || p >= 0 ? solver.live_ : solver.dead_).push_back(static_cast<int>(j));
+    if (seen[uj] == 0 && p >= 0 && seen[static_cast<std::size_t>(p)] == 0) {
+      solver.unseen_pairs_.push_back(static_cast<int>(j));
+    }
   }
+  solver.PrepareDeadRest();
 
   // Workspace.
   for (Eigen::VectorXd* v : {&solver.z_, &solver.z_best_, &solver.z_trial_, &solver.z_clamp_,
@@ -359,8 +365,9 @@ std::size_t BlendshapeSolver::HeapBytes() const {
   bytes += HeapBytes(jac_) + HeapBytes(jac_trial_) + HeapBytes(w_) + HeapBytes(form_) +
            HeapBytes(form_corrective_);
   bytes += HeapBytes(coupled_variable_) + HeapBytes(live_) + HeapBytes(dead_) +
-           HeapBytes(shape_variable_) + HeapBytes(shape_names_) + HeapBytes(variable_names_) +
-           HeapBytes(free_) + HeapBytes(free_fit_);
+           HeapBytes(unseen_pairs_) + HeapBytes(dead_rest_) + HeapBytes(shape_variable_) +
+           HeapBytes(shape_names_) + HeapBytes(variable_names_) + HeapBytes(free_) +
+           HeapBytes(free_fit_);
   return bytes;
 }
 
@@ -551,13 +558,19 @@ void BlendshapeSolver::Clip(Eigen::VectorXd* z) const { *z = z->cwiseMax(lower_)
 // the box. μ → 0 gives the minimum-norm Gauss–Newton step: quadratic convergence onto the
 // manifold of exact solutions when the target is reachable.
 template <int M>
-SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterations) {
+SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterations,
+                                             double* final_cost) {
   using VecM = Eigen::Matrix<double, M, 1>;
   using MatM = Eigen::Matrix<double, M, M>;
   VecM r, r_trial;
   Vector5 f, f_trial;
   if (!Evaluate<M>(z_, target, &r, &jac_, &f)) return SolverTermination::kDegenerateGeometry;
   double cost = 0.5 * r.squaredNorm();
+  // Every return below leaves z_ where r (and cost) were evaluated.
+  const auto end = [&](SolverTermination t) {
+    *final_cost = cost;
+    return t;
+  };
   MatM jjt = MatM::Zero();
   for (const int j : live_) {
     jjt.noalias() += jac_.col(j).template head<M>() * jac_.col(j).template head<M>().transpose();
@@ -572,8 +585,9 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
   double mu = 1e-8 * scale;
   double nu = 2.0;
   for (int it = 0;; ++it) {
-    if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance) return SolverTermination::kConverged;
-    if (it >= options_.max_iterations) return SolverTermination::kMaxIterations;
+    if (r.cwiseAbs().maxCoeff() <= options_.exact_tolerance)
+      return end(SolverTermination::kConverged);
+    if (it >= options_.max_iterations) return end(SolverTermination::kMaxIterations);
     ++*iterations;
     // Free set and projected gradient.
     double projected_gradient = 0.0;
@@ -589,7 +603,7 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
       if (!held) jjt.noalias() += col * col.transpose();
     }
     if (projected_gradient <= options_.gradient_tolerance) {
-      return SolverTermination::kGradientTolerance;
+      return end(SolverTermination::kGradientTolerance);
     }
     const VecM y = (jjt + mu * MatM::Identity()).ldlt().solve(r);
     for (const int j : live_) {
@@ -618,14 +632,14 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
       cost = trial_cost;
       if (step_norm <= options_.step_tolerance * (z_.norm() + options_.step_tolerance) &&
           r.cwiseAbs().maxCoeff() > options_.exact_tolerance) {
-        return SolverTermination::kStepTolerance;
+        return end(SolverTermination::kStepTolerance);
       }
     } else {
       mu *= nu;
       nu *= 2.0;
       if (mu > 1e30 * scale ||
           step_norm <= options_.step_tolerance * (z_.norm() + options_.step_tolerance)) {
-        return SolverTermination::kStepTolerance;
+        return end(SolverTermination::kStepTolerance);
       }
     }
   }
@@ -638,12 +652,15 @@ SolverTermination BlendshapeSolver::FitPhase(const Vector5& target, int* iterati
 template <int M>
 void BlendshapeSolver::EscapePhase(const Vector5& target, double* best_cost,
                                    SolverTermination* best, int* iterations) {
-  const Eigen::Index k = z_best_.size();
   Eigen::Matrix<double, M, 1> r;
   Vector5 f;
   for (int sweep = 0; sweep < 3; ++sweep) {
     bool improved = false;
-    for (Eigen::Index j = 0; j < k && *best != SolverTermination::kConverged; ++j) {
+    // Not the dead variables (solver.h): moving one leaves the cost as it is, and its
+    // "polish" only restarted the fit from the same live point, so the answer depended on
+    // how many shapes the rig had that move nothing.
+    for (const int j : live_) {
+      if (*best == SolverTermination::kConverged) break;
       const double span = upper_(j) - lower_(j);
       for (const double fraction : {0.0, 1.0, 0.5, 0.25, 0.75}) {
         z_ = z_best_;
@@ -652,10 +669,9 @@ void BlendshapeSolver::EscapePhase(const Vector5& target, double* best_cost,
         z_(j) = value;
         if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
         if (0.5 * r.squaredNorm() >= *best_cost + 1e-3 * (1.0 + *best_cost)) continue;
-        const SolverTermination termination = FitPhase<M>(target, iterations);
+        double cost = kInf;
+        const SolverTermination termination = FitPhase<M>(target, iterations, &cost);
         if (termination == SolverTermination::kDegenerateGeometry) continue;
-        if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
-        const double cost = 0.5 * r.squaredNorm();
         if (cost < *best_cost - 1e-12 * (1.0 + *best_cost)) {
           *best_cost = cost;
           *best = termination;
@@ -703,7 +719,6 @@ template <int M>
 void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
                                  SolveEffort effort) {
   Rng rng = MakeRng(options_.seed);
-  const Eigen::Index k = z_.size();
   double best_cost = kInf;
   SolverTermination best = SolverTermination::kDegenerateGeometry;
   Eigen::Matrix<double, M, 1> r;
@@ -715,14 +730,17 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
     } else if (s == 1) {
       z_ = 0.5 * (lower_ + upper_);
     } else {
-      for (Eigen::Index j = 0; j < k; ++j)
+      // Seeded points of the box. Every variable draws, a dead one too (solver.h): drawing
+      // the live ones alone would make the starts independent of the rig's dead shapes, but
+      // measured on 400 facecap targets it lost a better basin on 12 unreachable ones
+      // (residual +0.052 in all) and gained nothing above 1e-9.
+      for (Eigen::Index j = 0; j < z_.size(); ++j)
         z_(j) = lower_(j) + (upper_(j) - lower_(j)) * Uniform01(rng);
     }
     ++summary->starts;
-    const SolverTermination termination = FitPhase<M>(target, &summary->iterations);
+    double cost = kInf;
+    const SolverTermination termination = FitPhase<M>(target, &summary->iterations, &cost);
     if (termination == SolverTermination::kDegenerateGeometry) continue;
-    if (!Evaluate<M>(z_, target, &r, nullptr, &f)) continue;
-    const double cost = 0.5 * r.squaredNorm();
     if (cost < best_cost) {
       best_cost = cost;
       best = termination;
@@ -751,7 +769,7 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
   // A dead variable (solver.h) moves no feature point: every value fits equally, so it is
   // the rest weight, what the rest cost picks (when λ > 0) and what a player expects of a
   // brow the target says nothing about. The starts and EscapePhase may have moved it.
-  for (const int j : dead_) z_(j) = std::clamp(z0_(j), lower_(j), upper_(j));
+  for (const int j : dead_) z_(j) = dead_rest_(j);
   if (options_.regularization > 0.0 && !screened_out) {
     // For an unreachable target keep the closest point's features: every z with those
     // features is equally close, and phase 2 picks the one nearest w0.
@@ -760,12 +778,16 @@ void BlendshapeSolver::SolveWith(const Vector5& target, SolverSummary* summary,
       fit_target.head<M>() = f.head<M>();
     RestPhase<M>(fit_target, &summary->iterations);
   }
-  Evaluate<M>(z_, target, &r, nullptr, &f);
+  // A coupled pair the fit cannot see at its rest weight (the rest phase, when it runs, may
+  // stop before it gets there; the features do not depend on it).
+  for (const int j : unseen_pairs_) z_(j) = dead_rest_(j);
+  const bool defined = Evaluate<M>(z_, target, &r, nullptr, &f);
   if (has_right_) {
-    // The right corner as well, whether or not it was fitted (a report, not a residual).
-    Vector5 both;
+    // The right corner as well, whether or not it was fitted (a report, not a residual);
+    // a five-residual fit has just evaluated it.
+    Vector5 both = f;
     Vector5 r5;
-    if (Evaluate<5>(z_, target, &r5, nullptr, &both)) {
+    if (M == 5 ? defined : Evaluate<5>(z_, target, &r5, nullptr, &both)) {
       summary->achieved_right << both(3), both(4), both(kDentalShow);
     }
   }

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -211,6 +212,120 @@ void CheckSameAnswers(const Rig& rig, const char* which) {
 TEST_CASE("solver_reach: smile answers are the same with the proof on and off", "[facecap]") {
   CheckSameAnswers(JsonRig(), "compact");
   CheckSameAnswers(GlbRig(), "glb");
+}
+
+// facecap less cheekPuff: the last stage then adds only shapes that move no feature point
+// (brows, eyes, nose), so it is left out. A target no stage reaches is answered by the
+// antagonist stage, not under the name "all" with the same weights, and those shapes are at 0.
+TEST_CASE("solver_reach: a stage that adds only shapes the fit cannot see is left out",
+          "[facecap]") {
+  Rig rig = JsonRig();
+  const int puff = FindBlendshape(rig, "cheekPuff");
+  REQUIRE(puff >= 0);
+  const SmileSolver full = *SmileSolver::Create(rig);
+  REQUIRE(full.stages().size() == 4);
+  rig.blendshapes.erase(rig.blendshapes.begin() + puff);
+  SmileSolver smile = *SmileSolver::Create(rig);
+  REQUIRE(smile.stages().size() == 3);
+  CHECK(smile.stages().back().stage == SmileStage::kAntagonists);
+  const int brow = FindBlendshape(rig, "browInnerUp");
+  REQUIRE(brow >= 0);
+  SolverSummary s = smile.MakeSummary();
+  int unreachable = 0;
+  Rng rng = MakeRng(29);
+  for (int i = 0; i < 60; ++i) {
+    const FeatureVector t(-40.0 + 100.0 * Uniform01(rng), 0.1 + 0.8 * Uniform01(rng),
+                          0.6 * Uniform01(rng));
+    const std::size_t stage = smile.Solve(t, &s);
+    INFO("target " << t.transpose());
+    CHECK(stage < smile.stages().size());
+    CHECK(s.weights(brow) == 0.0);
+    unreachable += s.reachable ? 0 : 1;
+  }
+  CHECK(unreachable > 0);
+}
+
+// The default smile solve of far targets, the last stage's too: the shapes that move no
+// feature point (brows, eyes, nose; their Left/Right pairs coupled in the rest cost) come back
+// at their rest weight 0, not where a start left them (eyeBlinkLeft 0.632, 0.5 at the box
+// centre): a pair of them is dead as a pair.
+TEST_CASE("solver_reach: upper-face shapes stay at rest in far smile solves", "[facecap]") {
+  const Rig rig = JsonRig();
+  std::vector<int> dead;
+  for (std::size_t b = 0; b < rig.blendshapes.size(); ++b) {
+    bool moves = false;
+    for (std::string_view p :
+         {kUpperLip, kLowerLip, kMouthCornerLeft, kMouthCornerRight, kPupilLeft, kPupilRight}) {
+      const int i = FindControlPoint(rig, p);
+      moves = moves || (i >= 0 && !rig.blendshapes[b].deltas.col(i).isZero(0.0));
+    }
+    if (!moves) dead.push_back(static_cast<int>(b));
+  }
+  REQUIRE(dead.size() >= 20);
+  SmileSolver smile = *SmileSolver::Create(rig);
+  SolverSummary s = smile.MakeSummary();
+  std::vector<FeatureVector> targets = {FeatureVector(-24.6839, 0.6948, 0.4370),
+                                        FeatureVector(-89.0, 0.0, 0.0),
+                                        FeatureVector(-89.0, 0.0, 2.0)};
+  Rng rng = MakeRng(31);
+  for (int i = 0; i < 40; ++i) {
+    targets.emplace_back(-90.0 + 180.0 * Uniform01(rng), 1.2 * Uniform01(rng),
+                         2.0 * Uniform01(rng));
+  }
+  int last_stage = 0;
+  for (const FeatureVector& t : targets) {
+    const std::size_t stage = smile.Solve(t, &s);
+    last_stage += stage + 1 == smile.stages().size() ? 1 : 0;
+    INFO("target " << t.transpose() << " stage " << stage);
+    for (const int b : dead) CHECK(s.weights(b) == 0.0);
+  }
+  CHECK(last_stage > 0);
+}
+
+// The proof's record (SmileSolver::ReachProofDue): the demo's High smiles, four times over,
+// solved proving every time and as the record says. The mouth stage's proof never fires on
+// them, so after its trial it runs one time in kProofRecheck; the smile stage's fires often
+// and keeps running. The answers are bit-identical: a skipped proof only costs its screen.
+void CheckProofRecord(const Rig& rig, const char* which) {
+  std::vector<FeatureVector> high;
+  for (const auto& [level, points] : DemoLevelPoints()) {
+    if (level == "High") high = points;
+  }
+  REQUIRE(high.size() >= 32);
+  SmileSolver adaptive = *SmileSolver::Create(rig);
+  SmileSolver always = *SmileSolver::Create(rig);
+  always.set_reach_proof_always(true);
+  SolverSummary a = adaptive.MakeSummary(), b = always.MakeSummary();
+  std::size_t targets = 0;
+  for (int pass = 0; pass < 4; ++pass) {
+    for (const FeatureVector& t : high) {
+      const std::size_t sa = adaptive.Solve(t, &a);
+      const std::size_t sb = always.Solve(t, &b);
+      INFO(which << " pass " << pass << " target " << t.transpose());
+      CHECK(sa == sb);
+      CHECK(a.termination == b.termination);
+      CHECK(a.iterations == b.iterations);
+      CHECK(a.weights == b.weights);
+      CHECK(a.achieved == b.achieved);
+      CHECK(a.residual == b.residual);
+      ++targets;
+    }
+  }
+  WARN(which << ": " << targets << " High targets; proofs run " << adaptive.proofs_run()
+             << " by the record, " << always.proofs_run() << " always; stages skipped "
+             << adaptive.stages_skipped() << " and " << always.stages_skipped());
+  // The mouth stage's proofs (one per target the smile stage does not reach) mostly spared.
+  CHECK(adaptive.proofs_run() < always.proofs_run());
+  CHECK(always.proofs_run() - adaptive.proofs_run() >=
+        (always.proofs_run() - targets) * 3 / 4 - SmileSolver::kProofTrial);
+  CHECK(adaptive.stages_skipped() > 0);
+  CHECK(adaptive.stages_skipped() <= always.stages_skipped());
+}
+
+TEST_CASE("solver_reach: a stage whose proof does not fire is proven rarely, same answers",
+          "[facecap]") {
+  CheckProofRecord(JsonRig(), "compact");
+  CheckProofRecord(GlbRig(), "glb");
 }
 
 // Per demo level: the smile stages the screen rules out, and those of them the proof rules

@@ -260,9 +260,10 @@ class BlendshapeSolver {
   template <int M>
   bool EvaluateInFrame(const Eigen::VectorXd& z, const Vector5& target,
                        Eigen::Matrix<double, M, 1>* r, Matrix5X* jac, Vector5* features) const;
-  // Phase 1 from z_ (bounded LM on the fit); returns the termination.
+  // Phase 1 from z_ (bounded LM on the fit); returns the termination and, unless that is
+  // kDegenerateGeometry, the cost ½‖r‖² at the final z_ in *final_cost.
   template <int M>
-  SolverTermination FitPhase(const Vector5& target, int* iterations);
+  SolverTermination FitPhase(const Vector5& target, int* iterations, double* final_cost);
   // Single-variable moves of z_best_ to escape a poor closest point.
   template <int M>
   void EscapePhase(const Vector5& target, double* best_cost, SolverTermination* best,
@@ -309,11 +310,18 @@ class BlendshapeSolver {
   // metric: Σ c_b over the shapes of a variable; z0: their c-weighted mean rest weight.
   Eigen::VectorXd lower_, upper_, z0_, metric_;
   std::vector<int> coupled_variable_;  // per variable: its coupled variable or -1
-  // The variables the fit can see (a nonzero column of D, or in a corrective) or that the
-  // rest cost couples, and the others: a dead variable's Jacobian column is zero at every z
-  // (so its fit step and gradient are 0 and the rest step sets it to clamp(z0)), and the
-  // loops over the Jacobian's columns skip it.
-  std::vector<int> live_, dead_;
+  // The variables the fit can see (a nonzero column of D, or in a corrective that moves a
+  // feature point) or that the rest cost couples, and the others: a dead variable's
+  // Jacobian column is zero at every z (so its fit step and gradient are 0, the escape phase
+  // does not move it and it comes back at clamp(z0)), and the loops over the Jacobian's
+  // columns skip it. unseen_pairs_: the coupled variables the fit cannot see, whose partner
+  // it cannot see either; live (the fit and the escape phase treat them as before: measured,
+  // their moves restart the fit, which some closest-point solves need), they come back at
+  // the pair's rest-cost minimiser over its box. dead_rest_: those rest weights
+  // (PrepareDeadRest; clamp(z0) for the others).
+  std::vector<int> live_, dead_, unseen_pairs_;
+  Eigen::VectorXd dead_rest_;
+  void PrepareDeadRest();
   double coupling_ = 0.0;
   std::vector<int> shape_variable_;  // per rig shape: variable index or -1
   std::vector<std::string> shape_names_, variable_names_;
