@@ -280,6 +280,14 @@ TEST_CASE("solver_reach: upper-face shapes stay at rest in far smile solves", "[
     for (const int b : dead) CHECK(s.weights(b) == 0.0);
   }
   CHECK(last_stage > 0);
+  // Setting those pairs to rest must not cost the fit: (-75, 0, 1) came back at residual
+  // 0.1735631 (step_tolerance) before they were, and the same weights with the upper-face
+  // shapes at 0 have the same features (checked by an independent feature evaluation). When
+  // the pairs were left out of the fit's escape moves it ended at 0.1768606 (max_iterations).
+  smile.Solve(FeatureVector(-75.0, 0.0, 1.0), &s);
+  CHECK(s.residual <= 0.1735631);
+  CHECK(s.termination != SolverTermination::kMaxIterations);
+  for (const int b : dead) CHECK(s.weights(b) == 0.0);
 }
 
 // The proof's record (SmileSolver::ReachProofDue): the demo's High smiles, four times over,
